@@ -1,0 +1,1 @@
+//! RTDE protocol (Universal Robots Real-Time Data Exchange, protocol version 2).
