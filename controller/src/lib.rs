@@ -1,14 +1,47 @@
 //! rbfst controller core: `no_std`, allocation-free, fixed-size.
 //!
-//! Pinocchio's split: an immutable [`model::Model`] (parameters) and a preallocated
-//! [`dynamics::Workspace`] (data); algorithms are plain functions over
-//! (model, workspace, inputs). Generic over the scalar ([`Real`]: `f64` on the host,
-//! `f32` on the MCU) and sized by const generics.
+//! Pinocchio's split: an immutable [`Model`] (parameters) and a preallocated
+//! [`Workspace`] (data); algorithms are plain functions over (model, workspace, inputs).
+//! Generic over the scalar ([`Real`]: `f64` on the host, `f32` on the MCU) and sized by
+//! const generics.
 #![cfg_attr(not(feature = "std"), no_std)]
 
+pub mod dynamics;
+pub mod model;
 pub mod real;
+pub mod ur10_data;
 
+pub use dynamics::Workspace;
+pub use model::Model;
 pub use real::Real;
 
 /// Number of joints of the UR10.
 pub const NJ: usize = 6;
+
+/// Standard gravity used by the model, m/s^2 (along -z of the base frame).
+pub const GRAVITY_MPS2: f64 = 9.81;
+
+/// Armature added to every joint, kg m^2 (SPEC §1: the URDF omits the reflected rotor
+/// inertia; MuJoCo Menagerie's UR10e uses the same 0.1).
+pub const DEFAULT_ARMATURE_KGM2: f64 = 0.1;
+
+/// UR10 (CB3) joint torque limits, N m (SPEC §1). The URDF's `effort` says 54 for the
+/// wrists; the UR10 datasheet value 56 is what the plant saturates to.
+pub const TORQUE_LIMITS_NM: [f64; NJ] = [330.0, 330.0, 150.0, 56.0, 56.0, 56.0];
+
+/// 3-vector.
+pub type Vec3<T> = nalgebra::SVector<T, 3>;
+/// 3x3 matrix.
+pub type Mat3<T> = nalgebra::SMatrix<T, 3, 3>;
+/// Joint-space vector (q, qd, qdd, tau).
+pub type JointVec<T> = nalgebra::SVector<T, NJ>;
+/// Joint-space matrix (M, C).
+pub type JointMat<T> = nalgebra::SMatrix<T, NJ, NJ>;
+
+pub mod controller;
+pub mod rbf;
+pub mod trajectory;
+
+pub use controller::{ControllerKind, Gains, JointController, ParamError, SlidingModeController, State, Torque};
+pub use rbf::{RbfNetwork, Weights};
+pub use trajectory::{Quintic, Reference, Sinusoid, Trajectory};

@@ -1,1 +1,242 @@
-//! The true plant.
+//! The "true" UR10 that the controller does not know exactly (SPEC §1): the nominal model
+//! with perturbed masses, centres of mass and inertias, the paper's joint friction (typo
+//! fixed), a sinusoidal disturbance, torque saturation, and an RK4 integrator with substeps.
+//!
+//! Equation (1) of the paper: `M(q) qdd + C(q, qd) qd + G(q) + tau_f(qd) = tau + tau_d`.
+
+use rbfst_controller::{dynamics, JointVec, Model, Vec3, Workspace, NJ, TORQUE_LIMITS_NM};
+use serde::{Deserialize, Serialize};
+
+/// Parameter errors of the true plant relative to the nominal model (SPEC §1, paper §4.1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Perturbation {
+    /// Factor on each link's mass.
+    pub mass_scale: [f64; NJ],
+    /// Shift of each link's centre of mass, in the link's own (joint) frame, m.
+    pub com_shift_m: [[f64; 3]; NJ],
+    /// Factor on each link's rotational inertia about its centre of mass.
+    pub inertia_scale: [f64; NJ],
+}
+
+impl Perturbation {
+    /// The paper's: links of joints 2 and 3 get mass x1.2 and com +0.01 m along their own x;
+    /// every link's inertia x1.05 except the last.
+    pub fn paper() -> Self {
+        Perturbation {
+            mass_scale: [1.0, 1.2, 1.2, 1.0, 1.0, 1.0],
+            com_shift_m: [[0.0; 3], [0.01, 0.0, 0.0], [0.01, 0.0, 0.0], [0.0; 3], [0.0; 3], [0.0; 3]],
+            inertia_scale: [1.05, 1.05, 1.05, 1.05, 1.05, 1.0],
+        }
+    }
+    /// No perturbation: the plant equals the nominal model.
+    pub fn none() -> Self {
+        Perturbation { mass_scale: [1.0; NJ], com_shift_m: [[0.0; 3]; NJ], inertia_scale: [1.0; NJ] }
+    }
+}
+
+impl Default for Perturbation {
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+/// The nominal model with a perturbation applied (armature unchanged).
+pub fn perturbed_model(nominal: &Model<f64>, p: &Perturbation) -> Model<f64> {
+    let mut m = *nominal;
+    for (i, j) in m.joints.iter_mut().enumerate() {
+        j.mass *= p.mass_scale[i];
+        j.com += Vec3::from(p.com_shift_m[i]);
+        j.inertia *= p.inertia_scale[i];
+    }
+    m
+}
+
+/// Joint friction of the paper, on the left-hand side of eq. (1):
+/// `tau_f = c1 + c2 qd + c3 / (1 + exp(-c4 (qd + c5)))`, N m (the paper prints `c1 + c1 qd`:
+/// a typo, SPEC §1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Friction {
+    /// `[c1, c2, c3, c4, c5]` per joint, as identified in the paper (§4.1).
+    pub coefficients: [[f64; 5]; NJ],
+}
+
+impl Friction {
+    /// The paper's coefficients, used exactly.
+    pub fn paper() -> Self {
+        Friction {
+            coefficients: [
+                [1.064, -1.006, 2.050, 7.946, -0.018],
+                [0.994, 0.956, -2.401, -59.953, -0.001],
+                [0.679, -0.812, 1.647, 19.825, -0.005],
+                [0.315, -0.176, 0.468, 134.898, -0.018],
+                [0.224, -0.192, 0.476, 331.442, -0.011],
+                [0.235, -0.245, 0.598, 459.193, -0.013],
+            ],
+        }
+    }
+    /// No friction.
+    pub fn none() -> Self {
+        Friction { coefficients: [[0.0; 5]; NJ] }
+    }
+    /// Friction torque at joint velocity `qd` (rad/s), N m.
+    pub fn torque(&self, qd: &JointVec<f64>) -> JointVec<f64> {
+        JointVec::from_fn(|i, _| {
+            let [c1, c2, c3, c4, c5] = self.coefficients[i];
+            c1 + c2 * qd[i] + c3 / (1.0 + (-c4 * (qd[i] + c5)).exp())
+        })
+    }
+}
+
+impl Default for Friction {
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+/// Everything the plant needs besides the nominal model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantConfig {
+    /// Parameter errors.
+    pub perturbation: Perturbation,
+    /// Joint friction.
+    pub friction: Friction,
+    /// Disturbance amplitude A of `tau_d = A sin(2 pi f t)` on every joint, N m.
+    pub disturbance_amplitude_nm: f64,
+    /// Disturbance frequency f, Hz (the paper's 1 Hz).
+    pub disturbance_frequency_hz: f64,
+    /// Saturation of every applied torque, N m.
+    pub torque_limits_nm: [f64; NJ],
+    /// RK4 substeps per control period (SPEC §1: about 4 per ms with the armature).
+    pub substeps: u32,
+    /// Joint damping of the safe state, N m s/rad.
+    pub safe_damping_nms: [f64; NJ],
+    /// Armature of every joint, kg m^2 (the same as the nominal model's by default).
+    pub armature_kgm2: [f64; NJ],
+}
+
+impl Default for PlantConfig {
+    fn default() -> Self {
+        PlantConfig {
+            perturbation: Perturbation::paper(),
+            friction: Friction::paper(),
+            disturbance_amplitude_nm: 0.5,
+            disturbance_frequency_hz: 1.0,
+            torque_limits_nm: TORQUE_LIMITS_NM,
+            substeps: 4,
+            safe_damping_nms: [50.0, 50.0, 30.0, 10.0, 10.0, 10.0],
+            armature_kgm2: [rbfst_controller::DEFAULT_ARMATURE_KGM2; NJ],
+        }
+    }
+}
+
+/// What one plant step did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepReport {
+    /// Torque actually applied after saturation, N m.
+    pub applied_nm: JointVec<f64>,
+    /// Which joints were saturated.
+    pub saturated: [bool; NJ],
+    /// The state became non-finite or M singular (the integration was refused and the state kept).
+    pub diverged: bool,
+}
+
+/// The true UR10 with its state. Model + workspace + state, stepped by [`Plant::step`].
+#[derive(Clone, Debug)]
+pub struct Plant {
+    model: Model<f64>,
+    ws: Workspace<f64>,
+    cfg: PlantConfig,
+    /// Joint positions, rad.
+    pub q: JointVec<f64>,
+    /// Joint velocities, rad/s.
+    pub qd: JointVec<f64>,
+}
+
+impl Plant {
+    /// A plant at rest at `q0` (rad).
+    pub fn new(cfg: PlantConfig, q0: JointVec<f64>) -> Self {
+        let nominal = Model::from_data(&rbfst_controller::ur10_data::UR10, cfg.armature_kgm2);
+        let model = perturbed_model(&nominal, &cfg.perturbation);
+        Plant { model, ws: Workspace::new(), cfg, q: q0, qd: JointVec::zeros() }
+    }
+
+    /// The plant's (perturbed) model.
+    pub fn model(&self) -> &Model<f64> {
+        &self.model
+    }
+
+    /// The plant's configuration.
+    pub fn config(&self) -> &PlantConfig {
+        &self.cfg
+    }
+
+    /// Disturbance torque at simulated time `t` (s), N m.
+    pub fn disturbance(&self, t: f64) -> JointVec<f64> {
+        let a = self.cfg.disturbance_amplitude_nm * (2.0 * core::f64::consts::PI * self.cfg.disturbance_frequency_hz * t).sin();
+        JointVec::repeat(a)
+    }
+
+    /// Saturates a commanded torque to the limits; non-finite entries become 0.
+    pub fn saturate(&self, tau: &JointVec<f64>) -> (JointVec<f64>, [bool; NJ]) {
+        let mut sat = [false; NJ];
+        let out = JointVec::from_fn(|i, _| {
+            let l = self.cfg.torque_limits_nm[i];
+            let x = if tau[i].is_finite() { tau[i] } else { 0.0 };
+            if x > l || x < -l {
+                sat[i] = true;
+            }
+            x.clamp(-l, l)
+        });
+        (out, sat)
+    }
+
+    /// Joint accelerations of eq. (1) at (t, q, qd) under the applied torque, rad/s^2.
+    pub fn acceleration(&mut self, t: f64, q: &JointVec<f64>, qd: &JointVec<f64>, applied: &JointVec<f64>) -> Option<JointVec<f64>> {
+        let rhs = applied + self.disturbance(t) - self.cfg.friction.torque(qd);
+        dynamics::forward_dynamics(&self.model, &mut self.ws, q, qd, &rhs)
+    }
+
+    /// The safe state's torque: zero command plus joint damping `-D qd`, N m.
+    pub fn safe_torque(&self) -> JointVec<f64> {
+        JointVec::from_fn(|i, _| -self.cfg.safe_damping_nms[i] * self.qd[i])
+    }
+
+    /// Advances the state from `t0` over `dt` (s) with the commanded torque held constant
+    /// (zero-order hold), by `substeps` classical RK4 steps.
+    pub fn step(&mut self, tau_cmd: &JointVec<f64>, t0: f64, dt: f64) -> StepReport {
+        self.step_with(tau_cmd, t0, dt, self.cfg.substeps.max(1))
+    }
+
+    /// [`Plant::step`] with an explicit number of substeps (convergence tests).
+    pub fn step_with(&mut self, tau_cmd: &JointVec<f64>, t0: f64, dt: f64, substeps: u32) -> StepReport {
+        let (applied, saturated) = self.saturate(tau_cmd);
+        let h = dt / substeps as f64;
+        let (mut q, mut qd) = (self.q, self.qd);
+        for k in 0..substeps {
+            let t = t0 + k as f64 * h;
+            let Some(k1a) = self.acceleration(t, &q, &qd, &applied) else { return self.diverged(applied, saturated) };
+            let (q2, qd2) = (q + qd * (h / 2.0), qd + k1a * (h / 2.0));
+            let Some(k2a) = self.acceleration(t + h / 2.0, &q2, &qd2, &applied) else { return self.diverged(applied, saturated) };
+            let (q3, qd3) = (q + qd2 * (h / 2.0), qd + k2a * (h / 2.0));
+            let Some(k3a) = self.acceleration(t + h / 2.0, &q3, &qd3, &applied) else { return self.diverged(applied, saturated) };
+            let (q4, qd4) = (q + qd3 * h, qd + k3a * h);
+            let Some(k4a) = self.acceleration(t + h, &q4, &qd4, &applied) else { return self.diverged(applied, saturated) };
+            q += (qd + qd2 * 2.0 + qd3 * 2.0 + qd4) * (h / 6.0);
+            qd += (k1a + k2a * 2.0 + k3a * 2.0 + k4a) * (h / 6.0);
+        }
+        if q.iter().chain(qd.iter()).all(|x| x.is_finite()) {
+            self.q = q;
+            self.qd = qd;
+            StepReport { applied_nm: applied, saturated, diverged: false }
+        } else {
+            self.diverged(applied, saturated)
+        }
+    }
+
+    fn diverged(&self, applied: JointVec<f64>, saturated: [bool; NJ]) -> StepReport {
+        StepReport { applied_nm: applied, saturated, diverged: true }
+    }
+}

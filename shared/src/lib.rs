@@ -1,1 +1,3 @@
 //! Shared.
+pub mod samples;
+pub mod transport;

@@ -1,1 +1,64 @@
-fn main() {}
+//! `rbfst`: run both processes, simulate in one process, reproduce the paper, inspect the
+//! dynamics, benchmark the loop. See SPEC §6 for the contract scripts rely on.
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+mod cmd_dynamics;
+
+#[derive(Parser)]
+#[command(name = "rbfst", version, about = "RBF + super-twisting sliding-mode control of a UR10: run, simulate, reproduce, inspect")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Generate the core's model data (Rust source) from a URDF.
+    GenModel {
+        /// URDF file.
+        #[arg(long, default_value = "data/ur10.urdf")]
+        urdf: PathBuf,
+        /// Output Rust file (stdout when omitted).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Tool link name.
+        #[arg(long, default_value = "tool0")]
+        tip: String,
+    },
+    /// Print M, nle, g, tau and the tool0 pose at one state, as JSON.
+    Dynamics(cmd_dynamics::Args),
+}
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("rbfst: error: {e:#}");
+        std::process::exit(2);
+    }
+}
+
+fn run() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.cmd {
+        Cmd::GenModel { urdf, out, tip } => {
+            let text = std::fs::read_to_string(&urdf).with_context(|| format!("reading {}", urdf.display()))?;
+            let parsed = rbfst_tools::urdf::parse(&text)?;
+            let chain = rbfst_tools::urdf::chain(&parsed, &tip)?;
+            let name = urdf.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+            let src = rbfst_tools::urdf::render(&chain, &format!("data/{name}"), &rbfst_tools::urdf::sha256_hex(text.as_bytes()));
+            match out {
+                Some(p) => std::fs::write(&p, src).with_context(|| format!("writing {}", p.display()))?,
+                None => print!("{src}"),
+            }
+            Ok(())
+        }
+        Cmd::Dynamics(a) => cmd_dynamics::run(a),
+    }
+}
+
+#[allow(dead_code)]
+fn unused() -> Result<()> {
+    bail!("unreachable")
+}

@@ -1,0 +1,491 @@
+//! RBF-STSMC (eqs. 4, 6, 7, 8) and the baselines SMC, RBF and STSMC (SPEC §2), behind one
+//! interface: [`JointController::step`]`(t, state, reference) -> Torque`.
+//!
+//! Lifecycle as ros2_control has it: `configure` is [`SlidingModeController::new`] (validating
+//! constructor, may be called off the real-time path), [`JointController::activate`] resets
+//! from the measured state, [`JointController::step`] is the real-time update,
+//! [`JointController::deactivate`] returns the safe torque.
+//!
+//! Discretisation (explicit Euler, the paper's): at step k, with `dt_k = t_k - t_{k-1}` taken
+//! from the samples' times, the states are first advanced with the previous step's
+//! sliding variable and basis — `v_k = clamp(v_{k-1} - beta sign(s_{k-1}) dt_k)` and
+//! `W_k = P(W_{k-1} + dt_k Gamma Phi_{k-1} s_{k-1}^T)` — then the torque of step k is
+//! computed from `v_k` and `W_k`. A `dt` that is not finite, not positive or larger than
+//! `dt_max` skips the integration (a gap in the samples freezes the integrators: no wind-up).
+//! `sign(0) = 0`.
+
+use crate::dynamics::{self, Workspace};
+use crate::rbf::{project_weights, RbfNetwork, Weights};
+use crate::trajectory::Reference;
+use crate::{JointVec, Model, Real, NJ};
+
+/// Which control law (SPEC §2). All share the nominal feedforward of eq. (6).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ControllerKind {
+    /// RBF network + super-twisting (the paper's).
+    RbfStsmc,
+    /// Classical SMC: `u = -K sign(s)`, no RBF.
+    Smc,
+    /// RBF network and adaptive law only, no robust term.
+    Rbf,
+    /// Super-twisting only (the ablation: what the RBF contributes).
+    Stsmc,
+}
+
+impl ControllerKind {
+    /// The CLI name: `rbf-stsmc`, `smc`, `rbf`, `stsmc`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ControllerKind::RbfStsmc => "rbf-stsmc",
+            ControllerKind::Smc => "smc",
+            ControllerKind::Rbf => "rbf",
+            ControllerKind::Stsmc => "stsmc",
+        }
+    }
+    /// Parses a CLI name.
+    pub fn from_name(s: &str) -> Option<Self> {
+        Some(match s {
+            "rbf-stsmc" => ControllerKind::RbfStsmc,
+            "smc" => ControllerKind::Smc,
+            "rbf" => ControllerKind::Rbf,
+            "stsmc" => ControllerKind::Stsmc,
+            _ => return None,
+        })
+    }
+    /// All four, in the order of the reports.
+    pub const ALL: [ControllerKind; 4] = [ControllerKind::RbfStsmc, ControllerKind::Smc, ControllerKind::Rbf, ControllerKind::Stsmc];
+    fn uses_rbf(self) -> bool {
+        matches!(self, ControllerKind::RbfStsmc | ControllerKind::Rbf)
+    }
+    fn uses_super_twisting(self) -> bool {
+        matches!(self, ControllerKind::RbfStsmc | ControllerKind::Stsmc)
+    }
+}
+
+/// A bad parameter: the field and the value.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ParamError {
+    /// A gain or limit that must be positive and finite is not.
+    NotPositive {
+        /// Parameter name (`lambda`, `alpha`, ...).
+        field: &'static str,
+        /// Joint or node index, if it is an array.
+        index: Option<usize>,
+        /// The offending value.
+        value: f64,
+    },
+    /// A parameter that must be finite is not (e.g. a centre coordinate).
+    NotFinite {
+        /// Parameter name.
+        field: &'static str,
+        /// Index in the array.
+        index: Option<usize>,
+        /// The offending value.
+        value: f64,
+    },
+    /// An array of the wrong length.
+    WrongLength {
+        /// Parameter name.
+        field: &'static str,
+        /// Expected length.
+        expected: usize,
+        /// Given length.
+        got: usize,
+    },
+}
+
+impl core::fmt::Display for ParamError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            ParamError::NotPositive { field, index: Some(i), value } => write!(f, "{field}[{i}] = {value}: must be positive and finite"),
+            ParamError::NotPositive { field, index: None, value } => write!(f, "{field} = {value}: must be positive and finite"),
+            ParamError::NotFinite { field, index: Some(i), value } => write!(f, "{field}[{i}] = {value}: must be finite"),
+            ParamError::NotFinite { field, index: None, value } => write!(f, "{field} = {value}: must be finite"),
+            ParamError::WrongLength { field, expected, got } => write!(f, "{field}: expected {expected} values, got {got}"),
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for ParamError {}
+
+/// Gains and limits of the controllers, as plain numbers (f64, validated by [`Gains::validate`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Gains {
+    /// Lambda of eq. (4), 1/s.
+    pub lambda: [f64; NJ],
+    /// alpha of eq. (7), (rad/s^2) / sqrt(rad/s).
+    pub alpha: [f64; NJ],
+    /// beta of eq. (7), rad/s^3.
+    pub beta: [f64; NJ],
+    /// K of the SMC baseline, rad/s^2 (SPEC: K = alpha by default).
+    pub smc_gain: [f64; NJ],
+    /// Gamma = gamma I of eq. (8).
+    pub gamma: f64,
+    /// W_max of eq. (8).
+    pub w_max: f64,
+    /// Clamp on the super-twisting integral v (the paper's "±100 N m"; v is in the units of u_st).
+    pub v_clamp: f64,
+    /// Largest sample interval that is integrated, s; longer gaps freeze v and W.
+    pub dt_max_s: f64,
+    /// Output torque limits, N m.
+    pub torque_limits_nm: [f64; NJ],
+    /// |q| above this is an out-of-range state, rad.
+    pub q_max_rad: [f64; NJ],
+    /// |qd| above this is an out-of-range state, rad/s.
+    pub qd_max_rad_s: [f64; NJ],
+}
+
+impl Default for Gains {
+    /// The paper's section 4.1 values.
+    fn default() -> Self {
+        Gains {
+            lambda: [30.0, 30.0, 30.0, 25.0, 25.0, 40.0],
+            alpha: [10.0, 10.0, 10.0, 25.0, 25.0, 80.0],
+            beta: [20.0, 20.0, 20.0, 50.0, 50.0, 150.0],
+            smc_gain: [10.0, 10.0, 10.0, 25.0, 25.0, 80.0],
+            gamma: 0.5,
+            w_max: 200.0,
+            v_clamp: 100.0,
+            dt_max_s: 0.02,
+            torque_limits_nm: crate::TORQUE_LIMITS_NM,
+            // UR10 joint ranges (±2 pi, elbow ±pi) with a 0.2 rad margin.
+            q_max_rad: [6.4832, 6.4832, 3.3416, 6.4832, 6.4832, 6.4832],
+            // Twice the UR10 joint speed limits.
+            qd_max_rad_s: [4.32, 4.32, 6.3, 6.4, 6.4, 6.4],
+        }
+    }
+}
+
+fn positive(field: &'static str, index: Option<usize>, value: f64) -> Result<(), ParamError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(ParamError::NotPositive { field, index, value })
+    }
+}
+
+fn positive_all(field: &'static str, v: &[f64]) -> Result<(), ParamError> {
+    v.iter().enumerate().try_for_each(|(i, &x)| positive(field, Some(i), x))
+}
+
+impl Gains {
+    /// Refuses non-positive or non-finite gains and limits, naming the field and value.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        positive_all("lambda", &self.lambda)?;
+        positive_all("alpha", &self.alpha)?;
+        positive_all("beta", &self.beta)?;
+        positive_all("smc_gain", &self.smc_gain)?;
+        positive("gamma", None, self.gamma)?;
+        positive("w_max", None, self.w_max)?;
+        positive("v_clamp", None, self.v_clamp)?;
+        positive("dt_max_s", None, self.dt_max_s)?;
+        positive_all("torque_limits_nm", &self.torque_limits_nm)?;
+        positive_all("q_max_rad", &self.q_max_rad)?;
+        positive_all("qd_max_rad_s", &self.qd_max_rad_s)?;
+        Ok(())
+    }
+
+    /// Builds gains from slices (config files), checking each length first.
+    pub fn from_slices(lambda: &[f64], alpha: &[f64], beta: &[f64], smc_gain: &[f64]) -> Result<[[f64; NJ]; 4], ParamError> {
+        let arr = |field: &'static str, v: &[f64]| -> Result<[f64; NJ], ParamError> {
+            v.try_into().map_err(|_| ParamError::WrongLength { field, expected: NJ, got: v.len() })
+        };
+        Ok([arr("lambda", lambda)?, arr("alpha", alpha)?, arr("beta", beta)?, arr("smc_gain", smc_gain)?])
+    }
+}
+
+/// Measured joint state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct State<T: Real> {
+    /// q, rad.
+    pub q: JointVec<T>,
+    /// qd, rad/s.
+    pub qd: JointVec<T>,
+}
+
+/// Status bits of a [`Torque`] (the same values travel in the torque sample's flags).
+pub mod flags {
+    /// The state had a NaN or infinite entry: safe torque returned.
+    pub const FAULT_NONFINITE_STATE: u32 = 1 << 0;
+    /// The state was outside the joint ranges: safe torque returned.
+    pub const FAULT_OUT_OF_RANGE: u32 = 1 << 1;
+    /// The reference had a NaN or infinite entry: safe torque returned.
+    pub const FAULT_NONFINITE_REFERENCE: u32 = 1 << 2;
+    /// The computed torque was not finite (cannot happen on valid input): safe torque returned.
+    pub const FAULT_NONFINITE_TORQUE: u32 = 1 << 3;
+    /// The output is the safe torque.
+    pub const SAFE_TORQUE: u32 = 1 << 4;
+    /// At least one joint's torque was clamped to its limit.
+    pub const SATURATED: u32 = 1 << 5;
+    /// The integrators were not advanced this step (first step, gap, bad dt, or a fault).
+    pub const INTEGRATION_SKIPPED: u32 = 1 << 6;
+    /// The weights were projected back onto the W_max ball this step.
+    pub const PROJECTED: u32 = 1 << 7;
+    /// The controller is not active.
+    pub const INACTIVE: u32 = 1 << 8;
+}
+
+/// The small report of one step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Report<T: Real> {
+    /// Sliding variable s of eq. (4), rad/s.
+    pub s: JointVec<T>,
+    /// Tracking error e = q - q_d, rad.
+    pub e: JointVec<T>,
+    /// ||W||_F after this step's update.
+    pub weight_norm: T,
+    /// Saturated joints, bit i = joint i.
+    pub saturated_mask: u8,
+    /// [`flags`] bits.
+    pub flags: u32,
+}
+
+/// The output of one step: torque (N m) and report.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Torque<T: Real> {
+    /// Joint torques, N m, within the limits and always finite.
+    pub tau: JointVec<T>,
+    /// What happened.
+    pub report: Report<T>,
+}
+
+/// One interface for every controller: loops, simulations and benchmarks take any of them.
+pub trait JointController<T: Real> {
+    /// Resets the internal states (v = 0, W = 0) from the measured state at time `t` (s).
+    /// Real-time safe.
+    fn activate(&mut self, t: T, state: &State<T>);
+    /// The real-time update: torque for the measured `state` at time `t` (s) tracking
+    /// `reference`. Real-time safe: no allocation, no panics, bounded and input-independent
+    /// work; any input gives a finite torque within the limits.
+    fn step(&mut self, t: T, state: &State<T>, reference: &Reference<T>) -> Torque<T>;
+    /// Leaves the active state; returns the safe torque. Real-time safe.
+    fn deactivate(&mut self) -> Torque<T>;
+}
+
+/// `sign(x)` with `sign(0) = 0` (and NaN → 0).
+#[inline]
+pub fn sign<T: Real>(x: T) -> T {
+    if x > T::zero() {
+        T::one()
+    } else if x < T::zero() {
+        -T::one()
+    } else {
+        T::zero()
+    }
+}
+
+/// Sliding surface of eq. (4): `s = ed + Lambda e`, with `e = q - q_d`, `ed = qd - qd_d`.
+/// Real-time safe.
+#[inline]
+pub fn sliding_surface<T: Real>(lambda: &JointVec<T>, state: &State<T>, r: &Reference<T>) -> (JointVec<T>, JointVec<T>, JointVec<T>) {
+    let e = state.q - r.q;
+    let ed = state.qd - r.qd;
+    (ed + lambda.component_mul(&e), e, ed)
+}
+
+/// Super-twisting term of eq. (7): `u_st = -alpha |s|^(1/2) sign(s) + v`. Real-time safe.
+#[inline]
+pub fn super_twisting<T: Real>(alpha: &JointVec<T>, s: &JointVec<T>, v: &JointVec<T>) -> JointVec<T> {
+    JointVec::from_fn(|i, _| -alpha[i] * s[i].abs().sqrt_() * sign(s[i]) + v[i])
+}
+
+/// One Euler step of `v' = -beta sign(s)`, then the clamp `|v| <= v_clamp`. Real-time safe.
+#[inline]
+pub fn super_twisting_integral<T: Real>(v: &mut JointVec<T>, beta: &JointVec<T>, s: &JointVec<T>, dt: T, v_clamp: T) {
+    for i in 0..NJ {
+        v[i] = (v[i] - beta[i] * sign(s[i]) * dt).max(-v_clamp).min(v_clamp);
+    }
+}
+
+/// RBF-STSMC and its baselines, with an RBF of `N` nodes. Model + workspace + states.
+#[derive(Clone, Debug)]
+pub struct SlidingModeController<T: Real, const N: usize> {
+    kind: ControllerKind,
+    model: Model<T>,
+    ws: Workspace<T>,
+    rbf: RbfNetwork<T, N>,
+    lambda: JointVec<T>,
+    alpha: JointVec<T>,
+    beta: JointVec<T>,
+    smc_gain: JointVec<T>,
+    gamma: T,
+    w_max: T,
+    v_clamp: T,
+    dt_max: T,
+    torque_limits: JointVec<T>,
+    q_max: JointVec<T>,
+    qd_max: JointVec<T>,
+    // States.
+    active: bool,
+    weights: Weights<T, N>,
+    v: JointVec<T>,
+    phi_prev: nalgebra::SVector<T, N>,
+    s_prev: JointVec<T>,
+    t_prev: T,
+    have_prev: bool,
+}
+
+fn jv<T: Real>(a: &[f64; NJ]) -> JointVec<T> {
+    JointVec::from(a.map(T::c))
+}
+
+impl<T: Real, const N: usize> SlidingModeController<T, N> {
+    /// Configure: validates the gains, takes the nominal model and the RBF centres/width.
+    /// Not on the real-time path (but allocation-free).
+    pub fn new(kind: ControllerKind, model: Model<T>, gains: &Gains, rbf: RbfNetwork<T, N>) -> Result<Self, ParamError> {
+        gains.validate()?;
+        Ok(SlidingModeController {
+            kind,
+            model,
+            ws: Workspace::new(),
+            rbf,
+            lambda: jv(&gains.lambda),
+            alpha: jv(&gains.alpha),
+            beta: jv(&gains.beta),
+            smc_gain: jv(&gains.smc_gain),
+            gamma: T::c(gains.gamma),
+            w_max: T::c(gains.w_max),
+            v_clamp: T::c(gains.v_clamp),
+            dt_max: T::c(gains.dt_max_s),
+            torque_limits: jv(&gains.torque_limits_nm),
+            q_max: jv(&gains.q_max_rad),
+            qd_max: jv(&gains.qd_max_rad_s),
+            active: false,
+            weights: Weights::zeros(),
+            v: JointVec::zeros(),
+            phi_prev: nalgebra::SVector::zeros(),
+            s_prev: JointVec::zeros(),
+            t_prev: T::zero(),
+            have_prev: false,
+        })
+    }
+
+    /// Which law this is.
+    pub fn kind(&self) -> ControllerKind {
+        self.kind
+    }
+    /// The estimated weights W (N x 6).
+    pub fn weights(&self) -> &Weights<T, N> {
+        &self.weights
+    }
+    /// The super-twisting integral state v.
+    pub fn v(&self) -> &JointVec<T> {
+        &self.v
+    }
+    /// The RBF network.
+    pub fn rbf(&self) -> &RbfNetwork<T, N> {
+        &self.rbf
+    }
+
+    fn safe(&self, flags_: u32, s: JointVec<T>, e: JointVec<T>) -> Torque<T> {
+        Torque {
+            tau: JointVec::zeros(),
+            report: Report { s, e, weight_norm: self.weights.norm(), saturated_mask: 0, flags: flags_ | flags::SAFE_TORQUE | flags::INTEGRATION_SKIPPED },
+        }
+    }
+
+    /// Advances v and W by one Euler step with the previous step's s and Phi (eqs. 7, 8).
+    fn integrate(&mut self, dt: T) -> bool {
+        if self.kind.uses_super_twisting() {
+            super_twisting_integral(&mut self.v, &self.beta, &self.s_prev, dt, self.v_clamp);
+        }
+        if self.kind.uses_rbf() {
+            // W += dt Gamma Phi s^T, then back onto the ball (the discrete eq. 8).
+            self.weights.adapt(&self.phi_prev, &self.s_prev, self.gamma * dt);
+            return project_weights(&mut self.weights, self.w_max);
+        }
+        false
+    }
+}
+
+impl<T: Real, const N: usize> JointController<T> for SlidingModeController<T, N> {
+    fn activate(&mut self, t: T, _state: &State<T>) {
+        self.active = true;
+        self.weights = Weights::zeros();
+        self.v = JointVec::zeros();
+        self.phi_prev = nalgebra::SVector::zeros();
+        self.s_prev = JointVec::zeros();
+        self.t_prev = t;
+        self.have_prev = false;
+    }
+
+    fn step(&mut self, t: T, state: &State<T>, r: &Reference<T>) -> Torque<T> {
+        let z = JointVec::zeros();
+        if !self.active {
+            return self.safe(flags::INACTIVE, z, z);
+        }
+        // Input checks: a defined safe output for any bad input.
+        let finite = |v: &JointVec<T>| v.iter().all(|x| x.finite());
+        if !finite(&state.q) || !finite(&state.qd) {
+            self.have_prev = false;
+            return self.safe(flags::FAULT_NONFINITE_STATE, z, z);
+        }
+        if (0..NJ).any(|i| state.q[i].abs() > self.q_max[i] || state.qd[i].abs() > self.qd_max[i]) {
+            self.have_prev = false;
+            return self.safe(flags::FAULT_OUT_OF_RANGE, z, z);
+        }
+        if !finite(&r.q) || !finite(&r.qd) || !finite(&r.qdd) {
+            self.have_prev = false;
+            return self.safe(flags::FAULT_NONFINITE_REFERENCE, z, z);
+        }
+        let mut out_flags = 0;
+        // Advance the integrators over [t_prev, t] (explicit Euler with the previous s, Phi).
+        let dt = t - self.t_prev;
+        if self.have_prev && t.finite() && dt > T::zero() && dt <= self.dt_max {
+            if self.integrate(dt) {
+                out_flags |= flags::PROJECTED;
+            }
+        } else {
+            out_flags |= flags::INTEGRATION_SKIPPED;
+        }
+        if t.finite() {
+            self.t_prev = t;
+        }
+
+        // eq. (4)
+        let (s, e, ed) = sliding_surface(&self.lambda, state, r);
+        // Nominal M0, C0 qd + G0 of eq. (6).
+        let (m0, nle) = dynamics::mass_matrix_and_nle(&self.model, &mut self.ws, &state.q, &state.qd);
+        // Robust term entering as M0 u.
+        let u = match self.kind {
+            ControllerKind::RbfStsmc | ControllerKind::Stsmc => super_twisting(&self.alpha, &s, &self.v),
+            ControllerKind::Smc => JointVec::from_fn(|i, _| -self.smc_gain[i] * sign(s[i])),
+            ControllerKind::Rbf => JointVec::zeros(),
+        };
+        // RBF term W^T Phi(x), x = [q, qd].
+        let phi = self.rbf.activations(&state.q, &state.qd);
+        let f_hat = if self.kind.uses_rbf() { self.weights.output(&phi) } else { JointVec::zeros() };
+        // eq. (6): tau = M0 (qdd_d - Lambda ed + u) + C0 qd + G0 - W^T Phi
+        let acc = r.qdd - self.lambda.component_mul(&ed) + u;
+        let tau_raw = m0 * acc + nle - f_hat;
+
+        self.phi_prev = phi;
+        self.s_prev = s;
+        self.have_prev = true;
+
+        if !finite(&tau_raw) {
+            self.have_prev = false;
+            return self.safe(flags::FAULT_NONFINITE_TORQUE, s, e);
+        }
+        let mut mask = 0u8;
+        let tau = JointVec::from_fn(|i, _| {
+            let l = self.torque_limits[i];
+            if tau_raw[i] > l || tau_raw[i] < -l {
+                mask |= 1 << i;
+            }
+            tau_raw[i].max(-l).min(l)
+        });
+        if mask != 0 {
+            out_flags |= flags::SATURATED;
+        }
+        Torque { tau, report: Report { s, e, weight_norm: self.weights.norm(), saturated_mask: mask, flags: out_flags } }
+    }
+
+    fn deactivate(&mut self) -> Torque<T> {
+        self.active = false;
+        self.have_prev = false;
+        let z = JointVec::zeros();
+        self.safe(flags::INACTIVE, z, z)
+    }
+}

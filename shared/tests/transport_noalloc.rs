@@ -1,0 +1,370 @@
+//! Proves that the per-cycle paths of both endpoints allocate nothing (SPEC §5), with a counting
+//! global allocator, over thousands of real iceoryx2 cycles between two threads, and that the
+//! counter does catch an allocation (negative control). A survey test measures the individual
+//! iceoryx2 calls one by one and prints which allocate (`--nocapture` to see it).
+//!
+//! The counter is per thread (a const-initialised thread-local, which itself never allocates):
+//! only the thread inside a measured section counts, so the other tests of this binary, running
+//! in parallel, cannot add to it.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::hint::black_box;
+use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
+use std::time::Duration;
+
+use rbfst_shared::samples::{state_flags, StateSample};
+use rbfst_shared::transport::{
+    monotonic_ns, ControllerEndpoint, EndpointConfig, PlantEndpoint, ServiceNames, WaitMode,
+};
+
+// ---------------------------------------------------------------------------------------------
+// Counting allocator
+// ---------------------------------------------------------------------------------------------
+
+struct CountingAlloc;
+
+thread_local! {
+    /// True while this thread is inside a measured section.
+    static MEASURING: Cell<bool> = const { Cell::new(false) };
+    /// Allocations (alloc, alloc_zeroed, realloc) made by this thread while measuring.
+    static ALLOCS: Cell<u64> = const { Cell::new(0) };
+}
+
+/// Allocations seen while measuring, by any thread (for the report only).
+static TOTAL_MEASURED_ALLOCS: AtomicU64 = AtomicU64::new(0);
+
+fn note_alloc() {
+    let _ = MEASURING.try_with(|m| {
+        if m.get() {
+            let _ = ALLOCS.try_with(|a| a.set(a.get() + 1));
+            TOTAL_MEASURED_ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+    });
+}
+
+unsafe impl GlobalAlloc for CountingAlloc {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        note_alloc();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        note_alloc();
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        note_alloc();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: CountingAlloc = CountingAlloc;
+
+/// Runs `f` with this thread's counter on; returns its result and the allocations it made.
+fn measure<R>(f: impl FnOnce() -> R) -> (R, u64) {
+    ALLOCS.with(|a| a.set(0));
+    MEASURING.with(|m| m.set(true));
+    let r = f();
+    MEASURING.with(|m| m.set(false));
+    (r, ALLOCS.with(|a| a.get()))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Helpers
+// ---------------------------------------------------------------------------------------------
+
+const WAIT: Duration = Duration::from_secs(20);
+const WARMUP: u64 = 200;
+const CYCLES: u64 = 5000;
+const PERIOD_NS: u64 = 1_000_000;
+
+fn unique_names(tag: &str) -> ServiceNames {
+    static COUNTER: AtomicU32 = AtomicU32::new(0);
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    ServiceNames::new(&format!("rbfst-test/noalloc/{}-{n}-{tag}", std::process::id())).unwrap()
+}
+
+fn config(mode: WaitMode) -> EndpointConfig {
+    EndpointConfig {
+        wait_mode: mode,
+        ..EndpointConfig::default()
+    }
+}
+
+/// One controller cycle, as the controller binary runs it: wait for the state, compute (a PD
+/// law stands in for the RBF-STSMC step), loan + write + send the torque, notify.
+#[inline(never)]
+fn controller_cycle(c: &mut ControllerEndpoint) -> bool {
+    let Some(s) = c.wait_state(WAIT).unwrap() else {
+        panic!("no state within {WAIT:?}");
+    };
+    let t0 = monotonic_ns();
+    let tau: [f64; 6] = core::array::from_fn(|i| -50.0 * s.q[i] - 5.0 * s.qd[i]);
+    let compute = monotonic_ns() - t0;
+    c.publish_torque(&s.header, &tau, 0, compute).unwrap();
+    s.has(state_flags::END_OF_RUN)
+}
+
+/// One lockstep plant cycle: publish state k, block for its torque.
+#[inline(never)]
+fn plant_lockstep_cycle(p: &mut PlantEndpoint, k: u64, last: bool) {
+    let q = [k as f64 * 1e-3; 6];
+    let flags = if last { state_flags::END_OF_RUN } else { 0 };
+    let stamp = p.publish_state(k, PERIOD_NS, &q, &[0.0; 6], flags).unwrap();
+    let t = p.wait_torque(stamp.seq, WAIT).unwrap();
+    assert!(t.is_some_and(|t| t.header.seq == stamp.seq));
+}
+
+/// One real-time plant tick: publish state k, then poll (non-blocking `try_recv_latest_torque`)
+/// until its answer is there. The real plant does one poll per tick; polling until the answer
+/// arrives exercises the same call thousands of times more.
+#[inline(never)]
+fn plant_rt_tick(p: &mut PlantEndpoint, k: u64, last: bool, polls: &mut u64) {
+    let q = [k as f64 * 1e-3; 6];
+    let flags = if last { state_flags::END_OF_RUN } else { 0 };
+    let stamp = p.publish_state(k, PERIOD_NS, &q, &[0.0; 6], flags).unwrap();
+    let start = monotonic_ns();
+    loop {
+        *polls += 1;
+        if let Some(t) = p.try_recv_latest_torque().unwrap() {
+            if t.header.seq == stamp.seq {
+                return;
+            }
+        }
+        assert!(monotonic_ns() - start < WAIT.as_nanos() as u64, "no torque for state {k}");
+        std::hint::spin_loop();
+    }
+}
+
+fn spawn_lockstep_plant(names: &ServiceNames, mode: WaitMode) -> std::thread::JoinHandle<()> {
+    let names = names.clone();
+    std::thread::spawn(move || {
+        let mut p = PlantEndpoint::create(&names, &config(mode)).unwrap();
+        p.wait_for_controller(WAIT).unwrap();
+        let n = WARMUP + CYCLES;
+        for k in 0..n {
+            plant_lockstep_cycle(&mut p, k, k + 1 == n);
+        }
+    })
+}
+
+fn spawn_controller(names: &ServiceNames, mode: WaitMode) -> std::thread::JoinHandle<()> {
+    let names = names.clone();
+    std::thread::spawn(move || {
+        let mut c = ControllerEndpoint::create(&names, &config(mode)).unwrap();
+        c.wait_for_plant(WAIT).unwrap();
+        while !controller_cycle(&mut c) {}
+    })
+}
+
+fn controller_side(mode: WaitMode, tag: &str) {
+    let names = unique_names(tag);
+    let plant = spawn_lockstep_plant(&names, mode);
+    let mut c = ControllerEndpoint::create(&names, &config(mode)).unwrap();
+    c.wait_for_plant(WAIT).unwrap();
+    for _ in 0..WARMUP {
+        assert!(!controller_cycle(&mut c));
+    }
+    let (ended, allocs) = measure(|| {
+        let mut ended = false;
+        for _ in 0..CYCLES {
+            ended = controller_cycle(&mut c);
+        }
+        ended
+    });
+    assert!(ended, "the last measured cycle answers the plant's END_OF_RUN state");
+    plant.join().unwrap();
+    eprintln!("controller loop ({mode:?}): {CYCLES} cycles, {allocs} allocations");
+    assert_eq!(allocs, 0, "controller loop ({mode:?}) allocated {allocs} times in {CYCLES} cycles");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Tests
+// ---------------------------------------------------------------------------------------------
+
+#[test]
+fn negative_control_counter_catches_an_allocation() {
+    let (_, allocs) = measure(|| black_box(Box::new(black_box(42u64))));
+    assert!(allocs >= 1, "the counting allocator missed a Box::new");
+    let (_, allocs) = measure(|| {
+        let mut v: Vec<u8> = Vec::new();
+        v.push(black_box(1));
+        black_box(v)
+    });
+    assert!(allocs >= 1, "the counting allocator missed a Vec::push");
+    let (_, allocs) = measure(|| black_box(1u64 + black_box(2)));
+    assert_eq!(allocs, 0, "no allocation, none counted");
+}
+
+#[test]
+fn controller_loop_event_wait_allocates_nothing() {
+    controller_side(WaitMode::Event, "ctrl-event");
+}
+
+#[test]
+fn controller_loop_busy_poll_allocates_nothing() {
+    controller_side(WaitMode::BusyPoll, "ctrl-busy");
+}
+
+#[test]
+fn plant_real_time_tick_allocates_nothing() {
+    let names = unique_names("plant-rt");
+    let ctrl = spawn_controller(&names, WaitMode::Event);
+    let mut p = PlantEndpoint::create(&names, &config(WaitMode::Event)).unwrap();
+    p.wait_for_controller(WAIT).unwrap();
+    let mut polls = 0;
+    for k in 0..WARMUP {
+        plant_rt_tick(&mut p, k, false, &mut polls);
+    }
+    polls = 0;
+    let (_, allocs) = measure(|| {
+        for k in WARMUP..WARMUP + CYCLES {
+            plant_rt_tick(&mut p, k, k + 1 == WARMUP + CYCLES, &mut polls);
+        }
+    });
+    ctrl.join().unwrap();
+    eprintln!("plant real-time tick: {CYCLES} ticks, {polls} polls, {allocs} allocations");
+    assert!(polls >= CYCLES);
+    assert_eq!(allocs, 0, "plant tick allocated {allocs} times in {CYCLES} ticks");
+}
+
+#[test]
+fn plant_lockstep_cycle_allocates_nothing() {
+    for mode in [WaitMode::Event, WaitMode::BusyPoll] {
+        let names = unique_names("plant-lockstep");
+        let ctrl = spawn_controller(&names, mode);
+        let mut p = PlantEndpoint::create(&names, &config(mode)).unwrap();
+        p.wait_for_controller(WAIT).unwrap();
+        for k in 0..WARMUP {
+            plant_lockstep_cycle(&mut p, k, false);
+        }
+        let (_, allocs) = measure(|| {
+            for k in WARMUP..WARMUP + CYCLES {
+                plant_lockstep_cycle(&mut p, k, k + 1 == WARMUP + CYCLES);
+            }
+        });
+        ctrl.join().unwrap();
+        eprintln!("plant lockstep ({mode:?}): {CYCLES} cycles, {allocs} allocations");
+        assert_eq!(allocs, 0, "plant lockstep ({mode:?}) allocated {allocs} times");
+    }
+}
+
+/// Measures single iceoryx2 calls (raw API, one thread) and prints which allocate. Asserts
+/// zero for the calls the endpoints use on the hot path; only reports the others (the
+/// `WaitSet` wait is the known offender, SPEC §5).
+#[test]
+fn survey_of_iceoryx2_calls() {
+    use iceoryx2::prelude::*;
+    rbfst_shared::transport::init_iceoryx_logging(LogLevel::Error);
+    let names = unique_names("survey");
+    let node = NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .unwrap();
+    let pubsub = node
+        .service_builder(&ServiceName::new(&format!("{}/raw", names.prefix())).unwrap())
+        .publish_subscribe::<StateSample>()
+        .open_or_create()
+        .unwrap();
+    let event = node
+        .service_builder(&ServiceName::new(&format!("{}/raw/event", names.prefix())).unwrap())
+        .event()
+        .open_or_create()
+        .unwrap();
+    let publisher = pubsub.publisher_builder().create().unwrap();
+    let subscriber = pubsub.subscriber_builder().create().unwrap();
+    let notifier = event.notifier_builder().create().unwrap();
+    let listener = event.listener_builder().create().unwrap();
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .unwrap();
+    let _guard = waitset.attach_notification(&listener).unwrap();
+
+    let send_one = || {
+        let mut s = publisher.loan_uninit().unwrap();
+        s.payload_mut().write(StateSample::zeroed());
+        unsafe { s.assume_init() }.send().unwrap();
+    };
+    // Warm up: connect every port once.
+    for _ in 0..10 {
+        send_one();
+        notifier.notify().unwrap();
+        while subscriber.receive().unwrap().is_some() {}
+        listener.try_wait(|_| {}).unwrap();
+    }
+
+    const N: u64 = 200;
+    let mut rows: Vec<(&str, u64, bool)> = Vec::new();
+    let mut row = |name: &'static str, used_on_hot_path: bool, f: &mut dyn FnMut()| {
+        let (_, a) = measure(|| {
+            for _ in 0..N {
+                f();
+            }
+        });
+        rows.push((name, a, used_on_hot_path));
+    };
+
+    row("Publisher::loan_uninit + drop", true, &mut || {
+        drop(black_box(publisher.loan_uninit().unwrap()));
+    });
+    row("loan_uninit + write + SampleMut::send", true, &mut || send_one());
+    row("Subscriber::receive (sample) + drop", true, &mut || {
+        send_one();
+        drop(black_box(subscriber.receive().unwrap()));
+    });
+    row("Subscriber::receive (empty)", true, &mut || {
+        black_box(subscriber.receive().unwrap().is_none());
+    });
+    row("Notifier::notify", true, &mut || {
+        notifier.notify().unwrap();
+    });
+    row("Listener::try_wait", false, &mut || {
+        notifier.notify().unwrap();
+        listener.try_wait(|_| {}).unwrap();
+    });
+    row("Listener::timed_wait (event pending)", true, &mut || {
+        notifier.notify().unwrap();
+        listener.timed_wait(|_| {}, Duration::from_secs(1)).unwrap();
+    });
+    row("Listener::timed_wait (times out, 10 us)", true, &mut || {
+        listener.timed_wait(|_| {}, Duration::from_micros(10)).unwrap();
+    });
+    row("Listener::blocking_wait (event pending)", false, &mut || {
+        notifier.notify().unwrap();
+        listener.blocking_wait(|_| {}).unwrap();
+    });
+    row("dynamic_config().number_of_publishers", true, &mut || {
+        black_box(pubsub.dynamic_config().number_of_publishers());
+    });
+    row("WaitSet::wait_and_process_once_with_timeout", false, &mut || {
+        notifier.notify().unwrap();
+        waitset
+            .wait_and_process_once_with_timeout(
+                |_| {
+                    listener.try_wait(|_| {}).unwrap();
+                    CallbackProgression::Continue
+                },
+                Duration::from_secs(1),
+            )
+            .unwrap();
+    });
+    row("std::time::Instant::now + monotonic_ns", true, &mut || {
+        black_box(std::time::Instant::now());
+        black_box(monotonic_ns());
+    });
+
+    eprintln!("allocations per {N} calls (after warm-up):");
+    for (name, a, _) in &rows {
+        eprintln!("  {a:6}  {name}");
+    }
+    for (name, a, hot) in &rows {
+        if *hot {
+            assert_eq!(*a, 0, "{name} allocated {a} times in {N} calls");
+        }
+    }
+}
