@@ -83,7 +83,9 @@ pub struct DataPackage {
 impl DataPackage {
     /// Value of `name` in `recipe`.
     pub fn get(&self, recipe: &Recipe, name: &str) -> Option<Value> {
-        recipe.index_of(name).and_then(|i| self.values.get(i).copied())
+        recipe
+            .index_of(name)
+            .and_then(|i| self.values.get(i).copied())
     }
 }
 
@@ -124,7 +126,10 @@ pub struct RtdeClient {
 const MAX_QUEUED_MESSAGES: usize = 256;
 
 fn is_timeout(e: &io::Error) -> bool {
-    matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut)
+    matches!(
+        e.kind(),
+        io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
+    )
 }
 
 impl RtdeClient {
@@ -139,7 +144,9 @@ impl RtdeClient {
             }
         }
         Err(last
-            .unwrap_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "address resolved to nothing"))
+            .unwrap_or_else(|| {
+                io::Error::new(io::ErrorKind::InvalidInput, "address resolved to nothing")
+            })
             .into())
     }
 
@@ -226,7 +233,10 @@ impl RtdeClient {
 
     /// Asks for one protocol version; on acceptance switches to it.
     pub fn request_protocol_version(&mut self, version: u16) -> Result<bool, RtdeError> {
-        let p = self.request(&Packet::RequestProtocolVersion { version }, "REQUEST_PROTOCOL_VERSION answer")?;
+        let p = self.request(
+            &Packet::RequestProtocolVersion { version },
+            "REQUEST_PROTOCOL_VERSION answer",
+        )?;
         match p {
             Packet::ProtocolVersionAnswer { accepted } => {
                 if accepted {
@@ -235,7 +245,10 @@ impl RtdeClient {
                 }
                 Ok(accepted)
             }
-            _ => Err(RtdeError::UnexpectedPacket { expected: "REQUEST_PROTOCOL_VERSION", got: p.kind() }),
+            _ => Err(RtdeError::UnexpectedPacket {
+                expected: "REQUEST_PROTOCOL_VERSION",
+                got: p.kind(),
+            }),
         }
     }
 
@@ -243,7 +256,10 @@ impl RtdeClient {
     pub fn controller_version(&mut self) -> Result<ControllerVersion, RtdeError> {
         match self.request(&Packet::GetUrControlVersion, "GET_URCONTROL_VERSION answer")? {
             Packet::UrControlVersion(v) => Ok(v),
-            p => Err(RtdeError::UnexpectedPacket { expected: "GET_URCONTROL_VERSION", got: p.kind() }),
+            p => Err(RtdeError::UnexpectedPacket {
+                expected: "GET_URCONTROL_VERSION",
+                got: p.kind(),
+            }),
         }
     }
 
@@ -252,13 +268,25 @@ impl RtdeClient {
     /// listing every `NOT_FOUND` name; [`RtdeError::RecipeRefused`] for id 0
     /// (see [`ClientConfig::accept_output_recipe_id_zero`]);
     /// [`RtdeError::UnsupportedType`] for a type word this crate lacks.
-    pub fn setup_outputs<S: AsRef<str>>(&mut self, frequency: f64, names: &[S]) -> Result<Recipe, RtdeError> {
+    pub fn setup_outputs<S: AsRef<str>>(
+        &mut self,
+        frequency: f64,
+        names: &[S],
+    ) -> Result<Recipe, RtdeError> {
         let names: Vec<String> = names.iter().map(|s| s.as_ref().to_owned()).collect();
         let frequency = (self.protocol != PROTOCOL_V1).then_some(frequency);
-        let req = Packet::SetupOutputs { frequency, variables: names.clone() };
+        let req = Packet::SetupOutputs {
+            frequency,
+            variables: names.clone(),
+        };
         let (recipe_id, types) = match self.request(&req, "SETUP_OUTPUTS answer")? {
             Packet::SetupOutputsAnswer { recipe_id, types } => (recipe_id, types),
-            p => return Err(RtdeError::UnexpectedPacket { expected: "SETUP_OUTPUTS", got: p.kind() }),
+            p => {
+                return Err(RtdeError::UnexpectedPacket {
+                    expected: "SETUP_OUTPUTS",
+                    got: p.kind(),
+                })
+            }
         };
         check_len("SETUP_OUTPUTS", &names, &types)?;
         let not_found = select(&names, &types, |t| *t == FieldType::NotFound);
@@ -269,7 +297,9 @@ impl RtdeClient {
         // v1 answers carry no id; v1 data packages are then accepted whatever id they carry.
         let id = recipe_id.unwrap_or(0);
         if recipe_id == Some(0) && !self.cfg.accept_output_recipe_id_zero {
-            return Err(RtdeError::RecipeRefused { what: "SETUP_OUTPUTS" });
+            return Err(RtdeError::RecipeRefused {
+                what: "SETUP_OUTPUTS",
+            });
         }
         let recipe = Recipe::new(id, fields);
         self.output = Some(recipe.clone());
@@ -281,10 +311,17 @@ impl RtdeClient {
     /// `IN_USE` and `NOT_FOUND` names; [`RtdeError::RecipeRefused`] for id 0.
     pub fn setup_inputs<S: AsRef<str>>(&mut self, names: &[S]) -> Result<Recipe, RtdeError> {
         let names: Vec<String> = names.iter().map(|s| s.as_ref().to_owned()).collect();
-        let req = Packet::SetupInputs { variables: names.clone() };
+        let req = Packet::SetupInputs {
+            variables: names.clone(),
+        };
         let (recipe_id, types) = match self.request(&req, "SETUP_INPUTS answer")? {
             Packet::SetupInputsAnswer { recipe_id, types } => (recipe_id, types),
-            p => return Err(RtdeError::UnexpectedPacket { expected: "SETUP_INPUTS", got: p.kind() }),
+            p => {
+                return Err(RtdeError::UnexpectedPacket {
+                    expected: "SETUP_INPUTS",
+                    got: p.kind(),
+                })
+            }
         };
         check_len("SETUP_INPUTS", &names, &types)?;
         let in_use = select(&names, &types, |t| *t == FieldType::InUse);
@@ -294,7 +331,9 @@ impl RtdeClient {
         }
         let fields = typed_fields(&names, &types)?;
         if recipe_id == 0 {
-            return Err(RtdeError::RecipeRefused { what: "SETUP_INPUTS" });
+            return Err(RtdeError::RecipeRefused {
+                what: "SETUP_INPUTS",
+            });
         }
         let recipe = Recipe::new(recipe_id, fields);
         self.inputs.retain(|r| r.id() != recipe_id);
@@ -310,7 +349,10 @@ impl RtdeClient {
                 Ok(())
             }
             Packet::StartAnswer { accepted: false } => Err(RtdeError::NotAccepted("START")),
-            p => Err(RtdeError::UnexpectedPacket { expected: "START", got: p.kind() }),
+            p => Err(RtdeError::UnexpectedPacket {
+                expected: "START",
+                got: p.kind(),
+            }),
         }
     }
 
@@ -324,7 +366,10 @@ impl RtdeClient {
                 Ok(())
             }
             Packet::PauseAnswer { accepted: false } => Err(RtdeError::NotAccepted("PAUSE")),
-            p => Err(RtdeError::UnexpectedPacket { expected: "PAUSE", got: p.kind() }),
+            p => Err(RtdeError::UnexpectedPacket {
+                expected: "PAUSE",
+                got: p.kind(),
+            }),
         }
     }
 
@@ -335,11 +380,13 @@ impl RtdeClient {
 
     /// Sends one input data package for input recipe `recipe_id`.
     pub fn send_inputs(&mut self, recipe_id: u8, values: &[Value]) -> Result<(), RtdeError> {
-        let recipe = self
-            .inputs
-            .iter()
-            .find(|r| r.id() == recipe_id)
-            .ok_or(RtdeError::InvalidState("send_inputs: no input recipe with that id"))?;
+        let recipe =
+            self.inputs
+                .iter()
+                .find(|r| r.id() == recipe_id)
+                .ok_or(RtdeError::InvalidState(
+                    "send_inputs: no input recipe with that id",
+                ))?;
         self.tx.clear();
         recipe.encode_package(values, &mut self.tx)?;
         self.stream.write_all(&self.tx)?;
@@ -393,7 +440,11 @@ impl RtdeClient {
         } else {
             recipe.decode_package(recipe_id, &data)?
         };
-        Ok(DataPackage { recipe_id, values, skipped })
+        Ok(DataPackage {
+            recipe_id,
+            values,
+            skipped,
+        })
     }
 
     // ------------------------------------------------------------ plumbing
@@ -414,7 +465,9 @@ impl RtdeClient {
         loop {
             while let Some(p) = self.next_buffered()? {
                 match p {
-                    Packet::DataPackage { recipe_id, data } if want != package_type::DATA_PACKAGE => {
+                    Packet::DataPackage { recipe_id, data }
+                        if want != package_type::DATA_PACKAGE =>
+                    {
                         if self.pending.is_some() {
                             self.pending_skipped += 1;
                             self.stats.packages_skipped += 1;
@@ -500,22 +553,37 @@ impl RtdeClient {
 
 fn check_len(what: &'static str, names: &[String], types: &[FieldType]) -> Result<(), RtdeError> {
     if names.len() != types.len() {
-        return Err(RtdeError::AnswerLength { what, expected: names.len(), actual: types.len() });
+        return Err(RtdeError::AnswerLength {
+            what,
+            expected: names.len(),
+            actual: types.len(),
+        });
     }
     Ok(())
 }
 
 fn select(names: &[String], types: &[FieldType], f: impl Fn(&FieldType) -> bool) -> Vec<String> {
-    names.iter().zip(types).filter(|(_, t)| f(t)).map(|(n, _)| n.clone()).collect()
+    names
+        .iter()
+        .zip(types)
+        .filter(|(_, t)| f(t))
+        .map(|(n, _)| n.clone())
+        .collect()
 }
 
-fn typed_fields(names: &[String], types: &[FieldType]) -> Result<Vec<(String, crate::RtdeType)>, RtdeError> {
+fn typed_fields(
+    names: &[String],
+    types: &[FieldType],
+) -> Result<Vec<(String, crate::RtdeType)>, RtdeError> {
     names
         .iter()
         .zip(types)
         .map(|(n, t)| match t.rtde_type() {
             Some(ty) => Ok((n.clone(), ty)),
-            None => Err(RtdeError::UnsupportedType { name: n.clone(), word: t.as_str().to_owned() }),
+            None => Err(RtdeError::UnsupportedType {
+                name: n.clone(),
+                word: t.as_str().to_owned(),
+            }),
         })
         .collect()
 }

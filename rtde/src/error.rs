@@ -67,7 +67,9 @@ pub enum RtdeError {
     },
 
     /// A data package had bytes left after the last recipe field.
-    #[error("data package for recipe {recipe_id} has {extra} byte(s) beyond its {expected}-byte recipe")]
+    #[error(
+        "data package for recipe {recipe_id} has {extra} byte(s) beyond its {expected}-byte recipe"
+    )]
     TrailingData {
         /// Recipe id.
         recipe_id: u8,

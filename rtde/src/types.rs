@@ -204,14 +204,18 @@ impl Value {
             Value::UInt64(v) => out.extend_from_slice(&v.to_be_bytes()),
             Value::Int32(v) => out.extend_from_slice(&v.to_be_bytes()),
             Value::Double(v) => out.extend_from_slice(&v.to_be_bytes()),
-            Value::Vector3D(v) => v.iter().for_each(|x| out.extend_from_slice(&x.to_be_bytes())),
-            Value::Vector6D(v) => v.iter().for_each(|x| out.extend_from_slice(&x.to_be_bytes())),
-            Value::Vector6Int32(v) => {
-                v.iter().for_each(|x| out.extend_from_slice(&x.to_be_bytes()))
-            }
-            Value::Vector6UInt32(v) => {
-                v.iter().for_each(|x| out.extend_from_slice(&x.to_be_bytes()))
-            }
+            Value::Vector3D(v) => v
+                .iter()
+                .for_each(|x| out.extend_from_slice(&x.to_be_bytes())),
+            Value::Vector6D(v) => v
+                .iter()
+                .for_each(|x| out.extend_from_slice(&x.to_be_bytes())),
+            Value::Vector6Int32(v) => v
+                .iter()
+                .for_each(|x| out.extend_from_slice(&x.to_be_bytes())),
+            Value::Vector6UInt32(v) => v
+                .iter()
+                .for_each(|x| out.extend_from_slice(&x.to_be_bytes())),
         }
     }
 
@@ -239,12 +243,12 @@ impl Value {
             RtdeType::UInt64 => Value::UInt64(be_u64(b)),
             RtdeType::Int32 => Value::Int32(be_u32(b) as i32),
             RtdeType::Double => Value::Double(f64::from_bits(be_u64(b))),
-            RtdeType::Vector3D => Value::Vector3D(std::array::from_fn(|i| {
-                f64::from_bits(be_u64(&b[i * 8..]))
-            })),
-            RtdeType::Vector6D => Value::Vector6D(std::array::from_fn(|i| {
-                f64::from_bits(be_u64(&b[i * 8..]))
-            })),
+            RtdeType::Vector3D => {
+                Value::Vector3D(std::array::from_fn(|i| f64::from_bits(be_u64(&b[i * 8..]))))
+            }
+            RtdeType::Vector6D => {
+                Value::Vector6D(std::array::from_fn(|i| f64::from_bits(be_u64(&b[i * 8..]))))
+            }
             RtdeType::Vector6Int32 => {
                 Value::Vector6Int32(std::array::from_fn(|i| be_u32(&b[i * 4..]) as i32))
             }
@@ -313,7 +317,10 @@ mod tests {
         }
         assert_eq!(FieldType::parse("NOT_FOUND"), FieldType::NotFound);
         assert_eq!(FieldType::parse("IN_USE"), FieldType::InUse);
-        assert_eq!(FieldType::parse("STRING"), FieldType::Other("STRING".into()));
+        assert_eq!(
+            FieldType::parse("STRING"),
+            FieldType::Other("STRING".into())
+        );
     }
 
     #[test]
@@ -341,7 +348,10 @@ mod tests {
     #[test]
     fn bool_must_be_zero_or_one() {
         assert!(Value::decode(RtdeType::Bool, &[2], "x").is_err());
-        assert_eq!(Value::decode(RtdeType::Bool, &[1], "x").unwrap().0, Value::Bool(true));
+        assert_eq!(
+            Value::decode(RtdeType::Bool, &[1], "x").unwrap().0,
+            Value::Bool(true)
+        );
         assert!(Value::decode(RtdeType::Vector6D, &[0; 47], "x").is_err());
     }
 }

@@ -13,9 +13,17 @@ pub fn client_packets() -> Vec<Packet> {
     vec![
         Packet::RequestProtocolVersion { version: 2 },
         Packet::GetUrControlVersion,
-        Packet::SetupOutputs { frequency: Some(500.0), variables: names(&["timestamp", "actual_q", "robot_mode"]) },
-        Packet::SetupOutputs { frequency: Some(125.0), variables: vec![] },
-        Packet::SetupInputs { variables: names(&["input_double_register_24", "input_int_register_24"]) },
+        Packet::SetupOutputs {
+            frequency: Some(500.0),
+            variables: names(&["timestamp", "actual_q", "robot_mode"]),
+        },
+        Packet::SetupOutputs {
+            frequency: Some(125.0),
+            variables: vec![],
+        },
+        Packet::SetupInputs {
+            variables: names(&["input_double_register_24", "input_int_register_24"]),
+        },
         Packet::Start,
         Packet::Pause,
         Packet::TextMessage(TextMessage {
@@ -23,7 +31,10 @@ pub fn client_packets() -> Vec<Packet> {
             message: "hello from the bridge".into(),
             source: "rbfst".into(),
         }),
-        Packet::DataPackage { recipe_id: 1, data: vec![0x40, 0x09, 0x21, 0xfb, 0x54, 0x44, 0x2d, 0x18] },
+        Packet::DataPackage {
+            recipe_id: 1,
+            data: vec![0x40, 0x09, 0x21, 0xfb, 0x54, 0x44, 0x2d, 0x18],
+        },
     ]
 }
 
@@ -43,7 +54,11 @@ pub fn server_packets() -> Vec<Packet> {
         },
         Packet::SetupInputsAnswer {
             recipe_id: 0,
-            types: vec![FieldType::InUse, FieldType::Type(RtdeType::Int32), FieldType::Other("STRING".into())],
+            types: vec![
+                FieldType::InUse,
+                FieldType::Type(RtdeType::Int32),
+                FieldType::Other("STRING".into()),
+            ],
         },
         Packet::StartAnswer { accepted: true },
         Packet::PauseAnswer { accepted: true },
@@ -52,15 +67,25 @@ pub fn server_packets() -> Vec<Packet> {
             message: "RTDE: frequency too high".into(),
             source: "RTDE".into(),
         }),
-        Packet::TextMessage(TextMessage { level: MessageLevel::Other(9), message: String::new(), source: String::new() }),
-        Packet::DataPackage { recipe_id: 7, data: (0..=255).collect() },
+        Packet::TextMessage(TextMessage {
+            level: MessageLevel::Other(9),
+            message: String::new(),
+            source: String::new(),
+        }),
+        Packet::DataPackage {
+            recipe_id: 7,
+            data: (0..=255).collect(),
+        },
     ]
 }
 
 /// A recipe with one field of every type, and matching values.
 pub fn all_types_recipe() -> (Recipe, Vec<Value>) {
-    let fields: Vec<(String, RtdeType)> =
-        RtdeType::ALL.iter().enumerate().map(|(i, t)| (format!("f{i}_{t}"), *t)).collect();
+    let fields: Vec<(String, RtdeType)> = RtdeType::ALL
+        .iter()
+        .enumerate()
+        .map(|(i, t)| (format!("f{i}_{t}"), *t))
+        .collect();
     let values = vec![
         Value::Bool(true),
         Value::UInt8(0xab),
@@ -75,4 +100,3 @@ pub fn all_types_recipe() -> (Recipe, Vec<Value>) {
     ];
     (Recipe::new(3, fields), values)
 }
-

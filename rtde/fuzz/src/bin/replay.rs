@@ -27,14 +27,24 @@ impl Rng {
         x.wrapping_mul(0x2545_f491_4f6c_dd1d)
     }
     fn below(&mut self, n: usize) -> usize {
-        if n == 0 { 0 } else { (self.next() % n as u64) as usize }
+        if n == 0 {
+            0
+        } else {
+            (self.next() % n as u64) as usize
+        }
     }
 }
 
-const INTERESTING: &[u8] = &[0, 1, 2, 3, 4, 0x7f, 0x80, 0xfe, 0xff, b'V', b'v', b'M', b'U', b'O', b'I', b'S', b'P', b','];
+const INTERESTING: &[u8] = &[
+    0, 1, 2, 3, 4, 0x7f, 0x80, 0xfe, 0xff, b'V', b'v', b'M', b'U', b'O', b'I', b'S', b'P', b',',
+];
 
 fn mutate(rng: &mut Rng, seeds: &[Vec<u8>], max_len: usize) -> Vec<u8> {
-    let mut d = if seeds.is_empty() { Vec::new() } else { seeds[rng.below(seeds.len())].clone() };
+    let mut d = if seeds.is_empty() {
+        Vec::new()
+    } else {
+        seeds[rng.below(seeds.len())].clone()
+    };
     for _ in 0..=rng.below(4) {
         match rng.below(9) {
             0 if !d.is_empty() => {
@@ -60,7 +70,9 @@ fn mutate(rng: &mut Rng, seeds: &[Vec<u8>], max_len: usize) -> Vec<u8> {
                 let v: u16 = match rng.below(4) {
                     0 => rng.below(4) as u16,
                     1 => u16::MAX,
-                    _ => u16::from_be_bytes([d[i], d[i + 1]]).wrapping_add(rng.below(9) as u16).wrapping_sub(4),
+                    _ => u16::from_be_bytes([d[i], d[i + 1]])
+                        .wrapping_add(rng.below(9) as u16)
+                        .wrapping_sub(4),
                 };
                 d[i..i + 2].copy_from_slice(&v.to_be_bytes());
             }
@@ -125,14 +137,18 @@ fn main() {
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         let mut val = |name: &str| -> u64 {
-            args.next().and_then(|v| v.parse().ok()).unwrap_or_else(|| panic!("{name} needs a number"))
+            args.next()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or_else(|| panic!("{name} needs a number"))
         };
         match a.as_str() {
             "--iterations" => iterations = val("--iterations"),
             "--seed" => seed = val("--seed").max(1),
             "--max-len" => max_len = val("--max-len") as usize,
             "-h" | "--help" => {
-                eprintln!("usage: replay [--iterations N] [--seed S] [--max-len L] [DIR_OR_FILE ...]");
+                eprintln!(
+                    "usage: replay [--iterations N] [--seed S] [--max-len L] [DIR_OR_FILE ...]"
+                );
                 return;
             }
             _ => paths.push(PathBuf::from(a)),
