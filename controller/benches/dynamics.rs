@@ -1,1 +1,31 @@
-fn main(){}
+//! Criterion benches of the dynamics: RNEA, CRBA, and M0 + nle together (what the controller
+//! needs each cycle), f64 and f32.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use rbfst_controller::{dynamics, JointVec, Model, Real, Workspace};
+use std::hint::black_box;
+
+fn bench_scalar<T: Real>(c: &mut Criterion, name: &str) {
+    let model: Model<T> = Model::<f64>::ur10().cast();
+    let mut ws = Workspace::<T>::new();
+    let q = JointVec::from([0.3, -1.2, 0.8, -1.0, 0.5, 0.2].map(T::c));
+    let qd = JointVec::from([0.5, -0.3, 0.4, 1.0, -0.8, 1.5].map(T::c));
+    let qdd = JointVec::from([1.0, 2.0, -1.0, 0.5, 0.1, -2.0].map(T::c));
+    let tau = JointVec::from([10.0, -50.0, 20.0, 1.0, 0.5, 0.2].map(T::c));
+    c.bench_function(&format!("rnea_{name}"), |b| b.iter(|| dynamics::rnea(&model, &mut ws, black_box(&q), black_box(&qd), black_box(&qdd))));
+    c.bench_function(&format!("crba_{name}"), |b| b.iter(|| dynamics::crba(&model, &mut ws, black_box(&q))));
+    c.bench_function(&format!("m0_and_nle_{name}"), |b| b.iter(|| dynamics::mass_matrix_and_nle(&model, &mut ws, black_box(&q), black_box(&qd))));
+    c.bench_function(&format!("forward_dynamics_{name}"), |b| b.iter(|| dynamics::forward_dynamics(&model, &mut ws, black_box(&q), black_box(&qd), black_box(&tau))));
+}
+
+fn benches(c: &mut Criterion) {
+    bench_scalar::<f64>(c, "f64");
+    bench_scalar::<f32>(c, "f32");
+}
+
+criterion_group! {
+    name = dyn_benches;
+    config = Criterion::default().warm_up_time(std::time::Duration::from_millis(500)).measurement_time(std::time::Duration::from_secs(2));
+    targets = benches
+}
+criterion_main!(dyn_benches);

@@ -66,26 +66,46 @@ impl<T: Real> Workspace<T> {
     }
 }
 
-/// Rotation by `angle` about the unit `axis` (Rodrigues).
+/// Rotation by `angle` about the unit `axis` (Rodrigues, written out:
+/// `R = c I + s [k]x + (1 - c) k k^T`).
 #[inline]
-fn axis_angle<T: Real>(axis: &Vec3<T>, angle: T) -> Mat3<T> {
-    let (s, c) = (angle.sin(), angle.cos());
-    let k = axis.cross_matrix();
-    Mat3::identity() + k * s + k * k * (T::one() - c)
+fn axis_angle<T: Real>(k: &Vec3<T>, angle: T) -> Mat3<T> {
+    let (s, c) = angle.sin_cos_();
+    let v = T::one() - c;
+    let (x, y, z) = (k[0], k[1], k[2]);
+    Mat3::new(
+        c + v * x * x,
+        v * x * y - s * z,
+        v * x * z + s * y,
+        v * x * y + s * z,
+        c + v * y * y,
+        v * y * z - s * x,
+        v * x * z - s * y,
+        v * y * z + s * x,
+        c + v * z * z,
+    )
 }
 
-/// Joint placements at configuration `q`: fills `ws.rot`, `ws.trans`, `ws.world_rot`,
-/// `ws.world_pos`. Real-time safe.
+/// Joint placements relative to their parents at configuration `q`: fills `ws.rot` and
+/// `ws.trans` (what RNEA and CRBA need). Real-time safe.
+#[inline]
+pub fn joint_placements<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>) {
+    for i in 0..NJ {
+        let j = &model.joints[i];
+        ws.rot[i] = j.placement_rotation * axis_angle(&j.axis, q[i]);
+        ws.trans[i] = j.placement_translation;
+    }
+}
+
+/// Joint placements at configuration `q`, relative and in the world: fills `ws.rot`,
+/// `ws.trans`, `ws.world_rot`, `ws.world_pos`. Real-time safe.
 pub fn forward_kinematics<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>) {
+    joint_placements(model, ws, q);
     let mut r_world = Mat3::identity();
     let mut p_world = Vec3::zeros();
     for i in 0..NJ {
-        let j = &model.joints[i];
-        let r = j.placement_rotation * axis_angle(&j.axis, q[i]);
-        ws.rot[i] = r;
-        ws.trans[i] = j.placement_translation;
-        p_world += r_world * j.placement_translation;
-        r_world *= r;
+        p_world += r_world * ws.trans[i];
+        r_world *= ws.rot[i];
         ws.world_rot[i] = r_world;
         ws.world_pos[i] = p_world;
     }
@@ -165,19 +185,19 @@ pub fn rnea<T: Real>(
     qd: &JointVec<T>,
     qdd: &JointVec<T>,
 ) -> JointVec<T> {
-    forward_kinematics(model, ws, q);
+    joint_placements(model, ws, q);
     rnea_from_kinematics(model, ws, qd, qdd, true)
 }
 
 /// Nonlinear effects `C(q, qd) qd + g(q)`, N m. Real-time safe.
 pub fn nonlinear_effects<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>, qd: &JointVec<T>) -> JointVec<T> {
-    forward_kinematics(model, ws, q);
+    joint_placements(model, ws, q);
     rnea_from_kinematics(model, ws, qd, &JointVec::zeros(), true)
 }
 
 /// Generalised gravity `g(q)`, N m. Real-time safe.
 pub fn gravity<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>) -> JointVec<T> {
-    forward_kinematics(model, ws, q);
+    joint_placements(model, ws, q);
     let z = JointVec::zeros();
     rnea_from_kinematics(model, ws, &z, &z, true)
 }
@@ -234,7 +254,7 @@ fn parallel_axis<T: Real>(m: T, d: &Vec3<T>) -> Mat3<T> {
 
 /// Joint-space inertia matrix `M(q)` (armature on the diagonal), kg m^2. Real-time safe.
 pub fn crba<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>) -> JointMat<T> {
-    forward_kinematics(model, ws, q);
+    joint_placements(model, ws, q);
     crba_from_kinematics(model, ws)
 }
 
@@ -246,7 +266,7 @@ pub fn mass_matrix_and_nle<T: Real>(
     q: &JointVec<T>,
     qd: &JointVec<T>,
 ) -> (JointMat<T>, JointVec<T>) {
-    forward_kinematics(model, ws, q);
+    joint_placements(model, ws, q);
     let nle = rnea_from_kinematics(model, ws, qd, &JointVec::zeros(), true);
     let m = crba_from_kinematics(model, ws);
     (m, nle)
@@ -271,6 +291,7 @@ pub fn forward_dynamics<T: Real>(
 /// (armature's kinetic energy included). Used by the energy-conservation tests. Real-time safe.
 pub fn total_energy<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>, qd: &JointVec<T>) -> T {
     let m = crba(model, ws, q);
+    forward_kinematics(model, ws, q);
     let ke = (qd.transpose() * m * qd)[(0, 0)] * T::c(0.5);
     let mut pe = T::zero();
     for i in 0..NJ {

@@ -16,6 +16,8 @@ pub trait Real: RealField + Copy + core::fmt::Debug + Default {
     fn exp_(self) -> Self;
     /// Square root, through libm.
     fn sqrt_(self) -> Self;
+    /// `(sin, cos)` in one call, through libm.
+    fn sin_cos_(self) -> (Self, Self);
 }
 
 impl Real for f64 {
@@ -39,6 +41,10 @@ impl Real for f64 {
     fn sqrt_(self) -> Self {
         libm::sqrt(self)
     }
+    #[inline(always)]
+    fn sin_cos_(self) -> (Self, Self) {
+        libm::sincos(self)
+    }
 }
 
 impl Real for f32 {
@@ -61,5 +67,9 @@ impl Real for f32 {
     #[inline(always)]
     fn sqrt_(self) -> Self {
         libm::sqrtf(self)
+    }
+    #[inline(always)]
+    fn sin_cos_(self) -> (Self, Self) {
+        libm::sincosf(self)
     }
 }

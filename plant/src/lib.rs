@@ -4,42 +4,8 @@
 //!
 //! Equation (1) of the paper: `M(q) qdd + C(q, qd) qd + G(q) + tau_f(qd) = tau + tau_d`.
 
-use rbfst_controller::{dynamics, JointVec, Model, Vec3, Workspace, NJ, TORQUE_LIMITS_NM};
-use serde::{Deserialize, Serialize};
-
-/// Parameter errors of the true plant relative to the nominal model (SPEC §1, paper §4.1).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Perturbation {
-    /// Factor on each link's mass.
-    pub mass_scale: [f64; NJ],
-    /// Shift of each link's centre of mass, in the link's own (joint) frame, m.
-    pub com_shift_m: [[f64; 3]; NJ],
-    /// Factor on each link's rotational inertia about its centre of mass.
-    pub inertia_scale: [f64; NJ],
-}
-
-impl Perturbation {
-    /// The paper's: links of joints 2 and 3 get mass x1.2 and com +0.01 m along their own x;
-    /// every link's inertia x1.05 except the last.
-    pub fn paper() -> Self {
-        Perturbation {
-            mass_scale: [1.0, 1.2, 1.2, 1.0, 1.0, 1.0],
-            com_shift_m: [[0.0; 3], [0.01, 0.0, 0.0], [0.01, 0.0, 0.0], [0.0; 3], [0.0; 3], [0.0; 3]],
-            inertia_scale: [1.05, 1.05, 1.05, 1.05, 1.05, 1.0],
-        }
-    }
-    /// No perturbation: the plant equals the nominal model.
-    pub fn none() -> Self {
-        Perturbation { mass_scale: [1.0; NJ], com_shift_m: [[0.0; 3]; NJ], inertia_scale: [1.0; NJ] }
-    }
-}
-
-impl Default for Perturbation {
-    fn default() -> Self {
-        Self::paper()
-    }
-}
+use rbfst_controller::{dynamics, JointVec, Model, Vec3, Workspace, NJ};
+pub use rbfst_shared::plant_config::{Friction, Perturbation, PlantConfig};
 
 /// The nominal model with a perturbation applied (armature unchanged).
 pub fn perturbed_model(nominal: &Model<f64>, p: &Perturbation) -> Model<f64> {
@@ -50,86 +16,6 @@ pub fn perturbed_model(nominal: &Model<f64>, p: &Perturbation) -> Model<f64> {
         j.inertia *= p.inertia_scale[i];
     }
     m
-}
-
-/// Joint friction of the paper, on the left-hand side of eq. (1):
-/// `tau_f = c1 + c2 qd + c3 / (1 + exp(-c4 (qd + c5)))`, N m (the paper prints `c1 + c1 qd`:
-/// a typo, SPEC §1).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Friction {
-    /// `[c1, c2, c3, c4, c5]` per joint, as identified in the paper (§4.1).
-    pub coefficients: [[f64; 5]; NJ],
-}
-
-impl Friction {
-    /// The paper's coefficients, used exactly.
-    pub fn paper() -> Self {
-        Friction {
-            coefficients: [
-                [1.064, -1.006, 2.050, 7.946, -0.018],
-                [0.994, 0.956, -2.401, -59.953, -0.001],
-                [0.679, -0.812, 1.647, 19.825, -0.005],
-                [0.315, -0.176, 0.468, 134.898, -0.018],
-                [0.224, -0.192, 0.476, 331.442, -0.011],
-                [0.235, -0.245, 0.598, 459.193, -0.013],
-            ],
-        }
-    }
-    /// No friction.
-    pub fn none() -> Self {
-        Friction { coefficients: [[0.0; 5]; NJ] }
-    }
-    /// Friction torque at joint velocity `qd` (rad/s), N m.
-    pub fn torque(&self, qd: &JointVec<f64>) -> JointVec<f64> {
-        JointVec::from_fn(|i, _| {
-            let [c1, c2, c3, c4, c5] = self.coefficients[i];
-            c1 + c2 * qd[i] + c3 / (1.0 + (-c4 * (qd[i] + c5)).exp())
-        })
-    }
-}
-
-impl Default for Friction {
-    fn default() -> Self {
-        Self::paper()
-    }
-}
-
-/// Everything the plant needs besides the nominal model.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct PlantConfig {
-    /// Parameter errors.
-    pub perturbation: Perturbation,
-    /// Joint friction.
-    pub friction: Friction,
-    /// Disturbance amplitude A of `tau_d = A sin(2 pi f t)` on every joint, N m.
-    pub disturbance_amplitude_nm: f64,
-    /// Disturbance frequency f, Hz (the paper's 1 Hz).
-    pub disturbance_frequency_hz: f64,
-    /// Saturation of every applied torque, N m.
-    pub torque_limits_nm: [f64; NJ],
-    /// RK4 substeps per control period (SPEC §1: about 4 per ms with the armature).
-    pub substeps: u32,
-    /// Joint damping of the safe state, N m s/rad.
-    pub safe_damping_nms: [f64; NJ],
-    /// Armature of every joint, kg m^2 (the same as the nominal model's by default).
-    pub armature_kgm2: [f64; NJ],
-}
-
-impl Default for PlantConfig {
-    fn default() -> Self {
-        PlantConfig {
-            perturbation: Perturbation::paper(),
-            friction: Friction::paper(),
-            disturbance_amplitude_nm: 0.5,
-            disturbance_frequency_hz: 1.0,
-            torque_limits_nm: TORQUE_LIMITS_NM,
-            substeps: 4,
-            safe_damping_nms: [50.0, 50.0, 30.0, 10.0, 10.0, 10.0],
-            armature_kgm2: [rbfst_controller::DEFAULT_ARMATURE_KGM2; NJ],
-        }
-    }
 }
 
 /// What one plant step did.

@@ -1,4 +1,7 @@
 //! The std side of rbfst's command line: URDF generation, the dynamics inspector, the
-//! one-process simulation, metrics, the paper's experiments and plots.
+//! one-process simulation, metrics tables, the paper's experiments and plots.
 
+pub mod plots;
+pub mod sim;
+pub mod table;
 pub mod urdf;

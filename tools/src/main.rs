@@ -1,11 +1,13 @@
 //! `rbfst`: run both processes, simulate in one process, reproduce the paper, inspect the
 //! dynamics, benchmark the loop. See SPEC §6 for the contract scripts rely on.
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
 mod cmd_dynamics;
+mod cmd_sim;
+
 
 #[derive(Parser)]
 #[command(name = "rbfst", version, about = "RBF + super-twisting sliding-mode control of a UR10: run, simulate, reproduce, inspect")]
@@ -30,6 +32,8 @@ enum Cmd {
     },
     /// Print M, nle, g, tau and the tool0 pose at one state, as JSON.
     Dynamics(cmd_dynamics::Args),
+    /// The experiment in one process, as fast as the machine allows.
+    Sim(cmd_sim::Args),
 }
 
 fn main() {
@@ -55,10 +59,6 @@ fn run() -> Result<()> {
             Ok(())
         }
         Cmd::Dynamics(a) => cmd_dynamics::run(a),
+        Cmd::Sim(a) => cmd_sim::run(a),
     }
-}
-
-#[allow(dead_code)]
-fn unused() -> Result<()> {
-    bail!("unreachable")
 }

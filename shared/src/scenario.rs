@@ -1,0 +1,289 @@
+//! Scenario building on the std side: the desired trajectory (quintic, sinusoid or a CSV
+//! file), the RBF centres by k-means on the desired states, and the controller built from
+//! validated gains. Everything a process or tool needs before its loop starts (configure).
+
+use linfa::traits::Fit;
+use linfa::DatasetBase;
+use linfa_clustering::KMeans;
+use ndarray::Array2;
+use rand_xoshiro::rand_core::SeedableRng;
+use rbfst_controller::rbf::RBF_INPUTS;
+use rbfst_controller::{ControllerKind, Gains, JointVec, Model, Quintic, RbfNetwork, Reference, SlidingModeController, Sinusoid, Trajectory, NJ};
+use thiserror::Error;
+
+/// Number of RBF nodes the binaries are built with (the paper's N = 120).
+pub const RBF_NODES: usize = 120;
+
+/// The host controller: f64, N = 120.
+pub type HostController = SlidingModeController<f64, RBF_NODES>;
+
+/// Seed of the k-means initialisation (fixed: centres are the same run to run).
+pub const KMEANS_SEED: u64 = 20260727;
+
+/// Errors while building a scenario: each names the file, line, field or value.
+#[derive(Debug, Error)]
+pub enum ScenarioError {
+    /// A CSV trajectory line that cannot be used.
+    #[error("{path}: line {line}: {msg}")]
+    Csv {
+        /// File name.
+        path: String,
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        msg: String,
+    },
+    /// The CSV file could not be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// File name.
+        path: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// A controller parameter is invalid.
+    #[error("controller parameter {0}")]
+    Param(#[from] rbfst_controller::ParamError),
+    /// The RBF network is invalid.
+    #[error("{0}")]
+    Rbf(#[from] rbfst_controller::rbf::RbfError),
+    /// k-means failed.
+    #[error("k-means for the RBF centres failed: {0}")]
+    KMeans(String),
+    /// An unknown name.
+    #[error("unknown {what} '{value}' (expected one of: {expected})")]
+    Unknown {
+        /// Which option.
+        what: &'static str,
+        /// Given value.
+        value: String,
+        /// Accepted values.
+        expected: &'static str,
+    },
+}
+
+/// A trajectory given as samples (t, q1..q6) with derivatives from a natural cubic spline.
+///
+/// Derivatives: per joint, the natural cubic spline through the samples (C2, zero second
+/// derivative at both ends) gives q_d, qd_d and qdd_d between samples. Before the first
+/// sample and after the last, the end position is held at rest (qd = qdd = 0).
+/// [`Trajectory::sample`] is real-time safe (binary search, no allocation).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TableTrajectory {
+    t: Vec<f64>,
+    q: Vec<[f64; NJ]>,
+    /// Second derivatives at the knots.
+    m: Vec<[f64; NJ]>,
+}
+
+impl TableTrajectory {
+    /// Parses CSV text: `t,q1,...,q6` per line, an optional header line, `#` comments and
+    /// blank lines allowed. `path` is used in error messages only.
+    pub fn from_csv(path: &str, text: &str) -> Result<Self, ScenarioError> {
+        let err = |line: usize, msg: String| ScenarioError::Csv { path: path.to_string(), line, msg };
+        let mut t = Vec::new();
+        let mut q = Vec::new();
+        for (i, raw) in text.lines().enumerate() {
+            let line = i + 1;
+            let l = raw.trim();
+            if l.is_empty() || l.starts_with('#') {
+                continue;
+            }
+            let fields: Vec<&str> = l.split(',').map(str::trim).collect();
+            if t.is_empty() && q.is_empty() && fields.first().is_some_and(|f| f.parse::<f64>().is_err() && f.chars().any(|c| c.is_alphabetic())) {
+                continue; // header
+            }
+            if fields.len() != NJ + 1 {
+                return Err(err(line, format!("expected {} comma-separated values (t, q1..q6), got {}", NJ + 1, fields.len())));
+            }
+            let mut row = [0.0; NJ + 1];
+            for (k, f) in fields.iter().enumerate() {
+                let name = if k == 0 { "t".to_string() } else { format!("q{k}") };
+                let x: f64 = f.parse().map_err(|_| err(line, format!("{name} = '{f}' is not a number")))?;
+                if !x.is_finite() {
+                    return Err(err(line, format!("{name} = '{f}' is not finite")));
+                }
+                row[k] = x;
+            }
+            if let Some(&last) = t.last() {
+                if row[0] <= last {
+                    return Err(err(line, format!("t = {} does not increase (previous t = {last})", row[0])));
+                }
+            }
+            t.push(row[0]);
+            q.push(core::array::from_fn(|j| row[j + 1]));
+        }
+        if t.len() < 2 {
+            return Err(err(text.lines().count().max(1), format!("need at least 2 samples, found {}", t.len())));
+        }
+        let m = natural_spline_second_derivatives(&t, &q);
+        Ok(TableTrajectory { t, q, m })
+    }
+
+    /// Reads and parses a CSV file.
+    pub fn from_file(path: &std::path::Path) -> Result<Self, ScenarioError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io { path: p.clone(), source })?;
+        Self::from_csv(&p, &text)
+    }
+}
+
+/// Second derivatives of the natural cubic spline, per joint (Thomas algorithm).
+fn natural_spline_second_derivatives(t: &[f64], q: &[[f64; NJ]]) -> Vec<[f64; NJ]> {
+    let n = t.len();
+    let mut m = vec![[0.0; NJ]; n];
+    if n < 3 {
+        return m;
+    }
+    for j in 0..NJ {
+        // Interior equations: h_{i-1} m_{i-1} + 2 (h_{i-1} + h_i) m_i + h_i m_{i+1} = 6 (d_i - d_{i-1})
+        let mut c = vec![0.0; n];
+        let mut d = vec![0.0; n];
+        for i in 1..n - 1 {
+            let h0 = t[i] - t[i - 1];
+            let h1 = t[i + 1] - t[i];
+            let rhs = 6.0 * ((q[i + 1][j] - q[i][j]) / h1 - (q[i][j] - q[i - 1][j]) / h0);
+            let b = 2.0 * (h0 + h1) - h0 * c[i - 1];
+            c[i] = h1 / b;
+            d[i] = (rhs - h0 * d[i - 1]) / b;
+        }
+        for i in (1..n - 1).rev() {
+            m[i][j] = d[i] - c[i] * m[i + 1][j];
+        }
+    }
+    m
+}
+
+impl Trajectory<f64> for TableTrajectory {
+    fn sample(&self, t: f64) -> Reference<f64> {
+        let n = self.t.len();
+        if !(t > self.t[0]) {
+            return Reference::at_rest(JointVec::from(self.q[0]));
+        }
+        if t >= self.t[n - 1] {
+            return Reference::at_rest(JointVec::from(self.q[n - 1]));
+        }
+        // Interval i with t[i] <= t < t[i+1].
+        let i = self.t.partition_point(|&x| x <= t) - 1;
+        let h = self.t[i + 1] - self.t[i];
+        let (a, b) = ((self.t[i + 1] - t) / h, (t - self.t[i]) / h);
+        let mut r = Reference::at_rest(JointVec::zeros());
+        for j in 0..NJ {
+            let (y0, y1, m0, m1) = (self.q[i][j], self.q[i + 1][j], self.m[i][j], self.m[i + 1][j]);
+            r.q[j] = a * y0 + b * y1 + ((a * a * a - a) * m0 + (b * b * b - b) * m1) * h * h / 6.0;
+            r.qd[j] = (y1 - y0) / h + ((1.0 - 3.0 * a * a) * m0 + (3.0 * b * b - 1.0) * m1) * h / 6.0;
+            r.qdd[j] = a * m0 + b * m1;
+        }
+        r
+    }
+    fn duration(&self) -> f64 {
+        self.t[self.t.len() - 1]
+    }
+}
+
+/// The desired trajectory of a scenario.
+#[derive(Clone, Debug, PartialEq)]
+pub enum DesiredTrajectory {
+    /// The paper's quintic point-to-point motion.
+    Quintic(Quintic<f64>),
+    /// Table 2's sinusoids.
+    Sine(Sinusoid<f64>),
+    /// A user's CSV file.
+    Table(TableTrajectory),
+}
+
+impl DesiredTrajectory {
+    /// `quintic`, `sine`, or a path to a CSV file (`csv:PATH` or any name ending in `.csv`).
+    pub fn from_name(name: &str) -> Result<Self, ScenarioError> {
+        match name {
+            "quintic" => Ok(DesiredTrajectory::Quintic(Quintic::paper())),
+            "sine" => Ok(DesiredTrajectory::Sine(Sinusoid::paper())),
+            other => {
+                let path = other.strip_prefix("csv:").unwrap_or(other);
+                if other.starts_with("csv:") || path.ends_with(".csv") {
+                    Ok(DesiredTrajectory::Table(TableTrajectory::from_file(std::path::Path::new(path))?))
+                } else {
+                    Err(ScenarioError::Unknown { what: "trajectory", value: other.to_string(), expected: "quintic, sine, csv:PATH, PATH.csv" })
+                }
+            }
+        }
+    }
+    /// Start pose q_d(0), rad: where the plant starts at rest.
+    pub fn start(&self) -> JointVec<f64> {
+        self.sample(0.0).q
+    }
+}
+
+impl Trajectory<f64> for DesiredTrajectory {
+    fn sample(&self, t: f64) -> Reference<f64> {
+        match self {
+            DesiredTrajectory::Quintic(x) => x.sample(t),
+            DesiredTrajectory::Sine(x) => x.sample(t),
+            DesiredTrajectory::Table(x) => x.sample(t),
+        }
+    }
+    fn duration(&self) -> f64 {
+        match self {
+            DesiredTrajectory::Quintic(x) => x.duration(),
+            DesiredTrajectory::Sine(x) => x.duration(),
+            DesiredTrajectory::Table(x) => x.duration(),
+        }
+    }
+}
+
+/// Parses a controller name (`rbf-stsmc`, `smc`, `rbf`, `stsmc`).
+pub fn controller_kind(name: &str) -> Result<ControllerKind, ScenarioError> {
+    ControllerKind::from_name(name).ok_or_else(|| ScenarioError::Unknown { what: "controller", value: name.to_string(), expected: "rbf-stsmc, smc, rbf, stsmc" })
+}
+
+/// RBF centres by k-means (fixed seed) on the desired trajectory's states x = [q_d, qd_d]
+/// sampled every `dt` s over its duration, and the width b = mean pairwise distance between
+/// the centres (SPEC §2). Deterministic run to run.
+pub fn rbf_centres(traj: &dyn Trajectory<f64>, n: usize, dt: f64) -> Result<(Vec<[f64; RBF_INPUTS]>, f64), ScenarioError> {
+    let steps = (traj.duration() / dt).round() as usize;
+    let mut data = Array2::<f64>::zeros((steps + 1, RBF_INPUTS));
+    for k in 0..=steps {
+        let r = traj.sample(k as f64 * dt);
+        for j in 0..NJ {
+            data[(k, j)] = r.q[j];
+            data[(k, NJ + j)] = r.qd[j];
+        }
+    }
+    let rng = rand_xoshiro::Xoshiro256Plus::seed_from_u64(KMEANS_SEED);
+    let ds = DatasetBase::from(data);
+    let km = KMeans::params_with_rng(n, rng)
+        .n_runs(1)
+        .max_n_iterations(300)
+        .tolerance(1e-8)
+        .fit(&ds)
+        .map_err(|e| ScenarioError::KMeans(e.to_string()))?;
+    let c = km.centroids();
+    let centres: Vec<[f64; RBF_INPUTS]> = (0..n).map(|j| core::array::from_fn(|k| c[(j, k)])).collect();
+    let mut sum = 0.0;
+    let mut count = 0usize;
+    for a in 0..n {
+        for b in a + 1..n {
+            let d2: f64 = (0..RBF_INPUTS).map(|k| (centres[a][k] - centres[b][k]).powi(2)).sum();
+            sum += d2.sqrt();
+            count += 1;
+        }
+    }
+    let width = if count > 0 { sum / count as f64 } else { 1.0 };
+    Ok((centres, width))
+}
+
+/// Configure: a controller of `kind` with the nominal UR10 model (armature included), the
+/// given gains and the RBF centres computed for `traj`.
+pub fn build_controller(kind: ControllerKind, gains: &Gains, traj: &dyn Trajectory<f64>, dt: f64) -> Result<HostController, ScenarioError> {
+    let (centres, width) = rbf_centres(traj, RBF_NODES, dt)?;
+    let arr: [[f64; RBF_INPUTS]; RBF_NODES] = centres.try_into().expect("k-means returns N centres");
+    let rbf = RbfNetwork::new(arr, width)?;
+    Ok(SlidingModeController::new(kind, Model::ur10(), gains, rbf)?)
+}
+
+/// Simulated time of tick `k` for a period of `period_ns`, s. The one formula every process
+/// and the one-process simulation use, so that they agree to the last bit.
+#[inline]
+pub fn tick_time_s(tick: u64, period_ns: u64) -> f64 {
+    tick as f64 * (period_ns as f64 / 1e9)
+}

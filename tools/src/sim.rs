@@ -1,0 +1,119 @@
+//! The experiment in one process, as fast as the machine allows (`rbfst sim`): the plant
+//! integrated with RK4 substeps, the controller at 1 kHz with zero-order hold, optionally
+//! one sample of delay (the two-process loop's), metrics and an optional full trace.
+
+use rbfst_controller::{ControllerKind, Gains, JointController, JointVec, State, Trajectory, NJ};
+use rbfst_plant::{Plant, PlantConfig};
+use rbfst_shared::metrics::{TrackingMetrics, TrackingReport};
+use rbfst_shared::scenario::{build_controller, tick_time_s, DesiredTrajectory, ScenarioError};
+
+/// Everything that defines one simulated experiment.
+#[derive(Clone, Debug)]
+pub struct SimConfig {
+    /// Which controller.
+    pub kind: ControllerKind,
+    /// Desired trajectory.
+    pub trajectory: DesiredTrajectory,
+    /// Controller gains.
+    pub gains: Gains,
+    /// The true plant.
+    pub plant: PlantConfig,
+    /// 0: the torque computed from state k acts over [t_k, t_k+1) (the paper's);
+    /// 1: it acts over [t_k+1, t_k+2) (the two-process loop's).
+    pub delay_samples: u32,
+    /// Control period, ns.
+    pub period_ns: u64,
+}
+
+impl SimConfig {
+    /// The paper's scenario for `kind` on `trajectory`.
+    pub fn paper(kind: ControllerKind, trajectory: DesiredTrajectory) -> Self {
+        SimConfig { kind, trajectory, gains: Gains::default(), plant: PlantConfig::default(), delay_samples: 0, period_ns: 1_000_000 }
+    }
+    /// Number of control steps over the trajectory's duration.
+    pub fn steps(&self) -> u64 {
+        (self.trajectory.duration() / (self.period_ns as f64 / 1e9)).round() as u64
+    }
+}
+
+/// Every sample of a run (for figures).
+#[derive(Clone, Debug, Default)]
+pub struct Trace {
+    /// Time, s.
+    pub t: Vec<f64>,
+    /// Measured q, rad.
+    pub q: Vec<[f64; NJ]>,
+    /// Desired q, rad.
+    pub q_des: Vec<[f64; NJ]>,
+    /// Commanded torque, N m.
+    pub tau: Vec<[f64; NJ]>,
+    /// Sliding variable, rad/s.
+    pub s: Vec<[f64; NJ]>,
+    /// ||W||_F.
+    pub weight_norm: Vec<f64>,
+    /// tool0 position, measured and desired, m.
+    pub ee: Vec<[f64; 3]>,
+    /// Desired tool0 position, m.
+    pub ee_des: Vec<[f64; 3]>,
+}
+
+/// A finished simulation.
+#[derive(Clone, Debug)]
+pub struct SimResult {
+    /// The metrics of SPEC §4.
+    pub report: TrackingReport,
+    /// Every sample, if asked for.
+    pub trace: Option<Trace>,
+    /// Steps where the plant's integration failed (should be 0).
+    pub plant_failures: u64,
+}
+
+/// Builds the controller (k-means centres included) and runs.
+pub fn simulate(cfg: &SimConfig, record: bool) -> Result<SimResult, ScenarioError> {
+    let mut ctrl = build_controller(cfg.kind, &cfg.gains, &cfg.trajectory, cfg.period_ns as f64 / 1e9)?;
+    Ok(simulate_with(cfg, &mut ctrl, record))
+}
+
+/// Runs with a given controller (any [`JointController`]).
+pub fn simulate_with<C: JointController<f64>>(cfg: &SimConfig, ctrl: &mut C, record: bool) -> SimResult {
+    let dt = cfg.period_ns as f64 / 1e9;
+    let n = cfg.steps();
+    let mut plant = Plant::new(cfg.plant.clone(), cfg.trajectory.start());
+    let mut metrics = TrackingMetrics::new(n as f64 * dt, dt);
+    let mut trace = record.then(Trace::default);
+    let model = rbfst_controller::Model::ur10();
+    let mut ws = rbfst_controller::Workspace::new();
+    ctrl.activate(0.0, &State { q: plant.q, qd: plant.qd });
+    let mut pending = JointVec::zeros();
+    let mut failures = 0;
+    for k in 0..=n {
+        let t = tick_time_s(k, cfg.period_ns);
+        let state = State { q: plant.q, qd: plant.qd };
+        let r = cfg.trajectory.sample(t);
+        let out = ctrl.step(t, &state, &r);
+        metrics.push(t, &state.q, &r.q, &out.tau, &out.report.s, out.report.weight_norm.to_f64());
+        if let Some(tr) = trace.as_mut() {
+            tr.t.push(t);
+            tr.q.push(state.q.into());
+            tr.q_des.push(r.q.into());
+            tr.tau.push(out.tau.into());
+            tr.s.push(out.report.s.into());
+            tr.weight_norm.push(out.report.weight_norm);
+            let (_, p) = rbfst_controller::dynamics::tool0_pose(&model, &mut ws, &state.q);
+            let (_, pd) = rbfst_controller::dynamics::tool0_pose(&model, &mut ws, &r.q);
+            tr.ee.push(p.into());
+            tr.ee_des.push(pd.into());
+        }
+        if k == n {
+            break;
+        }
+        let apply = if cfg.delay_samples == 0 { out.tau } else { pending };
+        pending = out.tau;
+        if plant.step(&apply, t, dt).diverged {
+            failures += 1;
+        }
+    }
+    SimResult { report: metrics.finish(cfg.kind.name()), trace, plant_failures: failures }
+}
+
+use rbfst_controller::Real as _;
