@@ -25,6 +25,10 @@
 //!
 //! # Real-time notes
 //!
+//! The ports use [`RtIpc`], a twin of iceoryx2's `ipc::Service` that differs only in the
+//! process-local reference count wrapped around each loaned sample: stock 0.10 allocates one
+//! `Rc` per `Publisher::loan_uninit`, [`RtIpc`] recycles the block ([`PoolRc`]).
+//!
 //! Functions marked **RT-safe** below neither allocate, nor take a lock, nor log, once the
 //! handshake is done and both sides have exchanged one sample (the first send/receive after a
 //! new peer port appears connects to it, and connecting allocates). They are proven so by
@@ -39,7 +43,7 @@
 //! Creation, the handshake, and dropping an endpoint allocate and do file-system work: do them
 //! before the loop starts.
 //!
-//! The endpoints are not `Send` (iceoryx2's single-threaded `ipc::Service` ports): create each on
+//! The endpoints are not `Send` (single-threaded iceoryx2 ports): create each on
 //! the thread that runs its loop. iceoryx2 registers no signal handler here
 //! ([`SignalHandlingMode::Disabled`]): the binaries handle SIGINT/SIGTERM themselves; a wait
 //! interrupted by a signal returns [`TransportError::Interrupted`].
@@ -381,7 +385,11 @@ mod rt_ipc {
         #[test]
         fn nested_pool_rcs_drop_cleanly() {
             #[derive(Debug)]
+            #[allow(dead_code)] // held only to be dropped
             struct Outer(PoolRc<Probe>);
+            // SAFETY (test only): never leaves this thread; iceoryx2 does the same for its
+            // port states that hold policy pointers.
+            unsafe impl Send for Outer {}
             impl Abandonable for Outer {
                 unsafe fn abandon_in_place(_: NonNull<Self>) {}
             }
@@ -607,9 +615,6 @@ impl ServiceNames {
         if prefix.contains("//") {
             return Err(invalid("it must not contain an empty segment '//'"));
         }
-        if prefix.starts_with("iox2:") {
-            return Err(invalid("the 'iox2:' prefix is reserved by iceoryx2"));
-        }
         Ok(Self {
             prefix: prefix.to_owned(),
             state: format!("{prefix}/state"),
@@ -682,7 +687,8 @@ impl Default for EndpointConfig {
 pub struct CleanupReport {
     /// Dead nodes whose stale resources were removed.
     pub removed: u64,
-    /// Dead nodes that could not be cleaned (permissions, or another process was at it).
+    /// Dead nodes that could not be cleaned (permissions, another process was at it), or 1
+    /// when the node list itself could not be read.
     pub failed: u64,
 }
 
@@ -727,7 +733,14 @@ pub fn cleanup_dead_nodes() -> Result<CleanupReport, TransportError> {
 fn create_node(name: &'static str, config: &EndpointConfig) -> Result<(Node<Ipc>, CleanupReport), TransportError> {
     init_iceoryx_logging(config.log_level);
     let report = if config.cleanup_dead_nodes {
-        cleanup_dead_nodes()?
+        // Listing races with other processes creating and removing nodes; a failed listing is
+        // not fatal (iceoryx2's node creation runs its own dead-node cleanup as well).
+        cleanup_dead_nodes()
+            .or_else(|_| cleanup_dead_nodes())
+            .unwrap_or(CleanupReport {
+                removed: 0,
+                failed: 1,
+            })
     } else {
         CleanupReport::default()
     };

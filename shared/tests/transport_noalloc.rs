@@ -73,6 +73,14 @@ fn measure<R>(f: impl FnOnce() -> R) -> (R, u64) {
     (r, ALLOCS.with(|a| a.get()))
 }
 
+/// Runs `f` with this thread's counter off (inside a measured section).
+fn unmeasured<R>(f: impl FnOnce() -> R) -> R {
+    let was = MEASURING.with(|m| m.replace(false));
+    let r = f();
+    MEASURING.with(|m| m.set(was));
+    r
+}
+
 // ---------------------------------------------------------------------------------------------
 // Helpers
 // ---------------------------------------------------------------------------------------------
@@ -190,6 +198,7 @@ fn controller_side(mode: WaitMode, tag: &str) {
 fn negative_control_counter_catches_an_allocation() {
     let (_, allocs) = measure(|| black_box(Box::new(black_box(42u64))));
     assert!(allocs >= 1, "the counting allocator missed a Box::new");
+    #[allow(clippy::vec_init_then_push)] // the push is the point
     let (_, allocs) = measure(|| {
         let mut v: Vec<u8> = Vec::new();
         v.push(black_box(1));
@@ -253,17 +262,18 @@ fn plant_lockstep_cycle_allocates_nothing() {
     }
 }
 
-/// Measures single iceoryx2 calls (raw API, one thread) and prints which allocate. Asserts
-/// zero for the calls the endpoints use on the hot path; only reports the others (the
-/// `WaitSet` wait is the known offender, SPEC §5).
-#[test]
-fn survey_of_iceoryx2_calls() {
+/// Measures single iceoryx2 calls (raw API, one thread) for a service flavour; returns
+/// `(call, allocations per N calls, used on the endpoints' hot path)`.
+fn survey<S: iceoryx2::service::Service>(tag: &str) -> Vec<(&'static str, u64, bool)>
+where
+    iceoryx2::port::listener::Listener<S>: iceoryx2::prelude::SynchronousMultiplexing,
+{
     use iceoryx2::prelude::*;
     rbfst_shared::transport::init_iceoryx_logging(LogLevel::Error);
-    let names = unique_names("survey");
+    let names = unique_names(tag);
     let node = NodeBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
+        .create::<S>()
         .unwrap();
     let pubsub = node
         .service_builder(&ServiceName::new(&format!("{}/raw", names.prefix())).unwrap())
@@ -281,7 +291,7 @@ fn survey_of_iceoryx2_calls() {
     let listener = event.listener_builder().create().unwrap();
     let waitset = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
+        .create::<S>()
         .unwrap();
     let _guard = waitset.attach_notification(&listener).unwrap();
 
@@ -298,11 +308,10 @@ fn survey_of_iceoryx2_calls() {
         listener.try_wait(|_| {}).unwrap();
     }
 
-    const N: u64 = 200;
-    let mut rows: Vec<(&str, u64, bool)> = Vec::new();
+    let mut rows: Vec<(&'static str, u64, bool)> = Vec::new();
     let mut row = |name: &'static str, used_on_hot_path: bool, f: &mut dyn FnMut()| {
         let (_, a) = measure(|| {
-            for _ in 0..N {
+            for _ in 0..SURVEY_N {
                 f();
             }
         });
@@ -313,9 +322,12 @@ fn survey_of_iceoryx2_calls() {
         drop(black_box(publisher.loan_uninit().unwrap()));
     });
     row("loan_uninit + write + SampleMut::send", true, &mut || send_one());
+    row("Publisher::send_copy", false, &mut || {
+        publisher.send_copy(StateSample::zeroed()).unwrap();
+    });
     row("Subscriber::receive (sample) + drop", true, &mut || {
-        send_one();
-        drop(black_box(subscriber.receive().unwrap()));
+        unmeasured(send_one);
+        drop(black_box(subscriber.receive().unwrap().unwrap()));
     });
     row("Subscriber::receive (empty)", true, &mut || {
         black_box(subscriber.receive().unwrap().is_none());
@@ -357,14 +369,26 @@ fn survey_of_iceoryx2_calls() {
         black_box(std::time::Instant::now());
         black_box(monotonic_ns());
     });
+    rows
+}
 
-    eprintln!("allocations per {N} calls (after warm-up):");
-    for (name, a, _) in &rows {
-        eprintln!("  {a:6}  {name}");
+const SURVEY_N: u64 = 200;
+
+/// Prints which iceoryx2 calls allocate, for the stock `ipc::Service` and for the endpoints'
+/// `RtIpc` (`--nocapture` to see the table). Asserts zero for every call the endpoints use on
+/// the hot path with `RtIpc`; for `ipc::Service` it only reports (its loan allocates, as does
+/// the `WaitSet` wait in both, SPEC §5).
+#[test]
+fn survey_of_iceoryx2_calls() {
+    let stock = survey::<iceoryx2::service::ipc::Service>("survey-ipc");
+    let rt = survey::<rbfst_shared::transport::RtIpc>("survey-rtipc");
+    eprintln!("allocations per {SURVEY_N} calls after warm-up:   ipc::Service   RtIpc");
+    for ((name, a_stock, _), (_, a_rt, _)) in stock.iter().zip(&rt) {
+        eprintln!("  {name:<46} {a_stock:>8} {a_rt:>8}");
     }
-    for (name, a, hot) in &rows {
+    for (name, a, hot) in &rt {
         if *hot {
-            assert_eq!(*a, 0, "{name} allocated {a} times in {N} calls");
+            assert_eq!(*a, 0, "RtIpc: {name} allocated {a} times in {SURVEY_N} calls");
         }
     }
 }

@@ -425,3 +425,27 @@ fn a_killed_plant_leaves_nothing_that_blocks_the_next_one() {
     let stamp = plant.publish_state(0, PERIOD_NS, &q_of(0), &qd_of(0), 0).unwrap();
     assert_eq!(ctrl.wait_state(WAIT).unwrap().unwrap().header.seq, stamp.seq);
 }
+
+/// `RtIpc` differs from stock `ipc::Service` only in process-local bookkeeping: a tool built on
+/// plain iceoryx2 can still watch the state service.
+#[test]
+fn a_stock_ipc_subscriber_can_watch_the_state_service() {
+    use iceoryx2::prelude::*;
+    let names = unique_names("stock-monitor");
+    let mut plant = PlantEndpoint::create(&names, &config(WaitMode::Event)).unwrap();
+    let node = NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .unwrap();
+    let service = node
+        .service_builder(&ServiceName::new(names.state()).unwrap())
+        .publish_subscribe::<StateSample>()
+        .open()
+        .unwrap();
+    let monitor = service.subscriber_builder().create().unwrap();
+    let stamp = plant.publish_state(5, PERIOD_NS, &q_of(5), &qd_of(5), 0).unwrap();
+    let s = *monitor.receive().unwrap().expect("the monitor sees the state").payload();
+    assert_eq!(s.header.seq, stamp.seq);
+    assert_eq!(s.q, q_of(5));
+    s.validate().unwrap();
+}
