@@ -70,7 +70,10 @@ fn bench_samples(c: &mut Criterion) {
 
 fn bench_pingpong(c: &mut Criterion) {
     let mut group = c.benchmark_group("pingpong");
-    for (label, mode) in [("busy_poll", WaitMode::BusyPoll), ("event", WaitMode::Event)] {
+    for (label, mode) in [
+        ("busy_poll", WaitMode::BusyPoll),
+        ("event", WaitMode::Event),
+    ] {
         let n = names(label);
         let n2 = n.clone();
         let echo = std::thread::spawn(move || {

@@ -71,9 +71,7 @@ struct Args {
 }
 
 fn usage() -> ! {
-    eprintln!(
-        "usage: pingpong [--wait event|busy] [--iterations N] [--warmup N] [--prefix P]"
-    );
+    eprintln!("usage: pingpong [--wait event|busy] [--iterations N] [--warmup N] [--prefix P]");
     std::process::exit(2)
 }
 
@@ -116,7 +114,10 @@ fn now_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
-struct Side<Tx: ZeroCopySend + core::fmt::Debug + 'static, Rx: ZeroCopySend + core::fmt::Debug + 'static> {
+struct Side<
+    Tx: ZeroCopySend + core::fmt::Debug + 'static,
+    Rx: ZeroCopySend + core::fmt::Debug + 'static,
+> {
     publisher: Publisher<S, Tx, ()>,
     notifier: Notifier<S>,
     subscriber: Subscriber<S, Rx, ()>,
@@ -126,7 +127,11 @@ struct Side<Tx: ZeroCopySend + core::fmt::Debug + 'static, Rx: ZeroCopySend + co
     _node: Node<S>,
 }
 
-fn open<Tx, Rx>(prefix: &str, tx: &str, rx: &str) -> Result<Side<Tx, Rx>, Box<dyn std::error::Error>>
+fn open<Tx, Rx>(
+    prefix: &str,
+    tx: &str,
+    rx: &str,
+) -> Result<Side<Tx, Rx>, Box<dyn std::error::Error>>
 where
     Tx: ZeroCopySend + core::fmt::Debug + 'static,
     Rx: ZeroCopySend + core::fmt::Debug + 'static,
@@ -164,7 +169,9 @@ where
     })
 }
 
-impl<Tx: ZeroCopySend + core::fmt::Debug + Copy, Rx: ZeroCopySend + core::fmt::Debug + Copy> Side<Tx, Rx> {
+impl<Tx: ZeroCopySend + core::fmt::Debug + Copy, Rx: ZeroCopySend + core::fmt::Debug + Copy>
+    Side<Tx, Rx>
+{
     fn wait_peer(&self, timeout: Duration) -> bool {
         let start = Instant::now();
         while start.elapsed() < timeout {
@@ -310,7 +317,11 @@ fn parent(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
 fn main() {
     iceoryx2::prelude::set_log_level_from_env_or(LogLevel::Error);
     let args = parse_args();
-    let result = if args.child { child(&args) } else { parent(&args) };
+    let result = if args.child {
+        child(&args)
+    } else {
+        parent(&args)
+    };
     if let Err(e) = result {
         eprintln!("pingpong: {e}");
         std::process::exit(1);

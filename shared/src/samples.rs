@@ -196,7 +196,11 @@ impl SampleHeader {
     }
 
     /// Checks `layout_version` and `kind`. Real-time safe.
-    pub const fn validate(&self, expected_kind: u32, sample: &'static str) -> Result<(), SampleError> {
+    pub const fn validate(
+        &self,
+        expected_kind: u32,
+        sample: &'static str,
+    ) -> Result<(), SampleError> {
         if self.layout_version != LAYOUT_VERSION {
             return Err(SampleError::LayoutVersion {
                 sample,
@@ -327,7 +331,13 @@ mod tests {
     #[test]
     fn type_names_are_stable() {
         // iceoryx2 compares these (with size and alignment) when a port opens a service.
-        assert_eq!(unsafe { <StateSample as ZeroCopySend>::type_name() }, "rbfst::StateSample");
-        assert_eq!(unsafe { <TorqueSample as ZeroCopySend>::type_name() }, "rbfst::TorqueSample");
+        assert_eq!(
+            unsafe { <StateSample as ZeroCopySend>::type_name() },
+            "rbfst::StateSample"
+        );
+        assert_eq!(
+            unsafe { <TorqueSample as ZeroCopySend>::type_name() },
+            "rbfst::TorqueSample"
+        );
     }
 }

@@ -158,7 +158,9 @@ mod rt_ipc {
                 len: 0,
                 blocks: [core::ptr::null_mut(); SLOTS],
             };
-            Self { bins: [EMPTY; BINS] }
+            Self {
+                bins: [EMPTY; BINS],
+            }
         }
 
         fn take(&mut self, layout: Layout) -> Option<*mut u8> {
@@ -730,7 +732,10 @@ pub fn cleanup_dead_nodes() -> Result<CleanupReport, TransportError> {
     Ok(report)
 }
 
-fn create_node(name: &'static str, config: &EndpointConfig) -> Result<(Node<Ipc>, CleanupReport), TransportError> {
+fn create_node(
+    name: &'static str,
+    config: &EndpointConfig,
+) -> Result<(Node<Ipc>, CleanupReport), TransportError> {
     init_iceoryx_logging(config.log_level);
     let report = if config.cleanup_dead_nodes {
         // Listing races with other processes creating and removing nodes; a failed listing is
@@ -861,10 +866,13 @@ impl<T: Checked> Inbox<T> {
     fn drain_latest(&mut self, accept: impl Fn(&T) -> bool) -> Result<Option<T>, TransportError> {
         let mut latest: Option<T> = None;
         loop {
-            let sample = self.subscriber.receive().map_err(|error| TransportError::Receive {
-                sample: T::NAME,
-                error,
-            })?;
+            let sample = self
+                .subscriber
+                .receive()
+                .map_err(|error| TransportError::Receive {
+                    sample: T::NAME,
+                    error,
+                })?;
             let Some(sample) = sample else { break };
             let value: T = *sample.payload();
             drop(sample);
@@ -933,10 +941,13 @@ impl<T: Checked> Outbox<T> {
     /// # Safety
     /// `write` must initialise every byte-carrying field of `*T` (padding fields included).
     unsafe fn send_with(&self, write: impl FnOnce(*mut T)) -> Result<(), TransportError> {
-        let mut sample = self.publisher.loan_uninit().map_err(|error| TransportError::Loan {
-            sample: T::NAME,
-            error,
-        })?;
+        let mut sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|error| TransportError::Loan {
+                sample: T::NAME,
+                error,
+            })?;
         let slot: &mut MaybeUninit<T> = sample.payload_mut();
         write(slot.as_mut_ptr());
         // SAFETY: the caller guarantees that `write` initialised every field.
@@ -945,10 +956,12 @@ impl<T: Checked> Outbox<T> {
             sample: T::NAME,
             error,
         })?;
-        self.notifier.notify().map_err(|error| TransportError::Notify {
-            event: self.event,
-            error,
-        })?;
+        self.notifier
+            .notify()
+            .map_err(|error| TransportError::Notify {
+                event: self.event,
+                error,
+            })?;
         Ok(())
     }
 }
@@ -998,7 +1011,11 @@ fn handshake(
 }
 
 fn list_missing(items: &[(bool, &str)]) -> Option<String> {
-    let missing: Vec<&str> = items.iter().filter(|(ok, _)| !ok).map(|(_, n)| *n).collect();
+    let missing: Vec<&str> = items
+        .iter()
+        .filter(|(ok, _)| !ok)
+        .map(|(_, n)| *n)
+        .collect();
     if missing.is_empty() {
         None
     } else {
@@ -1334,7 +1351,10 @@ impl ControllerEndpoint {
 /// (a foreign layout version, a wrong kind): publishes `sample` verbatim on the state service,
 /// bypassing the plant endpoint. Not RT-safe; not for production code.
 #[doc(hidden)]
-pub fn __publish_raw_state(plant: &PlantEndpoint, sample: &StateSample) -> Result<(), TransportError> {
+pub fn __publish_raw_state(
+    plant: &PlantEndpoint,
+    sample: &StateSample,
+) -> Result<(), TransportError> {
     let sample = *sample;
     // SAFETY: writes the whole sample.
     unsafe { plant.outbox.send_with(|p| p.write(sample)) }

@@ -11,8 +11,8 @@ use rbfst_shared::samples::{
     LAYOUT_VERSION,
 };
 use rbfst_shared::transport::{
-    ControllerEndpoint, EndpointConfig, PlantEndpoint, ServiceNames, TransportError, WaitMode,
-    __publish_raw_state, __publish_raw_torque,
+    __publish_raw_state, __publish_raw_torque, ControllerEndpoint, EndpointConfig, PlantEndpoint,
+    ServiceNames, TransportError, WaitMode,
 };
 
 /// Generous liveness bound of every wait: a failure to arrive at all, not a speed requirement.
@@ -25,7 +25,11 @@ const CHILD_PREFIX: &str = "RBFST_TRANSPORT_TEST_CHILD_PREFIX";
 fn unique_names(tag: &str) -> ServiceNames {
     static COUNTER: AtomicU32 = AtomicU32::new(0);
     let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-    ServiceNames::new(&format!("rbfst-test/roundtrip/{}-{n}-{tag}", std::process::id())).unwrap()
+    ServiceNames::new(&format!(
+        "rbfst-test/roundtrip/{}-{n}-{tag}",
+        std::process::id()
+    ))
+    .unwrap()
 }
 
 fn config(mode: WaitMode) -> EndpointConfig {
@@ -94,7 +98,10 @@ fn run_plant_lockstep(plant: &mut PlantEndpoint, n: u64) {
         assert_eq!(t.header.layout_version, LAYOUT_VERSION);
         assert_eq!(t.header.kind, KIND_TORQUE);
         assert_eq!(t.state_t_ns, stamp.t_ns, "the state stamp is echoed");
-        assert!(t.header.t_ns >= stamp.t_ns, "CLOCK_MONOTONIC is shared by both sides");
+        assert!(
+            t.header.t_ns >= stamp.t_ns,
+            "CLOCK_MONOTONIC is shared by both sides"
+        );
         assert!(t.has(torque_flags::SATURATED));
         let expected = {
             let mut s = StateSample::zeroed();
@@ -168,7 +175,12 @@ fn round_trip_two_processes() {
     let names = unique_names("processes");
     let mut plant = PlantEndpoint::create(&names, &config(WaitMode::Event)).unwrap();
     let mut child = Command::new(std::env::current_exe().unwrap())
-        .args(["child_process_entry", "--exact", "--nocapture", "--test-threads=1"])
+        .args([
+            "child_process_entry",
+            "--exact",
+            "--nocapture",
+            "--test-threads=1",
+        ])
         .env(CHILD_ROLE, "controller")
         .env(CHILD_PREFIX, names.prefix())
         .stdout(Stdio::null())
@@ -251,7 +263,10 @@ fn layout_version_mismatch_is_rejected_naming_the_field() {
     let stamp = plant
         .publish_state(1, PERIOD_NS, &q_of(1), &qd_of(1), 0)
         .unwrap();
-    assert_eq!(ctrl.wait_state(WAIT).unwrap().unwrap().header.seq, stamp.seq);
+    assert_eq!(
+        ctrl.wait_state(WAIT).unwrap().unwrap().header.seq,
+        stamp.seq
+    );
 }
 
 #[test]
@@ -272,7 +287,10 @@ fn second_plant_and_second_controller_on_same_prefix_are_refused() {
         other => panic!("expected PrefixInUse, got {other:?}"),
     }
     let msg = err.to_string();
-    assert!(msg.contains(names.prefix()) && msg.contains("in use"), "{msg}");
+    assert!(
+        msg.contains(names.prefix()) && msg.contains("in use"),
+        "{msg}"
+    );
 
     let _ctrl = ControllerEndpoint::create(&names, &config(WaitMode::Event)).unwrap();
     let err = ControllerEndpoint::create(&names, &config(WaitMode::Event)).unwrap_err();
@@ -310,8 +328,22 @@ fn two_prefixes_side_by_side_do_not_see_each_other() {
         assert_eq!((sb.tick, sb.q), (k + 1000, [2.0; 6]));
         ctrl_a.publish_torque(&sa.header, &[10.0; 6], 0, 0).unwrap();
         ctrl_b.publish_torque(&sb.header, &[20.0; 6], 0, 0).unwrap();
-        assert_eq!(plant_a.wait_torque(sa.header.seq, WAIT).unwrap().unwrap().tau, [10.0; 6]);
-        assert_eq!(plant_b.wait_torque(sb.header.seq, WAIT).unwrap().unwrap().tau, [20.0; 6]);
+        assert_eq!(
+            plant_a
+                .wait_torque(sa.header.seq, WAIT)
+                .unwrap()
+                .unwrap()
+                .tau,
+            [10.0; 6]
+        );
+        assert_eq!(
+            plant_b
+                .wait_torque(sb.header.seq, WAIT)
+                .unwrap()
+                .unwrap()
+                .tau,
+            [20.0; 6]
+        );
     }
     // Nothing crossed over: no extra samples anywhere.
     assert_eq!(ctrl_a.try_recv_latest_state().unwrap(), None);
@@ -328,7 +360,9 @@ fn controller_gets_the_newest_state_and_counts_skipped_ones() {
     let mut ctrl = ControllerEndpoint::create(&names, &config(WaitMode::Event)).unwrap();
     plant.wait_for_controller(WAIT).unwrap();
     for k in 0..3u64 {
-        plant.publish_state(k, PERIOD_NS, &q_of(k), &qd_of(k), 0).unwrap();
+        plant
+            .publish_state(k, PERIOD_NS, &q_of(k), &qd_of(k), 0)
+            .unwrap();
     }
     let s = ctrl.wait_state(WAIT).unwrap().unwrap();
     assert_eq!(s.header.seq, 2);
@@ -353,10 +387,25 @@ fn waits_time_out_with_none_and_handshake_times_out_with_what_is_missing() {
         .wait_for_controller(Duration::from_millis(20))
         .unwrap_err();
     let msg = err.to_string();
-    assert!(matches!(err, TransportError::HandshakeTimeout { peer: "controller", .. }), "{msg}");
-    assert!(msg.contains("state subscriber") && msg.contains("torque publisher"), "{msg}");
+    assert!(
+        matches!(
+            err,
+            TransportError::HandshakeTimeout {
+                peer: "controller",
+                ..
+            }
+        ),
+        "{msg}"
+    );
+    assert!(
+        msg.contains("state subscriber") && msg.contains("torque publisher"),
+        "{msg}"
+    );
     assert!(!plant.controller_connected());
-    assert_eq!(plant.wait_torque(0, Duration::from_millis(5)).unwrap(), None);
+    assert_eq!(
+        plant.wait_torque(0, Duration::from_millis(5)).unwrap(),
+        None
+    );
     assert_eq!(plant.try_recv_latest_torque().unwrap(), None);
 
     let mut ctrl = ControllerEndpoint::create(&names, &config(WaitMode::BusyPoll)).unwrap();
@@ -369,7 +418,12 @@ fn waits_time_out_with_none_and_handshake_times_out_with_what_is_missing() {
 fn a_killed_plant_leaves_nothing_that_blocks_the_next_one() {
     let names = unique_names("kill9");
     let mut child = Command::new(std::env::current_exe().unwrap())
-        .args(["child_process_entry", "--exact", "--nocapture", "--test-threads=1"])
+        .args([
+            "child_process_entry",
+            "--exact",
+            "--nocapture",
+            "--test-threads=1",
+        ])
         .env(CHILD_ROLE, "plant-then-hang")
         .env(CHILD_PREFIX, names.prefix())
         .stdout(Stdio::piped())
@@ -417,13 +471,21 @@ fn a_killed_plant_leaves_nothing_that_blocks_the_next_one() {
         },
     )
     .unwrap();
-    assert_eq!(dead_left, 0, "the killed child's node is still listed as dead");
+    assert_eq!(
+        dead_left, 0,
+        "the killed child's node is still listed as dead"
+    );
 
     // And the new plant works with a controller.
     let mut ctrl = ControllerEndpoint::create(&names, &config(WaitMode::Event)).unwrap();
     plant.wait_for_controller(WAIT).unwrap();
-    let stamp = plant.publish_state(0, PERIOD_NS, &q_of(0), &qd_of(0), 0).unwrap();
-    assert_eq!(ctrl.wait_state(WAIT).unwrap().unwrap().header.seq, stamp.seq);
+    let stamp = plant
+        .publish_state(0, PERIOD_NS, &q_of(0), &qd_of(0), 0)
+        .unwrap();
+    assert_eq!(
+        ctrl.wait_state(WAIT).unwrap().unwrap().header.seq,
+        stamp.seq
+    );
 }
 
 /// `RtIpc` differs from stock `ipc::Service` only in process-local bookkeeping: a tool built on
@@ -443,8 +505,14 @@ fn a_stock_ipc_subscriber_can_watch_the_state_service() {
         .open()
         .unwrap();
     let monitor = service.subscriber_builder().create().unwrap();
-    let stamp = plant.publish_state(5, PERIOD_NS, &q_of(5), &qd_of(5), 0).unwrap();
-    let s = *monitor.receive().unwrap().expect("the monitor sees the state").payload();
+    let stamp = plant
+        .publish_state(5, PERIOD_NS, &q_of(5), &qd_of(5), 0)
+        .unwrap();
+    let s = *monitor
+        .receive()
+        .unwrap()
+        .expect("the monitor sees the state")
+        .payload();
     assert_eq!(s.header.seq, stamp.seq);
     assert_eq!(s.q, q_of(5));
     s.validate().unwrap();
