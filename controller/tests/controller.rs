@@ -1,0 +1,280 @@
+//! The mechanics of the controllers: validation, projection, the adaptive law's sign, the
+//! super-twisting clamp, sign(0), and robustness of `step` against any input (proptest).
+
+use proptest::prelude::*;
+use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+use rbfst_controller::controller::{flags, sign, super_twisting_integral};
+use rbfst_controller::rbf::{adaptive_law_direction, project_weights, RBF_INPUTS};
+use rbfst_controller::trajectory::paper_q0;
+use rbfst_controller::{
+    ControllerKind, Gains, JointController, JointVec, Model, ParamError, RbfNetwork, Real, Reference, SlidingModeController, State, Weights, NJ,
+    TORQUE_LIMITS_NM,
+};
+
+fn runner(cases: u32) -> TestRunner {
+    TestRunner::new_with_rng(Config { cases, failure_persistence: None, ..Config::default() }, TestRng::from_seed(RngAlgorithm::ChaCha, &[11; 32]))
+}
+
+/// Centres spread over the workspace deterministically (the core takes any finite centres).
+fn centres<T: Real, const N: usize>() -> RbfNetwork<T, N> {
+    let c = core::array::from_fn(|j| core::array::from_fn(|k| T::c((((j * 7 + k * 3) % 11) as f64 - 5.0) * 0.2)));
+    RbfNetwork::new(c, T::c(1.5)).unwrap()
+}
+
+fn controller<T: Real, const N: usize>(kind: ControllerKind) -> SlidingModeController<T, N> {
+    SlidingModeController::new(kind, Model::<f64>::ur10().cast(), &Gains::default(), centres()).unwrap()
+}
+
+#[test]
+fn constructor_refuses_bad_gains_naming_field_and_value() {
+    let model: Model<f64> = Model::ur10();
+    let mk = |g: Gains| SlidingModeController::<f64, 4>::new(ControllerKind::RbfStsmc, model, &g, centres()).map(|_| ());
+    let cases: Vec<(Gains, &str)> = vec![
+        (Gains { lambda: [30.0, -1.0, 30.0, 25.0, 25.0, 40.0], ..Gains::default() }, "lambda[1] = -1"),
+        (Gains { alpha: [10.0, 10.0, f64::NAN, 25.0, 25.0, 80.0], ..Gains::default() }, "alpha[2] = NaN"),
+        (Gains { beta: [0.0, 20.0, 20.0, 50.0, 50.0, 150.0], ..Gains::default() }, "beta[0] = 0"),
+        (Gains { gamma: f64::INFINITY, ..Gains::default() }, "gamma = inf"),
+        (Gains { w_max: 0.0, ..Gains::default() }, "w_max = 0"),
+        (Gains { w_max: -5.0, ..Gains::default() }, "w_max = -5"),
+        (Gains { v_clamp: -1.0, ..Gains::default() }, "v_clamp = -1"),
+    ];
+    for (g, want) in cases {
+        let e = mk(g).unwrap_err().to_string();
+        assert!(e.starts_with(want), "error '{e}' should start with '{want}'");
+    }
+    let e = Gains::from_slices(&[1.0; 5], &[1.0; 6], &[1.0; 6], &[1.0; 6]).unwrap_err();
+    assert_eq!(e, ParamError::WrongLength { field: "lambda", expected: 6, got: 5 });
+    assert_eq!(e.to_string(), "lambda: expected 6 values, got 5");
+    assert!(RbfNetwork::<f64, 2>::new([[0.0; RBF_INPUTS]; 2], 0.0).unwrap_err().to_string().contains("b = 0"));
+    let mut c = [[0.0; RBF_INPUTS]; 2];
+    c[1][3] = f64::NAN;
+    assert_eq!(RbfNetwork::<f64, 2>::new(c, 1.0).unwrap_err().to_string(), "rbf centres[1][3] = NaN: must be finite");
+}
+
+#[test]
+fn sign_of_zero_is_zero() {
+    assert_eq!(sign(0.0f64), 0.0);
+    assert_eq!(sign(-0.0f64), 0.0);
+    assert_eq!(sign(f64::NAN), 0.0);
+    assert_eq!(sign(1e-300f64), 1.0);
+    assert_eq!(sign(-3.0f32), -1.0);
+}
+
+/// ||W||_F <= W_max after every discrete step, also when the raw step points outward.
+#[test]
+fn projection_keeps_weights_on_the_ball() {
+    let w_max = 200.0;
+    runner(3000)
+        .run(
+            &(prop::collection::vec(-1.0f64..1.0, 8 * NJ), prop::collection::vec(-1.0f64..1.0, 8 * NJ), 0.5f64..1.5, 0.0f64..1e4),
+            |(w0, y, radius, step)| {
+                // Start on, inside or outside the boundary; step along random (often outward) Y.
+                let mut w = Weights::<f64, 8>(nalgebra::SMatrix::from_column_slice(&w0));
+                let n = w.norm();
+                if n > 0.0 {
+                    w.0 *= radius * w_max / n;
+                }
+                project_weights(&mut w, w_max);
+                prop_assert!(w.norm() <= w_max);
+                let y = nalgebra::SMatrix::<f64, 8, NJ>::from_column_slice(&y);
+                let outward = (w.0.transpose() * y).trace() > 0.0;
+                w.0 += y * step;
+                let changed = project_weights(&mut w, w_max);
+                prop_assert!(w.norm() <= w_max, "||W|| = {} > W_max after an {} step", w.norm(), if outward { "outward" } else { "inward" });
+                if changed {
+                    prop_assert!(w.norm() > w_max * (1.0 - 1e-12), "projection lands on the boundary");
+                }
+                Ok(())
+            },
+        )
+        .unwrap();
+    // Non-finite weights are reset, not propagated.
+    let mut w = Weights::<f64, 2>::zeros();
+    w.0[(0, 0)] = f64::NAN;
+    project_weights(&mut w, w_max);
+    assert_eq!(w.norm(), 0.0);
+}
+
+/// The adaptive law's sign: with tau of eq. (6) containing -W^T Phi, the closed loop
+/// M0 s' = -W~^T Phi + ... gives V = 1/2 s^T M0 s + 1/2 tr(W~^T Gamma^-1 W~) the derivative
+/// V' = -s^T W~^T Phi + tr(W~^T Gamma^-1 W') (other terms aside). With W' = Gamma Phi s^T the
+/// cross term cancels exactly; with the opposite sign it doubles.
+#[test]
+fn adaptive_law_cancels_the_lyapunov_cross_term() {
+    runner(2000)
+        .run(
+            &(prop::collection::vec(-2.0f64..2.0, 5 * NJ), prop::array::uniform6(-1.0f64..1.0), prop::array::uniform5(0.0f64..1.0), 0.01f64..5.0),
+            |(wt, s, phi, gamma)| {
+                let w_tilde = nalgebra::SMatrix::<f64, 5, NJ>::from_column_slice(&wt);
+                let s = JointVec::from(s);
+                let phi = nalgebra::SVector::<f64, 5>::from(phi);
+                let y = adaptive_law_direction(gamma, &phi, &s);
+                let from_plant = -(s.transpose() * w_tilde.transpose() * phi)[(0, 0)];
+                let from_law = (w_tilde.transpose() * y).trace() / gamma;
+                prop_assert!((from_plant + from_law).abs() <= 1e-12 * (1.0 + from_plant.abs()));
+                // The opposite sign would not cancel (unless the term is zero anyway).
+                prop_assert!((from_plant - from_law).abs() >= (2.0 * from_plant.abs()) * (1.0 - 1e-9));
+                Ok(())
+            },
+        )
+        .unwrap();
+}
+
+/// In a scalar closed-form case (one joint, one node, Phi = 1, M0 = m, unknown constant
+/// force f* = w*), simulating s' = (w* - w)/m, w' = gamma s with the core's law keeps V
+/// constant up to the integration error, and drives the estimate towards w* when a
+/// damping term -k s is added: V' = -k s^2 <= 0.
+#[test]
+fn scalar_closed_loop_lyapunov_is_non_increasing() {
+    let (m, gamma, k, w_star) = (2.0, 0.5, 3.0, 1.7);
+    let mut w = 0.0f64;
+    let mut sv = 0.4f64;
+    let v = |sv: f64, w: f64| 0.5 * m * sv * sv + 0.5 * (w - w_star) * (w - w_star) / gamma;
+    let dt = 1e-4;
+    let mut v_prev = v(sv, w);
+    let mut weights = Weights::<f64, 1>::zeros();
+    for _ in 0..200_000 {
+        let phi = nalgebra::SVector::<f64, 1>::new(1.0);
+        let sj = JointVec::from([sv, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        // Semi-implicit (symplectic) Euler: the law first, then the plant with the new W.
+        weights.adapt(&phi, &sj, gamma * dt);
+        w = weights.0[(0, 0)];
+        let f_hat = weights.output(&phi)[0];
+        sv += dt * ((w_star - f_hat) / m - k * sv / m);
+        let vn = v(sv, w);
+        assert!(vn <= v_prev + 1e-12, "V increased: {v_prev} -> {vn}");
+        v_prev = vn;
+    }
+    let v0 = v(0.4, 0.0);
+    assert!(v_prev < 1e-2 * v0, "V went from {v0} only to {v_prev}");
+    assert!((w - w_star).abs() < 0.1, "w = {w}, w* = {w_star}");
+}
+
+#[test]
+fn super_twisting_integral_is_clamped() {
+    let beta = JointVec::from([20.0, 20.0, 20.0, 50.0, 50.0, 150.0]);
+    let mut v = JointVec::zeros();
+    let s = JointVec::from([1.0, -1.0, 1.0, -1.0, 0.0, 1e-9]);
+    for _ in 0..100_000 {
+        super_twisting_integral(&mut v, &beta, &s, 1e-3, 100.0);
+        assert!(v.iter().all(|x: &f64| x.abs() <= 100.0));
+    }
+    assert_eq!(v, JointVec::from([-100.0, 100.0, -100.0, 100.0, 0.0, -100.0]));
+}
+
+fn any_f64() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        4 => -4.0f64..4.0,
+        1 => Just(f64::NAN),
+        1 => Just(f64::INFINITY),
+        1 => Just(f64::NEG_INFINITY),
+        1 => Just(1e300),
+        1 => Just(-1e300),
+        1 => Just(f64::MIN_POSITIVE / 4.0),
+        1 => Just(0.0),
+    ]
+}
+
+fn vec6() -> impl Strategy<Value = [f64; NJ]> {
+    prop::array::uniform6(any_f64())
+}
+
+fn dt_strategy() -> impl Strategy<Value = f64> {
+    prop_oneof![4 => Just(1e-3), 1 => Just(0.0), 1 => Just(-1e-3), 1 => Just(1e9), 1 => Just(f64::NAN), 1 => Just(f64::INFINITY), 1 => 0.0f64..0.05]
+}
+
+/// Any input — NaN, ±inf, subnormals, 1e300, huge, zero or negative dt — gives finite torques
+/// within the limits, keeps ||W||_F <= W_max and never panics; for f32 and f64, every law.
+fn robust<T: Real, const N: usize>(cases: u32) {
+    let limits = TORQUE_LIMITS_NM;
+    runner(cases)
+        .run(&prop::collection::vec((vec6(), vec6(), vec6(), vec6(), vec6(), dt_strategy()), 1..12), |steps| {
+            for kind in ControllerKind::ALL {
+                let mut c: SlidingModeController<T, N> = controller(kind);
+                let q0 = paper_q0::<T>();
+                c.activate(T::zero(), &State { q: q0, qd: JointVec::zeros() });
+                let mut t = T::zero();
+                for (q, qd, rq, rqd, rqdd, dt) in &steps {
+                    t += T::c(*dt);
+                    let cv = |a: &[f64; NJ]| JointVec::from(a.map(T::c));
+                    let st = State { q: cv(q), qd: cv(qd) };
+                    let r = Reference { q: cv(rq), qd: cv(rqd), qdd: cv(rqdd) };
+                    let out = c.step(t, &st, &r);
+                    for i in 0..NJ {
+                        let x = out.tau[i].to_f64();
+                        prop_assert!(x.is_finite() && x.abs() <= limits[i], "{kind:?}: tau[{i}] = {x}");
+                    }
+                    prop_assert!(c.weights().norm().to_f64() <= 200.0);
+                    let bad_state = q.iter().chain(qd.iter()).any(|x| !x.is_finite());
+                    if bad_state {
+                        prop_assert!(out.report.flags & flags::FAULT_NONFINITE_STATE != 0);
+                        prop_assert!(out.report.flags & flags::SAFE_TORQUE != 0);
+                    }
+                }
+            }
+            Ok(())
+        })
+        .unwrap();
+}
+
+#[test]
+fn step_is_safe_for_any_input_f64() {
+    robust::<f64, 16>(3000);
+    robust::<f64, 120>(300);
+}
+
+#[test]
+fn step_is_safe_for_any_input_f32() {
+    robust::<f32, 16>(3000);
+    robust::<f32, 120>(300);
+}
+
+/// Out-of-range and non-finite states give the safe torque and name the fault in the flags;
+/// a state that comes back to normal is controlled again.
+#[test]
+fn faults_give_safe_torque_and_recover() {
+    let mut c: SlidingModeController<f64, 16> = controller(ControllerKind::RbfStsmc);
+    // A pose where gravity loads the shoulder (q0 of the paper points straight up).
+    let q0 = JointVec::from([0.0, -1.0, 0.5, -1.2, 0.3, 0.0]);
+    let r = Reference::at_rest(q0);
+    c.activate(0.0, &State { q: q0, qd: JointVec::zeros() });
+    let ok = c.step(0.0, &State { q: q0, qd: JointVec::zeros() }, &r);
+    assert_eq!(ok.report.flags & flags::SAFE_TORQUE, 0);
+    assert!(ok.tau.norm() > 10.0, "gravity is compensated");
+    let mut q = q0;
+    q[2] = 10.0;
+    let f = c.step(0.001, &State { q, qd: JointVec::zeros() }, &r);
+    assert_eq!(f.tau, JointVec::zeros());
+    assert_ne!(f.report.flags & flags::FAULT_OUT_OF_RANGE, 0);
+    let mut qd = JointVec::zeros();
+    qd[0] = f64::NAN;
+    let f = c.step(0.002, &State { q: q0, qd }, &r);
+    assert_ne!(f.report.flags & flags::FAULT_NONFINITE_STATE, 0);
+    let back = c.step(0.003, &State { q: q0, qd: JointVec::zeros() }, &r);
+    assert_eq!(back.report.flags & flags::SAFE_TORQUE, 0);
+    assert!((back.tau - ok.tau).norm() < 1e-9, "same state, same torque after the fault");
+    // Inactive controller: safe torque.
+    let d = c.deactivate();
+    assert_eq!(d.tau, JointVec::zeros());
+    assert_ne!(c.step(0.004, &State { q: q0, qd: JointVec::zeros() }, &r).report.flags & flags::INACTIVE, 0);
+}
+
+/// A gap in the samples (dt > dt_max) freezes v and W: no wind-up.
+#[test]
+fn gaps_freeze_the_integrators() {
+    let mut c: SlidingModeController<f64, 16> = controller(ControllerKind::RbfStsmc);
+    let q0 = paper_q0::<f64>();
+    c.activate(0.0, &State { q: q0, qd: JointVec::zeros() });
+    let mut q = q0;
+    q[0] += 0.01;
+    let r = Reference::at_rest(q0);
+    c.step(0.0, &State { q, qd: JointVec::zeros() }, &r);
+    c.step(0.001, &State { q, qd: JointVec::zeros() }, &r);
+    let (v1, w1) = (*c.v(), *c.weights());
+    assert!(v1[0] < 0.0);
+    let out = c.step(5.0, &State { q, qd: JointVec::zeros() }, &r);
+    assert_ne!(out.report.flags & flags::INTEGRATION_SKIPPED, 0);
+    assert_eq!((*c.v(), *c.weights()), (v1, w1));
+    c.step(5.001, &State { q, qd: JointVec::zeros() }, &r);
+    assert!(c.v()[0] < v1[0], "integrates again after the gap");
+}
