@@ -321,6 +321,7 @@ pub struct SlidingModeController<T: Real, const N: usize> {
     weights: Weights<T, N>,
     v: JointVec<T>,
     phi_prev: nalgebra::SVector<T, N>,
+    weight_norm: T,
     s_prev: JointVec<T>,
     t_prev: T,
     have_prev: bool,
@@ -355,6 +356,7 @@ impl<T: Real, const N: usize> SlidingModeController<T, N> {
             weights: Weights::zeros(),
             v: JointVec::zeros(),
             phi_prev: nalgebra::SVector::zeros(),
+            weight_norm: T::zero(),
             s_prev: JointVec::zeros(),
             t_prev: T::zero(),
             have_prev: false,
@@ -381,7 +383,7 @@ impl<T: Real, const N: usize> SlidingModeController<T, N> {
     fn safe(&self, flags_: u32, s: JointVec<T>, e: JointVec<T>) -> Torque<T> {
         Torque {
             tau: JointVec::zeros(),
-            report: Report { s, e, weight_norm: self.weights.norm(), saturated_mask: 0, flags: flags_ | flags::SAFE_TORQUE | flags::INTEGRATION_SKIPPED },
+            report: Report { s, e, weight_norm: self.weight_norm, saturated_mask: 0, flags: flags_ | flags::SAFE_TORQUE | flags::INTEGRATION_SKIPPED },
         }
     }
 
@@ -393,7 +395,9 @@ impl<T: Real, const N: usize> SlidingModeController<T, N> {
         if self.kind.uses_rbf() {
             // W += dt Gamma Phi s^T, then back onto the ball (the discrete eq. 8).
             self.weights.adapt(&self.phi_prev, &self.s_prev, self.gamma * dt);
-            return project_weights(&mut self.weights, self.w_max);
+            let projected = project_weights(&mut self.weights, self.w_max);
+            self.weight_norm = self.weights.norm();
+            return projected;
         }
         false
     }
@@ -403,6 +407,7 @@ impl<T: Real, const N: usize> JointController<T> for SlidingModeController<T, N>
     fn activate(&mut self, t: T, _state: &State<T>) {
         self.active = true;
         self.weights = Weights::zeros();
+        self.weight_norm = T::zero();
         self.v = JointVec::zeros();
         self.phi_prev = nalgebra::SVector::zeros();
         self.s_prev = JointVec::zeros();
@@ -454,8 +459,12 @@ impl<T: Real, const N: usize> JointController<T> for SlidingModeController<T, N>
             ControllerKind::Rbf => JointVec::zeros(),
         };
         // RBF term W^T Phi(x), x = [q, qd].
-        let phi = self.rbf.activations(&state.q, &state.qd);
-        let f_hat = if self.kind.uses_rbf() { self.weights.output(&phi) } else { JointVec::zeros() };
+        let (phi, f_hat) = if self.kind.uses_rbf() {
+            let phi = self.rbf.activations(&state.q, &state.qd);
+            (phi, self.weights.output(&phi))
+        } else {
+            (nalgebra::SVector::zeros(), JointVec::zeros())
+        };
         // eq. (6): tau = M0 (qdd_d - Lambda ed + u) + C0 qd + G0 - W^T Phi
         let acc = r.qdd - self.lambda.component_mul(&ed) + u;
         let tau_raw = m0 * acc + nle - f_hat;
@@ -479,7 +488,7 @@ impl<T: Real, const N: usize> JointController<T> for SlidingModeController<T, N>
         if mask != 0 {
             out_flags |= flags::SATURATED;
         }
-        Torque { tau, report: Report { s, e, weight_norm: self.weights.norm(), saturated_mask: mask, flags: out_flags } }
+        Torque { tau, report: Report { s, e, weight_norm: self.weight_norm, saturated_mask: mask, flags: out_flags } }
     }
 
     fn deactivate(&mut self) -> Torque<T> {

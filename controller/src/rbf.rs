@@ -12,6 +12,8 @@ pub const RBF_INPUTS: usize = 2 * NJ;
 #[derive(Clone, Debug, PartialEq)]
 pub struct RbfNetwork<T: Real, const N: usize> {
     centres: [[T; RBF_INPUTS]; N],
+    /// The same centres, coordinate-major (`[k][j]`), so that the distance loop vectorises.
+    centres_by_coord: [[T; N]; RBF_INPUTS],
     width: T,
     neg_inv_2b2: T,
 }
@@ -57,7 +59,8 @@ impl<T: Real, const N: usize> RbfNetwork<T, N> {
                 }
             }
         }
-        Ok(RbfNetwork { centres, width, neg_inv_2b2: -T::one() / (T::c(2.0) * width * width) })
+        let centres_by_coord = core::array::from_fn(|k| core::array::from_fn(|j| centres[j][k]));
+        Ok(RbfNetwork { centres, centres_by_coord, width, neg_inv_2b2: -T::one() / (T::c(2.0) * width * width) })
     }
     /// The centres c_j.
     pub fn centres(&self) -> &[[T; RBF_INPUTS]; N] {
@@ -75,15 +78,16 @@ impl<T: Real, const N: usize> RbfNetwork<T, N> {
             x[i] = q[i];
             x[NJ + i] = qd[i];
         }
-        SVector::from_fn(|j, _| {
-            let c = &self.centres[j];
-            let mut d2 = T::zero();
-            for k in 0..RBF_INPUTS {
-                let d = x[k] - c[k];
-                d2 += d * d;
+        // ||x - c_j||^2 for all j, one coordinate at a time (vectorises across nodes).
+        let mut d2 = [T::zero(); N];
+        for k in 0..RBF_INPUTS {
+            let (xk, ck) = (x[k], &self.centres_by_coord[k]);
+            for j in 0..N {
+                let d = xk - ck[j];
+                d2[j] += d * d;
             }
-            (d2 * self.neg_inv_2b2).exp_()
-        })
+        }
+        SVector::from_fn(|j, _| (d2[j] * self.neg_inv_2b2).exp_nonpositive())
     }
 }
 

@@ -18,7 +18,34 @@ pub trait Real: RealField + Copy + core::fmt::Debug + Default {
     fn sqrt_(self) -> Self;
     /// `(sin, cos)` in one call, through libm.
     fn sin_cos_(self) -> (Self, Self);
+    /// `exp(x)` for `x <= 0` (the Gaussian basis), branch-free so that loops over the RBF
+    /// nodes vectorise: Cody-Waite reduction `x = k ln2 + r`, |r| <= ln2/2, a Taylor
+    /// polynomial (degree 13 in f64, 7 in f32: truncation below one ulp), and `2^k` built
+    /// from the exponent bits. Arguments whose result would be subnormal give 0, and so does
+    /// NaN (the basis of a non-finite input is 0). Agrees with libm's `exp` to a few ulps (tested).
+    fn exp_nonpositive(self) -> Self;
 }
+
+/// 1/i! for i = 0..=13.
+const EXP_TAYLOR_F64: [f64; 14] = [
+    1.0,
+    1.0,
+    0.5,
+    1.0 / 6.0,
+    1.0 / 24.0,
+    1.0 / 120.0,
+    1.0 / 720.0,
+    1.0 / 5_040.0,
+    1.0 / 40_320.0,
+    1.0 / 362_880.0,
+    1.0 / 3_628_800.0,
+    1.0 / 39_916_800.0,
+    1.0 / 479_001_600.0,
+    1.0 / 6_227_020_800.0,
+];
+
+/// 1/i! for i = 0..=7.
+const EXP_TAYLOR_F32: [f32; 8] = [1.0, 1.0, 0.5, 1.0 / 6.0, 1.0 / 24.0, 1.0 / 120.0, 1.0 / 720.0, 1.0 / 5_040.0];
 
 impl Real for f64 {
     #[inline(always)]
@@ -44,6 +71,44 @@ impl Real for f64 {
     #[inline(always)]
     fn sin_cos_(self) -> (Self, Self) {
         libm::sincos(self)
+    }
+    #[inline(always)]
+    fn exp_nonpositive(self) -> Self {
+        const LN2_HI: f64 = 6.931_471_803_691_238_2e-1;
+        const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+        const LOG2E: f64 = core::f64::consts::LOG2_E;
+        // Below ln(MIN_POSITIVE) the result would be subnormal: flush to 0.
+        // NaN and +x map into the range by max/min (NaN -> -745 -> 0), no branches.
+        const LN_MIN_POSITIVE: f64 = -708.396_418_532_264_1;
+        const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52: adding it rounds to an integer
+        let x = self.max(-745.0).min(0.0);
+        let xc = x.max(LN_MIN_POSITIVE);
+        let t = xc * LOG2E + MAGIC;
+        let kf = t - MAGIC;
+        let k = t.to_bits().wrapping_sub(MAGIC.to_bits()); // k in two's complement
+        let r = (xc - kf * LN2_HI) - kf * LN2_LO;
+        // 1 + r + r^2/2! + ... + r^13/13! by Estrin's scheme (short dependency chains).
+        let (r2, c) = (r * r, &EXP_TAYLOR_F64);
+        let r4 = r2 * r2;
+        let r8 = r4 * r4;
+        let a0 = c[0] + c[1] * r;
+        let a1 = c[2] + c[3] * r;
+        let a2 = c[4] + c[5] * r;
+        let a3 = c[6] + c[7] * r;
+        let a4 = c[8] + c[9] * r;
+        let a5 = c[10] + c[11] * r;
+        let a6 = c[12] + c[13] * r;
+        let b0 = a0 + a1 * r2;
+        let b1 = a2 + a3 * r2;
+        let b2 = a4 + a5 * r2;
+        let p = (b0 + b1 * r4) + (b2 + a6 * r4) * r8;
+        let scale = f64::from_bits(k.wrapping_add(1023) << 52);
+        let y = p * scale;
+        if x < LN_MIN_POSITIVE {
+            0.0
+        } else {
+            y
+        }
     }
 }
 
@@ -71,5 +136,29 @@ impl Real for f32 {
     #[inline(always)]
     fn sin_cos_(self) -> (Self, Self) {
         libm::sincosf(self)
+    }
+    #[inline(always)]
+    fn exp_nonpositive(self) -> Self {
+        const LN2_HI: f32 = 6.931_457_5e-1;
+        const LN2_LO: f32 = 1.428_606_8e-6;
+        const LOG2E: f32 = core::f32::consts::LOG2_E;
+        const LN_MIN_POSITIVE: f32 = -87.336_54;
+        const MAGIC: f32 = 12_582_912.0; // 1.5 * 2^23
+        let x = self.max(-104.0).min(0.0);
+        let xc = x.max(LN_MIN_POSITIVE);
+        let t = xc * LOG2E + MAGIC;
+        let kf = t - MAGIC;
+        let k = t.to_bits().wrapping_sub(MAGIC.to_bits());
+        let r = (xc - kf * LN2_HI) - kf * LN2_LO;
+        let (r2, c) = (r * r, &EXP_TAYLOR_F32);
+        let r4 = r2 * r2;
+        let p = ((c[0] + c[1] * r) + (c[2] + c[3] * r) * r2) + ((c[4] + c[5] * r) + (c[6] + c[7] * r) * r2) * r4;
+        let scale = f32::from_bits(k.wrapping_add(127) << 23);
+        let y = p * scale;
+        if x < LN_MIN_POSITIVE {
+            0.0
+        } else {
+            y
+        }
     }
 }

@@ -278,3 +278,31 @@ fn gaps_freeze_the_integrators() {
     c.step(5.001, &State { q, qd: JointVec::zeros() }, &r);
     assert!(c.v()[0] < v1[0], "integrates again after the gap");
 }
+
+/// The branch-free exp of the basis agrees with libm to a few ulps over its whole range.
+#[test]
+fn fast_exp_matches_libm() {
+    let mut worst64: f64 = 0.0;
+    let mut worst32: f32 = 0.0;
+    for i in 0..200_000 {
+        let x = -(i as f64) * 750.0 / 200_000.0;
+        let (a, b) = (x.exp_nonpositive(), libm::exp(x));
+        if b >= f64::MIN_POSITIVE {
+            let rel = ((a - b) / b).abs();
+            assert!(rel < 4.0 * f64::EPSILON, "exp({x}) = {a:e}, libm {b:e}");
+            worst64 = worst64.max(rel);
+        } else {
+            assert!(a <= f64::MIN_POSITIVE);
+        }
+        let xf = (x as f32).max(-90.0);
+        let (c, d) = (xf.exp_nonpositive(), libm::expf(xf));
+        if d >= f32::MIN_POSITIVE {
+            worst32 = worst32.max(((c - d) / d).abs());
+        }
+    }
+    assert!(worst64 < 4.0 * f64::EPSILON, "f64 relative error {worst64:e}");
+    assert!(worst32 < 4.0 * f32::EPSILON, "f32 relative error {worst32:e}");
+    assert_eq!(f64::NAN.exp_nonpositive(), 0.0);
+    assert_eq!(0.0f64.exp_nonpositive(), 1.0);
+    assert_eq!(f64::NEG_INFINITY.exp_nonpositive(), 0.0);
+}
