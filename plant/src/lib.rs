@@ -126,3 +126,4 @@ impl Plant {
         StepReport { applied_nm: applied, saturated, diverged: true }
     }
 }
+pub mod rt;

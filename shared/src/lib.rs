@@ -5,3 +5,4 @@ pub mod transport;
 pub mod plant_config;
 pub mod scenario;
 pub mod metrics;
+pub mod rt;

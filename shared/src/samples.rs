@@ -141,14 +141,18 @@ pub struct TorqueSample {
     /// `header.t_ns` of the state answered (the plant's stamp echoed back), ns. Lets the plant
     /// compute the cycle latency `now - state_t_ns` without keeping a table of its own.
     pub state_t_ns: u64,
+    /// Sliding variable s of eq. (4) at the state answered, rad/s (for the plant's metrics).
+    pub s: [f64; JOINTS],
+    /// ||W||_F of the RBF weights after this step (0 for laws without RBF).
+    pub weight_norm: f64,
 }
 
-// Layout pinned at compile time: 24 + 8 + 8 + 48 + 48 + 4 + 4 = 144; 24 + 48 + 4 + 4 + 8 + 8 = 96.
+// Layout pinned at compile time: 24 + 8 + 8 + 48 + 48 + 4 + 4 = 144; 24 + 48 + 4 + 4 + 8 + 8 + 48 + 8 = 152.
 const _: () = assert!(core::mem::size_of::<SampleHeader>() == 24);
 const _: () = assert!(core::mem::align_of::<SampleHeader>() == 8);
 const _: () = assert!(core::mem::size_of::<StateSample>() == 144);
 const _: () = assert!(core::mem::align_of::<StateSample>() == 8);
-const _: () = assert!(core::mem::size_of::<TorqueSample>() == 96);
+const _: () = assert!(core::mem::size_of::<TorqueSample>() == 152);
 const _: () = assert!(core::mem::align_of::<TorqueSample>() == 8);
 const _: () = assert!(core::mem::offset_of!(StateSample, header) == 0);
 const _: () = assert!(core::mem::offset_of!(TorqueSample, header) == 0);
@@ -265,6 +269,8 @@ impl TorqueSample {
             _pad: 0,
             compute_ns: 0,
             state_t_ns: 0,
+            s: [0.0; JOINTS],
+            weight_norm: 0.0,
         }
     }
 

@@ -1308,6 +1308,21 @@ impl ControllerEndpoint {
         flags: u32,
         compute_ns: u64,
     ) -> Result<u64, TransportError> {
+        self.publish_torque_report(answers, tau, &[0.0; JOINTS], 0.0, flags, compute_ns)
+    }
+
+    /// [`ControllerEndpoint::publish_torque`] with the controller's report: the sliding
+    /// variable s (rad/s) and ||W||_F, which the plant uses for its tracking metrics.
+    /// Real-time safe.
+    pub fn publish_torque_report(
+        &mut self,
+        answers: &SampleHeader,
+        tau: &[f64; JOINTS],
+        s: &[f64; JOINTS],
+        weight_norm: f64,
+        flags: u32,
+        compute_ns: u64,
+    ) -> Result<u64, TransportError> {
         let seq = answers.seq;
         let state_t_ns = answers.t_ns;
         let t_ns = monotonic_ns();
@@ -1325,6 +1340,8 @@ impl ControllerEndpoint {
                 addr_of_mut!((*p)._pad).write(0);
                 addr_of_mut!((*p).compute_ns).write(compute_ns);
                 addr_of_mut!((*p).state_t_ns).write(state_t_ns);
+                addr_of_mut!((*p).s).write(*s);
+                addr_of_mut!((*p).weight_norm).write(weight_norm);
             })?;
         }
         Ok(t_ns)

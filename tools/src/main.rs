@@ -6,6 +6,8 @@ use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
 mod cmd_dynamics;
+mod cmd_reproduce;
+mod cmd_run;
 mod cmd_sim;
 
 
@@ -32,8 +34,12 @@ enum Cmd {
     },
     /// Print M, nle, g, tau and the tool0 pose at one state, as JSON.
     Dynamics(cmd_dynamics::Args),
+    /// The main job: plant and controller as two processes over iceoryx2.
+    Run(cmd_run::Args),
     /// The experiment in one process, as fast as the machine allows.
     Sim(cmd_sim::Args),
+    /// Every experiment of the paper: tables 1-2, the sweeps of figs. 3-4, figs. 3-10, REPORT.md.
+    Reproduce(cmd_reproduce::Args),
 }
 
 fn main() {
@@ -60,5 +66,7 @@ fn run() -> Result<()> {
         }
         Cmd::Dynamics(a) => cmd_dynamics::run(a),
         Cmd::Sim(a) => cmd_sim::run(a),
+        Cmd::Run(a) => cmd_run::run(a),
+        Cmd::Reproduce(a) => cmd_reproduce::run(a),
     }
 }

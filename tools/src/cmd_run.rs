@@ -1,0 +1,197 @@
+//! `rbfst run`: the main job. Starts the plant and the controller as two processes under a
+//! fresh iceoryx2 prefix, runs the point-to-point motion in real time (or lockstep), prints
+//! the tracking table and the loop statistics, writes the summary JSON, and stops both
+//! cleanly — also on Ctrl-C and when either dies.
+
+use anyhow::{bail, Context, Result};
+use rbfst_shared::metrics::TrackingReport;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+/// Arguments of `rbfst run`.
+#[derive(clap::Args, Clone)]
+pub struct Args {
+    /// Run length, s (default: the trajectory's 10 s).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// rbf-stsmc | smc | rbf | stsmc
+    #[arg(long, default_value = "rbf-stsmc")]
+    pub controller: String,
+    /// quintic | sine | PATH.csv
+    #[arg(long, default_value = "quintic")]
+    pub trajectory: String,
+    /// Lockstep: the plant waits for each torque (bit-exact with `rbfst sim`).
+    #[arg(long)]
+    pub lockstep: bool,
+    /// Write the summary JSON here.
+    #[arg(long)]
+    pub summary: Option<PathBuf>,
+    /// Busy-poll instead of blocking on events (both processes).
+    #[arg(long)]
+    pub busy_poll: bool,
+    /// Tick period, ns.
+    #[arg(long, default_value_t = 1_000_000)]
+    pub period_ns: u64,
+    /// iceoryx2 service prefix (default: a fresh one per run).
+    #[arg(long)]
+    pub prefix: Option<String>,
+    /// Do not ask for SCHED_FIFO, mlockall or pinning.
+    #[arg(long)]
+    pub no_rt: bool,
+    /// Write a CSV trace of every tick here.
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+    /// Print the processes' status lines each second.
+    #[arg(long)]
+    pub verbose: bool,
+    /// Consecutive misses before the plant's safe state.
+    #[arg(long, default_value_t = 10)]
+    pub miss_limit: u32,
+}
+
+/// Directory holding the `plant` and `controller` binaries: beside this executable.
+pub fn sibling_binary(name: &str) -> Result<PathBuf> {
+    let exe = std::env::current_exe().context("locating rbfst")?;
+    let dir = exe.parent().context("rbfst has no directory")?;
+    for d in [dir.to_path_buf(), dir.join("..")] {
+        let p = d.join(name);
+        if p.is_file() {
+            return Ok(p);
+        }
+    }
+    bail!("cannot find the '{name}' binary beside {} (build the workspace: cargo build --release)", exe.display())
+}
+
+struct Kids {
+    plant: Option<Child>,
+    controller: Option<Child>,
+}
+
+impl Drop for Kids {
+    fn drop(&mut self) {
+        for c in [self.plant.as_mut(), self.controller.as_mut()].into_iter().flatten() {
+            if let Ok(None) = c.try_wait() {
+                // SIGTERM first so the process can leave its shared memory clean.
+                // SAFETY: plain kill(2) on our own child.
+                unsafe {
+                    libc::kill(c.id() as i32, libc::SIGTERM);
+                }
+                let t0 = Instant::now();
+                while t0.elapsed() < Duration::from_secs(2) {
+                    if let Ok(Some(_)) = c.try_wait() {
+                        break;
+                    }
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+        }
+    }
+}
+
+fn describe(s: ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (s.code(), s.signal()) {
+        (Some(c), _) => format!("exit code {c}"),
+        (None, Some(sig)) => format!("signal {sig}"),
+        _ => "unknown status".into(),
+    }
+}
+
+/// Runs the two processes; returns the plant's summary JSON.
+pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value> {
+    let prefix = a.prefix.clone().unwrap_or_else(|| format!("rbfst_run_{}", std::process::id()));
+    let plant_bin = sibling_binary("plant")?;
+    let ctrl_bin = sibling_binary("controller")?;
+    let quiet = !a.verbose;
+    let mut pc = Command::new(&plant_bin);
+    pc.args(["--prefix", &prefix, "--trajectory", &a.trajectory, "--controller", &a.controller, "--period-ns", &a.period_ns.to_string()])
+        .args(["--miss-limit", &a.miss_limit.to_string()])
+        .arg("--summary")
+        .arg(summary_path);
+    if let Some(d) = a.duration {
+        pc.args(["--duration", &d.to_string()]);
+    }
+    if let Some(t) = &a.trace {
+        pc.arg("--trace").arg(t);
+    }
+    let mut cc = Command::new(&ctrl_bin);
+    cc.args(["--prefix", &prefix, "--controller", &a.controller, "--trajectory", &a.trajectory, "--period-ns", &a.period_ns.to_string()]);
+    if a.lockstep {
+        pc.arg("--lockstep");
+    }
+    for c in [&mut pc, &mut cc] {
+        if a.busy_poll {
+            c.arg("--busy-poll");
+        }
+        if a.no_rt {
+            c.args(["--no-rt", "--no-pin"]);
+        }
+        if quiet {
+            c.arg("--quiet");
+        }
+        c.stdin(Stdio::null());
+    }
+    let mut kids = Kids { plant: None, controller: None };
+    kids.controller = Some(cc.spawn().with_context(|| format!("starting {}", ctrl_bin.display()))?);
+    kids.plant = Some(pc.spawn().with_context(|| format!("starting {}", plant_bin.display()))?);
+    rbfst_shared::rt::install_stop_handler();
+    loop {
+        if rbfst_shared::rt::STOP.load(std::sync::atomic::Ordering::SeqCst) {
+            drop(kids);
+            bail!("interrupted: both processes stopped");
+        }
+        if let Some(s) = kids.plant.as_mut().unwrap().try_wait()? {
+            kids.plant = None;
+            if !s.success() {
+                bail!("the plant stopped with {}", describe(s));
+            }
+            // The controller ends on END_OF_RUN; give it a moment.
+            let c = kids.controller.as_mut().unwrap();
+            let t0 = Instant::now();
+            while t0.elapsed() < Duration::from_secs(3) {
+                if c.try_wait()?.is_some() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            if let Some(s) = c.try_wait()? {
+                kids.controller = None;
+                if !s.success() {
+                    bail!("the controller stopped with {}", describe(s));
+                }
+            }
+            break;
+        }
+        if let Some(s) = kids.controller.as_mut().unwrap().try_wait()? {
+            kids.controller = None;
+            bail!("the controller died ({}) before the run ended; the plant was stopped", describe(s));
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    drop(kids);
+    let text = std::fs::read_to_string(summary_path).with_context(|| format!("reading the plant's summary {}", summary_path.display()))?;
+    Ok(serde_json::from_str(&text)?)
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let tmp = std::env::temp_dir().join(format!("rbfst-run-{}.json", std::process::id()));
+    let summary_path = a.summary.clone().unwrap_or(tmp.clone());
+    let v = run_processes(&a, &summary_path)?;
+    let report: TrackingReport = serde_json::from_value(v.clone()).context("plant summary")?;
+    rbfst_tools::table::print_tracking(&report);
+    let p = |k: &str| -> String {
+        let o = &v[k];
+        format!("p50 {:>8.2}  p90 {:>8.2}  p99 {:>8.2}  p99.9 {:>8.2}  max {:>8.2}", o["p50"].as_f64().unwrap_or(0.0), o["p90"].as_f64().unwrap_or(0.0), o["p99"].as_f64().unwrap_or(0.0), o["p999"].as_f64().unwrap_or(0.0), o["max"].as_f64().unwrap_or(0.0))
+    };
+    println!("loop ({}, {} wait): {} cycles, {} deadline misses", if a.lockstep { "lockstep" } else { "real time" }, if a.busy_poll { "busy" } else { "event" }, v["cycles"], v["deadline_misses"]);
+    println!("  latency  [µs]  {}", p("latency_us"));
+    println!("  compute  [µs]  {}", p("compute_us"));
+    println!("  wake-up lateness [µs]  {}", p("jitter_us"));
+    if a.summary.is_none() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    Ok(())
+}
