@@ -2,6 +2,7 @@
 //! one-process simulation, metrics tables, the paper's experiments and plots.
 
 pub mod plots;
+pub mod reproduce;
 pub mod sim;
 pub mod table;
 pub mod urdf;
