@@ -337,6 +337,11 @@ fn sig3(v: f64) -> String {
     }
 }
 
+/// Escapes a Markdown table cell.
+fn md(s: &str) -> String {
+    s.replace('|', "\\|")
+}
+
 fn pct(v: f64) -> String {
     format!("{v:.1} %")
 }
@@ -927,7 +932,7 @@ pub fn report_markdown(o: &Outcome, tables: &[Table], figures: &[String]) -> Res
     let _ = writeln!(w, "| # | claim | criterion | ours | holds |");
     let _ = writeln!(w, "| --- | --- | --- | --- | --- |");
     for c in &cl {
-        let _ = writeln!(w, "| {} | {} | {} | {} | {} |", c.id, c.statement, c.criterion, c.measured, if c.holds { "**yes**" } else { "**NO**" });
+        let _ = writeln!(w, "| {} | {} | {} | {} | {} |", c.id, md(&c.statement), md(&c.criterion), md(&c.measured), if c.holds { "**yes**" } else { "**NO**" });
     }
     let n_hold = cl.iter().filter(|c| c.holds).count();
     let _ = writeln!(w, "\n{n_hold} of {} parts hold. `tools/tests/claims.rs` asserts the same criteria.\n", cl.len());
@@ -951,7 +956,7 @@ pub fn report_markdown(o: &Outcome, tables: &[Table], figures: &[String]) -> Res
     let _ = writeln!(w, "## The numbers of §4.2 (Figs. 5-9), quintic\n");
     let _ = writeln!(w, "| figure | quantity | controller | joint | paper | ours |\n| --- | --- | --- | --- | ---: | ---: |");
     let row = |w: &mut String, fig: &str, qty: &str, ctrl: &str, j: &str, pv: f64, ov: f64| {
-        let _ = writeln!(w, "| {fig} | {qty} | {ctrl} | {j} | {pv} | {} |", sci(ov));
+        let _ = writeln!(w, "| {fig} | {} | {ctrl} | {j} | {pv} | {} |", md(qty), sci(ov));
     };
     for (i, j) in [3usize, 4, 5].iter().enumerate() {
         row(w, "5a", "ss |e| [rad]", "RBF", J[*j], paper::SS_RBF_J456[i], rbf.joints.ss_abs_error[*j]);
@@ -971,11 +976,11 @@ pub fn report_markdown(o: &Outcome, tables: &[Table], figures: &[String]) -> Res
     for (i, j) in [3usize, 4, 5].iter().enumerate() {
         row(w, "6", "max |s| [rad/s]", "SMC", J[*j], paper::MAX_S_SMC_J456[i], smc.joints.max_abs_s[*j]);
     }
-    let _ = writeln!(w, "| 6 | reduction of peak |s| J5, RBF-STSMC vs SMC | | J5 | 88 % | {} |", pct(100.0 * (1.0 - rs.joints.max_abs_s[4] / smc.joints.max_abs_s[4])));
+    let _ = writeln!(w, "| 6 | reduction of peak \\|s\\|, RBF-STSMC vs SMC | | J5 | 88 % | {} |", pct(100.0 * (1.0 - rs.joints.max_abs_s[4] / smc.joints.max_abs_s[4])));
     for (name, pv) in paper::PEAK_TORQUE_J2 {
         let k = ControllerKind::from_name(name).ok_or_else(|| anyhow!("{name}"))?;
         let r = q(k)?;
-        let _ = writeln!(w, "| 7 | peak |tau| [N m] | {} | J2 | {pv} | {:.2} |", dn(k), r.joints.peak_torque[1]);
+        let _ = writeln!(w, "| 7 | peak \\|tau\\| [N m] | {} | J2 | {pv} | {:.2} |", dn(k), r.joints.peak_torque[1]);
     }
     for (name, pv) in paper::WEIGHT_NORM_FINAL {
         let k = ControllerKind::from_name(name).ok_or_else(|| anyhow!("{name}"))?;
@@ -1126,7 +1131,7 @@ pub fn report_markdown(o: &Outcome, tables: &[Table], figures: &[String]) -> Res
     let _ = writeln!(
         w,
         "4. **What the RBF network contributes: {}.** The STSMC ablation (super-twisting alone, same gains, no network; not in the \
-         paper) gives an ITAE sum of {} rad s² against RBF-STSMC's {} (RBF-STSMC {:+.1} %), per-joint RMSE within {:.1} % of \
+         paper) gives an ITAE sum of {} rad s² against RBF-STSMC's {} (RBF-STSMC's is {:.1} % {}), per-joint RMSE within {:.1} % of \
          RBF-STSMC's, and on the sinusoid a mean RMSE of {} against RBF-STSMC's {} rad. RBF-STSMC's ||W||_F reaches at most {} \
          (final {}; the paper: 0.12 after a 3.7 s transient; ours is within 2 % of its final value from t = {:.1} s on), so its \
          network output is at most ||W||_F·√N = {:.3} N m on any joint, {} the {} N m disturbance amplitude. With Gamma = {} and |s| \
@@ -1136,7 +1141,8 @@ pub fn report_markdown(o: &Outcome, tables: &[Table], figures: &[String]) -> Res
         if negligible { "on this model, nothing measurable" } else { "measurable on this model (see the numbers)" },
         sci(sa),
         sci(a),
-        itae_diff,
+        itae_diff.abs(),
+        if itae_diff <= 0.0 { "lower" } else { "higher" },
         100.0 * rel_rmse,
         sci(mean(&sst.joints.rmse)),
         sci(mean(&ssr.joints.rmse)),
@@ -1165,7 +1171,7 @@ pub fn report_markdown(o: &Outcome, tables: &[Table], figures: &[String]) -> Res
         "5. **The baselines.** Our pure RBF keeps the nominal feedforward of eq. (6), M0(qdd_d - Lambda ed) + C0 qd + G0; with the URDF \
          model it tracks with a largest RMSE of {} rad on the quintic (steady-state |e| J4-J6 {}, {}, {} rad against the paper's 0.7108, \
          0.8159, 0.4795) and a mean RMSE of {} rad on the sinusoid against the paper's {:.2} (whose joints 4 and 6, RMSE 9.6 and 13.0 rad, \
-         turned more than a full revolution away). Our SMC, u = -K sign(s) with K = alpha entering as M0 u (SPEC §2), has a J5 \
+         turned more than a full revolution away). Our SMC, u = -K sign(s) with K = {} entering as M0 u (SPEC §2), has a J5 \
          steady-state error of {} rad against the paper's 0.0077, and chatters as SPEC §2 expects: its mean torque step on joint 2 is {} \
          N m against RBF-STSMC's {} N m, and the switching raises its peak |tau_2| to {:.1} N m ({:.1}x RBF-STSMC's), where the paper \
          reports 62.13 N m, about the same as its other two controllers. The paper does not quantify chattering.",
@@ -1175,6 +1181,7 @@ pub fn report_markdown(o: &Outcome, tables: &[Table], figures: &[String]) -> Res
         sci(rbf.joints.ss_abs_error[5]),
         sci(mean(&rbf_sine.joints.rmse)),
         paper_rbf_sine,
+        if g.smc_gain == g.alpha { "alpha".to_string() } else { vec_str(&g.smc_gain) },
         sci(smc.joints.ss_abs_error[4]),
         sci(smc.joints.chattering[1]),
         sci(rs.joints.chattering[1]),
