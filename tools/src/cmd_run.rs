@@ -48,6 +48,9 @@ pub struct Args {
     /// Consecutive misses before the plant's safe state.
     #[arg(long, default_value_t = 10)]
     pub miss_limit: u32,
+    /// Over RTDE instead: plant as a UR RTDE server (500 Hz) <-> TCP <-> rbfst rtde-bridge <-> iceoryx2 <-> controller.
+    #[arg(long)]
+    pub via_rtde: bool,
 }
 
 /// Directory holding the `plant` and `controller` binaries: beside this executable.
@@ -167,6 +170,24 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
         }
         if let Some(s) = kids.controller.as_mut().unwrap().try_wait()? {
             kids.controller = None;
+            // A controller that ended cleanly saw END_OF_RUN: the plant is finishing too.
+            if s.success() {
+                let p = kids.plant.as_mut().unwrap();
+                let t0 = Instant::now();
+                while t0.elapsed() < Duration::from_secs(5) {
+                    if let Some(ps) = p.try_wait()? {
+                        kids.plant = None;
+                        if !ps.success() {
+                            bail!("the plant stopped with {}", describe(ps));
+                        }
+                        break;
+                    }
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+                if kids.plant.is_none() {
+                    break;
+                }
+            }
             bail!("the controller died ({}) before the run ended; the plant was stopped", describe(s));
         }
         std::thread::sleep(Duration::from_millis(20));
@@ -177,6 +198,9 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
 }
 
 pub fn run(a: Args) -> Result<()> {
+    if a.via_rtde {
+        return crate::cmd_bridge::run_via_rtde(&a);
+    }
     let tmp = std::env::temp_dir().join(format!("rbfst-run-{}.json", std::process::id()));
     let summary_path = a.summary.clone().unwrap_or(tmp.clone());
     let v = run_processes(&a, &summary_path)?;

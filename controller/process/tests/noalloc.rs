@@ -1,0 +1,132 @@
+//! The controller process's real loop (receive, step, loan, write, send, statistics push)
+//! allocates nothing after start-up: a counting global allocator over thousands of real
+//! iceoryx2 cycles against a plant thread, with a negative control proving the counter
+//! catches an allocation.
+
+use rbfst_controller::{ControllerKind, Gains, JointController, Quintic, Trajectory};
+use rbfst_controller_process::{control_loop, CycleRecord, LoopCounters, LoopExit};
+use rbfst_shared::samples::state_flags;
+use rbfst_shared::scenario::build_controller;
+use rbfst_shared::transport::{ControllerEndpoint, EndpointConfig, PlantEndpoint, ServiceNames, WaitMode};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+struct CountingAlloc;
+
+thread_local! {
+    static MEASURING: Cell<bool> = const { Cell::new(false) };
+    static ALLOCS: Cell<u64> = const { Cell::new(0) };
+}
+
+fn note() {
+    let _ = MEASURING.try_with(|m| {
+        if m.get() {
+            let _ = ALLOCS.try_with(|a| a.set(a.get() + 1));
+        }
+    });
+}
+
+unsafe impl GlobalAlloc for CountingAlloc {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn alloc_zeroed(&self, l: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc_zeroed(l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        note();
+        unsafe { System.realloc(p, l, n) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: CountingAlloc = CountingAlloc;
+
+/// Allocations this thread makes inside `f`.
+fn measure<R>(f: impl FnOnce() -> R) -> (R, u64) {
+    ALLOCS.with(|a| a.set(0));
+    MEASURING.with(|m| m.set(true));
+    let r = f();
+    MEASURING.with(|m| m.set(false));
+    (r, ALLOCS.with(|a| a.get()))
+}
+
+fn prefix(tag: &str) -> String {
+    format!("noalloc_{tag}_{}", std::process::id())
+}
+
+/// A plant thread: lockstep-publishes `n` states and answers nothing but reading torques.
+fn plant_thread(names: ServiceNames, n: u64, mode: WaitMode) -> std::thread::JoinHandle<u64> {
+    std::thread::spawn(move || {
+        let cfg = EndpointConfig { wait_mode: mode, ..EndpointConfig::default() };
+        let mut ep = PlantEndpoint::create(&names, &cfg).unwrap();
+        ep.wait_for_controller(Duration::from_secs(20)).unwrap();
+        let q = Quintic::<f64>::paper();
+        let mut answered = 0;
+        for k in 0..n {
+            let r = q.sample(k as f64 * 1e-3);
+            let stamp = ep.publish_state(k, 1_000_000, &r.q.into(), &r.qd.into(), 0).unwrap();
+            if let Ok(Some(t)) = ep.wait_torque(stamp.seq, Duration::from_secs(5)) {
+                if t.header.seq == stamp.seq {
+                    answered += 1;
+                }
+            }
+        }
+        ep.publish_state(n, 1_000_000, &[0.0; 6], &[0.0; 6], state_flags::END_OF_RUN).unwrap();
+        answered
+    })
+}
+
+fn run_case(tag: &str, mode: WaitMode) {
+    let names = ServiceNames::new(&prefix(tag)).unwrap();
+    let traj = Quintic::<f64>::paper();
+    let mut ctrl = build_controller(ControllerKind::RbfStsmc, &Gains::default(), &traj, 1e-3).unwrap();
+    let cfg = EndpointConfig { wait_mode: mode, ..EndpointConfig::default() };
+    let mut ep = ControllerEndpoint::create(&names, &cfg).unwrap();
+    let (warm, measured) = (200u64, 5000u64);
+    let plant = plant_thread(names.clone(), warm + measured, mode);
+    ep.wait_for_plant(Duration::from_secs(20)).unwrap();
+    let (mut prod, mut cons) = rtrb::RingBuffer::<CycleRecord>::new(1 << 14);
+    let stop = AtomicBool::new(false);
+    let mut counters = LoopCounters::default();
+    let mut active = false;
+    // Start-up: first connections, activation (allowed to allocate).
+    let exit = control_loop(&mut ep, &mut ctrl, &traj, &mut prod, &mut counters, &stop, Some(warm), &mut active);
+    assert_eq!(exit, LoopExit::Cycles);
+    while cons.pop().is_ok() {}
+    let (exit, allocs) = measure(|| control_loop(&mut ep, &mut ctrl, &traj, &mut prod, &mut counters, &stop, Some(measured), &mut active));
+    assert_eq!(exit, LoopExit::Cycles);
+    assert_eq!(counters.cycles, warm + measured);
+    assert_eq!(allocs, 0, "the controller loop allocated {allocs} times in {measured} cycles ({tag})");
+    // The END_OF_RUN sample ends the loop.
+    let exit = control_loop(&mut ep, &mut ctrl, &traj, &mut prod, &mut counters, &stop, None, &mut active);
+    assert_eq!(exit, LoopExit::EndOfRun);
+    assert_eq!(plant.join().unwrap(), warm + measured, "every state answered");
+    assert!(ctrl.deactivate().tau.iter().all(|x| *x == 0.0));
+}
+
+#[test]
+fn controller_loop_allocates_nothing_event_wait() {
+    run_case("event", WaitMode::Event);
+}
+
+#[test]
+fn controller_loop_allocates_nothing_busy_poll() {
+    run_case("busy", WaitMode::BusyPoll);
+}
+
+/// Negative control: the counter sees an allocation made inside a measured section.
+#[test]
+fn counter_catches_an_allocation() {
+    let (_, n) = measure(|| std::hint::black_box(Box::new([0u8; 64])));
+    assert!(n >= 1, "the counting allocator missed a Box::new");
+    let (_, n) = measure(|| std::hint::black_box(vec![1u64; 3]).len());
+    assert!(n >= 1);
+}

@@ -1,0 +1,140 @@
+//! End-to-end tests of the two-process loop (SPEC §5): real `plant` and `controller`
+//! processes over iceoryx2, started by `rbfst run` or directly.
+
+use rbfst_tests::{bin, json, prefix, run, tmp, TRACKING_KEYS};
+use std::process::Command;
+
+fn sim(extra: &[&str], out: &std::path::Path) -> serde_json::Value {
+    let o = run(Command::new(bin("rbfst")).arg("sim").args(extra).arg("--json").arg(out));
+    assert!(o.status.success());
+    json(out)
+}
+
+fn assert_same_tracking(a: &serde_json::Value, b: &serde_json::Value, what: &str) {
+    for k in TRACKING_KEYS {
+        assert_eq!(a[k], b[k], "{what}: '{k}' differs:\n{}\nvs\n{}", a[k], b[k]);
+    }
+}
+
+/// A lockstep run of the two processes equals `rbfst sim` (delay 0) to the last bit: the
+/// transport adds no arithmetic.
+#[test]
+fn lockstep_run_reproduces_sim_bit_for_bit() {
+    let (rs, ss) = (tmp("lockstep_run.json"), tmp("lockstep_sim.json"));
+    let o = run(Command::new(bin("rbfst")).args(["run", "--lockstep", "--no-rt", "--prefix", &prefix("lockstep"), "--summary"]).arg(&rs));
+    assert!(o.status.success(), "rbfst run --lockstep failed");
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("rmse [rad]") && stdout.contains("deadline misses"), "tracking table and loop statistics printed:\n{stdout}");
+    let r = json(&rs);
+    let s = sim(&[], &ss);
+    assert_same_tracking(&r, &s, "lockstep run vs sim");
+    assert_eq!(r["cycles"], 10001);
+    assert_eq!(r["samples"], 10001);
+    assert_eq!(r["deadline_misses"], 0);
+    for k in ["latency_us", "compute_us", "jitter_us"] {
+        for p in ["p50", "p90", "p99", "p999", "max"] {
+            assert!(r[k][p].is_number(), "{k}.{p} missing");
+        }
+    }
+}
+
+/// A real-time run without deadline misses equals `rbfst sim --delay-samples 1` to the last
+/// bit. This VM's timer is sometimes late by milliseconds: when the run has misses the test
+/// reports them and checks the tracking is still close instead of failing.
+#[test]
+fn realtime_run_reproduces_sim_with_one_sample_delay() {
+    let (rs, ss) = (tmp("rt_run.json"), tmp("rt_sim.json"));
+    let o = run(Command::new(bin("rbfst")).args(["run", "--prefix", &prefix("realtime"), "--summary"]).arg(&rs));
+    assert!(o.status.success());
+    let r = json(&rs);
+    let s = sim(&["--delay-samples", "1"], &ss);
+    let misses = r["deadline_misses"].as_u64().unwrap();
+    assert_eq!(r["cycles"], 10001);
+    if misses == 0 {
+        assert_same_tracking(&r, &s, "real-time run (no misses) vs sim --delay-samples 1");
+    } else {
+        eprintln!("real-time run had {misses} deadline misses on this machine (jitter max {} µs): comparing within tolerance", r["jitter_us"]["max"]);
+        for j in 0..6 {
+            let (a, b) = (r["joints"]["rmse"][j].as_f64().unwrap(), s["joints"]["rmse"][j].as_f64().unwrap());
+            assert!((a - b).abs() <= 0.5 * b + 1e-6, "joint {j} rmse {a} vs sim {b}");
+        }
+    }
+    // The delay changes the result a little, but not the quality.
+    let z = sim(&[], &tmp("rt_sim0.json"));
+    assert_ne!(s["joints"], z["joints"], "delay 1 differs from delay 0");
+}
+
+/// Two loops under different prefixes side by side do not see each other: both lockstep
+/// runs, concurrently, still equal the sim bit for bit (one with a different controller).
+#[test]
+fn two_prefixes_side_by_side_do_not_interfere() {
+    let (a, b) = (tmp("side_a.json"), tmp("side_b.json"));
+    let mut ca = Command::new(bin("rbfst"));
+    ca.args(["run", "--lockstep", "--no-rt", "--prefix", &prefix("side_a"), "--summary"]).arg(&a);
+    let mut cb = Command::new(bin("rbfst"));
+    cb.args(["run", "--lockstep", "--no-rt", "--controller", "smc", "--prefix", &prefix("side_b"), "--summary"]).arg(&b);
+    let (mut ka, mut kb) = (ca.spawn().unwrap(), cb.spawn().unwrap());
+    assert!(ka.wait().unwrap().success());
+    assert!(kb.wait().unwrap().success());
+    assert_same_tracking(&json(&a), &sim(&[], &tmp("side_sim_a.json")), "run A");
+    assert_same_tracking(&json(&b), &sim(&["--controller", "smc"], &tmp("side_sim_b.json")), "run B");
+}
+
+/// Exit codes: a clean run exits 0; a controller that dies makes `rbfst run` fail with a
+/// message and stop the plant; bad arguments are refused with a message naming them.
+#[test]
+fn exit_codes_are_clean() {
+    let o = run(Command::new(bin("plant")).args(["--period-ns", "0"]));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--period-ns 0"));
+    let o = run(Command::new(bin("controller")).args(["--controller", "pid"]));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown controller 'pid'"));
+    let o = run(Command::new(bin("rbfst")).args(["sim", "--delay-samples", "3"]));
+    assert_ne!(o.status.code(), Some(0));
+    let o = run(Command::new(bin("rbfst")).args(["dynamics", "--q", "1,2,x,4,5,6"]));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--q: element 3 is 'x'"));
+
+    // Controller killed mid-run: the plant misses, goes safe, finishes; run reports the death.
+    let p = prefix("kill");
+    let mut ctrl = Command::new(bin("controller")).args(["--prefix", &p, "--no-rt", "--no-pin", "--quiet"]).spawn().unwrap();
+    let summary = tmp("kill_plant.json");
+    let mut plant = Command::new(bin("plant"))
+        .args(["--prefix", &p, "--no-rt", "--no-pin", "--duration", "6", "--miss-limit", "5", "--summary"])
+        .arg(&summary)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Kill the controller once the loop runs (the plant's status line says so).
+    let stderr = plant.stderr.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel::<String>();
+    let reader = std::thread::spawn(move || {
+        use std::io::BufRead;
+        let mut all = String::new();
+        for line in std::io::BufReader::new(stderr).lines().map_while(Result::ok) {
+            let _ = tx.send(line.clone());
+            all.push_str(&line);
+            all.push('\n');
+        }
+        all
+    });
+    loop {
+        let line = rx.recv().expect("plant status line");
+        if line.starts_with("plant: tick") {
+            break;
+        }
+    }
+    ctrl.kill().unwrap();
+    ctrl.wait().unwrap();
+    let status = plant.wait().unwrap();
+    let err = reader.join().unwrap();
+    assert!(status.success(), "the plant completes its run after losing the controller:\n{err}");
+    assert!(err.contains("SAFE STATE"), "plant says it went safe:\n{err}");
+    let s = json(&summary);
+    assert!(s["faults"]["safe_stops"].as_u64().unwrap() >= 1);
+    assert!(s["deadline_misses"].as_u64().unwrap() >= 5);
+    // The same prefix is usable again right away (the killed node is cleaned up).
+    let o = run(Command::new(bin("rbfst")).args(["run", "--lockstep", "--no-rt", "--duration", "0.2", "--prefix", &p]));
+    assert!(o.status.success(), "prefix reusable after kill -9");
+}
