@@ -1,0 +1,80 @@
+//! CSV trajectories (bad input names the line), the spline's boundary values, and the
+//! k-means RBF centres (deterministic, width = mean pairwise distance).
+
+use rbfst_controller::{Quintic, Trajectory};
+use rbfst_shared::scenario::{rbf_centres, DesiredTrajectory, TableTrajectory};
+
+#[test]
+fn csv_trajectory_interpolates_and_differentiates() {
+    let mut text = String::from("t,q1,q2,q3,q4,q5,q6\n# a comment\n");
+    for k in 0..=100 {
+        let t = k as f64 * 0.05;
+        let q: Vec<String> = (0..6).map(|j| format!("{}", (t * (j as f64 + 1.0) * 0.3).sin())).collect();
+        text += &format!("{t},{}\n", q.join(","));
+    }
+    let tr = TableTrajectory::from_csv("test.csv", &text).unwrap();
+    assert_eq!(tr.duration(), 5.0);
+    // Passes through the samples.
+    let r = tr.sample(1.0);
+    assert!((r.q[1] - (1.0f64 * 2.0 * 0.3).sin()).abs() < 1e-12);
+    // Derivatives close to the analytic ones inside.
+    for &t in &[0.7, 2.3, 4.1] {
+        let r = tr.sample(t);
+        for j in 0..6 {
+            let w = (j as f64 + 1.0) * 0.3;
+            assert!((r.qd[j] - w * (w * t).cos()).abs() < 1e-3, "qd joint {j} at {t}");
+            assert!((r.qdd[j] + w * w * (w * t).sin()).abs() < 2e-2, "qdd joint {j} at {t}");
+        }
+    }
+    // Held at rest outside the table.
+    assert_eq!(tr.sample(-1.0).qd.norm(), 0.0);
+    assert_eq!(tr.sample(9.0).q, tr.sample(5.0).q);
+}
+
+#[test]
+fn bad_csv_names_the_line() {
+    let cases = [
+        ("0,0,0,0,0,0,0\n0.1,0,0,0,0,0\n", "line 2", "expected 7"),
+        ("0,0,0,0,0,0,0\n0.1,0,0,abc,0,0,0\n", "line 2", "q3 = 'abc'"),
+        ("0,0,0,0,0,0,0\n0.1,0,0,0,0,0,0\n0.1,0,0,0,0,0,0\n", "line 3", "does not increase"),
+        ("t,q1,q2,q3,q4,q5,q6\n0,0,0,0,0,0,inf\n", "line 2", "not finite"),
+        ("0,0,0,0,0,0,0\n", "line 1", "at least 2 samples"),
+    ];
+    for (text, line, msg) in cases {
+        let e = TableTrajectory::from_csv("bad.csv", text).unwrap_err().to_string();
+        assert!(e.contains("bad.csv") && e.contains(line) && e.contains(msg), "'{e}' should name {line} and say '{msg}'");
+    }
+    let e = DesiredTrajectory::from_name("/nonexistent/x.csv").unwrap_err().to_string();
+    assert!(e.contains("/nonexistent/x.csv"), "{e}");
+    let e = DesiredTrajectory::from_name("circle").unwrap_err().to_string();
+    assert!(e.contains("unknown trajectory 'circle'"), "{e}");
+}
+
+#[test]
+fn kmeans_centres_are_deterministic_and_width_is_mean_distance() {
+    let q = Quintic::<f64>::paper();
+    let (a, wa) = rbf_centres(&q, 120, 1e-3).unwrap();
+    let (b, wb) = rbf_centres(&q, 120, 1e-3).unwrap();
+    assert_eq!(a, b, "same centres run to run");
+    assert_eq!(wa, wb);
+    assert_eq!(a.len(), 120);
+    let mut sum = 0.0;
+    let mut n = 0;
+    for i in 0..120 {
+        for j in i + 1..120 {
+            sum += (0..12).map(|k| (a[i][k] - a[j][k]).powi(2)).sum::<f64>().sqrt();
+            n += 1;
+        }
+    }
+    assert!((wa - sum / n as f64).abs() < 1e-12);
+    // The centres lie on the desired states: every centre is close to some trajectory state.
+    for c in &a {
+        let best = (0..=1000)
+            .map(|k| {
+                let r = q.sample(k as f64 * 0.01);
+                (0..6).map(|j| (c[j] - r.q[j]).powi(2) + (c[6 + j] - r.qd[j]).powi(2)).sum::<f64>().sqrt()
+            })
+            .fold(f64::INFINITY, f64::min);
+        assert!(best < 0.05, "centre {c:?} is {best} from the trajectory");
+    }
+}
