@@ -909,8 +909,15 @@ impl<T: Checked> Inbox<T> {
                 WaitMode::Event => {
                     // Drains all pending notifications of the listener, or blocks until one
                     // arrives. A stale notification (its sample already taken) just loops.
+                    // A remaining time below 1 µs would reach the socket as a zero timeout,
+                    // which means "block forever" (SO_RCVTIMEO): never ask for less than 1 µs,
+                    // and give up instead when less than that remains.
+                    let remaining = timeout - elapsed;
+                    if remaining < Duration::from_micros(1) {
+                        return Ok(None);
+                    }
                     self.listener
-                        .timed_wait(|_| {}, timeout - elapsed)
+                        .timed_wait(|_| {}, remaining)
                         .map_err(|error| match error {
                             ListenerWaitError::InterruptSignal => {
                                 TransportError::Interrupted { event: self.event }
