@@ -15,7 +15,7 @@
 //! `sign(0) = 0`.
 
 use crate::dynamics::{self, Workspace};
-use crate::rbf::{project_weights, RbfNetwork, Weights};
+use crate::rbf::{RbfNetwork, Weights};
 use crate::trajectory::Reference;
 use crate::{JointVec, Model, Real, NJ};
 
@@ -275,6 +275,14 @@ pub fn sign<T: Real>(x: T) -> T {
     }
 }
 
+/// `x` clamped to `[-l, l]` by comparisons (no fmaxf/fminf calls on an FPU without VMAXNM);
+/// NaN gives `-l`... as `max(-l).min(l)` gives.
+#[inline]
+fn clamp<T: Real>(x: T, l: T) -> T {
+    let y = if x > -l { x } else { -l };
+    if y < l { y } else { l }
+}
+
 /// Sliding surface of eq. (4): `s = ed + Lambda e`, with `e = q - q_d`, `ed = qd - qd_d`.
 /// Real-time safe.
 #[inline]
@@ -294,7 +302,7 @@ pub fn super_twisting<T: Real>(alpha: &JointVec<T>, s: &JointVec<T>, v: &JointVe
 #[inline]
 pub fn super_twisting_integral<T: Real>(v: &mut JointVec<T>, beta: &JointVec<T>, s: &JointVec<T>, dt: T, v_clamp: T) {
     for i in 0..NJ {
-        v[i] = (v[i] - beta[i] * sign(s[i]) * dt).max(-v_clamp).min(v_clamp);
+        v[i] = clamp(v[i] - beta[i] * sign(s[i]) * dt, v_clamp);
     }
 }
 
@@ -395,8 +403,8 @@ impl<T: Real, const N: usize> SlidingModeController<T, N> {
         if self.kind.uses_rbf() {
             // W += dt Gamma Phi s^T, then back onto the ball (the discrete eq. 8).
             self.weights.adapt(&self.phi_prev, &self.s_prev, self.gamma * dt);
-            let projected = project_weights(&mut self.weights, self.w_max);
-            self.weight_norm = self.weights.norm();
+            let (projected, norm) = crate::rbf::project_weights_norm(&mut self.weights, self.w_max);
+            self.weight_norm = norm;
             return projected;
         }
         false
@@ -483,7 +491,7 @@ impl<T: Real, const N: usize> JointController<T> for SlidingModeController<T, N>
             if tau_raw[i] > l || tau_raw[i] < -l {
                 mask |= 1 << i;
             }
-            tau_raw[i].max(-l).min(l)
+            clamp(tau_raw[i], l)
         });
         if mask != 0 {
             out_flags |= flags::SATURATED;

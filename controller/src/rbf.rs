@@ -11,8 +11,7 @@ pub const RBF_INPUTS: usize = 2 * NJ;
 /// Centres and width of the Gaussian basis (computed offline on the std side, k-means).
 #[derive(Clone, Debug, PartialEq)]
 pub struct RbfNetwork<T: Real, const N: usize> {
-    centres: [[T; RBF_INPUTS]; N],
-    /// The same centres, coordinate-major (`[k][j]`), so that the distance loop vectorises.
+    /// The centres, coordinate-major (`[k][j]`), so that the distance loop vectorises.
     centres_by_coord: [[T; N]; RBF_INPUTS],
     width: T,
     neg_inv_2b2: T,
@@ -60,11 +59,11 @@ impl<T: Real, const N: usize> RbfNetwork<T, N> {
             }
         }
         let centres_by_coord = core::array::from_fn(|k| core::array::from_fn(|j| centres[j][k]));
-        Ok(RbfNetwork { centres, centres_by_coord, width, neg_inv_2b2: -T::one() / (T::c(2.0) * width * width) })
+        Ok(RbfNetwork { centres_by_coord, width, neg_inv_2b2: -T::one() / (T::c(2.0) * width * width) })
     }
     /// The centres c_j.
-    pub fn centres(&self) -> &[[T; RBF_INPUTS]; N] {
-        &self.centres
+    pub fn centres(&self) -> [[T; RBF_INPUTS]; N] {
+        core::array::from_fn(|j| core::array::from_fn(|k| self.centres_by_coord[k][j]))
     }
     /// The width b.
     pub fn width(&self) -> T {
@@ -127,22 +126,29 @@ pub fn adaptive_law_direction<T: Real, const N: usize>(gamma: T, phi: &SVector<T
 /// back onto the ball, so that `||W||_F <= W_max` holds after every step (also under
 /// rounding). A non-finite W is reset to 0. Returns whether W was changed. Real-time safe.
 pub fn project_weights<T: Real, const N: usize>(w: &mut Weights<T, N>, w_max: T) -> bool {
+    project_weights_norm(w, w_max).0
+}
+
+/// [`project_weights`], also returning ||W||_F after the projection.
+pub fn project_weights_norm<T: Real, const N: usize>(w: &mut Weights<T, N>, w_max: T) -> (bool, T) {
     let n = w.norm();
     if !n.finite() {
         *w = Weights::zeros();
-        return true;
+        return (true, T::zero());
     }
     if n <= w_max {
-        return false;
+        return (false, n);
     }
     w.0 *= w_max / n;
     // Rounding can leave the norm a few ulps above W_max: shrink until it is not.
     let shrink = T::one() - T::default_epsilon() * T::c(4.0);
+    let mut n = w.norm();
     for _ in 0..4 {
-        if w.norm() <= w_max {
+        if n <= w_max {
             break;
         }
         w.0 *= shrink;
+        n = w.norm();
     }
-    true
+    (true, n)
 }

@@ -135,7 +135,7 @@ impl Real for f32 {
     }
     #[inline(always)]
     fn sin_cos_(self) -> (Self, Self) {
-        libm::sincosf(self)
+        sincos_f32(self)
     }
     #[inline(always)]
     fn exp_nonpositive(self) -> Self {
@@ -144,8 +144,9 @@ impl Real for f32 {
         const LOG2E: f32 = core::f32::consts::LOG2_E;
         const LN_MIN_POSITIVE: f32 = -87.336_54;
         const MAGIC: f32 = 12_582_912.0; // 1.5 * 2^23
-        let x = self.max(-104.0).min(0.0);
-        let xc = x.max(LN_MIN_POSITIVE);
+        let x = if self > -104.0 { self } else { -104.0 };
+        let x = if x < 0.0 { x } else { 0.0 };
+        let xc = if x > LN_MIN_POSITIVE { x } else { LN_MIN_POSITIVE };
         let t = xc * LOG2E + MAGIC;
         let kf = t - MAGIC;
         let k = t.to_bits().wrapping_sub(MAGIC.to_bits());
@@ -161,4 +162,29 @@ impl Real for f32 {
             y
         }
     }
+}
+
+/// sin and cos in f32 arithmetic only (Cephes sinf/cosf: Cody-Waite reduction by pi/4 in three
+/// parts, minimax polynomials on [-pi/4, pi/4]); branch-free quadrant selection.
+#[inline]
+pub fn sincos_f32(x: f32) -> (f32, f32) {
+    const FOPI: f32 = 1.273_239_5;
+    const DP1: f32 = 0.785_156_25;
+    const DP2: f32 = 2.418_756_5e-4;
+    const DP3: f32 = 3.774_895e-8;
+    let neg = x < 0.0;
+    let ax = if neg { -x } else { x };
+    let mut j = (ax * FOPI) as i32;
+    j += j & 1;
+    let y = j as f32;
+    let z = ((ax - y * DP1) - y * DP2) - y * DP3;
+    let zz = z * z;
+    let s = ((-1.951_529_6e-4 * zz + 8.332_161e-3) * zz - 1.666_665_5e-1) * zz * z + z;
+    let c = ((2.443_315_7e-5 * zz - 1.388_731_6e-3) * zz + 4.166_664_6e-2) * zz * zz - 0.5 * zz + 1.0;
+    let q = j & 7;
+    let swap = q == 2 || q == 6;
+    let (sv, cv) = if swap { (c, s) } else { (s, c) };
+    let sin_neg = (q >= 4) != neg;
+    let cos_neg = q == 2 || q == 4;
+    (if sin_neg { -sv } else { sv }, if cos_neg { -cv } else { cv })
 }

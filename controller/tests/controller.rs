@@ -306,3 +306,17 @@ fn fast_exp_matches_libm() {
     assert_eq!(0.0f64.exp_nonpositive(), 1.0);
     assert_eq!(f64::NEG_INFINITY.exp_nonpositive(), 0.0);
 }
+
+/// The f32-only sin/cos (no software f64 on the MCU) stays within a few ulps of libm over
+/// the joint range.
+#[test]
+fn f32_sincos_matches_libm() {
+    let mut worst = 0.0f64;
+    for i in -200_000..=200_000 {
+        let x = i as f32 * 7.0e-5;
+        let (s, c) = rbfst_controller::real::sincos_f32(x);
+        let (ls, lc) = (libm::sin(x as f64), libm::cos(x as f64));
+        worst = worst.max((s as f64 - ls).abs()).max((c as f64 - lc).abs());
+    }
+    assert!(worst < 2.5e-7, "max abs error {worst:e}");
+}
