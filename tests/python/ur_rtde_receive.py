@@ -13,8 +13,14 @@ values then come from one data package.
 
 import argparse
 import json
+import struct
 import sys
 import time
+
+
+def bits(x: float) -> int:
+    """IEEE-754 bits of a double: JSON readers need not parse decimals to the last bit."""
+    return struct.unpack("<Q", struct.pack("<d", x))[0]
 
 
 def main() -> int:
@@ -62,7 +68,9 @@ def main() -> int:
             break
         now = time.monotonic()
         if ts1 == ts2 and q1 == q2 and ts1 != last_ts:
-            samples.append({"timestamp": ts1, "actual_q": q1, "actual_qd": qd})
+            samples.append({"timestamp": ts1, "actual_q": q1, "actual_qd": qd,
+                            "bits": {"timestamp": bits(ts1), "actual_q": [bits(x) for x in q1],
+                                     "actual_qd": [bits(x) for x in qd]}})
             last_ts = ts1
             last_change = now
         elif now - last_change > 1.0:
@@ -77,7 +85,10 @@ def main() -> int:
     with open(args.out, "w") as f:
         json.dump({"ur_rtde": ur_rtde_version, "host": args.host, "samples": samples,
                    "disconnected": disconnected}, f)
-    print(f"{len(samples)} samples", flush=True)
+    try:
+        print(f"{len(samples)} samples", flush=True)
+    except BrokenPipeError:
+        pass
     return 0 if samples else 1
 
 

@@ -90,10 +90,12 @@ struct Sample {
     qd: [f64; 6],
 }
 
+/// The probe's samples, exact: from the IEEE bits it writes beside the decimals.
 fn samples(p: &std::path::Path) -> Vec<Sample> {
     let v = json(p);
-    let arr = |x: &serde_json::Value| -> [f64; 6] { std::array::from_fn(|i| x[i].as_f64().unwrap()) };
-    v["samples"].as_array().unwrap().iter().map(|s| Sample { ts: s["timestamp"].as_f64().unwrap(), q: arr(&s["actual_q"]), qd: arr(&s["actual_qd"]) }).collect()
+    let f = |x: &serde_json::Value| f64::from_bits(x.as_u64().expect("bits"));
+    let arr = |x: &serde_json::Value| -> [f64; 6] { std::array::from_fn(|i| f(&x[i])) };
+    v["samples"].as_array().unwrap().iter().map(|s| &s["bits"]).map(|b| Sample { ts: f(&b["timestamp"]), q: arr(&b["actual_q"]), qd: arr(&b["actual_qd"]) }).collect()
 }
 
 /// Timestamps strictly increase by whole periods, and at least once by exactly one.

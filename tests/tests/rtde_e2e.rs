@@ -47,7 +47,7 @@ fn run_via_rtde_tracks_the_point_to_point_motion() {
     let sim = &v["reference_rmse"];
     for j in 0..6 {
         assert!(r[j].is_finite() && r[j] < RMSE_BOUND, "joint {} RMSE {} (bound {RMSE_BOUND})", j + 1, r[j]);
-        eprintln!("J{}: RMSE via RTDE {:.3e} rad, one-process sim 2 ms {:.3e}, 1 ms {:.3e}", j + 1, r[j], sim["sim_2ms"][j], sim["sim_1ms"][j]);
+        eprintln!("J{}: RMSE via RTDE {:.3e} rad, one-process sim 2 ms {:.3e}, 1 ms {:.3e}", j + 1, r[j], sim["sim_2ms"][j].as_f64().unwrap(), sim["sim_1ms"][j].as_f64().unwrap());
     }
     assert!(v["faults"]["answered"].as_u64().unwrap() > 1000, "{}", v["faults"]);
     assert!(v["latency_us"]["p50"].as_f64().unwrap() > 0.0);

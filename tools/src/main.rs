@@ -5,6 +5,8 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
+mod bridge;
+mod cmd_bridge;
 mod cmd_dynamics;
 mod cmd_reproduce;
 mod cmd_run;
@@ -38,6 +40,8 @@ enum Cmd {
     Run(cmd_run::Args),
     /// The experiment in one process, as fast as the machine allows.
     Sim(cmd_sim::Args),
+    /// Drive a UR controller over RTDE: robot state -> iceoryx2 -> controller -> torque registers.
+    RtdeBridge(cmd_bridge::Args),
     /// Every experiment of the paper: tables 1-2, the sweeps of figs. 3-4, figs. 3-10, REPORT.md.
     Reproduce(cmd_reproduce::Args),
 }
@@ -68,5 +72,6 @@ fn run() -> Result<()> {
         Cmd::Sim(a) => cmd_sim::run(a),
         Cmd::Run(a) => cmd_run::run(a),
         Cmd::Reproduce(a) => cmd_reproduce::run(a),
+        Cmd::RtdeBridge(a) => cmd_bridge::run(a),
     }
 }

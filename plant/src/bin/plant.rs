@@ -72,7 +72,17 @@ struct Args {
     /// No status line each second.
     #[arg(long)]
     quiet: bool,
+    /// Serve RTDE on ADDR (e.g. 127.0.0.2:30004) as a UR controller instead of iceoryx2, and
+    /// emulate ur/rbfst_direct_torque.script (the period is the robot's: 2 ms or 8 ms).
+    #[arg(long, value_name = "ADDR")]
+    rtde: Option<String>,
+    /// The UR controller to emulate with --rtde: e-series (5.23, 500 Hz) | cb3 (3.15, 125 Hz).
+    #[arg(long, default_value = "e-series", requires = "rtde")]
+    rtde_model: String,
 }
+
+#[path = "../rtde_server.rs"]
+mod rtde_server;
 
 fn main() {
     if let Err(e) = run() {
@@ -91,6 +101,12 @@ struct Stats {
 fn run() -> Result<()> {
     let a = Args::parse();
     rt::install_stop_handler();
+    if let Some(addr) = a.rtde.clone() {
+        return rtde_server::run(rtde_server::Options {
+            addr, model: a.rtde_model, trajectory: a.trajectory, controller: a.controller, duration: a.duration, miss_limit: a.miss_limit, disturbance: a.disturbance,
+            handshake_timeout: a.handshake_timeout, summary: a.summary, trace: a.trace, quiet: a.quiet, cpu: a.cpu, no_pin: a.no_pin, no_rt: a.no_rt, priority: a.priority,
+        });
+    }
     if a.period_ns == 0 {
         bail!("--period-ns 0: the period must be positive");
     }

@@ -102,14 +102,10 @@ impl Proc {
     pub fn wait_stdout_line(&mut self, needle: &str, timeout: Duration) -> String {
         let out = self.child.stdout.take().expect("stdout piped");
         let (tx, rx) = std::sync::mpsc::channel();
-        let n = needle.to_string();
+        // Reads to the end (the child must not get EPIPE), handing the lines over.
         std::thread::spawn(move || {
             for line in BufReader::new(out).lines().map_while(Result::ok) {
-                let hit = line.contains(&n);
                 let _ = tx.send(line);
-                if hit {
-                    break;
-                }
             }
         });
         let t0 = Instant::now();

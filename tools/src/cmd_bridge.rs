@@ -1,0 +1,301 @@
+//! `rbfst rtde-bridge --robot HOST[:PORT]`: the controller process drives a UR controller over
+//! RTDE (see `bridge.rs` and `ur/README.md`).
+
+use crate::bridge::{self, Gravity};
+use anyhow::{Context, Result};
+use rbfst_shared::rt::RtOptions;
+use std::path::PathBuf;
+
+/// Arguments of `rbfst rtde-bridge`.
+#[derive(clap::Args, Clone)]
+pub struct Args {
+    /// The robot: HOST[:PORT] (RTDE port 30004 by default).
+    #[arg(long)]
+    pub robot: String,
+    /// iceoryx2 service prefix shared with the controller.
+    #[arg(long, default_value = "rbfst")]
+    pub prefix: String,
+    /// First of 8 double input registers: torque R..R+5, echo timestamp R+6, controller time R+7.
+    #[arg(long, default_value_t = 24)]
+    pub registers: u32,
+    /// Int input register of the watchdog counter.
+    #[arg(long, default_value_t = 24)]
+    pub watchdog_register: u32,
+    /// robot: direct_torque compensates gravity, write tau - G(q); none: write tau unchanged.
+    #[arg(long, value_enum, default_value_t = Gravity::Robot)]
+    pub gravity: Gravity,
+    /// Output frequency to ask for, Hz (default: 500 e-Series, 125 CB3).
+    #[arg(long)]
+    pub frequency: Option<f64>,
+    /// Only stream the state, never write torques.
+    #[arg(long)]
+    pub state_only: bool,
+    /// Seconds to wait for the controller before connecting (0: don't wait).
+    #[arg(long, default_value_t = 30.0)]
+    pub handshake_timeout: f64,
+    /// Drop a session that delivers no data package for this long, s.
+    #[arg(long, default_value_t = 1.0)]
+    pub data_timeout: f64,
+    /// Write the bridge's summary JSON here on exit.
+    #[arg(long)]
+    pub summary: Option<PathBuf>,
+    /// Spin on the torque subscriber instead of blocking on the event.
+    #[arg(long)]
+    pub busy_poll: bool,
+    /// Core to pin to (default: not pinned).
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// Do not ask for SCHED_FIFO / mlockall.
+    #[arg(long)]
+    pub no_rt: bool,
+    /// SCHED_FIFO priority.
+    #[arg(long, default_value_t = 82)]
+    pub priority: i32,
+    /// No status line each second.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+pub fn run(a: Args) -> Result<()> {
+    rbfst_shared::rt::install_stop_handler();
+    let (host, port) = bridge::parse_robot(&a.robot)?;
+    let fifo = if a.no_rt || a.busy_poll { None } else { Some(a.priority) };
+    let cfg = bridge::Config {
+        host,
+        port,
+        prefix: a.prefix.clone(),
+        registers: a.registers,
+        watchdog_register: a.watchdog_register,
+        gravity: a.gravity,
+        frequency: a.frequency,
+        state_only: a.state_only,
+        handshake_timeout: a.handshake_timeout,
+        data_timeout: a.data_timeout.max(0.1),
+        quiet: a.quiet,
+        rt: RtOptions { cpu: a.cpu, fifo_priority: fifo, mlockall: !a.no_rt, cpu_dma_latency: !a.no_rt },
+        busy_poll: a.busy_poll,
+    };
+    let summary = bridge::run(&cfg)?;
+    if let Some(p) = &a.summary {
+        std::fs::write(p, serde_json::to_string_pretty(&summary)? + "\n").with_context(|| format!("writing {}", p.display()))?;
+    }
+    if !a.quiet {
+        let c = &summary["counters"];
+        eprintln!(
+            "rtde-bridge: stopped: {} states published, {} torques written, {} reconnects, answer p50 {:.1} µs p99 {:.1} µs",
+            c["states_published"], c["torques_written"], c["reconnects"], summary["answer_us"]["p50"].as_f64().unwrap_or(0.0), summary["answer_us"]["p99"].as_f64().unwrap_or(0.0)
+        );
+    }
+    Ok(())
+}
+
+// ---- rbfst run --via-rtde ------------------------------------------------------------------
+
+/// Children killed (SIGTERM, then SIGKILL after 2 s) when dropped, in order.
+struct Children(Vec<(&'static str, std::process::Child)>);
+
+impl Children {
+    fn get(&mut self, name: &str) -> &mut std::process::Child {
+        &mut self.0.iter_mut().find(|(n, _)| *n == name).expect("known child").1
+    }
+    /// SIGTERM `name` and wait up to `wait` for it; SIGKILL after that.
+    fn stop(&mut self, name: &str, wait: std::time::Duration) -> Option<std::process::ExitStatus> {
+        let c = self.get(name);
+        if let Ok(Some(s)) = c.try_wait() {
+            return Some(s);
+        }
+        // SAFETY: plain kill(2) on our own child.
+        unsafe {
+            libc::kill(c.id() as i32, libc::SIGTERM);
+        }
+        let t0 = std::time::Instant::now();
+        while t0.elapsed() < wait {
+            if let Ok(Some(s)) = c.try_wait() {
+                return Some(s);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+        let _ = c.kill();
+        c.wait().ok()
+    }
+}
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        let names: Vec<&'static str> = self.0.iter().map(|(n, _)| *n).collect();
+        for n in names {
+            self.stop(n, std::time::Duration::from_secs(2));
+        }
+    }
+}
+
+fn describe(s: std::process::ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (s.code(), s.signal()) {
+        (Some(c), _) => format!("exit code {c}"),
+        (None, Some(sig)) => format!("signal {sig}"),
+        _ => "unknown status".into(),
+    }
+}
+
+/// Joint RMSE of the one-process simulation of a loop with period `period_ns` and one sample
+/// of delay (the timing of the two-process loops, without their transport), over `duration`.
+fn reference_rmse(controller: &str, trajectory: &str, period_ns: u64, duration: f64) -> Result<[f64; 6]> {
+    use rbfst_controller::{JointController, JointVec, State, Trajectory};
+    use rbfst_shared::scenario::{build_controller, controller_kind, tick_time_s, DesiredTrajectory};
+    let traj = DesiredTrajectory::from_name(trajectory)?;
+    let dt = period_ns as f64 / 1e9;
+    let mut ctrl = build_controller(controller_kind(controller)?, &rbfst_controller::Gains::default(), &traj, dt)?;
+    let mut cfg = rbfst_plant::PlantConfig::default();
+    cfg.substeps = (cfg.substeps as u64 * period_ns).div_ceil(1_000_000).max(1) as u32;
+    let mut plant = rbfst_plant::Plant::new(cfg, traj.start());
+    let n = (duration / dt).round() as u64;
+    let mut metrics = rbfst_shared::metrics::TrackingMetrics::new(n as f64 * dt, dt);
+    ctrl.activate(0.0, &State { q: plant.q, qd: plant.qd });
+    let mut pending = JointVec::zeros();
+    for k in 0..=n {
+        let t = tick_time_s(k, period_ns);
+        let state = State { q: plant.q, qd: plant.qd };
+        let r = traj.sample(t);
+        let out = ctrl.step(t, &state, &r);
+        metrics.push(t, &state.q, &r.q, &out.tau, &out.report.s, out.report.weight_norm);
+        if k < n {
+            let _ = plant.step(&pending, t, dt);
+        }
+        pending = out.tau;
+    }
+    Ok(metrics.finish(controller).joints.rmse)
+}
+
+/// `rbfst run --via-rtde`: plant (RTDE server, simulated e-Series at 500 Hz) ⇄ TCP on loopback
+/// ⇄ `rbfst rtde-bridge` ⇄ iceoryx2 ⇄ controller. Writes the plant's summary JSON with the
+/// bridge's statistics merged in, and prints the RMSE beside the one-process simulations of
+/// the direct loop (1 ms) and of the RTDE loop's timing (2 ms).
+pub fn run_via_rtde(a: &crate::cmd_run::Args) -> Result<()> {
+    use anyhow::bail;
+    use std::process::{Command, Stdio};
+    use std::time::{Duration, Instant};
+    let port = std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).context("finding a free loopback port")?.port();
+    let addr = format!("127.0.0.1:{port}");
+    let prefix = a.prefix.clone().unwrap_or_else(|| format!("rbfst_rtde_{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("rbfst-rtde-run-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let (plant_json, bridge_json, ctrl_json) = (dir.join("plant.json"), dir.join("bridge.json"), dir.join("controller.json"));
+    let period_ns: u64 = 2_000_000; // the e-Series controller's 500 Hz
+    let quiet = !a.verbose;
+    let plant_bin = crate::cmd_run::sibling_binary("plant")?;
+    let ctrl_bin = crate::cmd_run::sibling_binary("controller")?;
+    let me = std::env::current_exe().context("locating rbfst")?;
+
+    let mut pc = Command::new(&plant_bin);
+    pc.args(["--rtde", &addr, "--rtde-model", "e-series", "--trajectory", &a.trajectory, "--controller", &a.controller, "--miss-limit", &a.miss_limit.to_string()]).arg("--summary").arg(&plant_json);
+    if let Some(d) = a.duration {
+        pc.args(["--duration", &d.to_string()]);
+    }
+    if let Some(t) = &a.trace {
+        pc.arg("--trace").arg(t);
+    }
+    let mut cc = Command::new(&ctrl_bin);
+    cc.args(["--prefix", &prefix, "--controller", &a.controller, "--trajectory", &a.trajectory, "--period-ns", &period_ns.to_string()]).arg("--summary").arg(&ctrl_json);
+    let mut bc = Command::new(&me);
+    bc.args(["rtde-bridge", "--robot", &addr, "--prefix", &prefix]).arg("--summary").arg(&bridge_json);
+    for c in [&mut pc, &mut cc, &mut bc] {
+        if a.no_rt {
+            c.arg("--no-rt");
+        }
+        if quiet {
+            c.arg("--quiet");
+        }
+        c.stdin(Stdio::null());
+    }
+    if a.no_rt {
+        pc.arg("--no-pin");
+        cc.arg("--no-pin");
+    }
+    if a.busy_poll {
+        cc.arg("--busy-poll");
+        bc.arg("--busy-poll");
+    }
+    if a.lockstep {
+        eprintln!("rbfst run --via-rtde: --lockstep ignored (a UR controller does not wait for its client)");
+    }
+    let mut kids = Children(Vec::new());
+    kids.0.push(("plant", pc.spawn().with_context(|| format!("starting {}", plant_bin.display()))?));
+    kids.0.push(("controller", cc.spawn().with_context(|| format!("starting {}", ctrl_bin.display()))?));
+    kids.0.push(("bridge", bc.spawn().with_context(|| format!("starting {} rtde-bridge", me.display()))?));
+    rbfst_shared::rt::install_stop_handler();
+    loop {
+        if rbfst_shared::rt::STOP.load(std::sync::atomic::Ordering::SeqCst) {
+            drop(kids);
+            bail!("interrupted: the three processes were stopped");
+        }
+        if let Some(s) = kids.get("plant").try_wait()? {
+            if !s.success() {
+                bail!("the plant (RTDE server) stopped with {}", describe(s));
+            }
+            break;
+        }
+        for n in ["controller", "bridge"] {
+            if let Some(s) = kids.get(n).try_wait()? {
+                bail!("the {n} died ({}) before the run ended; the others were stopped", describe(s));
+            }
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // The bridge publishes END_OF_RUN when it stops: the controller then ends by itself.
+    let bs = kids.stop("bridge", Duration::from_secs(3));
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_secs(3) && kids.get("controller").try_wait()?.is_none() {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let cs = kids.stop("controller", Duration::from_secs(2));
+    drop(kids);
+    for (n, s) in [("bridge", bs), ("controller", cs)] {
+        if let Some(s) = s.filter(|s| !s.success()) {
+            eprintln!("rbfst run --via-rtde: the {n} ended with {}", describe(s));
+        }
+    }
+    let read = |p: &std::path::Path| -> Result<serde_json::Value> { Ok(serde_json::from_str(&std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?)?) };
+    let mut v = read(&plant_json)?;
+    let bridge = read(&bridge_json).unwrap_or(serde_json::Value::Null);
+    let ctrl = read(&ctrl_json).unwrap_or(serde_json::Value::Null);
+    let duration = a.duration.unwrap_or_else(|| rbfst_shared::scenario::DesiredTrajectory::from_name(&a.trajectory).map(|t| rbfst_controller::Trajectory::duration(&t)).unwrap_or(10.0));
+    let sim_direct = reference_rmse(&a.controller, &a.trajectory, 1_000_000, duration)?;
+    let sim_rtde = reference_rmse(&a.controller, &a.trajectory, period_ns, duration)?;
+    {
+        let m = v.as_object_mut().context("plant summary is not an object")?;
+        if !bridge["compute_us"].is_null() {
+            m.insert("compute_us".into(), bridge["compute_us"].clone());
+        }
+        m.insert("via".into(), "rtde".into());
+        m.insert("bridge".into(), bridge.clone());
+        m.insert("controller_process".into(), ctrl);
+        m.insert(
+            "reference_rmse".into(),
+            serde_json::json!({
+                "note": "one-process simulations with one sample of delay, no transport: the direct iceoryx2 loop's timing (1 ms) and the RTDE loop's (2 ms)",
+                "sim_1ms": sim_direct,
+                "sim_2ms": sim_rtde,
+            }),
+        );
+    }
+    if let Some(p) = &a.summary {
+        std::fs::write(p, serde_json::to_string_pretty(&v)? + "\n").with_context(|| format!("writing {}", p.display()))?;
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    let report: rbfst_shared::metrics::TrackingReport = serde_json::from_value(v.clone()).context("plant summary")?;
+    rbfst_tools::table::print_tracking(&report);
+    let p = |o: &serde_json::Value| -> String {
+        format!("p50 {:>8.2}  p90 {:>8.2}  p99 {:>8.2}  p99.9 {:>8.2}  max {:>8.2}", o["p50"].as_f64().unwrap_or(0.0), o["p90"].as_f64().unwrap_or(0.0), o["p99"].as_f64().unwrap_or(0.0), o["p999"].as_f64().unwrap_or(0.0), o["max"].as_f64().unwrap_or(0.0))
+    };
+    println!("loop (RTDE over TCP, {} Hz): {} cycles, {} deadline misses, {} watchdog stops", 1e9 / period_ns as f64, v["cycles"], v["deadline_misses"], v["faults"]["safe_stops"]);
+    println!("  latency incl. TCP [µs]  {}", p(&v["latency_us"]));
+    println!("  bridge answer     [µs]  {}", p(&bridge["answer_us"]));
+    println!("  compute           [µs]  {}", p(&v["compute_us"]));
+    println!("  plant wake-up lateness [µs]  {}", p(&v["jitter_us"]));
+    println!("  rmse [rad]   {:>11} {:>11} {:>11}", "via RTDE", "sim 2 ms", "sim 1 ms");
+    for j in 0..6 {
+        println!("    J{}         {:>11.3e} {:>11.3e} {:>11.3e}", j + 1, report.joints.rmse[j], sim_rtde[j], sim_direct[j]);
+    }
+    Ok(())
+}
