@@ -175,29 +175,25 @@ pub fn plant_loop(ep: &mut PlantEndpoint, plant: &mut Plant, set: &LoopSettings,
         }
         rec.safe = safe;
         let tau = if safe { plant.safe_torque() } else { apply };
-        if k < set.last_tick {
-            rec.diverged = plant.step(&tau, rec.t, dt).diverged;
-        }
-        if !set.lockstep && k < set.last_tick {
-            // Wait for the answer to this tick's state until shortly before the next deadline.
+        if !set.lockstep {
+            // Wait for the answer to this tick's state first (its arrival time is the cycle
+            // latency), until a fifth of a period before the next deadline, which leaves the
+            // integration below its time; on the last tick wait a few periods for the metrics.
             let next = start + (k + 1) * set.period_ns;
-            let margin = set.period_ns / 20;
+            let until = if k < set.last_tick { next - set.period_ns / 5 } else { next + 4 * set.period_ns };
             let now = now_ns();
-            if now + margin < next {
-                if let Ok(Some(t)) = ep.wait_torque(stamp.seq, Duration::from_nanos(next - margin - now)) {
+            if now < until {
+                if let Ok(Some(t)) = ep.wait_torque(stamp.seq, Duration::from_nanos(until - now)) {
                     if t.header.seq == stamp.seq {
                         fill_answer(&mut rec, &t, stamp.t_ns);
                         prev_answer = Some(t);
                     }
                 }
             }
-        } else if !set.lockstep {
-            // Last tick: wait for its answer for the metrics, then stop.
-            if let Ok(Some(t)) = ep.wait_torque(stamp.seq, Duration::from_nanos(set.period_ns * 5)) {
-                if t.header.seq == stamp.seq {
-                    fill_answer(&mut rec, &t, stamp.t_ns);
-                }
-            }
+        }
+        if k < set.last_tick {
+            // The torque that answered the previous state acts over [t_k, t_k+1).
+            rec.diverged = plant.step(&tau, rec.t, dt).diverged;
         }
         res.ticks += 1;
         if out.push(rec).is_err() {

@@ -38,6 +38,12 @@ pub struct RtOptions {
 /// `who` prefixes the printed lines (e.g. "controller").
 pub fn setup_realtime(who: &str, opts: &RtOptions) -> RtGrant {
     let mut g = RtGrant::default();
+    // Timer slack: SCHED_OTHER threads get 50 µs of slack on every timed sleep by default;
+    // the loop's deadlines want none.
+    // SAFETY: plain prctl with constant arguments.
+    unsafe {
+        libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0);
+    }
     if let Some(cpu) = opts.cpu {
         let ids = core_affinity::get_core_ids().unwrap_or_default();
         match ids.into_iter().find(|c| c.id == cpu) {
