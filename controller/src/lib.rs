@@ -9,6 +9,8 @@
 pub mod dynamics;
 pub mod model;
 pub mod real;
+/// The URDF's numbers are kept as written (1.57079632679, not pi/2): Pinocchio uses them too.
+#[allow(clippy::approx_constant, clippy::excessive_precision)]
 pub mod ur10_data;
 
 pub use dynamics::Workspace;

@@ -1,4 +1,7 @@
 //! The scalar type of the core: `f64` on the host, `f32` on a Cortex-M4F.
+// Constants are written with every digit of their definition; the clamps are written as
+// max/min on purpose (NaN maps into the range).
+#![allow(clippy::excessive_precision, clippy::manual_clamp)]
 
 use nalgebra::RealField;
 
