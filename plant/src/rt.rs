@@ -65,6 +65,10 @@ pub struct TickRecord {
     pub rejected: bool,
     /// The plant's integration failed (state kept).
     pub diverged: bool,
+    /// Not a tick: the late answer to tick `tick`, which arrived after that tick's wait ended
+    /// but before the next deadline (so it was applied, and is no miss). Carries the answer's
+    /// data for the metrics and latency only.
+    pub late_answer: bool,
 }
 
 /// Loop result.
@@ -98,6 +102,9 @@ pub fn plant_loop(ep: &mut PlantEndpoint, plant: &mut Plant, set: &LoopSettings,
     let mut safe = false;
     // The answer to the previous tick's state, if it has arrived.
     let mut prev_answer: Option<TorqueSample> = None;
+    // The previous tick's published state and stamp (for a late answer's record).
+    let mut prev_q = [0.0; 6];
+    let mut prev_stamp_t_ns = 0u64;
     let start = now_ns() + 2 * set.period_ns;
     for k in 0..=set.last_tick {
         if stop.load(Ordering::Relaxed) {
@@ -140,6 +147,11 @@ pub fn plant_loop(ep: &mut PlantEndpoint, plant: &mut Plant, set: &LoopSettings,
             if k > 0 && prev_answer.is_none() {
                 if let Ok(Some(t)) = ep.try_recv_latest_torque() {
                     if t.header.seq + 1 == stamp.seq {
+                        let mut late = TickRecord { tick: k - 1, t: tick_time_s(k - 1, set.period_ns), q: prev_q, late_answer: true, ..TickRecord::default() };
+                        fill_answer(&mut late, &t, prev_stamp_t_ns);
+                        if out.push(late).is_err() {
+                            res.records_dropped += 1;
+                        }
                         prev_answer = Some(t);
                     }
                 }
@@ -196,6 +208,8 @@ pub fn plant_loop(ep: &mut PlantEndpoint, plant: &mut Plant, set: &LoopSettings,
             rec.diverged = plant.step(&tau, rec.t, dt).diverged;
         }
         res.ticks += 1;
+        prev_q = rec.q;
+        prev_stamp_t_ns = stamp.t_ns;
         if out.push(rec).is_err() {
             res.records_dropped += 1;
         }

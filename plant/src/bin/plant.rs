@@ -159,12 +159,14 @@ fn run() -> Result<()> {
             let mut got = false;
             while let Ok(r) = cons.pop() {
                 got = true;
-                ticks += 1;
-                st.lateness.as_mut().unwrap().saturating_record(r.lateness_ns.max(1));
+                if !r.late_answer {
+                    ticks += 1;
+                    st.lateness.as_mut().unwrap().saturating_record(r.lateness_ns.max(1));
+                }
                 if r.missed {
                     misses += 1;
                     consecutive += 1;
-                } else {
+                } else if !r.late_answer {
                     consecutive = 0;
                 }
                 if r.entered_safe {
@@ -192,7 +194,7 @@ fn run() -> Result<()> {
                     let qdes = traj2.sample(r.t).q;
                     metrics.push(r.t, &q, &qdes, &JointVec::from(r.tau), &JointVec::from(r.s), r.weight_norm);
                 }
-                if let Some(w) = trace.as_mut() {
+                if let (Some(w), false) = (trace.as_mut(), r.late_answer) {
                     let f = |v: &[f64; 6]| v.iter().map(|x| format!("{x:.9e}")).collect::<Vec<_>>().join(",");
                     writeln!(w, "{},{:.6},{},{},{},{},{},{},{}", r.tick, r.t, f(&r.q), f(&r.tau), r.latency_ns, r.compute_ns, r.lateness_ns, r.missed as u8, r.safe as u8)?;
                 }
