@@ -8,9 +8,11 @@ use std::path::PathBuf;
 mod bridge;
 mod cmd_bridge;
 mod cmd_dynamics;
+mod cmd_latency;
 mod cmd_reproduce;
 mod cmd_run;
 mod cmd_sim;
+mod latency;
 
 
 #[derive(Parser)]
@@ -44,6 +46,11 @@ enum Cmd {
     RtdeBridge(cmd_bridge::Args),
     /// Every experiment of the paper: tables 1-2, the sweeps of figs. 3-4, figs. 3-10, REPORT.md.
     Reproduce(cmd_reproduce::Args),
+    /// Loop latency against its floor: the bare iceoryx2 ping-pong, the bare timer, cyclictest.
+    Latency(cmd_latency::Args),
+    /// A process of `rbfst latency` (the floor's two sides, the bare timer).
+    #[command(hide = true)]
+    LatencyPeer(cmd_latency::PeerArgs),
 }
 
 fn main() {
@@ -73,5 +80,7 @@ fn run() -> Result<()> {
         Cmd::Run(a) => cmd_run::run(a),
         Cmd::Reproduce(a) => cmd_reproduce::run(a),
         Cmd::RtdeBridge(a) => cmd_bridge::run(a),
+        Cmd::Latency(a) => cmd_latency::run(a),
+        Cmd::LatencyPeer(a) => cmd_latency::run_peer(a),
     }
 }

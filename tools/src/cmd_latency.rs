@@ -1,0 +1,569 @@
+//! `rbfst latency`: the loop's latency against its floor, in one run.
+//!
+//! Four phases, one after the other, each for `--duration` seconds at `--rate` Hz with the
+//! same wait strategy and pinning:
+//!
+//! 1. **loop**: the real `plant` and `controller` processes (`cmd_run::run_processes`); the
+//!    plant measures each cycle from the state's stamp to the torque received, the controller
+//!    reports its compute time, the plant counts deadline misses.
+//! 2. **floor**: a bare iceoryx2 ping-pong between two `rbfst latency-peer` processes, paced
+//!    and set up like the plant and the controller ([`crate::latency`]).
+//! 3. **timer**: the bare absolute-deadline sleep's wake-up lateness (`rbfst latency-peer timer`).
+//! 4. **cyclictest** (rt-tests) with the timer's settings, installed with apt-get when missing.
+//!
+//! Prints the percentiles side by side with the ratios loop/floor and loop/(floor + compute),
+//! checks the targets of docs/latency.md, writes the JSON (`--json`) and the percentile plot
+//! (`--plot`, SVG + PNG).
+
+use crate::cmd_run;
+use crate::latency::{self, ListenerWait, PlotLine, RtChoice};
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+use hdrhistogram::Histogram;
+use plotters::style::RGBColor;
+use rbfst_shared::rt::{Percentiles, STOP};
+use rbfst_shared::transport::WaitMode;
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+/// How the processes wait for the peer's sample.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Wait {
+    /// Block on the iceoryx2 event listener (the default of `plant` and `controller`).
+    Event,
+    /// Spin on the subscriber (bounded by the wait's timeout; SCHED_OTHER).
+    Busy,
+}
+
+impl Wait {
+    fn mode(self) -> WaitMode {
+        match self {
+            Wait::Event => WaitMode::Event,
+            Wait::Busy => WaitMode::BusyPoll,
+        }
+    }
+    fn name(self) -> &'static str {
+        match self {
+            Wait::Event => "event",
+            Wait::Busy => "busy",
+        }
+    }
+}
+
+/// Arguments of `rbfst latency`.
+#[derive(clap::Args, Clone)]
+pub struct Args {
+    /// Loop rate, Hz (period = 1/rate).
+    #[arg(long, default_value_t = 1000.0)]
+    pub rate: f64,
+    /// Length of each phase (loop, floor, timer, cyclictest), s.
+    #[arg(long, default_value_t = 10.0)]
+    pub duration: f64,
+    /// Wait strategy of every phase: event (block on the iceoryx2 event) or busy (spin).
+    #[arg(long, value_enum, default_value_t = Wait::Event)]
+    pub wait: Wait,
+    /// Write the results as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Draw the percentile plot: FILE.svg and FILE.png (an .svg/.png extension is replaced).
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// Do not pin the processes (default: plant side on CPU 0, controller side on the last CPU).
+    #[arg(long)]
+    pub no_pin: bool,
+    /// No SCHED_FIFO, mlockall or /dev/cpu_dma_latency (implies --no-pin, as `rbfst run --no-rt`).
+    #[arg(long)]
+    pub no_rt: bool,
+    /// CPU of the plant side (plant, floor's plant side, timer, cyclictest); default CPU 0.
+    #[arg(long)]
+    pub plant_cpu: Option<usize>,
+    /// CPU of the controller side (controller, floor's controller side); default the last CPU.
+    #[arg(long)]
+    pub controller_cpu: Option<usize>,
+    /// Skip cyclictest.
+    #[arg(long)]
+    pub no_cyclictest: bool,
+    /// Do not install rt-tests when cyclictest is missing (skip it instead).
+    #[arg(long)]
+    pub no_install: bool,
+    /// Controller of the loop phase: rbf-stsmc | smc | rbf | stsmc.
+    #[arg(long, default_value = "rbf-stsmc")]
+    pub controller: String,
+    /// Print the processes' status lines.
+    #[arg(long)]
+    pub verbose: bool,
+    /// How the floor's event wait blocks: poll (ppoll + try_wait) or timed (iceoryx2's
+    /// `Listener::timed_wait`, jiffy-rounded timeouts); for before/after comparisons.
+    #[arg(long, value_enum, default_value_t = ListenerWait::Poll, hide = true)]
+    pub floor_listener_wait: ListenerWait,
+}
+
+/// Role of a `rbfst latency-peer` process.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Role {
+    /// The floor's plant side: ticks, pings, records the round trip.
+    FloorPlant,
+    /// The floor's controller side: answers each ping.
+    FloorController,
+    /// The bare absolute-deadline timer.
+    Timer,
+}
+
+/// Arguments of the hidden `rbfst latency-peer` (the processes `rbfst latency` starts).
+#[derive(clap::Args, Clone)]
+pub struct PeerArgs {
+    /// Which process this is.
+    #[arg(value_enum)]
+    pub role: Role,
+    /// iceoryx2 service prefix of the floor.
+    #[arg(long, default_value = "rbfst_latency_floor")]
+    pub prefix: String,
+    /// Tick period, ns.
+    #[arg(long, default_value_t = 1_000_000)]
+    pub period_ns: u64,
+    /// Run length, s.
+    #[arg(long, default_value_t = 10.0)]
+    pub duration: f64,
+    /// Wait strategy.
+    #[arg(long, value_enum, default_value_t = Wait::Event)]
+    pub wait: Wait,
+    /// Do not pin.
+    #[arg(long)]
+    pub no_pin: bool,
+    /// No SCHED_FIFO / mlockall / cpu_dma_latency.
+    #[arg(long)]
+    pub no_rt: bool,
+    /// CPU of the plant side when pinned.
+    #[arg(long)]
+    pub plant_cpu: Option<usize>,
+    /// CPU of the controller side when pinned.
+    #[arg(long)]
+    pub controller_cpu: Option<usize>,
+    /// Result JSON (floor-plant, timer).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// floor-plant: spin this long after each ping before waiting for the pong, ns (an
+    /// experiment: where the plant integrates its dynamics).
+    #[arg(long, default_value_t = 0)]
+    pub work_ns: u64,
+    /// Event wait on the listener: poll (ppoll + try_wait) or timed (iceoryx2's timed_wait).
+    #[arg(long, value_enum, default_value_t = ListenerWait::Poll)]
+    pub listener_wait: ListenerWait,
+}
+
+/// `rbfst latency-peer`.
+pub fn run_peer(a: PeerArgs) -> Result<()> {
+    rbfst_shared::rt::install_stop_handler();
+    let c = RtChoice { pin: !a.no_pin && !a.no_rt, plant_cpu: a.plant_cpu, controller_cpu: a.controller_cpu, rt: !a.no_rt, wait: a.wait.mode() };
+    let out = match a.role {
+        Role::FloorPlant => {
+            let r = latency::floor_plant(&a.prefix, a.period_ns, a.duration, c, a.listener_wait, a.work_ns)?;
+            Some(json!({
+                "rtt_hist_ns": latency::hist_to_json(&r.rtt),
+                "lateness_hist_ns": latency::hist_to_json(&r.lateness),
+                "ticks": r.ticks,
+                "misses": r.misses,
+                "rt": r.grant,
+            }))
+        }
+        Role::FloorController => {
+            latency::floor_controller(&a.prefix, c, a.listener_wait)?;
+            None
+        }
+        Role::Timer => {
+            let (h, grant) = latency::timer_only(a.period_ns, a.duration, c);
+            Some(json!({ "lateness_hist_ns": latency::hist_to_json(&h), "ticks": h.len(), "rt": grant }))
+        }
+    };
+    if let (Some(v), Some(p)) = (out, &a.out) {
+        std::fs::write(p, serde_json::to_string(&v)? + "\n").with_context(|| format!("writing {}", p.display()))?;
+    }
+    if STOP.load(Ordering::Relaxed) {
+        bail!("stopped by signal");
+    }
+    Ok(())
+}
+
+/// Child processes that are stopped (SIGTERM, then SIGKILL) when dropped.
+struct Peers(Vec<(&'static str, Child)>);
+
+impl Drop for Peers {
+    fn drop(&mut self) {
+        for (_, c) in &mut self.0 {
+            if let Ok(None) = c.try_wait() {
+                // SAFETY: kill(2) on our own child.
+                unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+                let t0 = Instant::now();
+                while t0.elapsed() < Duration::from_secs(2) && matches!(c.try_wait(), Ok(None)) {
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+        }
+    }
+}
+
+impl Peers {
+    /// Waits until every child has exited successfully (error on the first failure, a signal
+    /// to us, or `timeout`).
+    fn wait_all(&mut self, timeout: Duration) -> Result<()> {
+        let t0 = Instant::now();
+        let mut done = vec![false; self.0.len()];
+        while !done.iter().all(|d| *d) {
+            if STOP.load(Ordering::SeqCst) {
+                bail!("interrupted");
+            }
+            if t0.elapsed() > timeout {
+                bail!("the latency peers did not finish within {timeout:?}");
+            }
+            for (i, (name, c)) in self.0.iter_mut().enumerate() {
+                if !done[i] {
+                    if let Some(s) = c.try_wait()? {
+                        if !s.success() {
+                            bail!("latency peer '{name}' failed ({s})");
+                        }
+                        done[i] = true;
+                    }
+                }
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        Ok(())
+    }
+}
+
+fn peer_command(role: &str, a: &Args, period_ns: u64, prefix: &str, out: Option<&Path>) -> Result<Command> {
+    let exe = std::env::current_exe().context("locating rbfst")?;
+    let mut c = Command::new(exe);
+    c.args(["latency-peer", role, "--prefix", prefix, "--period-ns", &period_ns.to_string(), "--duration", &a.duration.to_string(), "--wait", a.wait.name()]);
+    if a.no_pin {
+        c.arg("--no-pin");
+    }
+    if a.no_rt {
+        c.arg("--no-rt");
+    }
+    if let Some(o) = out {
+        c.arg("--out").arg(o);
+    }
+    if let Some(n) = a.plant_cpu {
+        c.args(["--plant-cpu", &n.to_string()]);
+    }
+    if let Some(n) = a.controller_cpu {
+        c.args(["--controller-cpu", &n.to_string()]);
+    }
+    if a.floor_listener_wait == ListenerWait::Timed {
+        c.args(["--listener-wait", "timed"]);
+    }
+    c.stdin(Stdio::null());
+    Ok(c)
+}
+
+/// `cmd_run::Args` for the loop phase, built through its own parser (so that defaults stay
+/// `rbfst run`'s).
+#[derive(Parser)]
+#[command(no_binary_name = true)]
+struct RunOnly {
+    #[command(flatten)]
+    run: cmd_run::Args,
+}
+
+fn loop_args(a: &Args, period_ns: u64, prefix: &str) -> Result<cmd_run::Args> {
+    let mut t: Vec<String> = ["--duration", &a.duration.to_string(), "--controller", &a.controller, "--period-ns", &period_ns.to_string(), "--prefix", prefix].iter().map(|s| s.to_string()).collect();
+    if a.wait == Wait::Busy {
+        t.push("--busy-poll".into());
+    }
+    if a.no_rt {
+        t.push("--no-rt".into());
+    } else if a.no_pin {
+        t.push("--no-pin".into());
+    }
+    if a.verbose {
+        t.push("--verbose".into());
+    }
+    let pinned = !a.no_pin && !a.no_rt;
+    if pinned {
+        for (flag, cpu) in [("--plant-cpu", a.plant_cpu), ("--controller-cpu", a.controller_cpu)] {
+            if let Some(n) = cpu {
+                t.extend([flag.to_string(), n.to_string()]);
+            }
+        }
+    }
+    match RunOnly::try_parse_from(&t) {
+        Ok(r) => Ok(r.run),
+        // Options `rbfst run` may not have (yet): say which and what to do.
+        Err(e) if e.kind() == clap::error::ErrorKind::UnknownArgument => bail!(
+            "the loop phase needs an option this build's `rbfst run` does not have ({}): --no-pin without --no-rt, --plant-cpu and --controller-cpu need cmd_run::Args::{{no_pin, plant_cpu, controller_cpu}}; run pinned on the default CPUs, or with --no-rt",
+            e.render().to_string().lines().next().unwrap_or("")
+        ),
+        Err(e) => bail!("building the loop's arguments: {e}"),
+    }
+}
+
+fn pct(v: &Value) -> Result<Percentiles> {
+    serde_json::from_value(v.clone()).context("percentiles in the plant's summary")
+}
+
+fn p_of(h: &Histogram<u64>) -> Percentiles {
+    Percentiles::from_ns(h)
+}
+
+fn add(a: &Percentiles, b: &Percentiles) -> Percentiles {
+    Percentiles { p50: a.p50 + b.p50, p90: a.p90 + b.p90, p99: a.p99 + b.p99, p999: a.p999 + b.p999, max: a.max + b.max }
+}
+
+fn ratio(a: &Percentiles, b: &Percentiles) -> Percentiles {
+    let r = |x: f64, y: f64| if y > 0.0 { x / y } else { f64::NAN };
+    Percentiles { p50: r(a.p50, b.p50), p90: r(a.p90, b.p90), p99: r(a.p99, b.p99), p999: r(a.p999, b.p999), max: r(a.max, b.max) }
+}
+
+fn read_file(p: &Path) -> String {
+    std::fs::read_to_string(p).map(|s| s.trim().to_string()).unwrap_or_default()
+}
+
+/// Kernel facts for the settings: release, version string, PREEMPT_RT.
+fn kernel() -> Value {
+    let release = read_file(Path::new("/proc/sys/kernel/osrelease"));
+    let version = read_file(Path::new("/proc/sys/kernel/version"));
+    let rt = read_file(Path::new("/sys/kernel/realtime")) == "1" || version.contains("PREEMPT_RT");
+    json!({ "release": release, "version": version, "preempt_rt": rt, "cmdline_isolcpus": read_file(Path::new("/proc/cmdline")).contains("isolcpus") })
+}
+
+fn loadavg() -> f64 {
+    read_file(Path::new("/proc/loadavg")).split_whitespace().next().and_then(|s| s.parse().ok()).unwrap_or(f64::NAN)
+}
+
+/// `rbfst latency`.
+pub fn run(a: Args) -> Result<()> {
+    if !(a.rate.is_finite() && a.rate > 0.0 && a.rate <= 100_000.0) {
+        bail!("--rate {}: must be between 0 and 100000 Hz", a.rate);
+    }
+    if !(a.duration.is_finite() && a.duration > 0.0) {
+        bail!("--duration {}: must be a positive number of seconds", a.duration);
+    }
+    rbfst_shared::rt::install_stop_handler();
+    let period_ns = (1e9 / a.rate).round() as u64;
+    let pinned = !a.no_pin && !a.no_rt;
+    let rt = !a.no_rt;
+    let loop_prefix = format!("rbfst_latency_loop_{}", std::process::id());
+    // Fail early, before anything is measured (and install cyclictest now, not between phases).
+    cmd_run::sibling_binary("plant")?;
+    cmd_run::sibling_binary("controller")?;
+    loop_args(&a, period_ns, &loop_prefix)?;
+    let cyclic_bin = if a.no_cyclictest {
+        None
+    } else {
+        match latency::ensure_cyclictest(!a.no_install) {
+            Ok(p) => Some(p),
+            Err(e) => {
+                eprintln!("latency: skipping cyclictest: {e:#}");
+                None
+            }
+        }
+    };
+    let tmp = std::env::temp_dir().join(format!("rbfst-latency-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+    let load_start = loadavg();
+    let pid = std::process::id();
+    let phase_timeout = Duration::from_secs_f64(a.duration + 60.0);
+    let banner = format!(
+        "{} Hz (period {:.1} µs), {} s per phase, {} wait, {}, {}",
+        a.rate,
+        period_ns as f64 / 1e3,
+        a.duration,
+        a.wait.name(),
+        if pinned { "pinned" } else { "unpinned" },
+        if rt { "SCHED_FIFO (event wait) + mlockall + cpu_dma_latency 0" } else { "no RT setup" }
+    );
+    eprintln!("latency: {banner}");
+
+    // 1. The loop.
+    eprintln!("latency: [1/4] loop: plant + controller ({} s)", a.duration);
+    let run_args = loop_args(&a, period_ns, &loop_prefix)?;
+    let summary_path = tmp.join("plant-summary.json");
+    let summary = cmd_run::run_processes(&run_args, &summary_path).context("loop phase")?;
+    let loop_p = pct(&summary["latency_us"])?;
+    let compute_p = pct(&summary["compute_us"])?;
+    let loop_late = pct(&summary["jitter_us"])?;
+    let misses = summary["deadline_misses"].as_u64().unwrap_or(0);
+    let cycles = summary["cycles"].as_u64().unwrap_or(0);
+    let answered = summary["faults"]["answered"].as_u64().unwrap_or(cycles);
+    // Full distributions when the plant reports them (`latency_hist_ns`, `compute_hist_ns`).
+    let loop_hist = summary.get("latency_hist_ns").map(latency::hist_from_json).transpose()?;
+    let compute_hist = summary.get("compute_hist_ns").map(latency::hist_from_json).transpose()?;
+
+    // 2. The floor.
+    eprintln!("latency: [2/4] floor: bare iceoryx2 ping-pong, two processes ({} s)", a.duration);
+    let floor_out = tmp.join("floor.json");
+    let prefix = format!("rbfst_latency_floor_{pid}");
+    let _ = std::fs::remove_file(&floor_out);
+    {
+        let mut peers = Peers(Vec::new());
+        peers.0.push(("floor-controller", peer_command("floor-controller", &a, period_ns, &prefix, None)?.spawn().context("starting the floor's controller side")?));
+        peers.0.push(("floor-plant", peer_command("floor-plant", &a, period_ns, &prefix, Some(&floor_out))?.spawn().context("starting the floor's plant side")?));
+        peers.wait_all(phase_timeout)?;
+    }
+    let floor: Value = serde_json::from_str(&std::fs::read_to_string(&floor_out).context("reading the floor's result")?)?;
+    let floor_hist = latency::hist_from_json(&floor["rtt_hist_ns"])?;
+    let floor_late_hist = latency::hist_from_json(&floor["lateness_hist_ns"])?;
+    let floor_misses = floor["misses"].as_u64().unwrap_or(0);
+
+    // 3. The bare timer.
+    eprintln!("latency: [3/4] timer: bare absolute-deadline sleep ({} s)", a.duration);
+    let timer_out = tmp.join("timer.json");
+    let _ = std::fs::remove_file(&timer_out);
+    {
+        let mut peers = Peers(Vec::new());
+        peers.0.push(("timer", peer_command("timer", &a, period_ns, &prefix, Some(&timer_out))?.spawn().context("starting the timer process")?));
+        peers.wait_all(phase_timeout)?;
+    }
+    let timer: Value = serde_json::from_str(&std::fs::read_to_string(&timer_out).context("reading the timer's result")?)?;
+    let timer_hist = latency::hist_from_json(&timer["lateness_hist_ns"])?;
+
+    // 4. cyclictest, with the timer's settings.
+    let cyclic = match &cyclic_bin {
+        Some(bin) => {
+            eprintln!("latency: [4/4] cyclictest ({} s)", a.duration);
+            let prio = (rt && a.wait == Wait::Event).then_some(85);
+            match latency::run_cyclictest(bin, period_ns, a.duration, pinned.then(|| a.plant_cpu.unwrap_or(0)), prio, rt) {
+                Ok(c) => Some(c),
+                Err(e) => {
+                    eprintln!("latency: cyclictest failed: {e:#}");
+                    None
+                }
+            }
+        }
+        None => None,
+    };
+    let load_end = loadavg();
+    let _ = std::fs::remove_dir_all(&tmp);
+
+    // Results.
+    let floor_p = p_of(&floor_hist);
+    let timer_p = p_of(&timer_hist);
+    let floor_late = p_of(&floor_late_hist);
+    let cyclic_p = cyclic.as_ref().map(|c| p_of(&c.hist));
+    let fc = add(&floor_p, &compute_p);
+    let r_floor = ratio(&loop_p, &floor_p);
+    let r_fc = ratio(&loop_p, &fc);
+    let p50_limit = 1.2 * fc.p50;
+    let p999_limit = 1.5 * fc.p999;
+    let t_p50 = loop_p.p50 <= p50_limit;
+    let t_p999 = loop_p.p999 <= p999_limit;
+    let t_miss = misses == 0;
+
+    println!("rbfst latency: {banner}");
+    let k = kernel();
+    println!(
+        "kernel {} ({}), {} CPUs, load average {:.2} at start, {:.2} at end",
+        k["release"].as_str().unwrap_or("?"),
+        if k["preempt_rt"].as_bool().unwrap_or(false) { "PREEMPT_RT" } else { "not PREEMPT_RT" },
+        std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0),
+        load_start,
+        load_end
+    );
+    println!();
+    println!("{:<34}{:>10}{:>10}{:>10}{:>10}{:>10}", "[µs]", "p50", "p90", "p99", "p99.9", "max");
+    let row = |name: &str, p: &Percentiles| println!("{name:<34}{:>10.1}{:>10.1}{:>10.1}{:>10.1}{:>10.1}", p.p50, p.p90, p.p99, p.p999, p.max);
+    row("loop (state stamp -> torque back)", &loop_p);
+    row("floor (bare iceoryx2 ping-pong)", &floor_p);
+    row("controller compute", &compute_p);
+    row("floor + compute", &fc);
+    row("timer lateness (bare)", &timer_p);
+    if let Some(c) = &cyclic_p {
+        row("cyclictest", c);
+    } else {
+        println!("{:<34}{:>10}", "cyclictest", "skipped");
+    }
+    row("plant wake-up lateness (loop)", &loop_late);
+    row("floor wake-up lateness", &floor_late);
+    let rrow = |name: &str, p: &Percentiles| println!("{name:<34}{:>9.2}x{:>9.2}x{:>9.2}x{:>9.2}x{:>9.2}x", p.p50, p.p90, p.p99, p.p999, p.max);
+    rrow("loop / floor", &r_floor);
+    rrow("loop / (floor + compute)", &r_fc);
+    println!();
+    println!("deadline misses: loop {misses} of {cycles} ticks ({answered} answered), floor {floor_misses} of {}", floor["ticks"]);
+    let verdict = |b: bool| if b { "PASS" } else { "FAIL" };
+    println!("targets:");
+    println!("  loop p50   <= 1.2 x (floor p50 + compute p50)     : {:.1} <= {:.1} µs  {}", loop_p.p50, p50_limit, verdict(t_p50));
+    println!("  loop p99.9 <= 1.5 x (floor p99.9 + compute p99.9) : {:.1} <= {:.1} µs  {}", loop_p.p999, p999_limit, verdict(t_p999));
+    println!(
+        "  zero deadline misses{}: {misses}  {}",
+        if period_ns == 1_000_000 && a.duration >= 60.0 { " (1 kHz, 60 s)" } else { " (the target is for 1 kHz over 60 s)" },
+        verdict(t_miss)
+    );
+
+    let result = json!({
+        "settings": {
+            "rate_hz": a.rate,
+            "period_ns": period_ns,
+            "duration_s": a.duration,
+            "wait": a.wait.name(),
+            "pinned": pinned,
+            "plant_cpu": pinned.then(|| a.plant_cpu.unwrap_or(0)),
+            "controller_cpu": pinned.then(|| a.controller_cpu.unwrap_or(std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1) - 1)),
+            "rt": rt,
+            "controller": a.controller,
+            "cpus": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0),
+            "kernel": k,
+            "loadavg_start": load_start,
+            "loadavg_end": load_end,
+            "unix_time": std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0),
+            "rbfst_version": env!("CARGO_PKG_VERSION"),
+        },
+        "loop_us": loop_p,
+        "floor_us": floor_p,
+        "timer_us": timer_p,
+        "compute_us": compute_p,
+        "deadline_misses": misses,
+        "cyclictest_us": cyclic_p,
+        "cyclictest_command": cyclic.as_ref().map(|c| c.command.clone()),
+        "cyclictest_overflows": cyclic.as_ref().map(|c| c.overflows),
+        "floor_plus_compute_us": fc,
+        "plant_lateness_us": loop_late,
+        "floor_lateness_us": floor_late,
+        "ratios": { "loop_over_floor": r_floor, "loop_over_floor_plus_compute": r_fc },
+        "targets": {
+            "p50": { "value_us": loop_p.p50, "limit_us": p50_limit, "pass": t_p50 },
+            "p999": { "value_us": loop_p.p999, "limit_us": p999_limit, "pass": t_p999 },
+            "zero_misses": { "value": misses, "pass": t_miss },
+        },
+        "ticks": { "loop": cycles, "loop_answered": answered, "floor": floor["ticks"], "timer": timer["ticks"] },
+        "floor_misses": floor_misses,
+        "loop_records_dropped": summary["records_dropped"],
+        "rt": { "plant": summary["rt"], "floor_plant": floor["rt"], "timer": timer["rt"] },
+    });
+    if let Some(p) = &a.json {
+        if let Some(d) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+        }
+        std::fs::write(p, serde_json::to_string_pretty(&result)? + "\n").with_context(|| format!("writing {}", p.display()))?;
+        eprintln!("latency: wrote {}", p.display());
+    }
+    if let Some(p) = &a.plot {
+        let (svg, png) = latency::plot_paths(p);
+        let nums = |p: &Percentiles| format!("p50 {:.1}, p99.9 {:.1}, max {:.1} µs", p.p50, p.p999, p.max);
+        let mut lines = Vec::new();
+        let (loop_pts, note) = match &loop_hist {
+            Some(h) => (latency::curve(h), ""),
+            None => (latency::curve_from_percentiles(&loop_p, answered), " (5 percentiles)"),
+        };
+        lines.push(PlotLine { label: format!("loop{note}: {}", nums(&loop_p)), color: RGBColor(214, 39, 40), dashed: false, points: loop_pts });
+        lines.push(PlotLine { label: format!("floor, bare iceoryx2 ping-pong: {}", nums(&floor_p)), color: RGBColor(31, 119, 180), dashed: false, points: latency::curve(&floor_hist) });
+        let (cpts, cnote) = match &compute_hist {
+            Some(h) => (latency::curve(h), ""),
+            None => (latency::curve_from_percentiles(&compute_p, answered), " (5 percentiles)"),
+        };
+        lines.push(PlotLine { label: format!("controller compute{cnote}: {}", nums(&compute_p)), color: RGBColor(44, 160, 44), dashed: false, points: cpts });
+        lines.push(PlotLine { label: format!("bare timer wake-up lateness: {}", nums(&timer_p)), color: RGBColor(148, 103, 189), dashed: false, points: latency::curve(&timer_hist) });
+        if let Some(c) = &cyclic {
+            lines.push(PlotLine { label: format!("cyclictest: {}", nums(&p_of(&c.hist))), color: RGBColor(90, 90, 90), dashed: true, points: latency::curve(&c.hist) });
+        }
+        let title = format!("rbfst latency: {} Hz, {} wait, {}, {} s, kernel {}", a.rate, a.wait.name(), if pinned { "pinned" } else { "unpinned" }, a.duration, k["release"].as_str().unwrap_or("?"));
+        latency::plot(&svg, &png, &title, &lines)?;
+        eprintln!("latency: wrote {} and {}", svg.display(), png.display());
+    }
+    Ok(())
+}
