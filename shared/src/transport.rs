@@ -62,7 +62,7 @@ use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::{LoanError, ReceiveError, SendError};
 use iceoryx2::prelude::{
-    BackpressureStrategy, CallbackProgression, LogLevel, NodeName, PortFactory, ServiceName,
+    BackpressureStrategy, CallbackProgression, FileDescriptorBased, LogLevel, NodeName, PortFactory, ServiceName,
     SignalHandlingMode, ZeroCopySend,
 };
 use iceoryx2::service::builder::publish_subscribe::{
@@ -70,6 +70,11 @@ use iceoryx2::service::builder::publish_subscribe::{
 };
 use iceoryx2::service::port_factory::event::PortFactory as EventService;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubService;
+
+/// Event waits shorter than this block in ppoll(2) (hrtimer precision) instead of iceoryx2's
+/// `Listener::timed_wait` (jiffy-rounded); longer ones (the controller's 50 ms wait for a
+/// state) keep `timed_wait`, whose rounding does not matter there and which arms no hrtimer.
+pub const COARSE_WAIT_MIN: Duration = Duration::from_millis(20);
 
 use crate::samples::{
     SampleError, SampleHeader, StateSample, TorqueSample, JOINTS, KIND_STATE, KIND_TORQUE,
@@ -889,6 +894,35 @@ impl<T: Checked> Inbox<T> {
         Ok(latest)
     }
 
+    /// Blocks until the listener's socket is readable or `timeout` passes (ppoll(2), an
+    /// hrtimer timeout). RT-safe: no allocation; the one blocking call is the wait itself.
+    fn poll_readable(&self, timeout: Duration) -> Result<(), TransportError> {
+        // SAFETY: the descriptor stays open while `self.listener` lives; used at once, not kept.
+        let fd = unsafe { self.listener.file_descriptor().native_handle() };
+        let mut pfd = libc::pollfd {
+            fd,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        let ts = libc::timespec {
+            tv_sec: timeout.as_secs() as libc::time_t,
+            tv_nsec: timeout.subsec_nanos() as libc::c_long,
+        };
+        // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+        let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, core::ptr::null()) };
+        if r < 0 {
+            return Err(if std::io::Error::last_os_error().raw_os_error() == Some(libc::EINTR) {
+                TransportError::Interrupted { event: self.event }
+            } else {
+                TransportError::Wait {
+                    event: self.event,
+                    error: ListenerWaitError::InternalFailure,
+                }
+            });
+        }
+        Ok(())
+    }
+
     /// Waits until a sample for which `accept` holds arrives, at most `timeout`; returns the
     /// newest such sample, or `None` on timeout. RT-safe; blocks (Event) or spins (BusyPoll).
     fn wait_latest(
@@ -915,6 +949,27 @@ impl<T: Checked> Inbox<T> {
                     let remaining = timeout - elapsed;
                     if remaining < Duration::from_micros(1) {
                         return Ok(None);
+                    }
+                    if remaining < COARSE_WAIT_MIN {
+                        // Short waits (the plant's wait for the torque, period - margin):
+                        // iceoryx2's `timed_wait` is a `recvfrom` under SO_RCVTIMEO, which the
+                        // kernel rounds up to whole jiffies (CONFIG_HZ=250: a 0.8 ms timeout
+                        // returns after up to 8 ms), so one late torque would overrun several
+                        // ticks. Instead: consume what is pending (`try_wait`; iceoryx2 sends
+                        // no datagram for a notify while the previous one is unconsumed), and
+                        // when nothing was, ppoll(2) the listener's socket with the time left
+                        // (an hrtimer: exact under SCHED_FIFO). docs/latency.md, "before/after".
+                        match self.listener.try_wait(|_| {}) {
+                            Ok(0) => self.poll_readable(remaining)?,
+                            Ok(_) => {}
+                            Err(error) => {
+                                return Err(TransportError::Wait {
+                                    event: self.event,
+                                    error,
+                                })
+                            }
+                        }
+                        continue;
                     }
                     self.listener
                         .timed_wait(|_| {}, remaining)

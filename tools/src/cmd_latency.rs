@@ -294,11 +294,6 @@ fn loop_args(a: &Args, period_ns: u64, prefix: &str) -> Result<cmd_run::Args> {
     }
     match RunOnly::try_parse_from(&t) {
         Ok(r) => Ok(r.run),
-        // Options `rbfst run` may not have (yet): say which and what to do.
-        Err(e) if e.kind() == clap::error::ErrorKind::UnknownArgument => bail!(
-            "the loop phase needs an option this build's `rbfst run` does not have ({}): --no-pin without --no-rt, --plant-cpu and --controller-cpu need cmd_run::Args::{{no_pin, plant_cpu, controller_cpu}}; run pinned on the default CPUs, or with --no-rt",
-            e.render().to_string().lines().next().unwrap_or("")
-        ),
         Err(e) => bail!("building the loop's arguments: {e}"),
     }
 }

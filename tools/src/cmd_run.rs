@@ -39,6 +39,15 @@ pub struct Args {
     /// Do not ask for SCHED_FIFO, mlockall or pinning.
     #[arg(long)]
     pub no_rt: bool,
+    /// Do not pin the processes to CPUs (keeps SCHED_FIFO and mlockall unless --no-rt).
+    #[arg(long)]
+    pub no_pin: bool,
+    /// CPU of the plant (default: CPU 0).
+    #[arg(long)]
+    pub plant_cpu: Option<usize>,
+    /// CPU of the controller (default: the last CPU).
+    #[arg(long)]
+    pub controller_cpu: Option<usize>,
     /// Write a CSV trace of every tick here.
     #[arg(long)]
     pub trace: Option<PathBuf>,
@@ -125,12 +134,20 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
     if a.lockstep {
         pc.arg("--lockstep");
     }
+    if let Some(n) = a.plant_cpu {
+        pc.args(["--cpu", &n.to_string()]);
+    }
+    if let Some(n) = a.controller_cpu {
+        cc.args(["--cpu", &n.to_string()]);
+    }
     for c in [&mut pc, &mut cc] {
         if a.busy_poll {
             c.arg("--busy-poll");
         }
         if a.no_rt {
             c.args(["--no-rt", "--no-pin"]);
+        } else if a.no_pin {
+            c.arg("--no-pin");
         }
         if quiet {
             c.arg("--quiet");

@@ -304,7 +304,7 @@ pub fn last_tick(period_ns: u64, duration_s: f64) -> u64 {
 }
 
 /// The floor's plant side: ticks on absolute deadlines like `plant_loop`, pings, waits for
-/// the pong until `period/20` before the next deadline (the plant's margin).
+/// the pong until `period/5` before the next deadline (the plant's margin: `plant_loop`).
 ///
 /// `work_ns` > 0 spins that long after each ping before waiting (an experiment: the plant
 /// integrates its dynamics there; `rbfst latency-peer floor-plant --work-ns N`).
@@ -331,7 +331,7 @@ pub fn floor_plant(prefix: &str, period_ns: u64, duration_s: f64, c: RtChoice, l
                 core::hint::spin_loop();
             }
         }
-        let until = if k < last { start + (k + 1) * period_ns - period_ns / 20 } else { t0 + 5 * period_ns };
+        let until = if k < last { start + (k + 1) * period_ns - period_ns / 5 } else { t0 + 5 * period_ns };
         match side.wait_until(c.wait, until, move |p: &Pong| p.seq == k)? {
             Some(_) => rtt.saturating_record(now_ns().saturating_sub(t0).max(1)),
             None => misses += 1,

@@ -1,0 +1,68 @@
+//! `rbfst latency` end to end: it starts the real plant and controller, the two floor
+//! processes and the bare timer, and writes the JSON and the plot that docs/latency.md promises.
+//! No maximum time is asserted (the machine is shared): the test checks the report's shape, its
+//! internal consistency and the counts, which hold on any machine.
+
+use rbfst_tests::{bin, json, run, tmp};
+use std::process::Command;
+
+const PHASES: [&str; 4] = ["loop_us", "floor_us", "timer_us", "compute_us"];
+const PCTS: [&str; 5] = ["p50", "p90", "p99", "p999", "max"];
+
+fn pct(v: &serde_json::Value, phase: &str, p: &str) -> f64 {
+    v[phase][p].as_f64().unwrap_or_else(|| panic!("{phase}.{p} missing or not a number: {}", v[phase]))
+}
+
+#[test]
+fn latency_reports_loop_floor_timer_and_compute() {
+    let out_json = tmp("latency.json");
+    let plot = tmp("latency-plot");
+    let o = run(Command::new(bin("rbfst")).args(["latency", "--rate", "1000", "--duration", "1", "--no-cyclictest", "--json"]).arg(&out_json).arg("--plot").arg(&plot));
+    assert!(o.status.success(), "rbfst latency failed: {}", String::from_utf8_lossy(&o.stderr));
+    let v = json(&out_json);
+
+    for phase in PHASES {
+        let vals: Vec<f64> = PCTS.iter().map(|p| pct(&v, phase, p)).collect();
+        assert!(vals[0] > 0.0, "{phase}.p50 = {} µs: a latency is positive", vals[0]);
+        assert!(vals.windows(2).all(|w| w[0] <= w[1]), "{phase} percentiles not monotone: {vals:?}");
+    }
+    // The loop's round trip contains the controller's compute, and the floor's the same IPC.
+    assert!(pct(&v, "loop_us", "p50") > pct(&v, "compute_us", "p50"), "loop p50 must exceed compute p50: {v}");
+    // The ratio printed is the ratio of the reported numbers.
+    let r = v["ratios"]["loop_over_floor_plus_compute"]["p50"].as_f64().expect("ratio");
+    let want = pct(&v, "loop_us", "p50") / (pct(&v, "floor_us", "p50") + pct(&v, "compute_us", "p50"));
+    assert!((r - want).abs() <= 1e-3 * want, "ratio {r} vs {want}");
+    // 1 s at 1 kHz: ticks 0..=1000, each either answered or a counted miss.
+    for phase in ["loop", "floor", "timer"] {
+        assert_eq!(v["ticks"][phase].as_u64(), Some(1001), "ticks: {}", v["ticks"]);
+    }
+    let misses = v["deadline_misses"].as_u64().expect("deadline_misses");
+    let answered = v["ticks"]["loop_answered"].as_u64().expect("ticks.loop_answered");
+    assert!(answered > 900 && answered <= 1001 && misses <= 1001, "answered {answered}, misses {misses} of 1001 ticks");
+    assert!(v["floor_misses"].as_u64().is_some());
+    for key in ["rate_hz", "duration_s", "wait", "pinned", "period_ns", "kernel"] {
+        assert!(!v["settings"][key].is_null(), "settings.{key} missing: {}", v["settings"]);
+    }
+    assert_eq!(v["settings"]["period_ns"].as_u64(), Some(1_000_000));
+    assert_eq!(v["settings"]["wait"].as_str(), Some("event"));
+    for ext in ["svg", "png"] {
+        let p = plot.with_extension(ext);
+        let bytes = std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        assert!(bytes.len() > 1000, "{} is only {} bytes", p.display(), bytes.len());
+        if ext == "svg" {
+            assert!(String::from_utf8_lossy(&bytes).contains("<svg"), "{} is not an SVG", p.display());
+        } else {
+            assert_eq!(&bytes[1..4], b"PNG", "{} is not a PNG", p.display());
+        }
+    }
+}
+
+#[test]
+fn latency_refuses_bad_settings() {
+    for (args, needle) in [(&["--rate", "0"][..], "--rate 0"), (&["--rate", "NaN"][..], "--rate NaN"), (&["--duration=-1"][..], "--duration -1")] {
+        let o = Command::new(bin("rbfst")).arg("latency").args(args).output().expect("spawn");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?} accepted");
+        assert!(err.contains(needle), "{args:?}: message does not name the value: {err}");
+    }
+}
