@@ -115,7 +115,9 @@ fn run() -> Result<()> {
                 if fin2.load(Ordering::Acquire) && cons.is_empty() {
                     break;
                 }
-                std::thread::sleep(Duration::from_millis(2));
+                // 20 ms: 50 wake-ups/s beside the RT thread, not 500 (the ring holds 65536 records,
+                // 6.5 s at 10 kHz).
+                std::thread::sleep(Duration::from_millis(20));
             }
         }
         (Percentiles::from_ns(&compute), Percentiles::from_ns(&wake), n)
