@@ -65,6 +65,57 @@ fn bench_samples(c: &mut Criterion) {
             black_box(plant.try_recv_latest_torque().unwrap().unwrap());
         })
     });
+    // The two halves separately (iter_custom: only the half named is timed).
+    group.bench_function("state: send (loan+write+send+notify)", |b| {
+        b.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            for _ in 0..iters {
+                tick += 1;
+                let t0 = std::time::Instant::now();
+                plant.publish_state(tick, 1_000_000, black_box(&q), black_box(&qd), 0).unwrap();
+                total += t0.elapsed();
+                black_box(ctrl.try_recv_latest_state().unwrap().unwrap());
+            }
+            total
+        })
+    });
+    group.bench_function("state: receive (+validate)", |b| {
+        b.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            for _ in 0..iters {
+                tick += 1;
+                plant.publish_state(tick, 1_000_000, black_box(&q), black_box(&qd), 0).unwrap();
+                let t0 = std::time::Instant::now();
+                black_box(ctrl.try_recv_latest_state().unwrap().unwrap());
+                total += t0.elapsed();
+            }
+            total
+        })
+    });
+    group.bench_function("torque: send (loan+write+send+notify)", |b| {
+        b.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            for _ in 0..iters {
+                let t0 = std::time::Instant::now();
+                ctrl.publish_torque(black_box(&header), black_box(&tau), 0, 0).unwrap();
+                total += t0.elapsed();
+                black_box(plant.try_recv_latest_torque().unwrap().unwrap());
+            }
+            total
+        })
+    });
+    group.bench_function("torque: receive (+validate)", |b| {
+        b.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            for _ in 0..iters {
+                ctrl.publish_torque(black_box(&header), black_box(&tau), 0, 0).unwrap();
+                let t0 = std::time::Instant::now();
+                black_box(plant.try_recv_latest_torque().unwrap().unwrap());
+                total += t0.elapsed();
+            }
+            total
+        })
+    });
     group.finish();
 }
 
