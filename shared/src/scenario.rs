@@ -272,10 +272,17 @@ pub fn rbf_centres(traj: &dyn Trajectory<f64>, n: usize, dt: f64) -> Result<(Vec
     Ok((centres, width))
 }
 
+/// The densest sampling of the desired trajectory for the RBF centres' k-means, s (the
+/// paper's 1 kHz control period).
+pub const KMEANS_SAMPLE_MIN_S: f64 = 1e-3;
+
 /// Configure: a controller of `kind` with the nominal UR10 model (armature included), the
 /// given gains and the RBF centres computed for `traj`.
 pub fn build_controller(kind: ControllerKind, gains: &Gains, traj: &dyn Trajectory<f64>, dt: f64) -> Result<HostController, ScenarioError> {
-    let (centres, width) = rbf_centres(traj, RBF_NODES, dt)?;
+    // The k-means data: the desired trajectory every `dt`, but never denser than every
+    // KMEANS_SAMPLE_MIN_S: the centres then do not depend on the loop's rate above 1 kHz, and a
+    // 10 kHz controller does not spend 10x as long clustering 10x as many points at start-up.
+    let (centres, width) = rbf_centres(traj, RBF_NODES, dt.max(KMEANS_SAMPLE_MIN_S))?;
     let arr: [[f64; RBF_INPUTS]; RBF_NODES] = centres.try_into().expect("k-means returns N centres");
     let rbf = RbfNetwork::new(arr, width)?;
     Ok(SlidingModeController::new(kind, Model::ur10(), gains, rbf)?)
