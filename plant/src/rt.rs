@@ -1,17 +1,146 @@
 //! The plant process's loop: tick on absolute deadlines (or in lockstep), publish the state,
 //! apply the torque that answers the previous state (one-sample delay), count misses, hold
-//! the last torque, enter the safe state after K consecutive misses. Every tick hands a
-//! [`TickRecord`] to the non-real-time thread (statistics, metrics, trace) through a
-//! lock-free SPSC queue; the loop itself never prints, writes files or allocates.
+//! the last torque, enter the safe state after K consecutive ticks without an applicable
+//! torque — or at the first miss once the controller's process is known to have exited
+//! ([`PeerWatch`]). Faults can be injected for tests and drills ([`Injection`]). Every tick
+//! hands a [`TickRecord`] to the non-real-time thread (statistics, messages, metrics, trace)
+//! through a lock-free SPSC queue; the loop itself never prints, writes files or allocates.
+//!
+//! The safe state: zero torque with joint damping; after `brake_delay_s` the holding brakes
+//! engage (every joint held at rest where it is) until a valid torque arrives again.
 
 use crate::Plant;
-use rbfst_controller::JointVec;
+use rbfst_controller::{JointVec, NJ};
+use rbfst_shared::peer::PeerWatch;
 use rbfst_shared::rt::{now_ns, sleep_until_ns};
-use rbfst_shared::samples::{state_flags, TorqueSample};
+use rbfst_shared::samples::{state_flags, torque_flags, TorqueSample};
 use rbfst_shared::scenario::tick_time_s;
 use rbfst_shared::transport::PlantEndpoint;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::Duration;
+
+/// A fault the plant can inject (`plant --inject KIND@T[:MS]`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum FaultKind {
+    /// The published q of joint 2 is NaN (the true state is untouched).
+    NanState,
+    /// The published qd of joint 1 is +inf.
+    InfState,
+    /// The published q of joint 3 jumps by +10 rad and its qd by +50 rad/s: out of range.
+    Spike,
+    /// No state is published (the plant keeps ticking and applying the held torque).
+    Stale,
+    /// Every torque received is ignored (as if lost), the previous one held.
+    TorqueDrop,
+}
+
+impl FaultKind {
+    /// All kinds, in the order of [`FaultKind::bit`].
+    pub const ALL: [FaultKind; 5] = [FaultKind::NanState, FaultKind::InfState, FaultKind::Spike, FaultKind::Stale, FaultKind::TorqueDrop];
+    /// The CLI name.
+    pub fn name(self) -> &'static str {
+        match self {
+            FaultKind::NanState => "nan-state",
+            FaultKind::InfState => "inf-state",
+            FaultKind::Spike => "spike",
+            FaultKind::Stale => "stale",
+            FaultKind::TorqueDrop => "torque-drop",
+        }
+    }
+    /// Parses a CLI name.
+    pub fn from_name(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == s)
+    }
+    /// Its bit in [`TickRecord::injected`].
+    pub fn bit(self) -> u8 {
+        1 << (self as u8)
+    }
+    /// Corrupts the published state (not the plant's).
+    fn corrupts_state(self) -> bool {
+        matches!(self, FaultKind::NanState | FaultKind::InfState | FaultKind::Spike)
+    }
+    /// Default duration when `:MS` is not given: one period for a corrupted state, 100 ms for
+    /// stale and torque-drop.
+    fn default_ms(self) -> Option<f64> {
+        if self.corrupts_state() {
+            None
+        } else {
+            Some(100.0)
+        }
+    }
+}
+
+/// A bad `--inject` argument.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("--inject {spec:?}: {reason} (expected KIND@T[:MS] with KIND one of nan-state, inf-state, spike, stale, torque-drop, T in s, MS in ms)")]
+pub struct InjectError {
+    /// The argument.
+    pub spec: String,
+    /// What is wrong.
+    pub reason: String,
+}
+
+/// One injected fault: `KIND@T[:MS]`: from simulated time T (s) for MS milliseconds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Injection {
+    /// Which fault.
+    pub kind: FaultKind,
+    /// Start, simulated s.
+    pub at_s: f64,
+    /// Duration, ms (`None`: one period).
+    pub duration_ms: Option<f64>,
+}
+
+/// An injection resolved to ticks: active for `start <= k < end`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct InjectionTicks {
+    /// Which fault.
+    pub kind: FaultKind,
+    /// First tick.
+    pub start: u64,
+    /// One past the last tick.
+    pub end: u64,
+}
+
+impl Injection {
+    /// Parses `KIND@T[:MS]`, e.g. `nan-state@2.5`, `stale@3:200`.
+    pub fn parse(spec: &str) -> Result<Self, InjectError> {
+        let bad = |reason: String| InjectError { spec: spec.to_owned(), reason };
+        let (kind, rest) = spec.split_once('@').ok_or_else(|| bad("no '@'".into()))?;
+        let kind = FaultKind::from_name(kind).ok_or_else(|| bad(format!("unknown kind '{kind}'")))?;
+        let (t, ms) = match rest.split_once(':') {
+            Some((t, ms)) => (t, Some(ms)),
+            None => (rest, None),
+        };
+        let at_s: f64 = t.parse().map_err(|_| bad(format!("T = '{t}' is not a number")))?;
+        if !(at_s.is_finite() && at_s >= 0.0) {
+            return Err(bad(format!("T = {at_s}: must be finite and >= 0 s")));
+        }
+        let duration_ms = match ms {
+            Some(m) => {
+                let v: f64 = m.parse().map_err(|_| bad(format!("MS = '{m}' is not a number")))?;
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(bad(format!("MS = {v}: must be positive and finite")));
+                }
+                Some(v)
+            }
+            None => kind.default_ms(),
+        };
+        Ok(Injection { kind, at_s, duration_ms })
+    }
+
+    /// The ticks it covers at a period of `period_ns` (at least one).
+    pub fn ticks(&self, period_ns: u64) -> InjectionTicks {
+        let p = period_ns as f64;
+        let start = (self.at_s * 1e9 / p).round() as u64;
+        let n = match self.duration_ms {
+            Some(ms) => ((ms * 1e6 / p).round() as u64).max(1),
+            None => 1,
+        };
+        InjectionTicks { kind: self.kind, start, end: start + n }
+    }
+}
 
 /// Settings of the loop.
 #[derive(Clone, Debug)]
@@ -22,10 +151,14 @@ pub struct LoopSettings {
     pub last_tick: u64,
     /// Lockstep: wait for each answer, no deadlines.
     pub lockstep: bool,
-    /// Consecutive misses before the safe state.
+    /// Consecutive ticks without an applicable torque before the safe state.
     pub miss_limit: u32,
     /// How long lockstep waits for one answer before it gives up, s.
     pub lockstep_timeout_s: f64,
+    /// Faults to inject, resolved to ticks.
+    pub injections: Vec<InjectionTicks>,
+    /// Liveness of the controller's process (None: only the miss limit).
+    pub watch: Option<Arc<PeerWatch>>,
 }
 
 /// What happened in one tick.
@@ -35,10 +168,18 @@ pub struct TickRecord {
     pub tick: u64,
     /// Simulated time of the tick, s.
     pub t: f64,
-    /// State published at this tick.
+    /// True state at this tick (q), rad.
     pub q: [f64; 6],
+    /// True state at this tick (qd), rad/s.
+    pub qd: [f64; 6],
     /// Wake-up lateness against the absolute deadline, ns (0 in lockstep).
     pub lateness_ns: u64,
+    /// Injected faults active at this tick ([`FaultKind::bit`]s).
+    pub injected: u8,
+    /// The state was published (false: stale injection or a failed publish).
+    pub published: bool,
+    /// Publishing failed (iceoryx2 error).
+    pub publish_failed: bool,
     /// The answer to this tick's state arrived.
     pub answered: bool,
     /// Its torque, N m.
@@ -53,16 +194,30 @@ pub struct TickRecord {
     pub compute_ns: u64,
     /// Torque flags of the answer.
     pub torque_flags: u32,
-    /// No answer to the previous state by this tick: a deadline miss.
+    /// Process id of the controller that answered.
+    pub answer_pid: u32,
+    /// No answer to the previous (published) state by this tick: a deadline miss.
     pub missed: bool,
     /// The plant is in the safe state during this tick.
     pub safe: bool,
+    /// The holding brakes are engaged during this tick.
+    pub braked: bool,
     /// The safe state was entered at this tick.
     pub entered_safe: bool,
+    /// ... because the controller's process had exited (else: the miss limit).
+    pub controller_dead: bool,
+    /// Consecutive ticks without an applicable torque when the safe state was entered.
+    pub detect_periods: u32,
     /// The safe state was left at this tick (a fresh answer arrived).
     pub left_safe: bool,
-    /// The torque answer was refused (non-finite).
+    /// The torque answer was refused (non-finite or beyond the torque limits).
     pub rejected: bool,
+    /// The torque answer was dropped by a torque-drop injection.
+    pub dropped: bool,
+    /// The applied answer came from a new controller process (a restart).
+    pub new_controller: bool,
+    /// Process id of the controller whose torque was applied (0: none yet).
+    pub controller_pid: u32,
     /// The plant's integration failed (state kept).
     pub diverged: bool,
     /// Not a tick: the late answer to tick `tick`, which arrived after that tick's wait ended
@@ -71,84 +226,173 @@ pub struct TickRecord {
     pub late_answer: bool,
 }
 
-/// Loop result.
+/// Loop result: the fault counters of the summary, exact (the records may be dropped when
+/// the statistics queue is full, these are not).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct LoopOutcome {
     /// Ticks run.
     pub ticks: u64,
-    /// Deadline misses.
+    /// Deadline misses: published states whose answer did not arrive in time.
     pub misses: u64,
     /// Times the safe state was entered.
     pub safe_stops: u64,
+    /// Largest number of consecutive ticks without an applicable torque at a safe-state entry.
+    pub detect_periods_max: u64,
+    /// New controller processes whose torques were applied after the first one.
+    pub controller_restarts: u64,
+    /// Answers flagged by the controller: non-finite state received.
+    pub nonfinite_states: u64,
+    /// Answers flagged by the controller: out-of-range state received.
+    pub out_of_range_states: u64,
+    /// Ticks whose state was not published (stale injection, failed publish).
+    pub stale_periods: u64,
+    /// Torques not applied: non-finite, beyond the limits, or dropped by an injection.
+    pub rejected_torques: u64,
     /// Records dropped because the queue was full.
     pub records_dropped: u64,
     /// Stopped by signal.
     pub stopped: bool,
     /// Lockstep gave up waiting for an answer.
     pub lockstep_timeout: bool,
+    /// ... because the controller's process had exited.
+    pub lockstep_controller_died: bool,
 }
 
-fn accept(t: &TorqueSample) -> bool {
-    t.tau.iter().all(|x| x.is_finite())
+/// A torque the plant applies: every entry finite and within the limits.
+fn acceptable(t: &TorqueSample, limits: &[f64; NJ]) -> bool {
+    t.tau.iter().zip(limits).all(|(x, l)| x.is_finite() && x.abs() <= *l)
+}
+
+fn injected_at(inj: &[InjectionTicks], k: u64) -> u8 {
+    inj.iter().filter(|i| i.start <= k && k < i.end).fold(0, |m, i| m | i.kind.bit())
+}
+
+/// The state as published under the injected faults of `mask`.
+fn corrupt(q: &mut [f64; 6], qd: &mut [f64; 6], mask: u8) {
+    if mask & FaultKind::NanState.bit() != 0 {
+        q[1] = f64::NAN;
+    }
+    if mask & FaultKind::InfState.bit() != 0 {
+        qd[0] = f64::INFINITY;
+    }
+    if mask & FaultKind::Spike.bit() != 0 {
+        q[2] += 10.0;
+        qd[2] += 50.0;
+    }
 }
 
 /// Runs the loop. Real-time safe: no allocation, no I/O besides the iceoryx2 calls and the
-/// absolute-deadline sleep; records go through `out` (wait-free push).
+/// absolute-deadline sleep; records go through `out` (wait-free push), the controller's
+/// liveness is one atomic load.
 pub fn plant_loop(ep: &mut PlantEndpoint, plant: &mut Plant, set: &LoopSettings, out: &mut rtrb::Producer<TickRecord>, stop: &AtomicBool) -> LoopOutcome {
     let dt = set.period_ns as f64 / 1e9;
+    let limits = plant.config().torque_limits_nm;
+    let brake_ticks = (plant.config().brake_delay_s / dt).round() as u64;
+    let corrupting = FaultKind::NanState.bit() | FaultKind::InfState.bit() | FaultKind::Spike.bit();
     let mut res = LoopOutcome::default();
     let mut held = JointVec::<f64>::zeros();
     let mut consecutive = 0u32;
     let mut safe = false;
+    let mut safe_since = 0u64;
+    let mut controller_pid = 0u32;
     // The answer to the previous tick's state, if it has arrived.
     let mut prev_answer: Option<TorqueSample> = None;
-    // The previous tick's published state and stamp (for a late answer's record).
+    // The previous tick's published state (seq, stamp, q), if it was published.
+    let mut prev_pub: Option<(u64, u64)> = None;
     let mut prev_q = [0.0; 6];
-    let mut prev_stamp_t_ns = 0u64;
+    let dead = |pid: u32| set.watch.as_ref().is_some_and(|w| w.is_dead(pid));
     let start = now_ns() + 2 * set.period_ns;
     for k in 0..=set.last_tick {
         if stop.load(Ordering::Relaxed) {
             res.stopped = true;
             break;
         }
-        let mut rec = TickRecord { tick: k, t: tick_time_s(k, set.period_ns), q: plant.q.into(), ..TickRecord::default() };
+        let q: [f64; 6] = plant.q.into();
+        let qd: [f64; 6] = plant.qd.into();
+        let mut rec = TickRecord { tick: k, t: tick_time_s(k, set.period_ns), q, qd, controller_pid, ..TickRecord::default() };
         if !set.lockstep {
             let deadline = start + k * set.period_ns;
             sleep_until_ns(deadline);
             rec.lateness_ns = now_ns().saturating_sub(deadline);
         }
-        let flags = if safe { state_flags::SAFE_STATE | state_flags::SIMULATED } else { state_flags::SIMULATED } | if set.lockstep { state_flags::LOCKSTEP } else { 0 };
-        let q: [f64; 6] = plant.q.into();
-        let qd: [f64; 6] = plant.qd.into();
-        let Ok(stamp) = ep.publish_state(k, set.period_ns, &q, &qd, flags) else {
-            continue;
-        };
-        let apply;
+        let mask = injected_at(&set.injections, k);
+        rec.injected = mask;
+        let mut stamp = None;
+        if mask & FaultKind::Stale.bit() == 0 {
+            let mut flags = state_flags::SIMULATED;
+            if safe {
+                flags |= state_flags::SAFE_STATE;
+            }
+            if set.lockstep {
+                flags |= state_flags::LOCKSTEP;
+            }
+            let (mut qp, mut qdp) = (q, qd);
+            if mask & corrupting != 0 {
+                corrupt(&mut qp, &mut qdp, mask);
+                flags |= state_flags::FAULT_INJECTED;
+            }
+            match ep.publish_state(k, set.period_ns, &qp, &qdp, flags) {
+                Ok(s) => stamp = Some(s),
+                Err(_) => rec.publish_failed = true,
+            }
+        }
+        rec.published = stamp.is_some();
+        if stamp.is_none() {
+            res.stale_periods += 1;
+        }
+
+        // The torque candidate for [t_k, t_k+1), and whether an answer was due.
+        let (candidate, due, evaluate);
         if set.lockstep {
             // Wait for the answer to this very state and apply it over [t_k, t_k+1).
-            match ep.wait_torque(stamp.seq, Duration::from_secs_f64(set.lockstep_timeout_s)) {
-                Ok(Some(t)) if t.header.seq == stamp.seq => {
-                    fill_answer(&mut rec, &t, stamp.t_ns);
-                    if accept(&t) {
-                        held = JointVec::from(t.tau);
-                    } else {
-                        rec.rejected = true;
+            match stamp {
+                Some(st) => {
+                    let mut got = None;
+                    let t0 = now_ns();
+                    let limit = (set.lockstep_timeout_s * 1e9) as u64;
+                    loop {
+                        let left = limit.saturating_sub(now_ns() - t0);
+                        if left == 0 {
+                            break;
+                        }
+                        let chunk = Duration::from_nanos(left.min(20_000_000));
+                        if let Ok(Some(t)) = ep.wait_torque(st.seq, chunk) {
+                            if t.header.seq == st.seq {
+                                got = Some(t);
+                                break;
+                            }
+                        }
+                        if dead(controller_pid) {
+                            res.lockstep_controller_died = true;
+                            break;
+                        }
                     }
+                    match got {
+                        Some(t) => {
+                            fill_answer(&mut rec, &t, st.t_ns, &mut res);
+                            candidate = Some(t);
+                        }
+                        None => {
+                            res.lockstep_timeout = true;
+                            let _ = out.push(rec);
+                            break;
+                        }
+                    }
+                    due = true;
                 }
-                _ => {
-                    res.lockstep_timeout = true;
-                    let _ = out.push(rec);
-                    break;
+                None => {
+                    candidate = None;
+                    due = false;
                 }
             }
-            apply = held;
+            evaluate = true;
         } else {
             // A late answer to the previous state that arrived after our wait ended.
-            if k > 0 && prev_answer.is_none() {
+            if let (Some((pseq, pstamp)), None) = (prev_pub, prev_answer.as_ref()) {
                 if let Ok(Some(t)) = ep.try_recv_latest_torque() {
-                    if t.header.seq + 1 == stamp.seq {
+                    if t.header.seq == pseq {
                         let mut late = TickRecord { tick: k - 1, t: tick_time_s(k - 1, set.period_ns), q: prev_q, late_answer: true, ..TickRecord::default() };
-                        fill_answer(&mut late, &t, prev_stamp_t_ns);
+                        fill_answer(&mut late, &t, pstamp, &mut res);
                         if out.push(late).is_err() {
                             res.records_dropped += 1;
                         }
@@ -156,38 +400,67 @@ pub fn plant_loop(ep: &mut PlantEndpoint, plant: &mut Plant, set: &LoopSettings,
                     }
                 }
             }
-            if k > 0 {
-                match prev_answer.take() {
-                    Some(t) if accept(&t) => {
-                        held = JointVec::from(t.tau);
-                        consecutive = 0;
-                        if safe {
-                            safe = false;
-                            rec.left_safe = true;
+            candidate = prev_answer.take();
+            due = prev_pub.is_some();
+            evaluate = k > 0;
+        }
+        if evaluate {
+            match candidate {
+                Some(_) if mask & FaultKind::TorqueDrop.bit() != 0 => {
+                    rec.dropped = true;
+                    res.rejected_torques += 1;
+                    consecutive += 1;
+                }
+                Some(t) if !acceptable(&t, &limits) => {
+                    rec.rejected = true;
+                    res.rejected_torques += 1;
+                    consecutive += 1;
+                }
+                Some(t) => {
+                    held = JointVec::from(t.tau);
+                    consecutive = 0;
+                    if t.sender_pid != controller_pid {
+                        if controller_pid != 0 {
+                            rec.new_controller = true;
+                            res.controller_restarts += 1;
+                        }
+                        controller_pid = t.sender_pid;
+                        if let Some(w) = &set.watch {
+                            w.watch(controller_pid);
                         }
                     }
-                    Some(_) => {
-                        rec.rejected = true;
-                        rec.missed = true;
-                        consecutive += 1;
+                    rec.controller_pid = controller_pid;
+                    if safe {
+                        safe = false;
+                        rec.left_safe = true;
                     }
-                    None => {
+                }
+                None => {
+                    if due {
                         rec.missed = true;
                         res.misses += 1;
-                        consecutive += 1;
                     }
-                }
-                if consecutive >= set.miss_limit && !safe {
-                    safe = true;
-                    rec.entered_safe = true;
-                    res.safe_stops += 1;
+                    consecutive += 1;
                 }
             }
-            apply = held;
+            if !safe && consecutive > 0 {
+                let died = dead(controller_pid);
+                if died || consecutive >= set.miss_limit {
+                    safe = true;
+                    safe_since = k;
+                    rec.entered_safe = true;
+                    rec.controller_dead = died;
+                    rec.detect_periods = consecutive;
+                    res.safe_stops += 1;
+                    res.detect_periods_max = res.detect_periods_max.max(consecutive as u64);
+                }
+            }
         }
         rec.safe = safe;
-        let tau = if safe { plant.safe_torque() } else { apply };
-        if !set.lockstep {
+        let braked = safe && k - safe_since >= brake_ticks;
+        rec.braked = braked;
+        let tau = if safe { plant.safe_torque() } else { held };
+        if let (false, Some(st)) = (set.lockstep, stamp) {
             // Wait for the answer to this tick's state first (its arrival time is the cycle
             // latency), until a fifth of a period before the next deadline, which leaves the
             // integration below its time; on the last tick wait a few periods for the metrics.
@@ -195,21 +468,26 @@ pub fn plant_loop(ep: &mut PlantEndpoint, plant: &mut Plant, set: &LoopSettings,
             let until = if k < set.last_tick { next - set.period_ns / 5 } else { next + 4 * set.period_ns };
             let now = now_ns();
             if now < until {
-                if let Ok(Some(t)) = ep.wait_torque(stamp.seq, Duration::from_nanos(until - now)) {
-                    if t.header.seq == stamp.seq {
-                        fill_answer(&mut rec, &t, stamp.t_ns);
+                if let Ok(Some(t)) = ep.wait_torque(st.seq, Duration::from_nanos(until - now)) {
+                    if t.header.seq == st.seq {
+                        fill_answer(&mut rec, &t, st.t_ns, &mut res);
                         prev_answer = Some(t);
                     }
                 }
             }
         }
         if k < set.last_tick {
-            // The torque that answered the previous state acts over [t_k, t_k+1).
-            rec.diverged = plant.step(&tau, rec.t, dt).diverged;
+            if braked {
+                // Holding brakes: every joint at rest where it is.
+                plant.qd = JointVec::zeros();
+            } else {
+                // The torque that answered the previous state acts over [t_k, t_k+1).
+                rec.diverged = plant.step(&tau, rec.t, dt).diverged;
+            }
         }
         res.ticks += 1;
         prev_q = rec.q;
-        prev_stamp_t_ns = stamp.t_ns;
+        prev_pub = stamp.map(|s| (s.seq, s.t_ns));
         if out.push(rec).is_err() {
             res.records_dropped += 1;
         }
@@ -221,7 +499,7 @@ pub fn plant_loop(ep: &mut PlantEndpoint, plant: &mut Plant, set: &LoopSettings,
     res
 }
 
-fn fill_answer(rec: &mut TickRecord, t: &TorqueSample, state_t_ns: u64) {
+fn fill_answer(rec: &mut TickRecord, t: &TorqueSample, state_t_ns: u64, res: &mut LoopOutcome) {
     rec.answered = true;
     rec.tau = t.tau;
     rec.s = t.s;
@@ -229,4 +507,40 @@ fn fill_answer(rec: &mut TickRecord, t: &TorqueSample, state_t_ns: u64) {
     rec.latency_ns = now_ns().saturating_sub(state_t_ns);
     rec.compute_ns = t.compute_ns;
     rec.torque_flags = t.flags;
+    rec.answer_pid = t.sender_pid;
+    if t.flags & torque_flags::FAULT_NONFINITE_STATE != 0 {
+        res.nonfinite_states += 1;
+    }
+    if t.flags & torque_flags::FAULT_OUT_OF_RANGE != 0 {
+        res.out_of_range_states += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn injections_parse_and_resolve() {
+        let i = Injection::parse("nan-state@2.5").unwrap();
+        assert_eq!(i, Injection { kind: FaultKind::NanState, at_s: 2.5, duration_ms: None });
+        assert_eq!(i.ticks(1_000_000), InjectionTicks { kind: FaultKind::NanState, start: 2500, end: 2501 });
+        let i = Injection::parse("stale@3:200").unwrap();
+        assert_eq!(i.ticks(1_000_000), InjectionTicks { kind: FaultKind::Stale, start: 3000, end: 3200 });
+        assert_eq!(Injection::parse("torque-drop@1").unwrap().ticks(2_000_000), InjectionTicks { kind: FaultKind::TorqueDrop, start: 500, end: 550 });
+        assert_eq!(Injection::parse("spike@0.001:3").unwrap().ticks(1_000_000).end, 4);
+        for (s, needle) in [("nan-state", "no '@'"), ("boom@1", "unknown kind 'boom'"), ("spike@x", "T = 'x'"), ("stale@1:0", "MS = 0"), ("stale@-1", "T = -1"), ("stale@1:nan", "MS = NaN")] {
+            let e = Injection::parse(s).unwrap_err().to_string();
+            assert!(e.contains(needle), "{s}: {e}");
+        }
+    }
+
+    #[test]
+    fn corruption_is_what_the_docs_say() {
+        let (mut q, mut qd) = ([0.1; 6], [0.2; 6]);
+        corrupt(&mut q, &mut qd, FaultKind::NanState.bit() | FaultKind::InfState.bit() | FaultKind::Spike.bit());
+        assert!(q[1].is_nan() && qd[0] == f64::INFINITY && q[2] == 10.1 && qd[2] == 50.2);
+        assert_eq!(injected_at(&[InjectionTicks { kind: FaultKind::Stale, start: 5, end: 7 }], 6), FaultKind::Stale.bit());
+        assert_eq!(injected_at(&[InjectionTicks { kind: FaultKind::Stale, start: 5, end: 7 }], 7), 0);
+    }
 }

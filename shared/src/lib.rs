@@ -6,3 +6,5 @@ pub mod plant_config;
 pub mod scenario;
 pub mod metrics;
 pub mod rt;
+pub mod config;
+pub mod peer;

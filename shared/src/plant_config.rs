@@ -99,6 +99,10 @@ pub struct PlantConfig {
     pub substeps: u32,
     /// Joint damping of the safe state, N m s/rad.
     pub safe_damping_nms: [f64; NJ],
+    /// Time from entering the safe state until the holding brakes engage, s: zero torque with
+    /// joint damping meanwhile, then every joint is held at rest where it is until torques
+    /// resume (the plant loop's model of the UR's brakes).
+    pub brake_delay_s: f64,
     /// Armature of every joint, kg m^2 (the same as the nominal model's by default).
     pub armature_kgm2: [f64; NJ],
 }
@@ -113,6 +117,7 @@ impl Default for PlantConfig {
             torque_limits_nm: TORQUE_LIMITS_NM,
             substeps: 4,
             safe_damping_nms: [50.0, 50.0, 30.0, 10.0, 10.0, 10.0],
+            brake_delay_s: 0.05,
             armature_kgm2: [rbfst_controller::DEFAULT_ARMATURE_KGM2; NJ],
         }
     }

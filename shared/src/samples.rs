@@ -26,7 +26,7 @@ pub const JOINTS: usize = 6;
 
 /// Version of the in-memory layout of the samples in this module. Bump it whenever a field of
 /// [`SampleHeader`], [`StateSample`] or [`TorqueSample`] changes meaning, type, or position.
-pub const LAYOUT_VERSION: u32 = 1;
+pub const LAYOUT_VERSION: u32 = 2;
 
 /// `SampleHeader::kind` of a [`StateSample`] (ASCII `"STAT"`, little-endian when read as text).
 pub const KIND_STATE: u32 = u32::from_le_bytes(*b"STAT");
@@ -118,8 +118,9 @@ pub struct StateSample {
     pub qd: [f64; JOINTS],
     /// Status bits, see [`state_flags`].
     pub flags: u32,
-    /// Explicit padding to a multiple of 8 bytes; always 0.
-    pub _pad: u32,
+    /// Process id of the plant that wrote the sample (dimensionless; 0 when unknown). The
+    /// controller uses it to tell a new plant process from the old one after a gap.
+    pub sender_pid: u32,
 }
 
 /// Joint torques published by the controller in answer to one [`StateSample`].
@@ -134,8 +135,10 @@ pub struct TorqueSample {
     pub tau: [f64; JOINTS],
     /// Status bits, see [`torque_flags`].
     pub flags: u32,
-    /// Explicit padding; always 0.
-    pub _pad: u32,
+    /// Process id of the controller that wrote the sample (dimensionless; 0 when unknown). The
+    /// plant watches this process (pidfd) to tell a dead controller from a late one, and
+    /// counts a new pid as a controller restart.
+    pub sender_pid: u32,
     /// Controller compute time for this answer (state received to torque written), ns.
     pub compute_ns: u64,
     /// `header.t_ns` of the state answered (the plant's stamp echoed back), ns. Lets the plant
@@ -233,7 +236,7 @@ impl StateSample {
             q: [0.0; JOINTS],
             qd: [0.0; JOINTS],
             flags: 0,
-            _pad: 0,
+            sender_pid: 0,
         }
     }
 
@@ -266,7 +269,7 @@ impl TorqueSample {
             header: SampleHeader::new(KIND_TORQUE, 0, 0),
             tau: [0.0; JOINTS],
             flags: 0,
-            _pad: 0,
+            sender_pid: 0,
             compute_ns: 0,
             state_t_ns: 0,
             s: [0.0; JOINTS],

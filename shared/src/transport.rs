@@ -577,6 +577,19 @@ pub enum TransportError {
     /// A received sample failed validation (hot path).
     #[error("received an invalid sample: {0}")]
     InvalidSample(#[from] SampleError),
+    /// An iceoryx2 directory that other users could write into (they could replace the
+    /// shared-memory files and so write torques): refused before anything is created.
+    #[error(
+        "iceoryx2 directory {path} is unsafe: {detail}; another user could replace the shared \
+         memory of the services and write torques (remove the directory or fix its owner and \
+         mode; see docs/faults.md)"
+    )]
+    InsecureIpcDirectory {
+        /// The directory.
+        path: String,
+        /// Owner or mode found.
+        detail: String,
+    },
 }
 
 /// The names of the four services of one plant/controller pair.
@@ -730,6 +743,115 @@ pub fn cleanup_dead_nodes() -> Result<CleanupReport, TransportError> {
         detail: format!("Node::list failed: {e:?}"),
     })?;
     Ok(report)
+}
+
+/// Restricts the process's file-mode creation mask to `0o077` while alive (iceoryx2 creates
+/// its files 0600/0400 already; with this its directories, when this process is the one that
+/// creates them, are 0700 too) and restores the previous mask when dropped.
+struct UmaskGuard(libc::mode_t);
+
+impl UmaskGuard {
+    fn restrict() -> Self {
+        // SAFETY: umask(2) cannot fail.
+        Self(unsafe { libc::umask(0o077) })
+    }
+}
+
+impl Drop for UmaskGuard {
+    fn drop(&mut self) {
+        // SAFETY: umask(2) cannot fail.
+        unsafe { libc::umask(self.0) };
+    }
+}
+
+/// The directories iceoryx2 keeps its files in (`/tmp/iceoryx2`, its `nodes` and `services`),
+/// as configured.
+pub fn ipc_directories() -> Vec<std::path::PathBuf> {
+    let g = &Config::global_config().global;
+    [g.root_path().to_string(), g.node_dir().to_string(), g.service_dir().to_string()]
+        .into_iter()
+        .map(std::path::PathBuf::from)
+        .collect()
+}
+
+/// Refuses iceoryx2 directories that another user could write into: each existing one must be
+/// a real directory (no symbolic link), owned by this user or root, and not writable by
+/// others unless sticky. Not RT-safe (file-system work); the endpoints call it before they
+/// create anything.
+pub fn check_ipc_directories() -> Result<(), TransportError> {
+    use std::os::unix::fs::MetadataExt;
+    // SAFETY: geteuid(2) cannot fail.
+    let euid = unsafe { libc::geteuid() };
+    for dir in ipc_directories() {
+        let bad = |detail: String| TransportError::InsecureIpcDirectory {
+            path: dir.display().to_string(),
+            detail,
+        };
+        let m = match std::fs::symlink_metadata(&dir) {
+            Ok(m) => m,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+            Err(e) => return Err(bad(format!("cannot be inspected ({e})"))),
+        };
+        if m.file_type().is_symlink() {
+            return Err(bad("it is a symbolic link".into()));
+        }
+        if !m.is_dir() {
+            return Err(bad("it is not a directory".into()));
+        }
+        if m.uid() != euid && m.uid() != 0 {
+            return Err(bad(format!(
+                "it is owned by uid {} (this process runs as uid {euid})",
+                m.uid()
+            )));
+        }
+        let mode = m.mode() & 0o7777;
+        if mode & 0o002 != 0 && mode & 0o1000 == 0 {
+            return Err(bad(format!("mode {mode:04o} lets every user write into it")));
+        }
+    }
+    Ok(())
+}
+
+/// Liveness of an iceoryx2 node as [`list_nodes`] sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NodeLiveness {
+    /// Its process runs.
+    Alive,
+    /// Its process died without cleaning up: stale resources left.
+    Dead,
+    /// Not readable by this user, or inconsistent.
+    Unknown,
+}
+
+/// One iceoryx2 node on this machine.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NodeInfo {
+    /// Process id of the node's creator, if known.
+    pub pid: Option<u32>,
+    /// Alive, dead or unknown.
+    pub liveness: NodeLiveness,
+    /// The node's name (`rbfst-plant`, `rbfst-controller`, ...), if readable.
+    pub name: Option<String>,
+}
+
+/// Every iceoryx2 node on this machine (for tests and diagnostics). Not RT-safe.
+pub fn list_nodes() -> Result<Vec<NodeInfo>, TransportError> {
+    use iceoryx2::node::NodeView;
+    let mut out = Vec::new();
+    Node::<Ipc>::list(Config::global_config(), |state| {
+        let pid = state.node_id().pid::<Ipc>().ok().map(|p| p.value() as u32);
+        let (liveness, name) = match &state {
+            NodeState::Alive(v) => (NodeLiveness::Alive, v.details().as_ref().map(|d| d.name().to_string())),
+            NodeState::Dead(v) => (NodeLiveness::Dead, v.details().as_ref().map(|d| d.name().to_string())),
+            _ => (NodeLiveness::Unknown, None),
+        };
+        out.push(NodeInfo { pid, liveness, name });
+        CallbackProgression::Continue
+    })
+    .map_err(|e| TransportError::Cleanup {
+        detail: format!("Node::list failed: {e:?}"),
+    })?;
+    Ok(out)
 }
 
 fn create_node(
@@ -1037,6 +1159,7 @@ pub struct PlantEndpoint {
     outbox: Outbox<StateSample>,
     inbox: Inbox<TorqueSample>,
     next_seq: u64,
+    pid: u32,
     cleanup: CleanupReport,
     state_service: PubSubService<Ipc, StateSample, ()>,
     torque_service: PubSubService<Ipc, TorqueSample, ()>,
@@ -1050,6 +1173,8 @@ impl PlantEndpoint {
     /// [`TransportError::PrefixInUse`] when another plant is running under the same prefix.
     /// Not RT-safe.
     pub fn create(names: &ServiceNames, config: &EndpointConfig) -> Result<Self, TransportError> {
+        check_ipc_directories()?;
+        let _umask = UmaskGuard::restrict();
         let (node, cleanup) = create_node("rbfst-plant", config)?;
         let state_service = open_pubsub::<StateSample>(&node, names.state(), "StateSample")?;
         // The publisher first: a second plant is refused before it touches anything else.
@@ -1085,6 +1210,7 @@ impl PlantEndpoint {
                 skipped: 0,
             },
             next_seq: 0,
+            pid: std::process::id(),
             cleanup,
             state_service,
             torque_service,
@@ -1138,6 +1264,7 @@ impl PlantEndpoint {
         flags: u32,
     ) -> Result<StateStamp, TransportError> {
         let seq = self.next_seq;
+        let pid = self.pid;
         let t_ns = monotonic_ns();
         // SAFETY: every field of StateSample is written below.
         unsafe {
@@ -1153,7 +1280,7 @@ impl PlantEndpoint {
                 addr_of_mut!((*p).q).write(*q);
                 addr_of_mut!((*p).qd).write(*qd);
                 addr_of_mut!((*p).flags).write(flags);
-                addr_of_mut!((*p)._pad).write(0);
+                addr_of_mut!((*p).sender_pid).write(pid);
             })?;
         }
         self.next_seq += 1;
@@ -1206,6 +1333,7 @@ pub struct ControllerEndpoint {
     names: ServiceNames,
     outbox: Outbox<TorqueSample>,
     inbox: Inbox<StateSample>,
+    pid: u32,
     cleanup: CleanupReport,
     state_service: PubSubService<Ipc, StateSample, ()>,
     torque_service: PubSubService<Ipc, TorqueSample, ()>,
@@ -1219,6 +1347,8 @@ impl ControllerEndpoint {
     /// [`TransportError::PrefixInUse`] when another controller runs under the same prefix.
     /// Not RT-safe.
     pub fn create(names: &ServiceNames, config: &EndpointConfig) -> Result<Self, TransportError> {
+        check_ipc_directories()?;
+        let _umask = UmaskGuard::restrict();
         let (node, cleanup) = create_node("rbfst-controller", config)?;
         let torque_service = open_pubsub::<TorqueSample>(&node, names.torque(), "TorqueSample")?;
         let publisher = publisher_for(&torque_service, names, names.torque(), "controller")?;
@@ -1252,6 +1382,7 @@ impl ControllerEndpoint {
                 mode: config.wait_mode,
                 skipped: 0,
             },
+            pid: std::process::id(),
             cleanup,
             state_service,
             torque_service,
@@ -1331,6 +1462,7 @@ impl ControllerEndpoint {
         compute_ns: u64,
     ) -> Result<u64, TransportError> {
         let seq = answers.seq;
+        let pid = self.pid;
         let state_t_ns = answers.t_ns;
         let t_ns = monotonic_ns();
         // SAFETY: every field of TorqueSample is written below.
@@ -1344,7 +1476,7 @@ impl ControllerEndpoint {
                 });
                 addr_of_mut!((*p).tau).write(*tau);
                 addr_of_mut!((*p).flags).write(flags);
-                addr_of_mut!((*p)._pad).write(0);
+                addr_of_mut!((*p).sender_pid).write(pid);
                 addr_of_mut!((*p).compute_ns).write(compute_ns);
                 addr_of_mut!((*p).state_t_ns).write(state_t_ns);
                 addr_of_mut!((*p).s).write(*s);

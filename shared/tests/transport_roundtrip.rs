@@ -135,12 +135,12 @@ fn round_trip_one_thread() {
         assert_eq!(s.q, q_of(k));
         assert_eq!(s.qd, qd_of(k));
         assert_eq!(s.flags, state_flags::SIMULATED);
-        assert_eq!(s._pad, 0);
+        assert_eq!(s.sender_pid, std::process::id(), "the plant stamps its pid");
         ctrl.publish_torque(&s.header, &tau_of(&s), 0, 7).unwrap();
         let t = plant.try_recv_latest_torque().unwrap().expect("torque");
         assert_eq!(t.header.seq, k);
         assert_eq!(t.compute_ns, 7);
-        assert_eq!(t._pad, 0);
+        assert_eq!(t.sender_pid, std::process::id(), "the controller stamps its pid");
     }
     assert_eq!(plant.torques_skipped(), 0);
     assert_eq!(ctrl.states_skipped(), 0);

@@ -1,7 +1,9 @@
 //! `rbfst run`: the main job. Starts the plant and the controller as two processes under a
 //! fresh iceoryx2 prefix, runs the point-to-point motion in real time (or lockstep), prints
 //! the tracking table and the loop statistics, writes the summary JSON, and stops both
-//! cleanly — also on Ctrl-C and when either dies.
+//! cleanly — also on Ctrl-C and when either dies. `--restart-controller` starts a new
+//! controller when it dies; `--inject` passes fault injections to the plant; `--config`
+//! passes one TOML file with every parameter to both.
 
 use anyhow::{bail, Context, Result};
 use rbfst_shared::metrics::TrackingReport;
@@ -51,6 +53,54 @@ pub struct Args {
     /// Over RTDE instead: plant as a UR RTDE server (500 Hz) <-> TCP <-> rbfst rtde-bridge <-> iceoryx2 <-> controller.
     #[arg(long)]
     pub via_rtde: bool,
+    /// TOML file with every parameter (config/default.toml documents them), passed to both
+    /// processes; flags given on the command line override it.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Inject a fault in the plant: KIND@T[:MS] (nan-state, inf-state, spike, stale,
+    /// torque-drop; see `plant --help`). Repeatable; passed through to the plant.
+    #[arg(long, value_name = "KIND@T[:MS]")]
+    pub inject: Vec<String>,
+    /// When the controller dies before the run ends, start a new one under the same prefix
+    /// (at most 10 times): it re-initialises from the measured state while the plant holds
+    /// its safe state, and the motion completes.
+    #[arg(long)]
+    pub restart_controller: bool,
+}
+
+/// Most controller restarts `--restart-controller` makes in one run.
+pub const MAX_RESTARTS: u32 = 10;
+
+impl Args {
+    /// Takes from the `--config` file every value not given on the command line (`m`: this
+    /// subcommand's matches, to tell a flag given from a default). Refuses a bad file.
+    pub fn resolve_config(&mut self, m: Option<&clap::ArgMatches>) -> Result<()> {
+        let Some(path) = self.config.clone() else { return Ok(()) };
+        let c = rbfst_shared::config::RunConfig::load(&path)?;
+        let given = |id: &str| m.is_some_and(|m| m.value_source(id) == Some(clap::parser::ValueSource::CommandLine));
+        if !given("controller") {
+            self.controller = c.scenario.controller.name().to_string();
+        }
+        if !given("trajectory") {
+            self.trajectory = c.scenario.trajectory.clone();
+        }
+        if !given("duration") {
+            self.duration = self.duration.or(c.scenario.duration_s);
+        }
+        if !given("period_ns") {
+            self.period_ns = c.timing.period_ns;
+        }
+        if !given("miss_limit") {
+            self.miss_limit = c.timing.miss_limit;
+        }
+        self.lockstep |= c.timing.lockstep;
+        self.busy_poll |= c.timing.busy_poll;
+        self.no_rt |= !c.rt.enabled;
+        if self.prefix.is_none() {
+            self.prefix = c.prefix.clone();
+        }
+        Ok(())
+    }
 }
 
 /// Directory holding the `plant` and `controller` binaries: beside this executable.
@@ -120,8 +170,15 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
     if let Some(t) = &a.trace {
         pc.arg("--trace").arg(t);
     }
+    for i in &a.inject {
+        pc.arg("--inject").arg(i);
+    }
     let mut cc = Command::new(&ctrl_bin);
     cc.args(["--prefix", &prefix, "--controller", &a.controller, "--trajectory", &a.trajectory, "--period-ns", &a.period_ns.to_string()]);
+    if let Some(f) = &a.config {
+        pc.arg("--config").arg(f);
+        cc.arg("--config").arg(f);
+    }
     if a.lockstep {
         pc.arg("--lockstep");
     }
@@ -140,7 +197,9 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
     let mut kids = Kids { plant: None, controller: None };
     kids.controller = Some(cc.spawn().with_context(|| format!("starting {}", ctrl_bin.display()))?);
     kids.plant = Some(pc.spawn().with_context(|| format!("starting {}", plant_bin.display()))?);
+    eprintln!("rbfst run: prefix {prefix}, plant pid {}, controller pid {}", kids.plant.as_ref().unwrap().id(), kids.controller.as_ref().unwrap().id());
     rbfst_shared::rt::install_stop_handler();
+    let mut restarts = 0u32;
     loop {
         if rbfst_shared::rt::STOP.load(std::sync::atomic::Ordering::SeqCst) {
             drop(kids);
@@ -170,6 +229,15 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
         }
         if let Some(s) = kids.controller.as_mut().unwrap().try_wait()? {
             kids.controller = None;
+            if !s.success() && a.restart_controller && restarts < MAX_RESTARTS {
+                // The plant holds its safe state meanwhile; the new controller cleans up the
+                // dead one's iceoryx2 resources and rejoins from the measured state.
+                restarts += 1;
+                let c = cc.spawn().with_context(|| format!("restarting {}", ctrl_bin.display()))?;
+                eprintln!("rbfst run: the controller died ({}); restart {restarts}: controller pid {}", describe(s), c.id());
+                kids.controller = Some(c);
+                continue;
+            }
             // A controller that ended cleanly saw END_OF_RUN: the plant is finishing too.
             if s.success() {
                 let p = kids.plant.as_mut().unwrap();
@@ -197,7 +265,8 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
     Ok(serde_json::from_str(&text)?)
 }
 
-pub fn run(a: Args) -> Result<()> {
+pub fn run(mut a: Args, m: Option<&clap::ArgMatches>) -> Result<()> {
+    a.resolve_config(m)?;
     if a.via_rtde {
         return crate::cmd_bridge::run_via_rtde(&a);
     }
@@ -214,6 +283,10 @@ pub fn run(a: Args) -> Result<()> {
     println!("  latency  [µs]  {}", p("latency_us"));
     println!("  compute  [µs]  {}", p("compute_us"));
     println!("  wake-up lateness [µs]  {}", p("jitter_us"));
+    if let Some(f) = v["faults"].as_object() {
+        let items: Vec<String> = f.iter().map(|(k, x)| format!("{k} {x}")).collect();
+        println!("faults: {}", items.join(", "));
+    }
     if a.summary.is_none() {
         let _ = std::fs::remove_file(&tmp);
     }

@@ -2,7 +2,7 @@
 //! dynamics, benchmark the loop. See SPEC §6 for the contract scripts rely on.
 
 use anyhow::{Context, Result};
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use std::path::PathBuf;
 
 mod bridge;
@@ -61,7 +61,8 @@ fn main() {
 }
 
 fn run() -> Result<()> {
-    let cli = Cli::parse();
+    let matches = Cli::command().get_matches();
+    let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     match cli.cmd {
         Cmd::GenModel { urdf, out, tip } => {
             let text = std::fs::read_to_string(&urdf).with_context(|| format!("reading {}", urdf.display()))?;
@@ -77,7 +78,7 @@ fn run() -> Result<()> {
         }
         Cmd::Dynamics(a) => cmd_dynamics::run(a),
         Cmd::Sim(a) => cmd_sim::run(a),
-        Cmd::Run(a) => cmd_run::run(a),
+        Cmd::Run(a) => cmd_run::run(a, matches.subcommand_matches("run")),
         Cmd::Reproduce(a) => cmd_reproduce::run(a),
         Cmd::RtdeBridge(a) => cmd_bridge::run(a),
         Cmd::Latency(a) => cmd_latency::run(a),

@@ -2,21 +2,54 @@
 //! the torque with its compute time, hand a small record to the non-real-time statistics
 //! thread through a lock-free SPSC queue. After start-up the loop allocates nothing (tested
 //! in tests/noalloc.rs with a counting global allocator).
+//!
+//! Faults (issue 6):
+//! - **Plant silent** (killed, stale): after `gap_ns` without a state (the core's `dt_max`,
+//!   20 ms by default) the loop reports a gap with the frozen integrators (v, ||W||_F, sum of
+//!   W). Nothing is stepped meanwhile, and the first state after the gap is more than `dt_max`
+//!   of simulated time away (or earlier: a new plant starts at tick 0), so the core skips the
+//!   integration: v and W resume exactly as they were (no wind-up). A new plant under the same
+//!   prefix (another pid) is simply answered.
+//! - **Plant in its safe state** (state flag `SAFE_STATE`: our torques are ignored): the core
+//!   is stepped with the time of the last normal state (dt = 0: integration skipped, no
+//!   wind-up), and the reference restarts from the measured state each tick ([`Rejoin`]), so
+//!   the answer that brings the plant out of its safe state is the hold torque.
+//! - **(Re)activation off the trajectory** (a restarted controller, a plant that comes back
+//!   elsewhere): the reference is a quintic [`Rejoin`] blend from the measured state onto the
+//!   trajectory over `rejoin_s`, starting with zero acceleration: with v = 0 and W = 0 the
+//!   first torque is `M0 * 0 + C0 qd + G0`, the torque that holds the measured motion.
+//! - **Non-finite or out-of-range state**: the core answers the safe torque (0) with a fault
+//!   flag; counted here.
 
 use rbfst_controller::controller::flags as core_flags;
-use rbfst_controller::{JointController, JointVec, State, Trajectory};
+use rbfst_controller::{JointController, JointVec, Reference, SlidingModeController, State, Trajectory, NJ};
+use rbfst_shared::peer::PeerWatch;
 use rbfst_shared::samples::{state_flags, torque_flags};
 use rbfst_shared::scenario::tick_time_s;
 use rbfst_shared::transport::{monotonic_ns, ControllerEndpoint, TransportError};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-/// One cycle, as the statistics thread sees it.
+/// What a record is about.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum RecordKind {
+    /// A state answered.
+    #[default]
+    Cycle,
+    /// A wait timeout without a state.
+    Stale,
+    /// The plant has been silent for `gap_ns`: the integrators are frozen from here.
+    GapStart,
+}
+
+/// One cycle (or event), as the statistics thread sees it.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct CycleRecord {
+    /// What this record is.
+    pub kind: RecordKind,
     /// seq of the state answered.
     pub seq: u64,
-    /// Plant tick of that state.
+    /// Plant tick of that state (GapStart: the last tick answered).
     pub tick: u64,
     /// Compute time (state received → torque written), ns.
     pub compute_ns: u64,
@@ -24,8 +57,30 @@ pub struct CycleRecord {
     pub wake_ns: u64,
     /// Torque sample flags.
     pub flags: u32,
-    /// The plant has been silent for one wait timeout (no state): a stale period.
-    pub stale: bool,
+    /// The plant's process id (from the state sample).
+    pub plant_pid: u32,
+    /// ||W||_F reported with the torque (GapStart: the last one before the gap).
+    pub weight_norm: f64,
+    /// Filled on GapStart and on the first cycle after a gap: the super-twisting integral v.
+    pub v: [f64; NJ],
+    /// ... and the sum of the entries of W (a fingerprint of the weights).
+    pub weight_sum: f64,
+    /// First cycle after a gap.
+    pub gap_end: bool,
+    /// ... after this much silence, ns.
+    pub silent_ns: u64,
+    /// The state came from another plant process than the previous one.
+    pub new_plant: bool,
+    /// GapStart: the plant's process has exited.
+    pub plant_dead: bool,
+    /// The controller was activated on this state (first state seen).
+    pub activated: bool,
+    /// A rejoin blend started at this state.
+    pub rejoined: bool,
+    /// The state carries the plant's SAFE_STATE flag (integrators frozen).
+    pub plant_safe: bool,
+    /// The torque answered.
+    pub tau: [f64; NJ],
 }
 
 /// Why the loop returned.
@@ -50,10 +105,94 @@ pub struct LoopCounters {
     pub out_of_range_states: u64,
     /// Wait timeouts without a state.
     pub stale_periods: u64,
+    /// Gaps: the plant silent for at least `gap_ns`.
+    pub gaps: u64,
+    /// States from a new plant process (after the first).
+    pub plant_restarts: u64,
+    /// States answered while the plant was in its safe state (integrators frozen).
+    pub frozen_cycles: u64,
+    /// Rejoin blends started.
+    pub rejoins: u64,
     /// Transport errors (receive, loan, send).
     pub transport_errors: u64,
     /// Records dropped because the statistics queue was full.
     pub records_dropped: u64,
+}
+
+/// Options of [`control_loop`].
+#[derive(Clone, Copy, Debug)]
+pub struct LoopOptions<'a> {
+    /// Silence after which a gap is reported, ns (the core's `dt_max`).
+    pub gap_ns: u64,
+    /// Duration of the rejoin blend, s.
+    pub rejoin_s: f64,
+    /// Liveness of the plant's process, for the gap report.
+    pub watch: Option<&'a PeerWatch>,
+}
+
+impl Default for LoopOptions<'_> {
+    fn default() -> Self {
+        LoopOptions { gap_ns: 20_000_000, rejoin_s: 1.0, watch: None }
+    }
+}
+
+/// Read access to the integrator states, for the gap reports. Not on the per-cycle path.
+pub trait Integrators {
+    /// The super-twisting integral v, and the sum of the entries of W.
+    fn integrator_state(&self) -> ([f64; NJ], f64);
+}
+
+impl<const N: usize> Integrators for SlidingModeController<f64, N> {
+    fn integrator_state(&self) -> ([f64; NJ], f64) {
+        ((*self.v()).into(), self.weights().0.sum())
+    }
+}
+
+/// A quintic blend per joint from the measured state (q0, qd0, zero acceleration) at `t0`
+/// onto the trajectory's (q, qd, qdd) at `t1 = t0 + T`; after `t1` the trajectory itself.
+/// Construction and [`Rejoin::sample`] are real-time safe (a few dozen flops).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rejoin {
+    /// Start of the blend, s.
+    pub t0: f64,
+    /// End of the blend, s.
+    pub t1: f64,
+    c: [[f64; 6]; NJ],
+}
+
+impl Rejoin {
+    /// The blend from `state` at `t0` onto `target` (the trajectory at `t0 + duration`).
+    pub fn new(t0: f64, state: &State<f64>, target: &Reference<f64>, duration: f64) -> Self {
+        let tt = duration;
+        let mut c = [[0.0; 6]; NJ];
+        for j in 0..NJ {
+            let (q0, v0, a0) = (state.q[j], state.qd[j], 0.0);
+            let (q1, v1, a1) = (target.q[j], target.qd[j], target.qdd[j]);
+            let (t2, t3) = (tt * tt, tt * tt * tt);
+            c[j] = [
+                q0,
+                v0,
+                a0 / 2.0,
+                (20.0 * (q1 - q0) - (8.0 * v1 + 12.0 * v0) * tt - (3.0 * a0 - a1) * t2) / (2.0 * t3),
+                (30.0 * (q0 - q1) + (14.0 * v1 + 16.0 * v0) * tt + (3.0 * a0 - 2.0 * a1) * t2) / (2.0 * t3 * tt),
+                (12.0 * (q1 - q0) - 6.0 * (v1 + v0) * tt + (a1 - a0) * t2) / (2.0 * t3 * t2),
+            ];
+        }
+        Rejoin { t0, t1: t0 + tt, c }
+    }
+
+    /// The blend's reference at `t` (clamped to [t0, t1]). Real-time safe.
+    pub fn sample(&self, t: f64) -> Reference<f64> {
+        let tau = (t - self.t0).clamp(0.0, self.t1 - self.t0);
+        let mut r = Reference::at_rest(JointVec::zeros());
+        for j in 0..NJ {
+            let c = &self.c[j];
+            r.q[j] = c[0] + tau * (c[1] + tau * (c[2] + tau * (c[3] + tau * (c[4] + tau * c[5]))));
+            r.qd[j] = c[1] + tau * (2.0 * c[2] + tau * (3.0 * c[3] + tau * (4.0 * c[4] + tau * 5.0 * c[5])));
+            r.qdd[j] = 2.0 * c[2] + tau * (6.0 * c[3] + tau * (12.0 * c[4] + tau * 20.0 * c[5]));
+        }
+        r
+    }
 }
 
 /// Maps the core's report flags to the torque sample's flags.
@@ -77,14 +216,41 @@ fn sample_flags(f: u32) -> u32 {
     out
 }
 
+/// The state is not the reference (beyond rounding): the controller would start with an error.
+fn off_reference(state: &State<f64>, r: &Reference<f64>) -> bool {
+    (0..NJ).any(|i| (state.q[i] - r.q[i]).abs() > 1e-9 || (state.qd[i] - r.qd[i]).abs() > 1e-9)
+}
+
+/// State kept across calls of [`control_loop`] (the noalloc test calls it in slices).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct LoopState {
+    /// The controller has been activated.
+    pub active: bool,
+    /// The current rejoin blend, if any.
+    pub rejoin: Option<Rejoin>,
+    /// The time of the last state stepped normally (the core's clock while frozen), s.
+    pub t_hold: f64,
+    /// The plant's pid seen last.
+    pub plant_pid: u32,
+    /// In a gap (reported, not ended yet).
+    pub in_gap: bool,
+    /// Silence so far, ns.
+    pub silent_ns: u64,
+    /// When the last state arrived (CLOCK_MONOTONIC), ns.
+    pub last_state_ns: u64,
+    /// Last tick answered.
+    pub last_tick: u64,
+    /// ||W||_F reported last.
+    pub last_weight_norm: f64,
+}
+
 /// The real-time loop. Runs until END_OF_RUN, `stop`, or `max_cycles` answered states.
 /// Real-time safe after its first cycle: no allocation, no lock, no I/O other than the
 /// iceoryx2 wait for the next sample; statistics go through `stats` (wait-free push).
 ///
-/// The controller is activated on the first state it sees (and again after a gap of more
-/// than `reactivate_after` without states: a new plant, bumpless from the measured state);
-/// the simulated time of a state is `tick * period`, never the wall clock.
-pub fn control_loop<C: JointController<f64>, T: Trajectory<f64> + ?Sized>(
+/// The controller is activated on the first state it sees; the simulated time of a state is
+/// `tick * period`, never the wall clock. See the module docs for the fault handling.
+pub fn control_loop<C: JointController<f64> + Integrators, T: Trajectory<f64> + ?Sized>(
     ep: &mut ControllerEndpoint,
     ctrl: &mut C,
     traj: &T,
@@ -92,11 +258,16 @@ pub fn control_loop<C: JointController<f64>, T: Trajectory<f64> + ?Sized>(
     counters: &mut LoopCounters,
     stop: &AtomicBool,
     max_cycles: Option<u64>,
-    active: &mut bool,
+    ls: &mut LoopState,
+    opt: &LoopOptions<'_>,
 ) -> LoopExit {
     let mut done = 0u64;
-    let mut silent_ns = 0u64;
-    const WAIT: Duration = Duration::from_millis(50);
+    const WAIT: Duration = Duration::from_millis(5);
+    let push = |stats: &mut rtrb::Producer<CycleRecord>, counters: &mut LoopCounters, r: CycleRecord| {
+        if stats.push(r).is_err() {
+            counters.records_dropped += 1;
+        }
+    };
     loop {
         if stop.load(Ordering::Relaxed) {
             return LoopExit::Stopped;
@@ -108,15 +279,28 @@ pub fn control_loop<C: JointController<f64>, T: Trajectory<f64> + ?Sized>(
             Ok(Some(s)) => s,
             Ok(None) => {
                 counters.stale_periods += 1;
-                silent_ns += WAIT.as_nanos() as u64;
-                // Plant silent: the integrators stay frozen (no step, no wind-up); after a
-                // long silence, the next plant re-activates the controller from its state.
-                if silent_ns >= 500_000_000 {
-                    *active = false;
+                if ls.last_state_ns != 0 {
+                    ls.silent_ns = monotonic_ns().saturating_sub(ls.last_state_ns);
                 }
-                if stats.push(CycleRecord { stale: true, ..CycleRecord::default() }).is_err() {
-                    counters.records_dropped += 1;
+                let mut rec = CycleRecord { kind: RecordKind::Stale, ..CycleRecord::default() };
+                if ls.active && !ls.in_gap && ls.silent_ns >= opt.gap_ns {
+                    // Plant silent: nothing is stepped, v and W stay as they are.
+                    ls.in_gap = true;
+                    counters.gaps += 1;
+                    let (v, weight_sum) = ctrl.integrator_state();
+                    rec = CycleRecord {
+                        kind: RecordKind::GapStart,
+                        tick: ls.last_tick,
+                        plant_pid: ls.plant_pid,
+                        weight_norm: ls.last_weight_norm,
+                        v,
+                        weight_sum,
+                        silent_ns: ls.silent_ns,
+                        plant_dead: opt.watch.is_some_and(|w| w.is_dead(ls.plant_pid)),
+                        ..CycleRecord::default()
+                    };
                 }
+                push(stats, counters, rec);
                 continue;
             }
             Err(TransportError::Interrupted { .. }) => continue,
@@ -125,19 +309,53 @@ pub fn control_loop<C: JointController<f64>, T: Trajectory<f64> + ?Sized>(
                 continue;
             }
         };
-        silent_ns = 0;
         let t0 = monotonic_ns();
+        ls.last_state_ns = t0;
         if sample.flags & state_flags::END_OF_RUN != 0 {
             return LoopExit::EndOfRun;
         }
+        let gap_end = ls.in_gap;
+        let silent_ns = ls.silent_ns;
+        ls.in_gap = false;
+        ls.silent_ns = 0;
+        let new_plant = ls.plant_pid != 0 && sample.sender_pid != ls.plant_pid;
+        if new_plant {
+            counters.plant_restarts += 1;
+        }
+        ls.plant_pid = sample.sender_pid;
+        if let Some(w) = opt.watch {
+            w.watch(sample.sender_pid);
+        }
         let t = tick_time_s(sample.tick, sample.period_ns);
         let state = State { q: JointVec::from(sample.q), qd: JointVec::from(sample.qd) };
-        if !*active {
+        let activated = !ls.active;
+        if activated {
             ctrl.activate(t, &state);
-            *active = true;
+            ls.active = true;
+            ls.t_hold = t;
+            ls.rejoin = None;
         }
-        let reference = traj.sample(t);
-        let out = ctrl.step(t, &state, &reference);
+        let plant_safe = sample.flags & state_flags::SAFE_STATE != 0;
+        let finite_state = sample.is_finite();
+        let mut rejoined = false;
+        if finite_state && (plant_safe || ((activated || gap_end) && off_reference(&state, &traj.sample(t)))) {
+            ls.rejoin = Some(Rejoin::new(t, &state, &traj.sample(t + opt.rejoin_s), opt.rejoin_s));
+            counters.rejoins += 1;
+            rejoined = true;
+        }
+        let reference = match &ls.rejoin {
+            Some(r) if t < r.t1 && t >= r.t0 => r.sample(t),
+            _ => traj.sample(t),
+        };
+        // While the plant ignores our torques (safe state) the core's clock stands still:
+        // dt = 0, no integration, no wind-up.
+        let t_core = if plant_safe { ls.t_hold } else { t };
+        if plant_safe {
+            counters.frozen_cycles += 1;
+        } else {
+            ls.t_hold = t;
+        }
+        let out = ctrl.step(t_core, &state, &reference);
         let flags = sample_flags(out.report.flags);
         if flags & torque_flags::FAULT_NONFINITE_STATE != 0 {
             counters.nonfinite_states += 1;
@@ -153,9 +371,30 @@ pub fn control_loop<C: JointController<f64>, T: Trajectory<f64> + ?Sized>(
         }
         counters.cycles += 1;
         done += 1;
-        let rec = CycleRecord { seq: sample.header.seq, tick: sample.tick, compute_ns, wake_ns: t0.saturating_sub(sample.header.t_ns), flags, stale: false };
-        if stats.push(rec).is_err() {
-            counters.records_dropped += 1;
+        ls.last_tick = sample.tick;
+        ls.last_weight_norm = out.report.weight_norm;
+        let mut rec = CycleRecord {
+            kind: RecordKind::Cycle,
+            seq: sample.header.seq,
+            tick: sample.tick,
+            compute_ns,
+            wake_ns: t0.saturating_sub(sample.header.t_ns),
+            flags,
+            plant_pid: sample.sender_pid,
+            weight_norm: out.report.weight_norm,
+            gap_end,
+            silent_ns,
+            new_plant,
+            activated,
+            rejoined,
+            plant_safe,
+            tau,
+            ..CycleRecord::default()
+        };
+        if gap_end {
+            // One-off after a gap: the integrators as they resume.
+            (rec.v, rec.weight_sum) = ctrl.integrator_state();
         }
+        push(stats, counters, rec);
     }
 }

@@ -1,14 +1,18 @@
 //! `controller`: the real-time controller process. Waits for each state sample from the
 //! plant (iceoryx2 event by default, `--busy-poll` to spin), steps the RBF-STSMC core (or a
-//! baseline), publishes the torque with its compute time. A non-real-time thread prints a
-//! status line each second and the summary at the end.
+//! baseline), publishes the torque with its compute time. A non-real-time thread prints the
+//! fault messages (plant silent / back, plant in its safe state, activation off the
+//! trajectory), a status line each second and the summary at the end. `--config FILE` takes
+//! every parameter from a TOML file (flags override it).
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use clap::Parser;
-use rbfst_controller_process::{control_loop, CycleRecord, LoopCounters, LoopExit};
+use rbfst_controller_process::{control_loop, CycleRecord, LoopCounters, LoopExit, LoopOptions, LoopState, RecordKind};
+use rbfst_shared::config::RunConfig;
+use rbfst_shared::peer::PeerWatch;
 use rbfst_shared::rt::{self, ns_histogram, Percentiles, RtOptions};
 use rbfst_shared::scenario::{build_controller, controller_kind, DesiredTrajectory};
-use rbfst_shared::transport::{ControllerEndpoint, EndpointConfig, ServiceNames, WaitMode};
+use rbfst_shared::transport::{ControllerEndpoint, EndpointConfig, ServiceNames, WaitMode, DEFAULT_PREFIX};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -16,18 +20,22 @@ use std::time::{Duration, Instant};
 #[derive(Parser)]
 #[command(name = "controller", version, about = "rbfst real-time controller process (iceoryx2)")]
 struct Args {
-    /// Service prefix shared with the plant.
-    #[arg(long, default_value = "rbfst")]
-    prefix: String,
-    /// rbf-stsmc | smc | rbf | stsmc
-    #[arg(long, default_value = "rbf-stsmc")]
-    controller: String,
-    /// quintic | sine | PATH.csv
-    #[arg(long, default_value = "quintic")]
-    trajectory: String,
-    /// Control period the RBF centres are sampled at, ns (the plant sets the loop's period).
-    #[arg(long, default_value_t = 1_000_000)]
-    period_ns: u64,
+    /// TOML file with every parameter (config/default.toml documents them); flags override it.
+    #[arg(long, value_name = "FILE")]
+    config: Option<std::path::PathBuf>,
+    /// Service prefix shared with the plant [default: rbfst].
+    #[arg(long)]
+    prefix: Option<String>,
+    /// rbf-stsmc | smc | rbf | stsmc [default: rbf-stsmc]
+    #[arg(long)]
+    controller: Option<String>,
+    /// quintic | sine | PATH.csv [default: quintic]
+    #[arg(long)]
+    trajectory: Option<String>,
+    /// Control period the RBF centres are sampled at, ns (the plant sets the loop's period)
+    /// [default: 1000000].
+    #[arg(long)]
+    period_ns: Option<u64>,
     /// Spin on the subscriber instead of blocking on the event.
     #[arg(long)]
     busy_poll: bool,
@@ -40,16 +48,16 @@ struct Args {
     /// Do not ask for SCHED_FIFO / mlockall.
     #[arg(long)]
     no_rt: bool,
-    /// SCHED_FIFO priority.
-    #[arg(long, default_value_t = 80)]
-    priority: i32,
-    /// Seconds to wait for the plant to appear.
-    #[arg(long, default_value_t = 30.0)]
-    handshake_timeout: f64,
+    /// SCHED_FIFO priority [default: 80].
+    #[arg(long)]
+    priority: Option<i32>,
+    /// Seconds to wait for the plant to appear [default: 30].
+    #[arg(long)]
+    handshake_timeout: Option<f64>,
     /// Write the controller's summary JSON here.
     #[arg(long)]
     summary: Option<std::path::PathBuf>,
-    /// Quiet: no status line each second.
+    /// Quiet: no status line each second (fault messages are always printed).
     #[arg(long)]
     quiet: bool,
 }
@@ -61,49 +69,140 @@ fn main() {
     }
 }
 
+fn fmt_v(v: &[f64; 6]) -> String {
+    let items: Vec<String> = v.iter().map(|x| format!("{x}")).collect();
+    format!("[{}]", items.join(", "))
+}
+
 fn run() -> Result<()> {
     let a = Args::parse();
     rt::install_stop_handler();
-    let kind = controller_kind(&a.controller)?;
-    let traj = DesiredTrajectory::from_name(&a.trajectory)?;
+    let cfg = RunConfig::load_or_default(a.config.as_deref())?;
+    let kind = match &a.controller {
+        Some(n) => controller_kind(n)?,
+        None => cfg.scenario.controller,
+    };
+    let trajectory = a.trajectory.clone().unwrap_or(cfg.scenario.trajectory.clone());
+    let traj = DesiredTrajectory::from_name(&trajectory)?;
+    let period_ns = a.period_ns.unwrap_or(cfg.timing.period_ns);
+    if period_ns == 0 {
+        bail!("--period-ns 0: the period must be positive");
+    }
+    let busy_poll = a.busy_poll || cfg.timing.busy_poll;
+    let no_rt = a.no_rt || !cfg.rt.enabled;
+    let no_pin = a.no_pin || !cfg.rt.pin;
+    let gains = cfg.controller.gains.clone();
     // configure (may allocate): k-means centres, model, gains.
-    let mut ctrl = build_controller(kind, &rbfst_controller::Gains::default(), &traj, a.period_ns as f64 / 1e9).context("building the controller")?;
-    let names = ServiceNames::new(&a.prefix)?;
-    let cfg = EndpointConfig { wait_mode: if a.busy_poll { WaitMode::BusyPoll } else { WaitMode::Event }, ..EndpointConfig::default() };
-    let mut ep = ControllerEndpoint::create(&names, &cfg).with_context(|| format!("creating the controller endpoint under prefix '{}'", a.prefix))?;
-    ep.wait_for_plant(Duration::from_secs_f64(a.handshake_timeout)).context("waiting for the plant")?;
+    let mut ctrl = build_controller(kind, &gains, &traj, period_ns as f64 / 1e9).context("building the controller")?;
+    let prefix = a.prefix.clone().or(cfg.prefix.clone()).unwrap_or_else(|| DEFAULT_PREFIX.to_string());
+    let names = ServiceNames::new(&prefix)?;
+    let ecfg = EndpointConfig { wait_mode: if busy_poll { WaitMode::BusyPoll } else { WaitMode::Event }, ..EndpointConfig::default() };
+    let mut ep = ControllerEndpoint::create(&names, &ecfg).with_context(|| format!("creating the controller endpoint under prefix '{prefix}'"))?;
+    let cleanup = ep.cleanup_report();
+    if cleanup.removed > 0 {
+        eprintln!("controller: removed the stale iceoryx2 resources of {} dead node(s)", cleanup.removed);
+    }
+    ep.wait_for_plant(Duration::from_secs_f64(a.handshake_timeout.unwrap_or(cfg.timing.handshake_timeout_s))).context("waiting for the plant")?;
 
     let ncpu = core_affinity::get_core_ids().map(|v| v.len()).unwrap_or(1);
-    let cpu = if a.no_pin { None } else { Some(a.cpu.unwrap_or(ncpu.saturating_sub(1))) };
+    let cpu = if no_pin { None } else { Some(a.cpu.or(cfg.rt.controller_cpu).unwrap_or(ncpu.saturating_sub(1))) };
     // Busy polling under SCHED_FIFO trips the kernel's RT throttling (SPEC §5): spin as SCHED_OTHER.
-    let fifo = if a.no_rt || a.busy_poll { None } else { Some(a.priority) };
-    if a.busy_poll && !a.no_rt {
+    let fifo = if no_rt || busy_poll { None } else { Some(a.priority.unwrap_or(cfg.rt.controller_priority)) };
+    if busy_poll && !no_rt {
         eprintln!("controller: --busy-poll: staying SCHED_OTHER (a spinning SCHED_FIFO thread trips RT throttling)");
     }
-    let (mut prod, mut cons) = rtrb::RingBuffer::<CycleRecord>::new(1 << 16);
+    let (mut prod, mut cons) = rtrb::RingBuffer::<CycleRecord>::new(1 << 14);
     let finished = Arc::new(AtomicBool::new(false));
     let quiet = a.quiet;
     let fin2 = finished.clone();
+    let rejoin_s = cfg.controller.rejoin_s;
     let stats = std::thread::Builder::new().name("ctrl-stats".into()).spawn(move || {
         let mut compute = ns_histogram();
         let mut wake = ns_histogram();
         let (mut n, mut stale, mut last_print, mut win_n) = (0u64, 0u64, Instant::now(), 0u64);
+        let mut gaps: Vec<serde_json::Value> = Vec::new();
+        let mut open_gap: Option<CycleRecord> = None;
+        let mut safe_since: Option<u64> = None;
         loop {
             let mut got = false;
             while let Ok(r) = cons.pop() {
                 got = true;
-                if r.stale {
-                    stale += 1;
-                    continue;
+                match r.kind {
+                    RecordKind::Stale => {
+                        stale += 1;
+                        continue;
+                    }
+                    RecordKind::GapStart => {
+                        eprintln!(
+                            "controller: no state for {:.0} ms after tick {} (plant pid {}{}): integrators and weights frozen at ||W||_F = {}, sum(W) = {}, v = {}",
+                            r.silent_ns as f64 / 1e6,
+                            r.tick,
+                            r.plant_pid,
+                            if r.plant_dead { ", which has exited" } else { "" },
+                            r.weight_norm,
+                            r.weight_sum,
+                            fmt_v(&r.v)
+                        );
+                        open_gap = Some(r);
+                        continue;
+                    }
+                    RecordKind::Cycle => {}
                 }
                 n += 1;
                 win_n += 1;
                 compute.saturating_record(r.compute_ns.max(1));
                 wake.saturating_record(r.wake_ns.max(1));
+                if r.activated {
+                    eprintln!(
+                        "controller: activated at tick {} (plant pid {}){}",
+                        r.tick,
+                        r.plant_pid,
+                        if r.rejoined { format!(" off the trajectory: rejoining it from the measured state over {rejoin_s} s; first torque {}", fmt_v(&r.tau)) } else { String::new() }
+                    );
+                }
+                if r.gap_end {
+                    let g = open_gap.take();
+                    let before = g.map(|g| g.weight_norm).unwrap_or(f64::NAN);
+                    eprintln!(
+                        "controller: states again at tick {} after {:.3} s of silence{}: resuming with ||W||_F = {} (frozen: {}), sum(W) = {}, v = {}{}",
+                        r.tick,
+                        r.silent_ns as f64 / 1e9,
+                        if r.new_plant { format!(", from a new plant (pid {})", r.plant_pid) } else { String::new() },
+                        r.weight_norm,
+                        before,
+                        r.weight_sum,
+                        fmt_v(&r.v),
+                        if r.rejoined { "; rejoining the trajectory from the measured state" } else { "" }
+                    );
+                    gaps.push(serde_json::json!({
+                        "last_tick": g.map(|g| g.tick),
+                        "resume_tick": r.tick,
+                        "silent_s": r.silent_ns as f64 / 1e9,
+                        "new_plant": r.new_plant,
+                        "plant_exited": g.map(|g| g.plant_dead),
+                        "weight_norm_frozen": g.map(|g| g.weight_norm),
+                        "weight_norm_resumed": r.weight_norm,
+                        "weight_sum_frozen": g.map(|g| g.weight_sum),
+                        "weight_sum_resumed": r.weight_sum,
+                        "v_frozen": g.map(|g| g.v.to_vec()),
+                        "v_resumed": r.v.to_vec(),
+                    }));
+                }
+                match (r.plant_safe, safe_since) {
+                    (true, None) => {
+                        eprintln!("controller: the plant is in its safe state (tick {}): integrators frozen, answering from the measured state", r.tick);
+                        safe_since = Some(r.tick);
+                    }
+                    (false, Some(_)) => {
+                        eprintln!("controller: the plant left its safe state (tick {}): integrating again", r.tick);
+                        safe_since = None;
+                    }
+                    _ => {}
+                }
             }
             if !quiet && last_print.elapsed() >= Duration::from_secs(1) {
                 eprintln!(
-                    "controller: {n} cycles ({win_n}/s), compute p50 {:.1} µs p99 {:.1} µs, wake p50 {:.1} µs, stale periods {stale}",
+                    "controller: {n} cycles ({win_n}/s), compute p50 {:.1} µs p99 {:.1} µs, wake p50 {:.1} µs, stale waits {stale}",
                     compute.value_at_quantile(0.5) as f64 / 1e3,
                     compute.value_at_quantile(0.99) as f64 / 1e3,
                     wake.value_at_quantile(0.5) as f64 / 1e3
@@ -118,17 +217,23 @@ fn run() -> Result<()> {
                 std::thread::sleep(Duration::from_millis(2));
             }
         }
-        (Percentiles::from_ns(&compute), Percentiles::from_ns(&wake), n)
+        (Percentiles::from_ns(&compute), Percentiles::from_ns(&wake), n, gaps)
     })?;
+    // The plant's liveness (pidfd), SCHED_OTHER: before the RT setup.
+    let (watch, watch_thread) = PeerWatch::spawn("ctrl-watch")?;
 
-    let grant = rt::setup_realtime("controller", &RtOptions { cpu, fifo_priority: fifo, mlockall: !a.no_rt, cpu_dma_latency: !a.no_rt });
+    let grant = rt::setup_realtime("controller", &RtOptions { cpu, fifo_priority: fifo, mlockall: !no_rt, cpu_dma_latency: !no_rt });
     let mut counters = LoopCounters::default();
-    let mut active = false;
-    let exit = control_loop(&mut ep, &mut ctrl, &traj, &mut prod, &mut counters, &rt::STOP, None, &mut active);
+    let mut ls = LoopState::default();
+    let opt = LoopOptions { gap_ns: (gains.dt_max_s * 1e9) as u64, rejoin_s, watch: Some(&watch) };
+    let exit = control_loop(&mut ep, &mut ctrl, &traj, &mut prod, &mut counters, &rt::STOP, None, &mut ls, &opt);
     finished.store(true, Ordering::Release);
-    let (compute, wake, n) = stats.join().map_err(|_| anyhow::anyhow!("statistics thread panicked"))?;
+    watch.stop();
+    let _ = watch_thread.join();
+    let (compute, wake, n, gaps) = stats.join().map_err(|_| anyhow::anyhow!("statistics thread panicked"))?;
     let summary = serde_json::json!({
         "controller": kind.name(),
+        "pid": std::process::id(),
         "exit": format!("{exit:?}"),
         "cycles": counters.cycles,
         "compute_us": compute,
@@ -137,11 +242,16 @@ fn run() -> Result<()> {
         "nonfinite_states": counters.nonfinite_states,
         "out_of_range_states": counters.out_of_range_states,
         "stale_periods": counters.stale_periods,
+        "gaps": gaps,
+        "plant_restarts": counters.plant_restarts,
+        "frozen_cycles": counters.frozen_cycles,
+        "rejoins": counters.rejoins,
+        "dead_nodes_removed": cleanup.removed,
         "transport_errors": counters.transport_errors,
         "records_dropped": counters.records_dropped,
         "states_skipped": ep.states_skipped(),
         "rt": grant,
-        "wait": if a.busy_poll { "busy" } else { "event" },
+        "wait": if busy_poll { "busy" } else { "event" },
     });
     if let Some(p) = &a.summary {
         std::fs::write(p, serde_json::to_string_pretty(&summary)? + "\n").with_context(|| format!("writing {}", p.display()))?;

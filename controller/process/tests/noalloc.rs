@@ -4,7 +4,7 @@
 //! catches an allocation.
 
 use rbfst_controller::{ControllerKind, Gains, JointController, Quintic, Trajectory};
-use rbfst_controller_process::{control_loop, CycleRecord, LoopCounters, LoopExit};
+use rbfst_controller_process::{control_loop, CycleRecord, LoopCounters, LoopExit, LoopOptions, LoopState};
 use rbfst_shared::samples::state_flags;
 use rbfst_shared::scenario::build_controller;
 use rbfst_shared::transport::{ControllerEndpoint, EndpointConfig, PlantEndpoint, ServiceNames, WaitMode};
@@ -63,6 +63,9 @@ fn prefix(tag: &str) -> String {
 }
 
 /// A plant thread: lockstep-publishes `n` states and answers nothing but reading torques.
+/// Inside the measured section it also drives the loop's fault paths: 100 states flagged
+/// SAFE_STATE off the trajectory (frozen integrators, rejoin blends), a NaN state, an
+/// out-of-range state, and a 40 ms silence (gap report with the integrator state).
 fn plant_thread(names: ServiceNames, n: u64, mode: WaitMode) -> std::thread::JoinHandle<u64> {
     std::thread::spawn(move || {
         let cfg = EndpointConfig { wait_mode: mode, ..EndpointConfig::default() };
@@ -72,7 +75,19 @@ fn plant_thread(names: ServiceNames, n: u64, mode: WaitMode) -> std::thread::Joi
         let mut answered = 0;
         for k in 0..n {
             let r = q.sample(k as f64 * 1e-3);
-            let stamp = ep.publish_state(k, 1_000_000, &r.q.into(), &r.qd.into(), 0).unwrap();
+            let (mut qs, qds): ([f64; 6], [f64; 6]) = (r.q.into(), r.qd.into());
+            let mut flags = 0;
+            match k {
+                1000..1100 => {
+                    qs[1] += 0.05;
+                    flags = state_flags::SAFE_STATE;
+                }
+                2000 => qs[1] = f64::NAN,
+                2500 => qs[2] += 10.0,
+                3000 => std::thread::sleep(Duration::from_millis(40)),
+                _ => {}
+            }
+            let stamp = ep.publish_state(k, 1_000_000, &qs, &qds, flags).unwrap();
             if let Ok(Some(t)) = ep.wait_torque(stamp.seq, Duration::from_secs(5)) {
                 if t.header.seq == stamp.seq {
                     answered += 1;
@@ -96,17 +111,23 @@ fn run_case(tag: &str, mode: WaitMode) {
     let (mut prod, mut cons) = rtrb::RingBuffer::<CycleRecord>::new(1 << 14);
     let stop = AtomicBool::new(false);
     let mut counters = LoopCounters::default();
-    let mut active = false;
+    let mut ls = LoopState::default();
+    let opt = LoopOptions::default();
     // Start-up: first connections, activation (allowed to allocate).
-    let exit = control_loop(&mut ep, &mut ctrl, &traj, &mut prod, &mut counters, &stop, Some(warm), &mut active);
+    let exit = control_loop(&mut ep, &mut ctrl, &traj, &mut prod, &mut counters, &stop, Some(warm), &mut ls, &opt);
     assert_eq!(exit, LoopExit::Cycles);
     while cons.pop().is_ok() {}
-    let (exit, allocs) = measure(|| control_loop(&mut ep, &mut ctrl, &traj, &mut prod, &mut counters, &stop, Some(measured), &mut active));
+    let (exit, allocs) = measure(|| control_loop(&mut ep, &mut ctrl, &traj, &mut prod, &mut counters, &stop, Some(measured), &mut ls, &opt));
     assert_eq!(exit, LoopExit::Cycles);
     assert_eq!(counters.cycles, warm + measured);
+    // The fault paths ran inside the measured section.
+    assert_eq!(counters.frozen_cycles, 100);
+    assert!(counters.rejoins >= 100, "rejoins {}", counters.rejoins);
+    assert_eq!((counters.nonfinite_states, counters.out_of_range_states), (1, 1));
+    assert_eq!(counters.gaps, 1, "{counters:?}");
     assert_eq!(allocs, 0, "the controller loop allocated {allocs} times in {measured} cycles ({tag})");
     // The END_OF_RUN sample ends the loop.
-    let exit = control_loop(&mut ep, &mut ctrl, &traj, &mut prod, &mut counters, &stop, None, &mut active);
+    let exit = control_loop(&mut ep, &mut ctrl, &traj, &mut prod, &mut counters, &stop, None, &mut ls, &opt);
     assert_eq!(exit, LoopExit::EndOfRun);
     assert_eq!(plant.join().unwrap(), warm + measured, "every state answered");
     assert!(ctrl.deactivate().tau.iter().all(|x| *x == 0.0));

@@ -1,18 +1,23 @@
 //! `plant`: the simulated UR10 process. Ticks on absolute deadlines (clock_nanosleep,
 //! TIMER_ABSTIME) or in lockstep, publishes the state over iceoryx2, applies the torque that
 //! answers the previous state, counts deadline misses and enters the safe state after K
-//! consecutive ones. A non-real-time thread turns the loop's records into statistics, the
-//! tracking metrics, a status line each second, an optional CSV trace and the summary JSON.
+//! consecutive ticks without an applicable torque, or at the first miss once the controller's
+//! process has exited (a pidfd watch thread). `--inject KIND@T[:MS]` injects faults;
+//! `--config FILE` takes every parameter from a TOML file (flags override it). A non-real-time
+//! thread turns the loop's records into statistics, the fault messages, the tracking metrics,
+//! a status line each second, an optional CSV trace and the summary JSON (with its `faults`).
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use rbfst_controller::{JointVec, Trajectory};
-use rbfst_plant::rt::{plant_loop, LoopSettings, TickRecord};
-use rbfst_plant::{Plant, PlantConfig};
+use rbfst_plant::rt::{plant_loop, FaultKind, Injection, LoopSettings, TickRecord};
+use rbfst_plant::Plant;
+use rbfst_shared::config::RunConfig;
 use rbfst_shared::metrics::TrackingMetrics;
+use rbfst_shared::peer::PeerWatch;
 use rbfst_shared::rt::{self, ns_histogram, Percentiles, RtOptions};
 use rbfst_shared::scenario::DesiredTrajectory;
-use rbfst_shared::transport::{EndpointConfig, PlantEndpoint, ServiceNames, WaitMode};
+use rbfst_shared::transport::{EndpointConfig, PlantEndpoint, ServiceNames, WaitMode, DEFAULT_PREFIX};
 use std::io::Write;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -21,30 +26,38 @@ use std::time::{Duration, Instant};
 #[derive(Parser)]
 #[command(name = "plant", version, about = "rbfst simulated UR10 plant process (iceoryx2)")]
 struct Args {
-    /// Service prefix shared with the controller.
-    #[arg(long, default_value = "rbfst")]
-    prefix: String,
-    /// quintic | sine | PATH.csv (the plant starts at rest at its first point)
-    #[arg(long, default_value = "quintic")]
-    trajectory: String,
-    /// Controller name, for the summary.
-    #[arg(long, default_value = "rbf-stsmc")]
-    controller: String,
-    /// Tick period, ns.
-    #[arg(long, default_value_t = 1_000_000)]
-    period_ns: u64,
+    /// TOML file with every parameter (config/default.toml documents them); flags override it.
+    #[arg(long, value_name = "FILE")]
+    config: Option<std::path::PathBuf>,
+    /// Service prefix shared with the controller [default: rbfst].
+    #[arg(long)]
+    prefix: Option<String>,
+    /// quintic | sine | PATH.csv (the plant starts at rest at its first point) [default: quintic]
+    #[arg(long)]
+    trajectory: Option<String>,
+    /// Controller name, for the summary [default: rbf-stsmc].
+    #[arg(long)]
+    controller: Option<String>,
+    /// Tick period, ns [default: 1000000].
+    #[arg(long)]
+    period_ns: Option<u64>,
     /// Run length, s (default: the trajectory's duration).
     #[arg(long)]
     duration: Option<f64>,
     /// Wait for each torque, no deadlines (bit-exact with `rbfst sim`).
     #[arg(long)]
     lockstep: bool,
-    /// Consecutive deadline misses before the safe state.
-    #[arg(long, default_value_t = 10)]
-    miss_limit: u32,
+    /// Consecutive ticks without an applicable torque before the safe state [default: 10].
+    #[arg(long)]
+    miss_limit: Option<u32>,
     /// Disturbance amplitude, N m.
     #[arg(long)]
     disturbance: Option<f64>,
+    /// Inject a fault: KIND@T[:MS] with KIND nan-state | inf-state | spike | stale | torque-drop,
+    /// from simulated time T (s) for MS ms (default: one period for the state faults, 100 ms
+    /// for stale and torque-drop). Repeatable.
+    #[arg(long, value_name = "KIND@T[:MS]")]
+    inject: Vec<String>,
     /// Spin instead of blocking while waiting for a torque.
     #[arg(long)]
     busy_poll: bool,
@@ -57,12 +70,12 @@ struct Args {
     /// Do not ask for SCHED_FIFO / mlockall.
     #[arg(long)]
     no_rt: bool,
-    /// SCHED_FIFO priority.
-    #[arg(long, default_value_t = 85)]
-    priority: i32,
-    /// Seconds to wait for the controller to appear.
-    #[arg(long, default_value_t = 30.0)]
-    handshake_timeout: f64,
+    /// SCHED_FIFO priority [default: 85].
+    #[arg(long)]
+    priority: Option<i32>,
+    /// Seconds to wait for the controller to appear [default: 30].
+    #[arg(long)]
+    handshake_timeout: Option<f64>,
     /// Summary JSON file.
     #[arg(long)]
     summary: Option<std::path::PathBuf>,
@@ -98,61 +111,87 @@ struct Stats {
     lateness: Option<hdrhistogram::Histogram<u64>>,
 }
 
+/// What the statistics thread learnt from the records besides the histograms.
+struct Events {
+    safe_stops: Vec<serde_json::Value>,
+    controller_pids: Vec<u32>,
+    answered: u64,
+}
+
+fn kinds(mask: u8) -> String {
+    FaultKind::ALL.into_iter().filter(|k| mask & k.bit() != 0).map(|k| k.name()).collect::<Vec<_>>().join("+")
+}
+
 fn run() -> Result<()> {
     let a = Args::parse();
     rt::install_stop_handler();
+    let cfg = RunConfig::load_or_default(a.config.as_deref())?;
+    let miss_limit = a.miss_limit.unwrap_or(cfg.timing.miss_limit);
+    let no_rt = a.no_rt || !cfg.rt.enabled;
+    let no_pin = a.no_pin || !cfg.rt.pin;
+    let cpu_arg = a.cpu.or(cfg.rt.plant_cpu);
+    let priority = a.priority.unwrap_or(cfg.rt.plant_priority);
+    let handshake_timeout = a.handshake_timeout.unwrap_or(cfg.timing.handshake_timeout_s);
+    let trajectory = a.trajectory.clone().unwrap_or(cfg.scenario.trajectory.clone());
+    let controller_name = a.controller.clone().unwrap_or(cfg.scenario.controller.name().to_string());
+    let duration_arg = a.duration.or(cfg.scenario.duration_s);
     if let Some(addr) = a.rtde.clone() {
         return rtde_server::run(rtde_server::Options {
-            addr, model: a.rtde_model, trajectory: a.trajectory, controller: a.controller, duration: a.duration, miss_limit: a.miss_limit, disturbance: a.disturbance,
-            handshake_timeout: a.handshake_timeout, summary: a.summary, trace: a.trace, quiet: a.quiet, cpu: a.cpu, no_pin: a.no_pin, no_rt: a.no_rt, priority: a.priority,
+            addr, model: a.rtde_model, trajectory, controller: controller_name, duration: duration_arg, miss_limit, disturbance: a.disturbance.or(Some(cfg.plant.disturbance_amplitude_nm)),
+            handshake_timeout, summary: a.summary, trace: a.trace, quiet: a.quiet, cpu: cpu_arg, no_pin, no_rt, priority,
         });
     }
-    if a.period_ns == 0 {
+    let period_ns = a.period_ns.unwrap_or(cfg.timing.period_ns);
+    if period_ns == 0 {
         bail!("--period-ns 0: the period must be positive");
     }
-    if a.miss_limit == 0 {
+    if miss_limit == 0 {
         bail!("--miss-limit 0: must be at least 1");
     }
-    let traj = DesiredTrajectory::from_name(&a.trajectory)?;
-    let duration = a.duration.unwrap_or_else(|| traj.duration());
+    let lockstep = a.lockstep || cfg.timing.lockstep;
+    let busy_poll = a.busy_poll || cfg.timing.busy_poll;
+    let injections = a.inject.iter().map(|s| Injection::parse(s)).collect::<Result<Vec<_>, _>>()?;
+    let traj = DesiredTrajectory::from_name(&trajectory)?;
+    let duration = duration_arg.unwrap_or_else(|| traj.duration());
     if !(duration.is_finite() && duration > 0.0) {
         bail!("--duration {duration}: must be a positive number of seconds");
     }
-    let mut cfg = PlantConfig::default();
+    let mut pcfg = cfg.plant.clone();
     if let Some(d) = a.disturbance {
         if !d.is_finite() || d < 0.0 {
             bail!("--disturbance {d}: must be a finite amplitude >= 0 N m");
         }
-        cfg.disturbance_amplitude_nm = d;
+        pcfg.disturbance_amplitude_nm = d;
     }
-    let dt = a.period_ns as f64 / 1e9;
+    let dt = period_ns as f64 / 1e9;
     let last_tick = (duration / dt).round() as u64;
-    let mut plant = Plant::new(cfg, traj.start());
-    let names = ServiceNames::new(&a.prefix)?;
-    let ecfg = EndpointConfig { wait_mode: if a.busy_poll { WaitMode::BusyPoll } else { WaitMode::Event }, ..EndpointConfig::default() };
-    let mut ep = PlantEndpoint::create(&names, &ecfg).with_context(|| format!("creating the plant endpoint under prefix '{}'", a.prefix))?;
-    ep.wait_for_controller(Duration::from_secs_f64(a.handshake_timeout)).context("waiting for the controller")?;
+    let brake_ms = pcfg.brake_delay_s * 1e3;
+    let mut plant = Plant::new(pcfg, traj.start());
+    let prefix = a.prefix.clone().or(cfg.prefix.clone()).unwrap_or_else(|| DEFAULT_PREFIX.to_string());
+    let names = ServiceNames::new(&prefix)?;
+    let ecfg = EndpointConfig { wait_mode: if busy_poll { WaitMode::BusyPoll } else { WaitMode::Event }, ..EndpointConfig::default() };
+    let mut ep = PlantEndpoint::create(&names, &ecfg).with_context(|| format!("creating the plant endpoint under prefix '{prefix}'"))?;
+    ep.wait_for_controller(Duration::from_secs_f64(handshake_timeout)).context("waiting for the controller")?;
 
     let (mut prod, mut cons) = rtrb::RingBuffer::<TickRecord>::new(1 << 16);
     let finished = Arc::new(AtomicBool::new(false));
     let fin2 = finished.clone();
     let quiet = a.quiet;
     let trace_path = a.trace.clone();
-    let period_ns = a.period_ns;
     let traj2 = traj.clone();
-    let miss_limit = a.miss_limit;
-    let stats = std::thread::Builder::new().name("plant-stats".into()).spawn(move || -> Result<(Stats, TrackingMetrics, serde_json::Value)> {
+    let stats = std::thread::Builder::new().name("plant-stats".into()).spawn(move || -> Result<(Stats, TrackingMetrics, Events)> {
         let mut st = Stats { latency: Some(ns_histogram()), compute: Some(ns_histogram()), lateness: Some(ns_histogram()) };
         let mut metrics = TrackingMetrics::new(last_tick as f64 * dt, dt);
         let mut trace = match &trace_path {
             Some(p) => {
                 let mut w = std::io::BufWriter::new(std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?);
-                writeln!(w, "tick,t,q1,q2,q3,q4,q5,q6,tau1,tau2,tau3,tau4,tau5,tau6,latency_ns,compute_ns,lateness_ns,missed,safe")?;
+                writeln!(w, "tick,t,q1,q2,q3,q4,q5,q6,tau1,tau2,tau3,tau4,tau5,tau6,latency_ns,compute_ns,lateness_ns,missed,safe,qd1,qd2,qd3,qd4,qd5,qd6,weight_norm,answered,torque_flags,injected,published,rejected,braked,answer_pid")?;
                 Some(w)
             }
             None => None,
         };
-        let (mut misses, mut consecutive, mut detect_max, mut rejected, mut nonfinite, mut oor, mut answered) = (0u64, 0u64, 0u64, 0u64, 0u64, 0u64, 0u64);
+        let mut ev = Events { safe_stops: Vec::new(), controller_pids: Vec::new(), answered: 0 };
+        let (mut misses, mut rejected_window, mut last_mask) = (0u64, 0u64, 0u8);
         let mut last_print = Instant::now();
         let mut ticks = 0u64;
         loop {
@@ -162,52 +201,77 @@ fn run() -> Result<()> {
                 if !r.late_answer {
                     ticks += 1;
                     st.lateness.as_mut().unwrap().saturating_record(r.lateness_ns.max(1));
+                    if r.injected != last_mask {
+                        if r.injected & !last_mask != 0 {
+                            eprintln!("plant: injecting {} at tick {} (t = {:.3} s)", kinds(r.injected & !last_mask), r.tick, r.t);
+                        }
+                        if last_mask & !r.injected != 0 {
+                            eprintln!("plant: injection of {} over at tick {} (t = {:.3} s)", kinds(last_mask & !r.injected), r.tick, r.t);
+                        }
+                        last_mask = r.injected;
+                    }
                 }
                 if r.missed {
                     misses += 1;
-                    consecutive += 1;
-                } else if !r.late_answer {
-                    consecutive = 0;
+                }
+                if r.rejected || r.dropped {
+                    rejected_window += 1;
+                }
+                if r.new_controller || (ev.controller_pids.is_empty() && r.controller_pid != 0) {
+                    ev.controller_pids.push(r.controller_pid);
+                    if r.new_controller {
+                        eprintln!("plant: torques from a new controller (pid {}) at tick {} (t = {:.3} s): controller restart", r.controller_pid, r.tick, r.t);
+                    }
                 }
                 if r.entered_safe {
-                    detect_max = detect_max.max(consecutive);
-                    eprintln!("plant: SAFE STATE at tick {} (t = {:.3} s): {} consecutive deadline misses; zero torque + joint damping", r.tick, r.t, miss_limit);
+                    let reason = if r.controller_dead { format!("the controller (pid {}) exited", r.controller_pid) } else { format!("{} consecutive ticks without an applicable torque", r.detect_periods) };
+                    eprintln!(
+                        "plant: SAFE STATE at tick {} (t = {:.3} s): {reason}, noticed after {} period(s); zero torque + joint damping, brakes after {:.0} ms",
+                        r.tick,
+                        r.t,
+                        r.detect_periods,
+                        brake_ms
+                    );
+                    ev.safe_stops.push(serde_json::json!({"tick": r.tick, "t": r.t, "reason": if r.controller_dead { "controller-exited" } else { "miss-limit" }, "detect_periods": r.detect_periods, "controller_pid": r.controller_pid}));
                 }
                 if r.left_safe {
                     eprintln!("plant: torques resumed at tick {} (t = {:.3} s): leaving the safe state", r.tick, r.t);
                 }
-                if r.rejected {
-                    rejected += 1;
-                }
                 if r.answered {
-                    answered += 1;
+                    ev.answered += 1;
                     st.latency.as_mut().unwrap().saturating_record(r.latency_ns.max(1));
                     st.compute.as_mut().unwrap().saturating_record(r.compute_ns.max(1));
-                    use rbfst_shared::samples::torque_flags as tf;
-                    if r.torque_flags & tf::FAULT_NONFINITE_STATE != 0 {
-                        nonfinite += 1;
-                    }
-                    if r.torque_flags & tf::FAULT_OUT_OF_RANGE != 0 {
-                        oor += 1;
-                    }
                     let q = JointVec::from(r.q);
                     let qdes = traj2.sample(r.t).q;
                     metrics.push(r.t, &q, &qdes, &JointVec::from(r.tau), &JointVec::from(r.s), r.weight_norm);
                 }
                 if let (Some(w), false) = (trace.as_mut(), r.late_answer) {
                     let f = |v: &[f64; 6]| v.iter().map(|x| format!("{x:.9e}")).collect::<Vec<_>>().join(",");
-                    writeln!(w, "{},{:.6},{},{},{},{},{},{},{}", r.tick, r.t, f(&r.q), f(&r.tau), r.latency_ns, r.compute_ns, r.lateness_ns, r.missed as u8, r.safe as u8)?;
+                    let g = |v: &[f64; 6]| v.iter().map(|x| format!("{x}")).collect::<Vec<_>>().join(",");
+                    writeln!(
+                        w,
+                        "{},{:.6},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                        r.tick, r.t, f(&r.q), f(&r.tau), r.latency_ns, r.compute_ns, r.lateness_ns, r.missed as u8, r.safe as u8,
+                        g(&r.qd), r.weight_norm, r.answered as u8, r.torque_flags, r.injected, r.published as u8, (r.rejected || r.dropped) as u8, r.braked as u8, r.answer_pid
+                    )?;
                 }
             }
-            if !quiet && last_print.elapsed() >= Duration::from_secs(1) {
-                let l = st.latency.as_ref().unwrap();
-                eprintln!(
-                    "plant: tick {ticks}, misses {misses}, latency p50 {:.1} µs p99 {:.1} µs max {:.1} µs, wake-up lateness p99 {:.1} µs",
-                    l.value_at_quantile(0.5) as f64 / 1e3,
-                    l.value_at_quantile(0.99) as f64 / 1e3,
-                    l.max() as f64 / 1e3,
-                    st.lateness.as_ref().unwrap().value_at_quantile(0.99) as f64 / 1e3
-                );
+            if last_print.elapsed() >= Duration::from_secs(1) {
+                if rejected_window > 0 {
+                    // Rate-limited: one line per second however many were refused.
+                    eprintln!("plant: {rejected_window} torque(s) refused in the last second (non-finite, beyond the limits, or dropped by an injection): previous torque held");
+                    rejected_window = 0;
+                }
+                if !quiet {
+                    let l = st.latency.as_ref().unwrap();
+                    eprintln!(
+                        "plant: tick {ticks}, misses {misses}, latency p50 {:.1} µs p99 {:.1} µs max {:.1} µs, wake-up lateness p99 {:.1} µs",
+                        l.value_at_quantile(0.5) as f64 / 1e3,
+                        l.value_at_quantile(0.99) as f64 / 1e3,
+                        l.max() as f64 / 1e3,
+                        st.lateness.as_ref().unwrap().value_at_quantile(0.99) as f64 / 1e3
+                    );
+                }
                 last_print = Instant::now();
             }
             if !got {
@@ -220,48 +284,75 @@ fn run() -> Result<()> {
         if let Some(mut w) = trace {
             w.flush()?;
         }
-        let faults = serde_json::json!({
-            "deadline_misses": misses,
-            "safe_stops": 0,
-            "detect_periods_max": detect_max,
-            "controller_restarts": 0,
-            "nonfinite_states": nonfinite,
-            "out_of_range_states": oor,
-            "stale_periods": 0,
-            "rejected_torques": rejected,
-            "answered": answered,
-            "period_ns": period_ns,
-        });
-        Ok((st, metrics, faults))
+        if rejected_window > 0 {
+            eprintln!("plant: {rejected_window} torque(s) refused in the last second");
+        }
+        Ok((st, metrics, ev))
     })?;
+    // The controller's liveness (a pidfd per controller pid), SCHED_OTHER: before the RT setup.
+    let (watch, watch_thread) = PeerWatch::spawn("plant-watch")?;
 
     let ncpu = core_affinity::get_core_ids().map(|v| v.len()).unwrap_or(1);
-    let cpu = if a.no_pin { None } else { Some(a.cpu.unwrap_or(0).min(ncpu.saturating_sub(1))) };
-    let fifo = if a.no_rt || a.busy_poll { None } else { Some(a.priority) };
-    let grant = rt::setup_realtime("plant", &RtOptions { cpu, fifo_priority: fifo, mlockall: !a.no_rt, cpu_dma_latency: !a.no_rt });
-    let settings = LoopSettings { period_ns: a.period_ns, last_tick, lockstep: a.lockstep, miss_limit: a.miss_limit, lockstep_timeout_s: 10.0 };
+    let cpu = if no_pin { None } else { Some(cpu_arg.unwrap_or(0).min(ncpu.saturating_sub(1))) };
+    let fifo = if no_rt || busy_poll { None } else { Some(priority) };
+    let grant = rt::setup_realtime("plant", &RtOptions { cpu, fifo_priority: fifo, mlockall: !no_rt, cpu_dma_latency: !no_rt });
+    let settings = LoopSettings {
+        period_ns,
+        last_tick,
+        lockstep,
+        miss_limit,
+        lockstep_timeout_s: 10.0,
+        injections: injections.iter().map(|i| i.ticks(period_ns)).collect(),
+        watch: Some(watch.clone()),
+    };
     let outcome = plant_loop(&mut ep, &mut plant, &settings, &mut prod, &rt::STOP);
     finished.store(true, Ordering::Release);
-    let (st, metrics, mut faults) = stats.join().map_err(|_| anyhow::anyhow!("statistics thread panicked"))??;
-    faults["safe_stops"] = outcome.safe_stops.into();
-    let report = metrics.finish(&a.controller);
+    watch.stop();
+    let _ = watch_thread.join();
+    let (st, metrics, ev) = stats.join().map_err(|_| anyhow::anyhow!("statistics thread panicked"))??;
+    // The fault counters, exactly these keys.
+    let faults = serde_json::json!({
+        "deadline_misses": outcome.misses,
+        "safe_stops": outcome.safe_stops,
+        "detect_periods_max": outcome.detect_periods_max,
+        "controller_restarts": outcome.controller_restarts,
+        "nonfinite_states": outcome.nonfinite_states,
+        "out_of_range_states": outcome.out_of_range_states,
+        "stale_periods": outcome.stale_periods,
+        "rejected_torques": outcome.rejected_torques,
+    });
+    let report = metrics.finish(&controller_name);
     let mut summary = serde_json::to_value(&report)?;
     let m = summary.as_object_mut().unwrap();
     m.insert("cycles".into(), outcome.ticks.into());
     m.insert("samples".into(), metrics.samples().into());
+    m.insert("answered".into(), ev.answered.into());
     m.insert("deadline_misses".into(), outcome.misses.into());
     m.insert("latency_us".into(), serde_json::to_value(Percentiles::from_ns(st.latency.as_ref().unwrap()))?);
     m.insert("compute_us".into(), serde_json::to_value(Percentiles::from_ns(st.compute.as_ref().unwrap()))?);
     m.insert("jitter_us".into(), serde_json::to_value(Percentiles::from_ns(st.lateness.as_ref().unwrap()))?);
     m.insert("faults".into(), faults);
-    m.insert("lockstep".into(), a.lockstep.into());
-    m.insert("wait".into(), (if a.busy_poll { "busy" } else { "event" }).into());
+    m.insert("safe_stop_events".into(), ev.safe_stops.into());
+    m.insert("controller_pids".into(), ev.controller_pids.into());
+    m.insert(
+        "injections".into(),
+        injections.iter().map(|i| {
+            let t = i.ticks(period_ns);
+            serde_json::json!({"kind": i.kind.name(), "start_tick": t.start, "end_tick": t.end})
+        }).collect::<Vec<_>>().into(),
+    );
+    m.insert("period_ns".into(), period_ns.into());
+    m.insert("lockstep".into(), lockstep.into());
+    m.insert("wait".into(), (if busy_poll { "busy" } else { "event" }).into());
     m.insert("rt".into(), serde_json::to_value(&grant)?);
     m.insert("records_dropped".into(), outcome.records_dropped.into());
     if let Some(p) = &a.summary {
         std::fs::write(p, serde_json::to_string_pretty(&summary)? + "\n").with_context(|| format!("writing {}", p.display()))?;
     }
     if outcome.lockstep_timeout {
+        if outcome.lockstep_controller_died {
+            bail!("lockstep: the controller exited before answering a state; stopped");
+        }
         bail!("lockstep: no torque answered a state within 10 s; stopped");
     }
     if outcome.stopped {

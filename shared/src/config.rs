@@ -1,0 +1,609 @@
+//! One TOML file for every parameter of a run: the service prefix, the scenario, the loop's
+//! timing, the controller's gains and limits (and N), the true plant (perturbation, friction,
+//! disturbance, limits, safe state) and the real-time settings. `config/default.toml` is the
+//! commented default; [`RunConfig::default`] is the same, and a test keeps the two equal.
+//!
+//! Loading refuses, at start and before anything runs, every bad value with a message naming
+//! the key and the value: an unknown key (`deny_unknown_fields`), a wrong type, an array of
+//! the wrong length, a negative, zero or NaN gain, a zero period, ... ([`ConfigError`]).
+//! Command-line flags of the binaries override the file.
+//!
+//! N (the number of RBF nodes) is a const generic of the core; the binaries are built with
+//! [`RBF_NODES`] = 120 ([`crate::scenario::HostController`]). A file asking for another N is
+//! refused with a message saying so (change `RBF_NODES` and rebuild for another size).
+
+use crate::plant_config::{Friction, Perturbation, PlantConfig};
+use crate::scenario::{controller_kind, DesiredTrajectory, RBF_NODES};
+use crate::transport::ServiceNames;
+use rbfst_controller::{ControllerKind, Gains, ParamError, NJ};
+use serde::Deserialize;
+use std::path::Path;
+
+/// A configuration that cannot be used: the file, and the key and value at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// Not TOML, an unknown key, or a value of the wrong type (toml's message names the key,
+    /// the line and the value).
+    #[error("{path}: {message}")]
+    Parse {
+        /// The file.
+        path: String,
+        /// What toml said.
+        message: String,
+    },
+    /// A value of the right type that is not acceptable.
+    #[error("{path}: {key} = {value}: {reason}")]
+    Invalid {
+        /// The file.
+        path: String,
+        /// Dotted key, with an index for array entries: `controller.lambda[1]`.
+        key: String,
+        /// The value as given.
+        value: String,
+        /// Why it is refused.
+        reason: String,
+    },
+}
+
+impl ConfigError {
+    /// The dotted key at fault, if the error is about one value.
+    pub fn key(&self) -> Option<&str> {
+        match self {
+            ConfigError::Invalid { key, .. } => Some(key),
+            _ => None,
+        }
+    }
+}
+
+/// What runs: which law, which trajectory, how long.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScenarioConfig {
+    /// rbf-stsmc | smc | rbf | stsmc.
+    pub controller: ControllerKind,
+    /// quintic | sine | csv:PATH | PATH.csv.
+    pub trajectory: String,
+    /// Run length, s; `None`: the trajectory's duration.
+    pub duration_s: Option<f64>,
+}
+
+/// The loop's timing and its fault thresholds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LoopConfig {
+    /// Tick period, ns.
+    pub period_ns: u64,
+    /// Consecutive ticks without an applicable torque before the plant's safe state.
+    pub miss_limit: u32,
+    /// Lockstep: the plant waits for each answer (bit-exact with `rbfst sim`).
+    pub lockstep: bool,
+    /// Spin instead of blocking on iceoryx2 events.
+    pub busy_poll: bool,
+    /// How long each process waits for its peer at start, s.
+    pub handshake_timeout_s: f64,
+}
+
+/// The controller: the core's gains and limits, N, and the re-activation blend.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControllerConfig {
+    /// Gains and limits of eqs. (4), (6), (7), (8).
+    pub gains: Gains,
+    /// N, the number of RBF nodes (must equal [`RBF_NODES`] in this build).
+    pub rbf_nodes: usize,
+    /// Duration of the blend from the measured state back onto the trajectory when the
+    /// controller (re)joins a plant that is not on the trajectory, s.
+    pub rejoin_s: f64,
+}
+
+/// Real-time settings of the two processes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RtConfig {
+    /// Ask for SCHED_FIFO, mlockall and /dev/cpu_dma_latency.
+    pub enabled: bool,
+    /// Pin each process to a core.
+    pub pin: bool,
+    /// The plant's core (default 0).
+    pub plant_cpu: Option<usize>,
+    /// The controller's core (default: the last).
+    pub controller_cpu: Option<usize>,
+    /// The plant's SCHED_FIFO priority (1..=99).
+    pub plant_priority: i32,
+    /// The controller's SCHED_FIFO priority (1..=99).
+    pub controller_priority: i32,
+}
+
+/// Every parameter of a run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunConfig {
+    /// iceoryx2 service prefix; `None`: the binary's default (`rbfst`, or a fresh one for
+    /// `rbfst run`).
+    pub prefix: Option<String>,
+    /// What runs.
+    pub scenario: ScenarioConfig,
+    /// Timing and fault thresholds.
+    pub timing: LoopConfig,
+    /// The controller.
+    pub controller: ControllerConfig,
+    /// The true plant.
+    pub plant: PlantConfig,
+    /// Real-time settings.
+    pub rt: RtConfig,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        RunConfig {
+            prefix: None,
+            scenario: ScenarioConfig { controller: ControllerKind::RbfStsmc, trajectory: "quintic".into(), duration_s: None },
+            timing: LoopConfig { period_ns: 1_000_000, miss_limit: 10, lockstep: false, busy_poll: false, handshake_timeout_s: 30.0 },
+            controller: ControllerConfig { gains: Gains::default(), rbf_nodes: RBF_NODES, rejoin_s: 1.0 },
+            plant: PlantConfig::default(),
+            rt: RtConfig { enabled: true, pin: true, plant_cpu: None, controller_cpu: None, plant_priority: 85, controller_priority: 80 },
+        }
+    }
+}
+
+// ---- the file as written: every key optional, arrays as lists (their length is checked) ----
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+struct RawFile {
+    prefix: Option<String>,
+    scenario: RawScenario,
+    #[serde(rename = "loop")]
+    timing: RawLoop,
+    controller: RawController,
+    plant: RawPlant,
+    rt: RawRt,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+struct RawScenario {
+    controller: Option<String>,
+    trajectory: Option<String>,
+    duration_s: Option<f64>,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+struct RawLoop {
+    period_ns: Option<i64>,
+    miss_limit: Option<i64>,
+    lockstep: Option<bool>,
+    busy_poll: Option<bool>,
+    handshake_timeout_s: Option<f64>,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+struct RawController {
+    lambda: Option<Vec<f64>>,
+    alpha: Option<Vec<f64>>,
+    beta: Option<Vec<f64>>,
+    smc_gain: Option<Vec<f64>>,
+    gamma: Option<f64>,
+    w_max: Option<f64>,
+    v_clamp: Option<f64>,
+    dt_max_s: Option<f64>,
+    torque_limits_nm: Option<Vec<f64>>,
+    q_max_rad: Option<Vec<f64>>,
+    qd_max_rad_s: Option<Vec<f64>>,
+    rbf_nodes: Option<i64>,
+    rejoin_s: Option<f64>,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+struct RawPlant {
+    disturbance_amplitude_nm: Option<f64>,
+    disturbance_frequency_hz: Option<f64>,
+    torque_limits_nm: Option<Vec<f64>>,
+    substeps: Option<i64>,
+    safe_damping_nms: Option<Vec<f64>>,
+    brake_delay_s: Option<f64>,
+    armature_kgm2: Option<Vec<f64>>,
+    perturbation: RawPerturbation,
+    friction: RawFriction,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+struct RawPerturbation {
+    mass_scale: Option<Vec<f64>>,
+    com_shift_m: Option<Vec<Vec<f64>>>,
+    inertia_scale: Option<Vec<f64>>,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+struct RawFriction {
+    coefficients: Option<Vec<Vec<f64>>>,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+struct RawRt {
+    enabled: Option<bool>,
+    pin: Option<bool>,
+    plant_cpu: Option<i64>,
+    controller_cpu: Option<i64>,
+    plant_priority: Option<i64>,
+    controller_priority: Option<i64>,
+}
+
+/// Builds the typed configuration, checking every value; errors name the key and value.
+struct Checker<'a> {
+    path: &'a str,
+}
+
+fn list(v: &[f64]) -> String {
+    let items: Vec<String> = v.iter().map(|x| x.to_string()).collect();
+    format!("[{}]", items.join(", "))
+}
+
+impl Checker<'_> {
+    fn bad(&self, key: impl Into<String>, value: impl ToString, reason: impl Into<String>) -> ConfigError {
+        ConfigError::Invalid { path: self.path.to_owned(), key: key.into(), value: value.to_string(), reason: reason.into() }
+    }
+
+    fn arr<const L: usize>(&self, key: &str, v: &[f64]) -> Result<[f64; L], ConfigError> {
+        <[f64; L]>::try_from(v).map_err(|_| self.bad(key, list(v), format!("expected {L} values, got {}", v.len())))
+    }
+
+    fn each(&self, key: &str, v: &[f64], ok: impl Fn(f64) -> bool, what: &str) -> Result<(), ConfigError> {
+        for (i, &x) in v.iter().enumerate() {
+            if !ok(x) {
+                return Err(self.bad(format!("{key}[{i}]"), x, what));
+            }
+        }
+        Ok(())
+    }
+
+    fn positive(&self, key: &str, x: f64) -> Result<f64, ConfigError> {
+        if x.is_finite() && x > 0.0 {
+            Ok(x)
+        } else {
+            Err(self.bad(key, x, "must be positive and finite"))
+        }
+    }
+
+    fn non_negative(&self, key: &str, x: f64) -> Result<f64, ConfigError> {
+        if x.is_finite() && x >= 0.0 {
+            Ok(x)
+        } else {
+            Err(self.bad(key, x, "must be finite and >= 0"))
+        }
+    }
+
+    fn int(&self, key: &str, x: i64, lo: i64, hi: i64) -> Result<i64, ConfigError> {
+        if (lo..=hi).contains(&x) {
+            Ok(x)
+        } else {
+            Err(self.bad(key, x, format!("must be between {lo} and {hi}")))
+        }
+    }
+
+    fn param(&self, e: ParamError) -> ConfigError {
+        match e {
+            ParamError::NotPositive { field, index, value } => {
+                let key = match index {
+                    Some(i) => format!("controller.{field}[{i}]"),
+                    None => format!("controller.{field}"),
+                };
+                self.bad(key, value, "must be positive and finite")
+            }
+            ParamError::NotFinite { field, index, value } => {
+                let key = match index {
+                    Some(i) => format!("controller.{field}[{i}]"),
+                    None => format!("controller.{field}"),
+                };
+                self.bad(key, value, "must be finite")
+            }
+            ParamError::WrongLength { field, expected, got } => self.bad(format!("controller.{field}"), format!("({got} values)"), format!("expected {expected} values, got {got}")),
+        }
+    }
+
+    fn build(&self, raw: RawFile) -> Result<RunConfig, ConfigError> {
+        let d = RunConfig::default();
+        // prefix
+        if let Some(p) = &raw.prefix {
+            ServiceNames::new(p).map_err(|e| self.bad("prefix", format!("{p:?}"), e.to_string()))?;
+        }
+        // scenario
+        let controller = match &raw.scenario.controller {
+            Some(n) => controller_kind(n).map_err(|_| self.bad("scenario.controller", format!("{n:?}"), "expected one of rbf-stsmc, smc, rbf, stsmc"))?,
+            None => d.scenario.controller,
+        };
+        let trajectory = raw.scenario.trajectory.clone().unwrap_or(d.scenario.trajectory.clone());
+        DesiredTrajectory::from_name(&trajectory).map_err(|e| self.bad("scenario.trajectory", format!("{trajectory:?}"), e.to_string()))?;
+        let duration_s = match raw.scenario.duration_s {
+            Some(x) => Some(self.positive("scenario.duration_s", x)?),
+            None => None,
+        };
+        // loop
+        let r = &raw.timing;
+        let period_ns = match r.period_ns {
+            Some(p) if p <= 0 => return Err(self.bad("loop.period_ns", p, "the period must be positive")),
+            Some(p) => self.int("loop.period_ns", p, 1, 1_000_000_000)? as u64,
+            None => d.timing.period_ns,
+        };
+        let miss_limit = match r.miss_limit {
+            Some(m) => self.int("loop.miss_limit", m, 1, 1_000_000)? as u32,
+            None => d.timing.miss_limit,
+        };
+        let handshake_timeout_s = match r.handshake_timeout_s {
+            Some(x) => self.positive("loop.handshake_timeout_s", x)?,
+            None => d.timing.handshake_timeout_s,
+        };
+        let timing = LoopConfig { period_ns, miss_limit, lockstep: r.lockstep.unwrap_or(d.timing.lockstep), busy_poll: r.busy_poll.unwrap_or(d.timing.busy_poll), handshake_timeout_s };
+        // controller
+        let c = &raw.controller;
+        let dg = &d.controller.gains;
+        let a6 = |key: &str, v: &Option<Vec<f64>>, dflt: [f64; NJ]| -> Result<[f64; NJ], ConfigError> {
+            match v {
+                Some(v) => self.arr::<NJ>(&format!("controller.{key}"), v),
+                None => Ok(dflt),
+            }
+        };
+        let gains = Gains {
+            lambda: a6("lambda", &c.lambda, dg.lambda)?,
+            alpha: a6("alpha", &c.alpha, dg.alpha)?,
+            beta: a6("beta", &c.beta, dg.beta)?,
+            smc_gain: a6("smc_gain", &c.smc_gain, dg.smc_gain)?,
+            gamma: c.gamma.unwrap_or(dg.gamma),
+            w_max: c.w_max.unwrap_or(dg.w_max),
+            v_clamp: c.v_clamp.unwrap_or(dg.v_clamp),
+            dt_max_s: c.dt_max_s.unwrap_or(dg.dt_max_s),
+            torque_limits_nm: a6("torque_limits_nm", &c.torque_limits_nm, dg.torque_limits_nm)?,
+            q_max_rad: a6("q_max_rad", &c.q_max_rad, dg.q_max_rad)?,
+            qd_max_rad_s: a6("qd_max_rad_s", &c.qd_max_rad_s, dg.qd_max_rad_s)?,
+        };
+        gains.validate().map_err(|e| self.param(e))?;
+        let rbf_nodes = match c.rbf_nodes {
+            Some(n) if n != RBF_NODES as i64 => {
+                return Err(self.bad(
+                    "controller.rbf_nodes",
+                    n,
+                    format!("this build supports N = {RBF_NODES} only (N is a const generic of the core: set RBF_NODES in shared/src/scenario.rs and rebuild for another size)"),
+                ))
+            }
+            _ => RBF_NODES,
+        };
+        let rejoin_s = match c.rejoin_s {
+            Some(x) => self.positive("controller.rejoin_s", x)?,
+            None => d.controller.rejoin_s,
+        };
+        let period_s = period_ns as f64 / 1e9;
+        if period_s > gains.dt_max_s {
+            return Err(self.bad("loop.period_ns", period_ns, format!("{period_s} s exceeds controller.dt_max_s = {} s: the controller would never integrate", gains.dt_max_s)));
+        }
+        // plant
+        let p = &raw.plant;
+        let dp = &d.plant;
+        let p6 = |key: &str, v: &Option<Vec<f64>>, dflt: [f64; NJ]| -> Result<[f64; NJ], ConfigError> {
+            match v {
+                Some(v) => self.arr::<NJ>(&format!("plant.{key}"), v),
+                None => Ok(dflt),
+            }
+        };
+        let torque_limits_nm = p6("torque_limits_nm", &p.torque_limits_nm, dp.torque_limits_nm)?;
+        self.each("plant.torque_limits_nm", &torque_limits_nm, |x| x.is_finite() && x > 0.0, "must be positive and finite")?;
+        for i in 0..NJ {
+            if gains.torque_limits_nm[i] > torque_limits_nm[i] {
+                return Err(self.bad(
+                    format!("controller.torque_limits_nm[{i}]"),
+                    gains.torque_limits_nm[i],
+                    format!("exceeds plant.torque_limits_nm[{i}] = {}: the plant refuses torques beyond its limits", torque_limits_nm[i]),
+                ));
+            }
+        }
+        let safe_damping_nms = p6("safe_damping_nms", &p.safe_damping_nms, dp.safe_damping_nms)?;
+        self.each("plant.safe_damping_nms", &safe_damping_nms, |x| x.is_finite() && x >= 0.0, "must be finite and >= 0")?;
+        let armature_kgm2 = p6("armature_kgm2", &p.armature_kgm2, dp.armature_kgm2)?;
+        self.each("plant.armature_kgm2", &armature_kgm2, |x| x.is_finite() && x >= 0.0, "must be finite and >= 0")?;
+        let substeps = match p.substeps {
+            Some(n) => self.int("plant.substeps", n, 1, 10_000)? as u32,
+            None => dp.substeps,
+        };
+        let pe = &p.perturbation;
+        let mass_scale = match &pe.mass_scale {
+            Some(v) => self.arr::<NJ>("plant.perturbation.mass_scale", v)?,
+            None => dp.perturbation.mass_scale,
+        };
+        self.each("plant.perturbation.mass_scale", &mass_scale, |x| x.is_finite() && x > 0.0, "must be positive and finite")?;
+        let inertia_scale = match &pe.inertia_scale {
+            Some(v) => self.arr::<NJ>("plant.perturbation.inertia_scale", v)?,
+            None => dp.perturbation.inertia_scale,
+        };
+        self.each("plant.perturbation.inertia_scale", &inertia_scale, |x| x.is_finite() && x > 0.0, "must be positive and finite")?;
+        let com_shift_m = match &pe.com_shift_m {
+            Some(rows) => self.matrix::<3>("plant.perturbation.com_shift_m", rows)?,
+            None => dp.perturbation.com_shift_m,
+        };
+        let coefficients = match &p.friction.coefficients {
+            Some(rows) => self.matrix::<5>("plant.friction.coefficients", rows)?,
+            None => dp.friction.coefficients,
+        };
+        let plant = PlantConfig {
+            perturbation: Perturbation { mass_scale, com_shift_m, inertia_scale },
+            friction: Friction { coefficients },
+            disturbance_amplitude_nm: match p.disturbance_amplitude_nm {
+                Some(x) => self.non_negative("plant.disturbance_amplitude_nm", x)?,
+                None => dp.disturbance_amplitude_nm,
+            },
+            disturbance_frequency_hz: match p.disturbance_frequency_hz {
+                Some(x) => self.non_negative("plant.disturbance_frequency_hz", x)?,
+                None => dp.disturbance_frequency_hz,
+            },
+            torque_limits_nm,
+            substeps,
+            safe_damping_nms,
+            brake_delay_s: match p.brake_delay_s {
+                Some(x) => self.non_negative("plant.brake_delay_s", x)?,
+                None => dp.brake_delay_s,
+            },
+            armature_kgm2,
+        };
+        // rt
+        let r = &raw.rt;
+        let cpu = |key: &str, v: Option<i64>| -> Result<Option<usize>, ConfigError> { v.map(|c| self.int(key, c, 0, 4095).map(|c| c as usize)).transpose() };
+        let prio = |key: &str, v: Option<i64>, dflt: i32| -> Result<i32, ConfigError> { v.map(|p| self.int(key, p, 1, 99).map(|p| p as i32)).unwrap_or(Ok(dflt)) };
+        let rt = RtConfig {
+            enabled: r.enabled.unwrap_or(d.rt.enabled),
+            pin: r.pin.unwrap_or(d.rt.pin),
+            plant_cpu: cpu("rt.plant_cpu", r.plant_cpu)?,
+            controller_cpu: cpu("rt.controller_cpu", r.controller_cpu)?,
+            plant_priority: prio("rt.plant_priority", r.plant_priority, d.rt.plant_priority)?,
+            controller_priority: prio("rt.controller_priority", r.controller_priority, d.rt.controller_priority)?,
+        };
+        Ok(RunConfig {
+            prefix: raw.prefix,
+            scenario: ScenarioConfig { controller, trajectory, duration_s },
+            timing,
+            controller: ControllerConfig { gains, rbf_nodes, rejoin_s },
+            plant,
+            rt,
+        })
+    }
+
+    fn matrix<const C: usize>(&self, key: &str, rows: &[Vec<f64>]) -> Result<[[f64; C]; NJ], ConfigError> {
+        if rows.len() != NJ {
+            return Err(self.bad(key, format!("({} rows)", rows.len()), format!("expected {NJ} rows of {C} values, got {} rows", rows.len())));
+        }
+        let mut out = [[0.0; C]; NJ];
+        for (j, row) in rows.iter().enumerate() {
+            let k = format!("{key}[{j}]");
+            out[j] = self.arr::<C>(&k, row)?;
+            self.each(&k, row, f64::is_finite, "must be finite")?;
+        }
+        Ok(out)
+    }
+}
+
+impl RunConfig {
+    /// Parses and checks TOML text; `path` names it in the messages.
+    pub fn from_toml(path: &str, text: &str) -> Result<Self, ConfigError> {
+        let raw: RawFile = toml::from_str(text).map_err(|e| ConfigError::Parse { path: path.to_owned(), message: e.to_string().trim_end().to_owned() })?;
+        Checker { path }.build(raw)
+    }
+
+    /// Reads, parses and checks a TOML file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: p.clone(), source })?;
+        Self::from_toml(&p, &text)
+    }
+
+    /// `load(path)` when a path is given, else the defaults.
+    pub fn load_or_default(path: Option<&Path>) -> Result<Self, ConfigError> {
+        match path {
+            Some(p) => Self::load(p),
+            None => Ok(Self::default()),
+        }
+    }
+
+    /// The period, s.
+    pub fn period_s(&self) -> f64 {
+        self.timing.period_ns as f64 / 1e9
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn err(text: &str) -> ConfigError {
+        RunConfig::from_toml("t.toml", text).unwrap_err()
+    }
+
+    #[test]
+    fn empty_file_is_the_default() {
+        assert_eq!(RunConfig::from_toml("t.toml", "").unwrap(), RunConfig::default());
+    }
+
+    #[test]
+    fn the_checked_in_default_is_the_compiled_default() {
+        let p = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/default.toml");
+        let c = RunConfig::load(Path::new(p)).unwrap();
+        assert_eq!(c, RunConfig::default(), "config/default.toml drifted from RunConfig::default()");
+    }
+
+    #[test]
+    fn negative_gain_names_key_and_value() {
+        let e = err("[controller]\nlambda = [30.0, -1.0, 30.0, 25.0, 25.0, 40.0]\n");
+        assert_eq!(e.key(), Some("controller.lambda[1]"));
+        assert_eq!(e.to_string(), "t.toml: controller.lambda[1] = -1: must be positive and finite");
+    }
+
+    #[test]
+    fn nan_gain_names_key_and_value() {
+        let e = err("[controller]\ngamma = nan\n");
+        assert_eq!(e.to_string(), "t.toml: controller.gamma = NaN: must be positive and finite");
+        let e = err("[controller]\nalpha = [10.0, 10.0, nan, 25.0, 25.0, 80.0]\n");
+        assert_eq!(e.key(), Some("controller.alpha[2]"));
+        assert!(e.to_string().contains("= NaN"));
+    }
+
+    #[test]
+    fn wrong_array_length_names_key_and_value() {
+        let e = err("[controller]\nbeta = [20.0, 20.0, 20.0]\n");
+        assert_eq!(e.to_string(), "t.toml: controller.beta = [20, 20, 20]: expected 6 values, got 3");
+        let e = err("[plant.friction]\ncoefficients = [[1.0, 2.0]]\n");
+        assert_eq!(e.key(), Some("plant.friction.coefficients"));
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let msg = err("[controller]\nlamda = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]\n").to_string();
+        assert!(msg.contains("unknown field `lamda`"), "{msg}");
+        let msg = err("speed = 3\n").to_string();
+        assert!(msg.contains("unknown field `speed`"), "{msg}");
+    }
+
+    #[test]
+    fn zero_period_is_refused() {
+        let e = err("[loop]\nperiod_ns = 0\n");
+        assert_eq!(e.to_string(), "t.toml: loop.period_ns = 0: the period must be positive");
+    }
+
+    #[test]
+    fn other_n_is_refused_with_reason() {
+        let e = err("[controller]\nrbf_nodes = 64\n");
+        let m = e.to_string();
+        assert!(m.starts_with("t.toml: controller.rbf_nodes = 64: this build supports N = 120 only"), "{m}");
+    }
+
+    #[test]
+    fn cross_checks() {
+        let e = err("[controller]\ntorque_limits_nm = [330.0, 330.0, 150.0, 60.0, 56.0, 56.0]\n");
+        assert_eq!(e.key(), Some("controller.torque_limits_nm[3]"));
+        let e = err("[loop]\nperiod_ns = 50000000\n");
+        assert!(e.to_string().contains("exceeds controller.dt_max_s"), "{e}");
+        let e = err("prefix = \"a b\"\n");
+        assert_eq!(e.key(), Some("prefix"));
+        let e = err("[scenario]\ncontroller = \"pid\"\n");
+        assert_eq!(e.key(), Some("scenario.controller"));
+        let e = err("[loop]\nmiss_limit = 0\n");
+        assert_eq!(e.key(), Some("loop.miss_limit"));
+        let e = err("[plant.perturbation]\nmass_scale = [1.0, 1.2, -1.2, 1.0, 1.0, 1.0]\n");
+        assert_eq!(e.key(), Some("plant.perturbation.mass_scale[2]"));
+        let e = err("[loop]\nperiod_ns = \"fast\"\n");
+        assert!(e.to_string().contains("period_ns"), "{e}");
+    }
+
+    #[test]
+    fn values_are_taken() {
+        let c = RunConfig::from_toml("t.toml", "prefix = \"p1\"\n[loop]\nperiod_ns = 2000000\n[controller]\nw_max = 50.0\n[plant]\ndisturbance_amplitude_nm = 2.0\n").unwrap();
+        assert_eq!(c.prefix.as_deref(), Some("p1"));
+        assert_eq!(c.timing.period_ns, 2_000_000);
+        assert_eq!(c.controller.gains.w_max, 50.0);
+        assert_eq!(c.plant.disturbance_amplitude_nm, 2.0);
+    }
+}
