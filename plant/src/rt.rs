@@ -444,6 +444,11 @@ pub fn plant_loop(ep: &mut PlantEndpoint, plant: &mut Plant, set: &LoopSettings,
                 }
             }
             if !safe && consecutive > 0 {
+                // No torque: ask the watch thread whether the controller is exiting (it
+                // answers within microseconds; seen at the next tick at the latest).
+                if let Some(w) = &set.watch {
+                    w.suspect();
+                }
                 let died = dead(controller_pid);
                 if died || consecutive >= set.miss_limit {
                     safe = true;

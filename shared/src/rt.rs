@@ -163,3 +163,28 @@ pub fn install_stop_handler() {
         libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
     }
 }
+
+/// Puts the calling thread under SCHED_FIFO at `priority`; false when the OS refuses (then
+/// the thread stays as it was). Not RT-safe (call at the start of a helper thread).
+pub fn set_thread_fifo(priority: i32) -> bool {
+    let param = libc::sched_param { sched_priority: priority };
+    // SAFETY: valid pointer to a local sched_param; pid 0 is the calling thread.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0 }
+}
+
+/// Stack size of the processes' helper threads (statistics, peer watch), bytes. With
+/// `mlockall(MCL_FUTURE)` every thread stack is locked in full: the default 8 MiB would be.
+pub const HELPER_STACK_BYTES: usize = 512 * 1024;
+
+/// Keeps the process's mappings small before it locks them: one malloc arena instead of one
+/// per thread (each reserves 64 MiB, and `mlockall` locks the reservation). The loop threads do
+/// not allocate, so they never contend for the arena. A small locked footprint also makes the
+/// process's exit quick, which is how soon its peer sees it die (`kill -9` → pidfd). Call first
+/// thing in `main`. Not RT-safe.
+pub fn lean_memory() {
+    #[cfg(target_env = "gnu")]
+    // SAFETY: mallopt with a constant parameter, before other threads exist.
+    unsafe {
+        libc::mallopt(libc::M_ARENA_MAX, 1);
+    }
+}

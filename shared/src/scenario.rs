@@ -276,9 +276,48 @@ pub fn rbf_centres(traj: &dyn Trajectory<f64>, n: usize, dt: f64) -> Result<(Vec
 /// given gains and the RBF centres computed for `traj`.
 pub fn build_controller(kind: ControllerKind, gains: &Gains, traj: &dyn Trajectory<f64>, dt: f64) -> Result<HostController, ScenarioError> {
     let (centres, width) = rbf_centres(traj, RBF_NODES, dt)?;
-    let arr: [[f64; RBF_INPUTS]; RBF_NODES] = centres.try_into().expect("k-means returns N centres");
+    build_controller_from_centres(kind, gains, centres, width)
+}
+
+/// Configure from given centres and width (see [`rbf_centres`]).
+pub fn build_controller_from_centres(kind: ControllerKind, gains: &Gains, centres: Vec<[f64; RBF_INPUTS]>, width: f64) -> Result<HostController, ScenarioError> {
+    let n = centres.len();
+    let arr: [[f64; RBF_INPUTS]; RBF_NODES] = centres.try_into().map_err(|_| ScenarioError::KMeans(format!("{n} centres, the build needs {RBF_NODES}")))?;
     let rbf = RbfNetwork::new(arr, width)?;
     Ok(SlidingModeController::new(kind, Model::ur10(), gains, rbf)?)
+}
+
+#[derive(serde::Serialize, serde::Deserialize)]
+struct CentresCache {
+    key: String,
+    width: f64,
+    centres: Vec<Vec<f64>>,
+}
+
+/// [`rbf_centres`] through a cache file: when `cache` holds centres computed under the same
+/// `key` (trajectory, N, dt, seed) they are read back (exactly: JSON keeps every bit of an
+/// f64), else they are computed and written there. k-means is deterministic, so a cached run
+/// equals a computed one; the cache only saves a restarted controller its seconds of k-means.
+pub fn rbf_centres_cached(traj: &dyn Trajectory<f64>, name: &str, n: usize, dt: f64, cache: &std::path::Path) -> Result<(Vec<[f64; RBF_INPUTS]>, f64), ScenarioError> {
+    let key = format!("{name};N={n};dt={dt:e};seed={KMEANS_SEED};duration={:e}", traj.duration());
+    if let Ok(text) = std::fs::read_to_string(cache) {
+        if let Ok(c) = serde_json::from_str::<CentresCache>(&text) {
+            let ok = c.key == key && c.centres.len() == n && c.centres.iter().all(|r| r.len() == RBF_INPUTS && r.iter().all(|x| x.is_finite())) && c.width.is_finite();
+            if ok {
+                return Ok((c.centres.iter().map(|r| core::array::from_fn(|k| r[k])).collect(), c.width));
+            }
+        }
+    }
+    let (centres, width) = rbf_centres(traj, n, dt)?;
+    let c = CentresCache { key, width, centres: centres.iter().map(|r| r.to_vec()).collect() };
+    // Best effort: a cache that cannot be written only costs the next start its k-means.
+    if let Ok(text) = serde_json::to_string(&c) {
+        let tmp = cache.with_extension("tmp");
+        if std::fs::write(&tmp, text).is_ok() {
+            let _ = std::fs::rename(&tmp, cache);
+        }
+    }
+    Ok((centres, width))
 }
 
 /// Simulated time of tick `k` for a period of `period_ns`, s. The one formula every process

@@ -35,7 +35,8 @@
 //! `tests/transport_noalloc.rs`, which counts allocations with a global allocator over thousands
 //! of cycles. The only blocking calls are the explicit waits ([`ControllerEndpoint::wait_state`],
 //! [`PlantEndpoint::wait_torque`]), bounded by their timeout; in [`WaitMode::Event`] they block in
-//! `Listener::timed_wait` (one `recvfrom` with a timeout on a unix datagram socket), in
+//! `ppoll(2)` on the listener's unix datagram socket (hrtimer precision; not
+//! `Listener::timed_wait`, whose `SO_RCVTIMEO` counts in jiffies), then drain it, in
 //! [`WaitMode::BusyPoll`] they spin on `Subscriber::receive`, bounded by the timeout.
 //! `WaitSet::wait_and_process_once_with_timeout` is deliberately not used: it allocates on every
 //! call.
@@ -62,8 +63,8 @@ use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::{LoanError, ReceiveError, SendError};
 use iceoryx2::prelude::{
-    BackpressureStrategy, CallbackProgression, LogLevel, NodeName, PortFactory, ServiceName,
-    SignalHandlingMode, ZeroCopySend,
+    BackpressureStrategy, CallbackProgression, FileDescriptorBased, LogLevel, NodeName,
+    PortFactory, ServiceName, SignalHandlingMode, ZeroCopySend,
 };
 use iceoryx2::service::builder::publish_subscribe::{
     PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
@@ -664,7 +665,7 @@ impl ServiceNames {
 /// How a blocking receive waits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum WaitMode {
-    /// Block on the event service's listener (`Listener::timed_wait`); the process sleeps until
+    /// Block on the event service's listener (ppoll on its socket); the process sleeps until
     /// the peer's notify. Allocation-free. The default.
     #[default]
     Event,
@@ -767,6 +768,7 @@ impl Drop for UmaskGuard {
 /// The directories iceoryx2 keeps its files in (`/tmp/iceoryx2`, its `nodes` and `services`),
 /// as configured.
 pub fn ipc_directories() -> Vec<std::path::PathBuf> {
+    init_iceoryx_logging(LogLevel::Error);
     let g = &Config::global_config().global;
     [g.root_path().to_string(), g.node_dir().to_string(), g.service_dir().to_string()]
         .into_iter()
@@ -837,6 +839,7 @@ pub struct NodeInfo {
 /// Every iceoryx2 node on this machine (for tests and diagnostics). Not RT-safe.
 pub fn list_nodes() -> Result<Vec<NodeInfo>, TransportError> {
     use iceoryx2::node::NodeView;
+    init_iceoryx_logging(LogLevel::Error);
     let mut out = Vec::new();
     Node::<Ipc>::list(Config::global_config(), |state| {
         let pid = state.node_id().pid::<Ipc>().ok().map(|p| p.value() as u32);
@@ -1029,26 +1032,54 @@ impl<T: Checked> Inbox<T> {
             }
             match self.mode {
                 WaitMode::Event => {
-                    // Drains all pending notifications of the listener, or blocks until one
-                    // arrives. A stale notification (its sample already taken) just loops.
-                    // A remaining time below 1 µs would reach the socket as a zero timeout,
-                    // which means "block forever" (SO_RCVTIMEO): never ask for less than 1 µs,
-                    // and give up instead when less than that remains.
+                    // Sleep in ppoll(2) on the listener's socket until a notification arrives
+                    // or the remaining time passes, then drain the notifications without
+                    // blocking. Not `Listener::timed_wait`: it blocks in recvfrom with
+                    // SO_RCVTIMEO, which the kernel counts in jiffies — on this machine
+                    // (HZ = 250) any timeout below 8 ms waits 8 to 12 ms, so a plant waiting
+                    // 0.8 ms for a torque that does not come stalled for 8 ms (and a zero
+                    // timeout blocks forever). ppoll's hrtimer keeps the microsecond.
                     let remaining = timeout - elapsed;
                     if remaining < Duration::from_micros(1) {
                         return Ok(None);
                     }
-                    self.listener
-                        .timed_wait(|_| {}, remaining)
-                        .map_err(|error| match error {
-                            ListenerWaitError::InterruptSignal => {
-                                TransportError::Interrupted { event: self.event }
-                            }
-                            error => TransportError::Wait {
-                                event: self.event,
-                                error,
-                            },
-                        })?;
+                    // SAFETY: the descriptor lives as long as the listener.
+                    let fd = unsafe { self.listener.file_descriptor().native_handle() };
+                    let mut pfd = libc::pollfd {
+                        fd,
+                        events: libc::POLLIN,
+                        revents: 0,
+                    };
+                    let ts = libc::timespec {
+                        tv_sec: remaining.as_secs() as libc::time_t,
+                        tv_nsec: remaining.subsec_nanos() as libc::c_long,
+                    };
+                    // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+                    let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, core::ptr::null()) };
+                    if r < 0 {
+                        if std::io::Error::last_os_error().raw_os_error() == Some(libc::EINTR) {
+                            return Err(TransportError::Interrupted { event: self.event });
+                        }
+                        return Err(TransportError::Wait {
+                            event: self.event,
+                            error: ListenerWaitError::InternalFailure,
+                        });
+                    }
+                    if r > 0 {
+                        // Drain the notifications; a stale one (its sample already taken)
+                        // just loops.
+                        self.listener
+                            .try_wait(|_| {})
+                            .map_err(|error| match error {
+                                ListenerWaitError::InterruptSignal => {
+                                    TransportError::Interrupted { event: self.event }
+                                }
+                                error => TransportError::Wait {
+                                    event: self.event,
+                                    error,
+                                },
+                            })?;
+                    }
                 }
                 WaitMode::BusyPoll => core::hint::spin_loop(),
             }
@@ -1173,6 +1204,7 @@ impl PlantEndpoint {
     /// [`TransportError::PrefixInUse`] when another plant is running under the same prefix.
     /// Not RT-safe.
     pub fn create(names: &ServiceNames, config: &EndpointConfig) -> Result<Self, TransportError> {
+        init_iceoryx_logging(config.log_level);
         check_ipc_directories()?;
         let _umask = UmaskGuard::restrict();
         let (node, cleanup) = create_node("rbfst-plant", config)?;
@@ -1347,6 +1379,7 @@ impl ControllerEndpoint {
     /// [`TransportError::PrefixInUse`] when another controller runs under the same prefix.
     /// Not RT-safe.
     pub fn create(names: &ServiceNames, config: &EndpointConfig) -> Result<Self, TransportError> {
+        init_iceoryx_logging(config.log_level);
         check_ipc_directories()?;
         let _umask = UmaskGuard::restrict();
         let (node, cleanup) = create_node("rbfst-controller", config)?;

@@ -153,6 +153,15 @@ fn describe(s: ExitStatus) -> String {
     }
 }
 
+/// A temporary file removed when dropped.
+struct CentresFile(PathBuf);
+
+impl Drop for CentresFile {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
 /// Runs the two processes; returns the plant's summary JSON.
 pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value> {
     let prefix = a.prefix.clone().unwrap_or_else(|| format!("rbfst_run_{}", std::process::id()));
@@ -179,6 +188,10 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
         pc.arg("--config").arg(f);
         cc.arg("--config").arg(f);
     }
+    // The first controller computes the RBF centres and leaves them here; a restarted one
+    // reads them back (the same bits) and starts in milliseconds instead of seconds.
+    let centres = CentresFile(std::env::temp_dir().join(format!("rbfst-run-{}-{}-centres.json", std::process::id(), prefix.replace('/', "_"))));
+    cc.arg("--centres-cache").arg(&centres.0);
     if a.lockstep {
         pc.arg("--lockstep");
     }

@@ -61,12 +61,16 @@ pub struct CycleRecord {
     pub plant_pid: u32,
     /// ||W||_F reported with the torque (GapStart: the last one before the gap).
     pub weight_norm: f64,
-    /// Filled on GapStart and on the first cycle after a gap: the super-twisting integral v.
+    /// Filled on GapStart and on the first cycle after a gap (as it resumes, before that
+    /// cycle's step): the super-twisting integral v.
     pub v: [f64; NJ],
     /// ... and the sum of the entries of W (a fingerprint of the weights).
     pub weight_sum: f64,
     /// First cycle after a gap.
     pub gap_end: bool,
+    /// ... and its step integrated (the states were at most dt_max apart in simulated time:
+    /// the plant had stalled, not skipped time); `weight_norm` is after that step.
+    pub integrated: bool,
     /// ... after this much silence, ns.
     pub silent_ns: u64,
     /// The state came from another plant process than the previous one.
@@ -355,6 +359,8 @@ pub fn control_loop<C: JointController<f64> + Integrators, T: Trajectory<f64> + 
         } else {
             ls.t_hold = t;
         }
+        // After a gap: the integrators as they resume, before this step touches them.
+        let resumed = if gap_end { Some(ctrl.integrator_state()) } else { None };
         let out = ctrl.step(t_core, &state, &reference);
         let flags = sample_flags(out.report.flags);
         if flags & torque_flags::FAULT_NONFINITE_STATE != 0 {
@@ -391,9 +397,9 @@ pub fn control_loop<C: JointController<f64> + Integrators, T: Trajectory<f64> + 
             tau,
             ..CycleRecord::default()
         };
-        if gap_end {
-            // One-off after a gap: the integrators as they resume.
-            (rec.v, rec.weight_sum) = ctrl.integrator_state();
+        if let Some((v, sum)) = resumed {
+            (rec.v, rec.weight_sum) = (v, sum);
+            rec.integrated = out.report.flags & core_flags::INTEGRATION_SKIPPED == 0;
         }
         push(stats, counters, rec);
     }

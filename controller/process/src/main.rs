@@ -11,7 +11,7 @@ use rbfst_controller_process::{control_loop, CycleRecord, LoopCounters, LoopExit
 use rbfst_shared::config::RunConfig;
 use rbfst_shared::peer::PeerWatch;
 use rbfst_shared::rt::{self, ns_histogram, Percentiles, RtOptions};
-use rbfst_shared::scenario::{build_controller, controller_kind, DesiredTrajectory};
+use rbfst_shared::scenario::{build_controller, build_controller_from_centres, controller_kind, rbf_centres_cached, DesiredTrajectory, RBF_NODES};
 use rbfst_shared::transport::{ControllerEndpoint, EndpointConfig, ServiceNames, WaitMode, DEFAULT_PREFIX};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -57,12 +57,18 @@ struct Args {
     /// Write the controller's summary JSON here.
     #[arg(long)]
     summary: Option<std::path::PathBuf>,
+    /// Read the RBF centres from this file if it holds them for this trajectory, N and
+    /// period, else compute them (k-means, seconds) and write them there (`rbfst run` uses it
+    /// so that a restarted controller starts in milliseconds).
+    #[arg(long, value_name = "FILE")]
+    centres_cache: Option<std::path::PathBuf>,
     /// Quiet: no status line each second (fault messages are always printed).
     #[arg(long)]
     quiet: bool,
 }
 
 fn main() {
+    rt::lean_memory();
     if let Err(e) = run() {
         eprintln!("controller: error: {e:#}");
         std::process::exit(2);
@@ -93,7 +99,15 @@ fn run() -> Result<()> {
     let no_pin = a.no_pin || !cfg.rt.pin;
     let gains = cfg.controller.gains.clone();
     // configure (may allocate): k-means centres, model, gains.
-    let mut ctrl = build_controller(kind, &gains, &traj, period_ns as f64 / 1e9).context("building the controller")?;
+    let dt = period_ns as f64 / 1e9;
+    let mut ctrl = match &a.centres_cache {
+        Some(cache) => {
+            let (centres, width) = rbf_centres_cached(&traj, &trajectory, RBF_NODES, dt, cache).context("RBF centres")?;
+            build_controller_from_centres(kind, &gains, centres, width)
+        }
+        None => build_controller(kind, &gains, &traj, dt),
+    }
+    .context("building the controller")?;
     let prefix = a.prefix.clone().or(cfg.prefix.clone()).unwrap_or_else(|| DEFAULT_PREFIX.to_string());
     let names = ServiceNames::new(&prefix)?;
     let ecfg = EndpointConfig { wait_mode: if busy_poll { WaitMode::BusyPoll } else { WaitMode::Event }, ..EndpointConfig::default() };
@@ -116,7 +130,12 @@ fn run() -> Result<()> {
     let quiet = a.quiet;
     let fin2 = finished.clone();
     let rejoin_s = cfg.controller.rejoin_s;
-    let stats = std::thread::Builder::new().name("ctrl-stats".into()).spawn(move || {
+    let stats_fifo = fifo.is_some();
+    let stats = std::thread::Builder::new().name("ctrl-stats".into()).stack_size(rt::HELPER_STACK_BYTES).spawn(move || {
+        if stats_fifo {
+            // Above every SCHED_OTHER process, below the loop (see the plant's).
+            rt::set_thread_fifo(1);
+        }
         let mut compute = ns_histogram();
         let mut wake = ns_histogram();
         let (mut n, mut stale, mut last_print, mut win_n) = (0u64, 0u64, Instant::now(), 0u64);
@@ -162,16 +181,16 @@ fn run() -> Result<()> {
                 }
                 if r.gap_end {
                     let g = open_gap.take();
-                    let before = g.map(|g| g.weight_norm).unwrap_or(f64::NAN);
+                    let (sum0, v0) = g.map(|g| (g.weight_sum, fmt_v(&g.v))).unwrap_or((f64::NAN, "?".into()));
                     eprintln!(
-                        "controller: states again at tick {} after {:.3} s of silence{}: resuming with ||W||_F = {} (frozen: {}), sum(W) = {}, v = {}{}",
+                        "controller: states again at tick {} after {:.3} s of silence{}: integrators resume at sum(W) = {}, v = {} (frozen: sum(W) = {sum0}, v = {v0}); ||W||_F = {} after the first step ({}){}",
                         r.tick,
                         r.silent_ns as f64 / 1e9,
                         if r.new_plant { format!(", from a new plant (pid {})", r.plant_pid) } else { String::new() },
-                        r.weight_norm,
-                        before,
                         r.weight_sum,
                         fmt_v(&r.v),
+                        r.weight_norm,
+                        if r.integrated { "integrated: the plant's time had not jumped" } else { "not integrated: time jumped by more than dt_max" },
                         if r.rejoined { "; rejoining the trajectory from the measured state" } else { "" }
                     );
                     gaps.push(serde_json::json!({
@@ -186,6 +205,7 @@ fn run() -> Result<()> {
                         "weight_sum_resumed": r.weight_sum,
                         "v_frozen": g.map(|g| g.v.to_vec()),
                         "v_resumed": r.v.to_vec(),
+                        "first_step_integrated": r.integrated,
                     }));
                 }
                 match (r.plant_safe, safe_since) {
@@ -219,8 +239,8 @@ fn run() -> Result<()> {
         }
         (Percentiles::from_ns(&compute), Percentiles::from_ns(&wake), n, gaps)
     })?;
-    // The plant's liveness (pidfd), SCHED_OTHER: before the RT setup.
-    let (watch, watch_thread) = PeerWatch::spawn("ctrl-watch")?;
+    // The plant's liveness (pidfd): sleeps until the plant exits; SCHED_FIFO above the loop.
+    let (watch, watch_thread) = PeerWatch::spawn("ctrl-watch", fifo.map(|p| (p + 1).min(99)))?;
 
     let grant = rt::setup_realtime("controller", &RtOptions { cpu, fifo_priority: fifo, mlockall: !no_rt, cpu_dma_latency: !no_rt });
     let mut counters = LoopCounters::default();

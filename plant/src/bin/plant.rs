@@ -98,6 +98,7 @@ struct Args {
 mod rtde_server;
 
 fn main() {
+    rt::lean_memory();
     if let Err(e) = run() {
         eprintln!("plant: error: {e:#}");
         std::process::exit(2);
@@ -173,13 +174,19 @@ fn run() -> Result<()> {
     let mut ep = PlantEndpoint::create(&names, &ecfg).with_context(|| format!("creating the plant endpoint under prefix '{prefix}'"))?;
     ep.wait_for_controller(Duration::from_secs_f64(handshake_timeout)).context("waiting for the controller")?;
 
-    let (mut prod, mut cons) = rtrb::RingBuffer::<TickRecord>::new(1 << 16);
+    let (mut prod, mut cons) = rtrb::RingBuffer::<TickRecord>::new(1 << 14);
     let finished = Arc::new(AtomicBool::new(false));
     let fin2 = finished.clone();
     let quiet = a.quiet;
     let trace_path = a.trace.clone();
     let traj2 = traj.clone();
-    let stats = std::thread::Builder::new().name("plant-stats".into()).spawn(move || -> Result<(Stats, TrackingMetrics, Events)> {
+    let stats_fifo = !no_rt && !busy_poll;
+    let stats = std::thread::Builder::new().name("plant-stats".into()).stack_size(rt::HELPER_STACK_BYTES).spawn(move || -> Result<(Stats, TrackingMetrics, Events)> {
+        if stats_fifo {
+            // Above every SCHED_OTHER process, below the loop: its fault messages come out
+            // promptly on a loaded machine, and it never delays a tick.
+            rt::set_thread_fifo(1);
+        }
         let mut st = Stats { latency: Some(ns_histogram()), compute: Some(ns_histogram()), lateness: Some(ns_histogram()) };
         let mut metrics = TrackingMetrics::new(last_tick as f64 * dt, dt);
         let mut trace = match &trace_path {
@@ -289,12 +296,13 @@ fn run() -> Result<()> {
         }
         Ok((st, metrics, ev))
     })?;
-    // The controller's liveness (a pidfd per controller pid), SCHED_OTHER: before the RT setup.
-    let (watch, watch_thread) = PeerWatch::spawn("plant-watch")?;
-
     let ncpu = core_affinity::get_core_ids().map(|v| v.len()).unwrap_or(1);
     let cpu = if no_pin { None } else { Some(cpu_arg.unwrap_or(0).min(ncpu.saturating_sub(1))) };
     let fifo = if no_rt || busy_poll { None } else { Some(priority) };
+    // The controller's liveness (a pidfd per controller pid). The thread sleeps until the
+    // controller exits: under SCHED_FIFO one above the loop, so that it wakes at once on a
+    // loaded machine. Spawned before the RT setup (unpinned).
+    let (watch, watch_thread) = PeerWatch::spawn("plant-watch", fifo.map(|p| (p + 1).min(99)))?;
     let grant = rt::setup_realtime("plant", &RtOptions { cpu, fifo_priority: fifo, mlockall: !no_rt, cpu_dma_latency: !no_rt });
     let settings = LoopSettings {
         period_ns,

@@ -1,0 +1,298 @@
+//! Faults, bad input and misuse (issue 6): real `plant` and `controller` processes over
+//! iceoryx2, each test under its own prefix. A controller killed mid-motion and restarted; a
+//! plant killed and replaced; faults injected in the plant; the summary's `faults` object.
+
+use rbfst_tests::{bin, json, kill9, prefix, read_trace, run, tmp, Logged};
+use std::collections::HashMap;
+use std::process::Command;
+use std::time::Duration;
+
+const LIMITS: [f64; 6] = [330.0, 330.0, 150.0, 56.0, 56.0, 56.0];
+const FAULT_KEYS: [&str; 8] = ["deadline_misses", "safe_stops", "detect_periods_max", "controller_restarts", "nonfinite_states", "out_of_range_states", "stale_periods", "rejected_torques"];
+
+fn f(r: &[String], h: &HashMap<String, usize>, k: &str) -> f64 {
+    r[h[k]].parse().unwrap_or_else(|_| panic!("column {k} = '{}'", r[h[k]]))
+}
+
+fn joints(r: &[String], h: &HashMap<String, usize>, base: &str) -> [f64; 6] {
+    core::array::from_fn(|j| f(r, h, &format!("{base}{}", j + 1)))
+}
+
+/// `rbfst dynamics` (the nominal model the controller uses): nle = C0 qd + G0 and g = G0 at
+/// (q, qd): the torque that holds the measured motion (zero acceleration), and gravity.
+fn hold_torques(q: &[f64; 6], qd: &[f64; 6]) -> ([f64; 6], [f64; 6]) {
+    let list = |v: &[f64; 6]| v.iter().map(|x| format!("{x:e}")).collect::<Vec<_>>().join(",");
+    let o = run(Command::new(bin("rbfst")).args(["dynamics", &format!("--q={}", list(q)), &format!("--qd={}", list(qd))]));
+    assert!(o.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let a = |k: &str| -> [f64; 6] { core::array::from_fn(|j| v[k][j].as_f64().unwrap()) };
+    (a("nle"), a("g"))
+}
+
+fn max_abs_diff(a: &[f64; 6], b: &[f64; 6]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+}
+
+fn assert_fault_keys(s: &serde_json::Value) {
+    let mut keys: Vec<&str> = s["faults"].as_object().expect("faults object").keys().map(String::as_str).collect();
+    keys.sort();
+    let mut want = FAULT_KEYS.to_vec();
+    want.sort();
+    assert_eq!(keys, want, "the faults object has exactly the issue's keys");
+}
+
+/// Point 1: the controller is killed (SIGKILL) mid-motion. The plant notices within 2
+/// periods (pidfd on the controller's pid), enters the safe state and says so (stderr and
+/// summary); `rbfst run --restart-controller` starts a new controller, which cleans up the dead
+/// node, re-initialises from the measured state — its first torque is the hold torque
+/// nle(q, qd) = C0 qd + G0, the next ones stay within a bound of it — and the motion
+/// completes.
+#[test]
+fn controller_killed_plant_goes_safe_restart_is_bumpless_and_motion_completes() {
+    let p = prefix("restart");
+    let (summary, trace) = (tmp("restart.json"), tmp("restart.csv"));
+    let mut cmd = Command::new(bin("rbfst"));
+    cmd.args(["run", "--restart-controller", "--verbose", "--prefix", &p, "--summary"]).arg(&summary).arg("--trace").arg(&trace);
+    let run_ = Logged::spawn(&mut cmd);
+    let first = run_.wait_line(Duration::from_secs(120), |l| l.contains("controller pid")).expect("rbfst run names the controller's pid");
+    let killed: u32 = first.rsplit(' ').next().unwrap().parse().unwrap();
+    // Mid-motion: 3 s into the 10 s quintic (the plant's status line says how far it is).
+    run_.wait_line(Duration::from_secs(120), |l| l.strip_prefix("plant: tick ").and_then(|r| r.split(',').next()).and_then(|n| n.parse::<u64>().ok()).is_some_and(|n| n >= 3000)).expect("the loop runs");
+    kill9(killed);
+    let (status, err) = run_.finish();
+    assert!(status.success(), "rbfst run completes after the restart:\n{err}");
+    assert!(err.contains("SAFE STATE") && err.contains(&format!("the controller (pid {killed}) exited")), "the plant says it went safe and why:\n{err}");
+    assert!(err.contains("restart 1: controller pid"), "{err}");
+    let s = json(&summary);
+    assert_fault_keys(&s);
+    let fl = &s["faults"];
+    assert!(fl["safe_stops"].as_u64().unwrap() >= 1);
+    assert_eq!(fl["controller_restarts"], 1);
+    let ev = s["safe_stop_events"].as_array().unwrap();
+    let death = ev.iter().find(|e| e["reason"] == "controller-exited").expect("a safe stop for the dead controller");
+    let detect = death["detect_periods"].as_u64().unwrap();
+    assert!((1..=2).contains(&detect), "noticed within 2 periods: {detect}");
+    assert_eq!(death["controller_pid"], killed);
+    let pids = s["controller_pids"].as_array().unwrap();
+    assert_eq!(pids.len(), 2);
+    assert_eq!(pids[0], killed);
+    let new_pid = pids[1].as_u64().unwrap();
+
+    // Bumpless: the new controller's answers, from its first one.
+    let (h, rows) = read_trace(&trace);
+    let answers: Vec<&Vec<String>> = rows.iter().filter(|r| r[h["answered"]] == "1" && r[h["answer_pid"]] == new_pid.to_string()).collect();
+    assert!(answers.len() > 1000, "the new controller drives the rest of the run");
+    let mut worst_hold = 0.0f64;
+    let mut worst_step = 0.0f64;
+    let mut prev: Option<[f64; 6]> = None;
+    for (i, r) in answers.iter().take(20).enumerate() {
+        let (q, qd, tau) = (joints(r, &h, "q"), joints(r, &h, "qd"), joints(r, &h, "tau"));
+        let (nle, _g) = hold_torques(&q, &qd);
+        let d = max_abs_diff(&tau, &nle);
+        if i == 0 {
+            assert!(d < 1e-6, "the first torque after the restart is the hold torque nle(q, qd): off by {d:e} N m\n tau {tau:?}\n nle {nle:?}");
+        }
+        worst_hold = worst_hold.max(d);
+        if let Some(p) = prev {
+            worst_step = worst_step.max(max_abs_diff(&tau, &p));
+        }
+        prev = Some(tau);
+    }
+    eprintln!("restart: detect {detect} period(s); first 20 torques within {worst_hold:.3} N m of the hold torque, steps <= {worst_step:.3} N m");
+    assert!(worst_hold <= 25.0, "first 20 torques within 25 N m of the hold torque: {worst_hold}");
+    assert!(worst_step <= 6.0, "no bump: consecutive torques within 6 N m: {worst_step}");
+    // The motion completes.
+    for j in 0..6 {
+        let e = s["joints"]["final_abs_error"][j].as_f64().unwrap();
+        assert!(e < 1e-3, "joint {j} final error {e} rad");
+    }
+    assert!(s["ee_final_error_m"].as_f64().unwrap() < 1e-3);
+    // The dead controller's iceoryx2 node and resources are gone.
+    let nodes = rbfst_shared::transport::list_nodes().unwrap();
+    assert!(!nodes.iter().any(|n| n.pid == Some(killed)), "the killed controller's node was cleaned up: {nodes:?}");
+}
+
+/// Point 2: the plant is killed. The controller notices the missing samples, reports the gap
+/// with its frozen integrators and weights, and resumes when a new plant comes up under the
+/// same prefix — with exactly the same v and W (no wind-up), as its own report and the new
+/// plant's torque reports (weight_norm) show.
+#[test]
+fn plant_killed_controller_freezes_and_resumes_with_a_new_plant() {
+    let p = prefix("plantkill");
+    let csum = tmp("plantkill_ctrl.json");
+    let mut cc = Command::new(bin("controller"));
+    cc.args(["--prefix", &p, "--no-rt", "--no-pin", "--quiet", "--summary"]).arg(&csum);
+    let ctrl = Logged::spawn(&mut cc);
+    let mut pa = Command::new(bin("plant"));
+    pa.args(["--prefix", &p, "--no-rt", "--no-pin", "--duration", "10"]);
+    let plant_a = Logged::spawn(&mut pa);
+    plant_a.wait_line(Duration::from_secs(120), |l| l.starts_with("plant: tick 2")).expect("plant A runs");
+    let pid_a = plant_a.child.id();
+    kill9(pid_a);
+    let _ = plant_a.finish();
+    let gap = ctrl.wait_line(Duration::from_secs(10), |l| l.contains("no state for")).expect("the controller reports the silence");
+    assert!(gap.contains("integrators and weights frozen"), "{gap}");
+    // ||W||_F as printed (shortest round-trip: the exact f64).
+    let w_printed: f64 = gap.split("||W||_F = ").nth(1).and_then(|r| r.split(',').next()).and_then(|x| x.parse().ok()).expect("||W||_F in the gap line");
+    std::thread::sleep(Duration::from_millis(500));
+    let (bsum, btrace) = (tmp("plantkill_b.json"), tmp("plantkill_b.csv"));
+    let mut pb = Command::new(bin("plant"));
+    pb.args(["--prefix", &p, "--no-rt", "--no-pin", "--quiet", "--duration", "2", "--summary"]).arg(&bsum).arg("--trace").arg(&btrace);
+    let plant_b = Logged::spawn(&mut pb);
+    let pid_b = plant_b.child.id();
+    let (sb, eb) = plant_b.finish();
+    assert!(sb.success(), "plant B runs with the same controller:\n{eb}");
+    let (sc, ec) = ctrl.finish();
+    assert!(sc.success(), "the controller ends on plant B's END_OF_RUN:\n{ec}");
+    assert!(ec.contains(&format!("from a new plant (pid {pid_b})")), "{ec}");
+    let c = json(&csum);
+    // The gap of plant A's death (a loaded VM may add short stalls of plant A: gaps too, but
+    // not of a new plant).
+    let gaps = c["gaps"].as_array().unwrap();
+    let g = gaps.iter().find(|g| g["new_plant"] == true).unwrap_or_else(|| panic!("no gap before a new plant: {gaps:?}"));
+    assert_eq!(g["plant_exited"], true, "the controller knew plant A had exited");
+    assert_eq!(g["first_step_integrated"], false, "plant B starts at t = 0: no integration over the gap");
+    assert!(g["silent_s"].as_f64().unwrap() >= 0.5);
+    let w = g["weight_norm_frozen"].as_f64().unwrap();
+    assert!(w > 0.0, "the weights had learnt something before the gap");
+    assert_eq!(g["weight_norm_frozen"], g["weight_norm_resumed"], "||W||_F unchanged across the gap");
+    assert_eq!(g["weight_sum_frozen"], g["weight_sum_resumed"], "W unchanged across the gap");
+    assert_eq!(g["v_frozen"], g["v_resumed"], "v unchanged across the gap");
+    assert!(g["v_frozen"].as_array().unwrap().iter().any(|x| x.as_f64().unwrap() != 0.0));
+    assert_eq!(c["plant_restarts"], 1);
+    // The new plant's first torque report carries the frozen ||W||_F, bit for bit.
+    let (h, rows) = read_trace(&btrace);
+    let first = rows.iter().find(|r| r[h["answered"]] == "1").expect("plant B got answers");
+    assert_eq!(w_printed.to_bits(), f(first, &h, "weight_norm").to_bits(), "plant B's first torque report: ||W||_F = the frozen one, bit for bit");
+    let s = json(&bsum);
+    // The resumed controller tracks (the safe stops plant B may have are this VM's timer
+    // without SCHED_FIFO, not the gap's: see safe_stop_events).
+    assert!(s["answered"].as_u64().unwrap() >= 1900, "plant B answered: {}", s["answered"]);
+    assert!(s["joints"]["rmse"].as_array().unwrap().iter().all(|x| x.as_f64().unwrap() < 1e-3));
+    let _ = pid_a;
+}
+
+/// Points 3 and 4: every fault kind injected through `rbfst run --inject` (lockstep, so every
+/// state is answered and the counts are exact). Corrupted states get the safe torque (0) with
+/// a fault flag, never a NaN or an over-limit torque; stale and dropped torques lead to the
+/// safe state after the miss limit and back; the `faults` object counts each; the motion
+/// completes.
+#[test]
+fn injected_faults_get_the_safe_torque_and_are_counted() {
+    let p = prefix("inject");
+    let (summary, trace) = (tmp("inject.json"), tmp("inject.csv"));
+    let o = run(Command::new(bin("rbfst"))
+        .args(["run", "--lockstep", "--no-rt", "--prefix", &p, "--summary"])
+        .arg(&summary)
+        .arg("--trace")
+        .arg(&trace)
+        .args(["--inject", "nan-state@2", "--inject", "inf-state@3:5", "--inject", "spike@4:3", "--inject", "stale@5:30", "--inject", "torque-drop@6:30"]));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    for k in ["injecting nan-state at tick 2000", "injecting inf-state at tick 3000", "injecting spike at tick 4000", "injecting stale at tick 5000", "injecting torque-drop at tick 6000"] {
+        assert!(err.contains(k), "missing '{k}':\n{err}");
+    }
+    assert!(err.contains("torque(s) refused"), "{err}");
+    let s = json(&summary);
+    assert_fault_keys(&s);
+    let fl = &s["faults"];
+    assert_eq!(fl["nonfinite_states"], 6, "1 NaN + 5 inf states");
+    assert_eq!(fl["out_of_range_states"], 3);
+    assert_eq!(fl["stale_periods"], 30);
+    assert_eq!(fl["rejected_torques"], 30);
+    assert_eq!(fl["safe_stops"], 2, "stale and torque-drop each last 30 > 10 ticks");
+    assert_eq!(fl["detect_periods_max"], 10, "the miss limit");
+    assert_eq!(fl["deadline_misses"], 0, "lockstep has no deadlines");
+    assert_eq!(fl["controller_restarts"], 0);
+    let (h, rows) = read_trace(&trace);
+    let mut faulty = 0;
+    for r in &rows {
+        let tau = joints(r, &h, "tau");
+        for j in 0..6 {
+            assert!(tau[j].is_finite() && tau[j].abs() <= LIMITS[j], "tick {}: tau[{j}] = {}", r[0], tau[j]);
+        }
+        let inj: u32 = r[h["injected"]].parse().unwrap();
+        if inj & 0b111 != 0 {
+            faulty += 1;
+            let fl: u32 = r[h["torque_flags"]].parse().unwrap();
+            assert_eq!(tau, [0.0; 6], "tick {}: the safe torque", r[0]);
+            assert!(fl & 0b11 != 0 && fl & (1 << 4) != 0, "tick {}: fault + safe-torque flags, got {fl:#x}", r[0]);
+        }
+    }
+    assert_eq!(faulty, 9);
+    for j in 0..6 {
+        let e = s["joints"]["final_abs_error"][j].as_f64().unwrap();
+        assert!(e < 1e-3, "joint {j} final error {e} rad");
+    }
+}
+
+/// Stale in real time (`plant --inject` directly): 100 ms without states. The plant holds,
+/// goes safe after the miss limit, counts 100 stale periods; the controller reports the gap,
+/// freezes v and W, and resumes them unchanged (the plant's sim time moved on by 100 ms, more
+/// than dt_max: no integration over the gap).
+#[test]
+fn stale_states_in_real_time_freeze_the_controller() {
+    let p = prefix("stale");
+    let csum = tmp("stale_ctrl.json");
+    let mut cc = Command::new(bin("controller"));
+    cc.args(["--prefix", &p, "--no-rt", "--no-pin", "--quiet", "--summary"]).arg(&csum);
+    let ctrl = Logged::spawn(&mut cc);
+    let psum = tmp("stale_plant.json");
+    let o = run(Command::new(bin("plant")).args(["--prefix", &p, "--no-rt", "--no-pin", "--quiet", "--duration", "4", "--inject", "stale@2:100", "--summary"]).arg(&psum));
+    assert!(o.status.success());
+    let (sc, ec) = ctrl.finish();
+    assert!(sc.success(), "{ec}");
+    let s = json(&psum);
+    assert_fault_keys(&s);
+    assert_eq!(s["faults"]["stale_periods"], 100);
+    assert!(s["faults"]["safe_stops"].as_u64().unwrap() >= 1);
+    let c = json(&csum);
+    let g = c["gaps"].as_array().unwrap().iter().find(|g| g["resume_tick"].as_u64().unwrap() >= g["last_tick"].as_u64().unwrap() + 100).unwrap_or_else(|| panic!("the stale gap reported: {ec}"));
+    assert_eq!(g["first_step_integrated"], false, "100 ms of simulated time > dt_max: not integrated");
+    assert_eq!(g["weight_norm_frozen"], g["weight_norm_resumed"]);
+    assert_eq!(g["weight_sum_frozen"], g["weight_sum_resumed"]);
+    assert_eq!(g["v_frozen"], g["v_resumed"]);
+    assert!(c["frozen_cycles"].as_u64().unwrap() >= 1, "answered the plant's safe-state states with frozen integrators");
+}
+
+/// A rogue controller (this test, over the real transport) sends NaN and over-limit torques
+/// to a real plant: each is refused and counted in `rejected_torques`, the previous torque
+/// held, and after the miss limit the plant goes safe.
+#[test]
+fn plant_refuses_nonfinite_and_over_limit_torques() {
+    use rbfst_shared::transport::{ControllerEndpoint, EndpointConfig, ServiceNames};
+    let p = prefix("rogue");
+    let names = ServiceNames::new(&p).unwrap();
+    let mut ep = ControllerEndpoint::create(&names, &EndpointConfig::default()).unwrap();
+    let psum = tmp("rogue.json");
+    let mut pc = Command::new(bin("plant"));
+    pc.args(["--prefix", &p, "--no-rt", "--no-pin", "--quiet", "--lockstep", "--duration", "0.5", "--miss-limit", "5", "--summary"]).arg(&psum);
+    let plant = Logged::spawn(&mut pc);
+    ep.wait_for_plant(Duration::from_secs(60)).unwrap();
+    let mut sent = 0u64;
+    let mut bad = 0u64;
+    loop {
+        let Some(s) = ep.wait_state(Duration::from_secs(20)).unwrap() else { panic!("no state") };
+        if s.flags & rbfst_shared::samples::state_flags::END_OF_RUN != 0 {
+            break;
+        }
+        // Ticks 100..120: NaN, 200..220: 1000 N m on the shoulder; otherwise a plausible torque.
+        let mut tau = [0.0, -60.0, -20.0, 0.0, 0.0, 0.0];
+        if (100..120).contains(&s.tick) {
+            tau[1] = f64::NAN;
+            bad += 1;
+        } else if (200..220).contains(&s.tick) {
+            tau[1] = 1000.0;
+            bad += 1;
+        }
+        ep.publish_torque(&s.header, &tau, 0, 0).unwrap();
+        sent += 1;
+    }
+    let (st, err) = plant.finish();
+    assert!(st.success(), "{err}");
+    assert_eq!(sent, 501);
+    let s = json(&psum);
+    assert_eq!(s["faults"]["rejected_torques"], bad);
+    assert_eq!(s["faults"]["safe_stops"], 2, "each burst of 20 exceeds the miss limit of 5");
+    assert!(err.contains("torque(s) refused"), "{err}");
+}
