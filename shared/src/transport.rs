@@ -66,6 +66,7 @@ use iceoryx2::prelude::{
     BackpressureStrategy, CallbackProgression, FileDescriptorBased, LogLevel, NodeName,
     PortFactory, ServiceName, SignalHandlingMode, ZeroCopySend,
 };
+use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
 use iceoryx2::service::builder::publish_subscribe::{
     PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
 };
@@ -781,37 +782,81 @@ pub fn ipc_directories() -> Vec<std::path::PathBuf> {
 /// others unless sticky. Not RT-safe (file-system work); the endpoints call it before they
 /// create anything.
 pub fn check_ipc_directories() -> Result<(), TransportError> {
+    ipc_directories()
+        .iter()
+        .try_for_each(|d| check_ipc_directory(d))
+}
+
+/// [`check_ipc_directories`] for one directory (a missing one is fine: iceoryx2 creates it,
+/// 0700 under the endpoints' umask).
+pub fn check_ipc_directory(dir: &std::path::Path) -> Result<(), TransportError> {
+    use std::os::unix::fs::MetadataExt;
+    // SAFETY: geteuid(2) cannot fail.
+    let euid = unsafe { libc::geteuid() };
+    let bad = |detail: String| TransportError::InsecureIpcDirectory {
+        path: dir.display().to_string(),
+        detail,
+    };
+    let m = match std::fs::symlink_metadata(dir) {
+        Ok(m) => m,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        // Not even visible to us: iceoryx2 cannot use it either and says so itself.
+        Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => return Ok(()),
+        Err(e) => return Err(bad(format!("cannot be inspected ({e})"))),
+    };
+    if m.file_type().is_symlink() {
+        return Err(bad("it is a symbolic link".into()));
+    }
+    if !m.is_dir() {
+        return Err(bad("it is not a directory".into()));
+    }
+    if m.uid() != euid && m.uid() != 0 {
+        return Err(bad(format!(
+            "it is owned by uid {} (this process runs as uid {euid})",
+            m.uid()
+        )));
+    }
+    let mode = m.mode() & 0o7777;
+    if mode & 0o002 != 0 && mode & 0o1000 == 0 {
+        return Err(bad(format!("mode {mode:04o} lets every user write into it")));
+    }
+    Ok(())
+}
+
+/// Why this process may not use iceoryx2's directories, if it may not: iceoryx2 reports a
+/// permission problem as an internal error, this says which directory and why.
+pub fn ipc_access_problem() -> Option<String> {
     use std::os::unix::fs::MetadataExt;
     // SAFETY: geteuid(2) cannot fail.
     let euid = unsafe { libc::geteuid() };
     for dir in ipc_directories() {
-        let bad = |detail: String| TransportError::InsecureIpcDirectory {
-            path: dir.display().to_string(),
-            detail,
-        };
-        let m = match std::fs::symlink_metadata(&dir) {
-            Ok(m) => m,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
-            Err(e) => return Err(bad(format!("cannot be inspected ({e})"))),
-        };
-        if m.file_type().is_symlink() {
-            return Err(bad("it is a symbolic link".into()));
-        }
-        if !m.is_dir() {
-            return Err(bad("it is not a directory".into()));
-        }
-        if m.uid() != euid && m.uid() != 0 {
-            return Err(bad(format!(
-                "it is owned by uid {} (this process runs as uid {euid})",
-                m.uid()
-            )));
-        }
-        let mode = m.mode() & 0o7777;
-        if mode & 0o002 != 0 && mode & 0o1000 == 0 {
-            return Err(bad(format!("mode {mode:04o} lets every user write into it")));
+        match std::fs::metadata(&dir) {
+            Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => {
+                return Some(format!("uid {euid} cannot reach {} (permission denied)", dir.display()))
+            }
+            Err(_) => continue,
+            Ok(m) => {
+                let c = std::ffi::CString::new(dir.as_os_str().as_encoded_bytes()).ok()?;
+                // SAFETY: a valid C string.
+                if unsafe { libc::access(c.as_ptr(), libc::W_OK | libc::X_OK) } != 0 {
+                    return Some(format!(
+                        "uid {euid} has no write permission on {} (owner uid {}, mode {:04o})",
+                        dir.display(),
+                        m.uid(),
+                        m.mode() & 0o7777
+                    ));
+                }
+            }
         }
     }
-    Ok(())
+    None
+}
+
+fn access_hint() -> String {
+    match ipc_access_problem() {
+        Some(p) => format!(" — {p}: iceoryx2's files are private to the user who created them; run plant and controller as the same user"),
+        None => String::new(),
+    }
 }
 
 /// Liveness of an iceoryx2 node as [`list_nodes`] sees it.
@@ -884,7 +929,7 @@ fn create_node(
         .create::<Ipc>()
         .map_err(|e| TransportError::Node {
             name,
-            detail: format!("{e:?}"),
+            detail: format!("{e:?}{}", access_hint()),
         })?;
     Ok((node, report))
 }
@@ -896,47 +941,108 @@ fn service_name(name: &str) -> Result<ServiceName, TransportError> {
     })
 }
 
+/// Removes the static configuration of service `name` if a process died while creating it:
+/// iceoryx2 writes `{root}/services/iox2_<hash>.service` owner-writable and makes it read-only
+/// when the service is complete; a creator killed in between leaves it writable for ever, and
+/// every later open fails with `HangsInCreation` (the dead-node cleanup does not remove it).
+/// Only a file that names this very service and is older than iceoryx2's creation timeout
+/// (1 s: a live creator finishes in milliseconds) is removed. Returns how many were.
+/// Not RT-safe (file-system work).
+pub fn remove_hung_service(name: &str) -> u64 {
+    use std::os::unix::fs::PermissionsExt;
+    let g = &Config::global_config().global;
+    let dir = std::path::PathBuf::from(g.service_dir().to_string());
+    let min_age = g.creation_timeout;
+    let Ok(rd) = std::fs::read_dir(&dir) else { return 0 };
+    let want = format!("service_name = {name:?}");
+    let mut removed = 0;
+    for e in rd.flatten() {
+        let Ok(m) = e.metadata() else { continue };
+        let unfinalized = m.permissions().mode() & 0o200 != 0;
+        let old = m.modified().ok().and_then(|t| t.elapsed().ok()).is_some_and(|a| a >= min_age);
+        if !(m.is_file() && unfinalized && old) {
+            continue;
+        }
+        let Ok(text) = std::fs::read_to_string(e.path()) else { continue };
+        if text.lines().any(|l| l.trim() == want) && std::fs::remove_file(e.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
+}
+
 /// Opens or creates a publish-subscribe service. Both endpoints call this with the same
-/// settings, so whichever starts first creates the service and the other opens it.
+/// settings, so whichever starts first creates the service and the other opens it. A service
+/// left half-created by a killed process is removed and the open retried once.
 fn open_pubsub<T: core::fmt::Debug + ZeroCopySend>(
     node: &Node<Ipc>,
     name: &str,
     sample: &'static str,
 ) -> Result<PubSubService<Ipc, T, ()>, TransportError> {
-    node.service_builder(&service_name(name)?)
-        .publish_subscribe::<T>()
-        .max_publishers(1)
-        .max_subscribers(MAX_SUBSCRIBERS)
-        .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
-        .subscriber_max_borrowed_samples(2)
-        .history_size(0)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| match e {
+    let attempt = || -> Result<PubSubService<Ipc, T, ()>, Result<TransportError, PublishSubscribeOpenOrCreateError>> {
+        node.service_builder(&service_name(name).map_err(Ok)?)
+            .publish_subscribe::<T>()
+            .max_publishers(1)
+            .max_subscribers(MAX_SUBSCRIBERS)
+            .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+            .subscriber_max_borrowed_samples(2)
+            .history_size(0)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(Err)
+    };
+    let hung = |e: &PublishSubscribeOpenOrCreateError| {
+        matches!(
+            e,
             PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
-                PublishSubscribeOpenError::IncompatibleTypes,
-            ) => TransportError::IncompatibleService {
-                service: name.to_owned(),
-                sample,
-                size: core::mem::size_of::<T>(),
-                align: core::mem::align_of::<T>(),
-            },
-            e => TransportError::Service {
-                service: name.to_owned(),
-                detail: format!("{e:?}"),
-            },
-        })
+                PublishSubscribeOpenError::HangsInCreation
+            )
+        )
+    };
+    let mut result = attempt();
+    if let Err(Err(e)) = &result {
+        if hung(e) && remove_hung_service(name) > 0 {
+            result = attempt();
+        }
+    }
+    result.map_err(|e| match e {
+        Ok(t) => t,
+        Err(PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+            PublishSubscribeOpenError::IncompatibleTypes,
+        )) => TransportError::IncompatibleService {
+            service: name.to_owned(),
+            sample,
+            size: core::mem::size_of::<T>(),
+            align: core::mem::align_of::<T>(),
+        },
+        Err(e) => TransportError::Service {
+            service: name.to_owned(),
+            detail: format!("{e:?}"),
+        },
+    })
 }
 
 fn open_event(node: &Node<Ipc>, name: &str) -> Result<EventService<Ipc>, TransportError> {
-    node.service_builder(&service_name(name)?)
-        .event()
-        .event_id_max_value(EVENT_ID_MAX)
-        .open_or_create()
-        .map_err(|e| TransportError::Service {
+    let attempt = || -> Result<EventService<Ipc>, Result<TransportError, EventOpenOrCreateError>> {
+        node.service_builder(&service_name(name).map_err(Ok)?)
+            .event()
+            .event_id_max_value(EVENT_ID_MAX)
+            .open_or_create()
+            .map_err(Err)
+    };
+    let mut result = attempt();
+    if let Err(Err(EventOpenOrCreateError::EventOpenError(EventOpenError::HangsInCreation))) = &result {
+        if remove_hung_service(name) > 0 {
+            result = attempt();
+        }
+    }
+    result.map_err(|e| match e {
+        Ok(t) => t,
+        Err(e) => TransportError::Service {
             service: name.to_owned(),
             detail: format!("{e:?}"),
-        })
+        },
+    })
 }
 
 fn port_err(service: &str, port: &'static str, e: impl core::fmt::Debug) -> TransportError {
@@ -1590,6 +1696,40 @@ mod tests {
         }
         assert!(ServiceNames::new(&"a".repeat(MAX_PREFIX_LEN)).is_ok());
         assert!(ServiceNames::new(&"a".repeat(MAX_PREFIX_LEN + 1)).is_err());
+    }
+
+    #[test]
+    fn unsafe_ipc_directories_are_refused() {
+        use std::os::unix::fs::PermissionsExt;
+        let base = std::env::temp_dir().join(format!("rbfst-ipcdir-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&base);
+        std::fs::create_dir_all(&base).unwrap();
+        let set = |p: &std::path::Path, m: u32| std::fs::set_permissions(p, std::fs::Permissions::from_mode(m)).unwrap();
+        let d = base.join("ok");
+        std::fs::create_dir(&d).unwrap();
+        set(&d, 0o700);
+        assert!(check_ipc_directory(&d).is_ok());
+        set(&d, 0o750);
+        assert!(check_ipc_directory(&d).is_ok());
+        set(&d, 0o1777);
+        assert!(check_ipc_directory(&d).is_ok(), "sticky: others cannot remove our files");
+        set(&d, 0o777);
+        let e = check_ipc_directory(&d).unwrap_err().to_string();
+        assert!(e.contains("mode 0777 lets every user write into it"), "{e}");
+        assert!(check_ipc_directory(&base.join("missing")).is_ok());
+        let l = base.join("link");
+        std::os::unix::fs::symlink(&d, &l).unwrap();
+        assert!(check_ipc_directory(&l).unwrap_err().to_string().contains("symbolic link"));
+        // SAFETY: geteuid cannot fail.
+        if unsafe { libc::geteuid() } == 0 {
+            set(&d, 0o755);
+            // SAFETY: chown of our own temporary directory to nobody.
+            let r = unsafe { libc::chown(std::ffi::CString::new(d.to_str().unwrap()).unwrap().as_ptr(), 65534, 65534) };
+            assert_eq!(r, 0);
+            let e = check_ipc_directory(&d).unwrap_err().to_string();
+            assert!(e.contains("owned by uid 65534"), "{e}");
+        }
+        std::fs::remove_dir_all(&base).unwrap();
     }
 
     #[test]

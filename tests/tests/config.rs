@@ -1,0 +1,72 @@
+//! One TOML file for every parameter (issue 6, point 6): each class of bad value is refused at
+//! start by `rbfst run`, `plant` and `controller`, with a message naming the key and the
+//! value and a non-zero exit; a good file reaches both processes.
+
+use rbfst_tests::{bin, json, prefix, run, tmp, TRACKING_KEYS};
+use std::path::PathBuf;
+use std::process::Command;
+
+fn write(name: &str, text: &str) -> PathBuf {
+    let p = tmp(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// (file name, TOML, what the message must say)
+const BAD: [(&str, &str, &[&str]); 6] = [
+    ("negative_gain.toml", "[controller]\nlambda = [30.0, -1.0, 30.0, 25.0, 25.0, 40.0]\n", &["controller.lambda[1] = -1", "must be positive"]),
+    ("nan_gain.toml", "[controller]\nalpha = [10.0, 10.0, nan, 25.0, 25.0, 80.0]\n", &["controller.alpha[2] = NaN", "must be positive"]),
+    ("wrong_length.toml", "[controller]\nbeta = [20.0, 20.0]\n", &["controller.beta = [20, 20]", "expected 6 values, got 2"]),
+    ("unknown_key.toml", "[controller]\nlamda = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]\n", &["unknown field `lamda`"]),
+    ("period_zero.toml", "[loop]\nperiod_ns = 0\n", &["loop.period_ns = 0", "must be positive"]),
+    ("other_n.toml", "[controller]\nrbf_nodes = 64\n", &["controller.rbf_nodes = 64", "supports N = 120 only"]),
+];
+
+#[test]
+fn each_class_of_bad_value_is_refused_at_start_naming_key_and_value() {
+    for (name, text, needles) in BAD {
+        let f = write(name, text);
+        let p = prefix("badcfg");
+        for (what, cmd) in [
+            ("rbfst run", Command::new(bin("rbfst")).args(["run", "--lockstep", "--no-rt", "--prefix", &p, "--config"]).arg(&f)),
+            ("plant", Command::new(bin("plant")).args(["--no-rt", "--prefix", &p, "--config"]).arg(&f)),
+            ("controller", Command::new(bin("controller")).args(["--no-rt", "--prefix", &p, "--config"]).arg(&f)),
+        ] {
+            let o = cmd.output().unwrap();
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "{what} --config {name}: exit code\n{err}");
+            assert!(err.contains(&f.display().to_string()), "{what}: the message names the file:\n{err}");
+            for n in needles {
+                assert!(err.contains(n), "{what} --config {name}: '{n}' missing in:\n{err}");
+            }
+            assert!(!err.contains("rbfst run: prefix"), "{what}: refused before starting any process:\n{err}");
+        }
+    }
+}
+
+/// The checked-in default runs, and a file's values reach both processes: a lockstep run
+/// with W_max and the disturbance from the file equals `rbfst sim` with the same values as
+/// flags, bit for bit; the prefix comes from the file too.
+#[test]
+fn a_config_file_reaches_both_processes() {
+    let default = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/default.toml");
+    let o = run(Command::new(bin("rbfst")).args(["run", "--lockstep", "--no-rt", "--duration", "0.3", "--prefix", &prefix("cfgdefault"), "--config"]).arg(&default));
+    assert!(o.status.success(), "config/default.toml runs");
+    let p = prefix("cfgvalues");
+    let f = write("values.toml", &format!("prefix = \"{p}\"\n[controller]\nw_max = 0.005\n[plant]\ndisturbance_amplitude_nm = 1.0\n"));
+    let (rs, ss) = (tmp("cfg_run.json"), tmp("cfg_sim.json"));
+    let o = run(Command::new(bin("rbfst")).args(["run", "--lockstep", "--no-rt", "--summary"]).arg(&rs).arg("--config").arg(&f));
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains(&format!("prefix {p},")), "the prefix comes from the file");
+    let o = run(Command::new(bin("rbfst")).args(["sim", "--w-max", "0.005", "--disturbance", "1.0", "--json"]).arg(&ss));
+    assert!(o.status.success());
+    let (r, s) = (json(&rs), json(&ss));
+    for k in TRACKING_KEYS {
+        assert_eq!(r[k], s[k], "'{k}': run with the file vs sim with the flags");
+    }
+    assert!(r["weight_norm_max"].as_f64().unwrap() <= 0.005, "W_max from the file binds");
+    // A flag given on the command line overrides the file.
+    let o = run(Command::new(bin("rbfst")).args(["run", "--lockstep", "--no-rt", "--duration", "0.2", "--prefix", &prefix("cfgflag"), "--controller", "smc", "--summary"]).arg(&rs).arg("--config").arg(&f));
+    assert!(o.status.success());
+    assert_eq!(json(&rs)["controller"], "smc");
+}
