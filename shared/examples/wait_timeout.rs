@@ -5,8 +5,8 @@
 //!
 //! - `iceoryx2 timed_wait`: stock `Listener::timed_wait` (a `recvfrom` under SO_RCVTIMEO, which
 //!   the kernel rounds up to whole jiffies) — what `PlantEndpoint::wait_torque` did before;
-//! - `rbfst wait_torque`: `PlantEndpoint::wait_torque` as it is (try_wait + ppoll with the time
-//!   left below `COARSE_WAIT_MIN`).
+//! - `rbfst wait_torque`: `PlantEndpoint::wait_torque` as it is (ppoll on the listener's socket
+//!   with the time left, then try_wait to consume the notifications).
 //!
 //! Prints the overshoot (actual wait − timeout) percentiles in µs. With SCHED_FIFO when the
 //! process may have it (run as root), as the plant does.

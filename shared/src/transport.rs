@@ -35,7 +35,8 @@
 //! `tests/transport_noalloc.rs`, which counts allocations with a global allocator over thousands
 //! of cycles. The only blocking calls are the explicit waits ([`ControllerEndpoint::wait_state`],
 //! [`PlantEndpoint::wait_torque`]), bounded by their timeout; in [`WaitMode::Event`] they block in
-//! `Listener::timed_wait` (one `recvfrom` with a timeout on a unix datagram socket), in
+//! `ppoll(2)` on the listener's unix datagram socket (hrtimer precision; not
+//! `Listener::timed_wait`, whose `SO_RCVTIMEO` counts in jiffies), then drain it, in
 //! [`WaitMode::BusyPoll`] they spin on `Subscriber::receive`, bounded by the timeout.
 //! `WaitSet::wait_and_process_once_with_timeout` is deliberately not used: it allocates on every
 //! call.
@@ -62,19 +63,16 @@ use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::{LoanError, ReceiveError, SendError};
 use iceoryx2::prelude::{
-    BackpressureStrategy, CallbackProgression, FileDescriptorBased, LogLevel, NodeName, PortFactory, ServiceName,
-    SignalHandlingMode, ZeroCopySend,
+    BackpressureStrategy, CallbackProgression, FileDescriptorBased, LogLevel, NodeName,
+    PortFactory, ServiceName, SignalHandlingMode, ZeroCopySend,
 };
+use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
 use iceoryx2::service::builder::publish_subscribe::{
     PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
 };
 use iceoryx2::service::port_factory::event::PortFactory as EventService;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubService;
 
-/// Event waits shorter than this block in ppoll(2) (hrtimer precision) instead of iceoryx2's
-/// `Listener::timed_wait` (jiffy-rounded); longer ones (the controller's 50 ms wait for a
-/// state) keep `timed_wait`, whose rounding does not matter there and which arms no hrtimer.
-pub const COARSE_WAIT_MIN: Duration = Duration::from_millis(20);
 
 use crate::samples::{
     SampleError, SampleHeader, StateSample, TorqueSample, JOINTS, KIND_STATE, KIND_TORQUE,
@@ -582,6 +580,19 @@ pub enum TransportError {
     /// A received sample failed validation (hot path).
     #[error("received an invalid sample: {0}")]
     InvalidSample(#[from] SampleError),
+    /// An iceoryx2 directory that other users could write into (they could replace the
+    /// shared-memory files and so write torques): refused before anything is created.
+    #[error(
+        "iceoryx2 directory {path} is unsafe: {detail}; another user could replace the shared \
+         memory of the services and write torques (remove the directory or fix its owner and \
+         mode; see docs/faults.md)"
+    )]
+    InsecureIpcDirectory {
+        /// The directory.
+        path: String,
+        /// Owner or mode found.
+        detail: String,
+    },
 }
 
 /// The names of the four services of one plant/controller pair.
@@ -656,7 +667,7 @@ impl ServiceNames {
 /// How a blocking receive waits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum WaitMode {
-    /// Block on the event service's listener (`Listener::timed_wait`); the process sleeps until
+    /// Block on the event service's listener (ppoll on its socket); the process sleeps until
     /// the peer's notify. Allocation-free. The default.
     #[default]
     Event,
@@ -737,6 +748,161 @@ pub fn cleanup_dead_nodes() -> Result<CleanupReport, TransportError> {
     Ok(report)
 }
 
+/// Restricts the process's file-mode creation mask to `0o077` while alive (iceoryx2 creates
+/// its files 0600/0400 already; with this its directories, when this process is the one that
+/// creates them, are 0700 too) and restores the previous mask when dropped.
+struct UmaskGuard(libc::mode_t);
+
+impl UmaskGuard {
+    fn restrict() -> Self {
+        // SAFETY: umask(2) cannot fail.
+        Self(unsafe { libc::umask(0o077) })
+    }
+}
+
+impl Drop for UmaskGuard {
+    fn drop(&mut self) {
+        // SAFETY: umask(2) cannot fail.
+        unsafe { libc::umask(self.0) };
+    }
+}
+
+/// The directories iceoryx2 keeps its files in (`/tmp/iceoryx2`, its `nodes` and `services`),
+/// as configured.
+pub fn ipc_directories() -> Vec<std::path::PathBuf> {
+    init_iceoryx_logging(LogLevel::Error);
+    let g = &Config::global_config().global;
+    [g.root_path().to_string(), g.node_dir().to_string(), g.service_dir().to_string()]
+        .into_iter()
+        .map(std::path::PathBuf::from)
+        .collect()
+}
+
+/// Refuses iceoryx2 directories that another user could write into: each existing one must be
+/// a real directory (no symbolic link), owned by this user or root, and not writable by
+/// others unless sticky. Not RT-safe (file-system work); the endpoints call it before they
+/// create anything.
+pub fn check_ipc_directories() -> Result<(), TransportError> {
+    ipc_directories()
+        .iter()
+        .try_for_each(|d| check_ipc_directory(d))
+}
+
+/// [`check_ipc_directories`] for one directory (a missing one is fine: iceoryx2 creates it,
+/// 0700 under the endpoints' umask).
+pub fn check_ipc_directory(dir: &std::path::Path) -> Result<(), TransportError> {
+    use std::os::unix::fs::MetadataExt;
+    // SAFETY: geteuid(2) cannot fail.
+    let euid = unsafe { libc::geteuid() };
+    let bad = |detail: String| TransportError::InsecureIpcDirectory {
+        path: dir.display().to_string(),
+        detail,
+    };
+    let m = match std::fs::symlink_metadata(dir) {
+        Ok(m) => m,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        // Not even visible to us: iceoryx2 cannot use it either and says so itself.
+        Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => return Ok(()),
+        Err(e) => return Err(bad(format!("cannot be inspected ({e})"))),
+    };
+    if m.file_type().is_symlink() {
+        return Err(bad("it is a symbolic link".into()));
+    }
+    if !m.is_dir() {
+        return Err(bad("it is not a directory".into()));
+    }
+    if m.uid() != euid && m.uid() != 0 {
+        return Err(bad(format!(
+            "it is owned by uid {} (this process runs as uid {euid})",
+            m.uid()
+        )));
+    }
+    let mode = m.mode() & 0o7777;
+    if mode & 0o002 != 0 && mode & 0o1000 == 0 {
+        return Err(bad(format!("mode {mode:04o} lets every user write into it")));
+    }
+    Ok(())
+}
+
+/// Why this process may not use iceoryx2's directories, if it may not: iceoryx2 reports a
+/// permission problem as an internal error, this says which directory and why.
+pub fn ipc_access_problem() -> Option<String> {
+    use std::os::unix::fs::MetadataExt;
+    // SAFETY: geteuid(2) cannot fail.
+    let euid = unsafe { libc::geteuid() };
+    for dir in ipc_directories() {
+        match std::fs::metadata(&dir) {
+            Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => {
+                return Some(format!("uid {euid} cannot reach {} (permission denied)", dir.display()))
+            }
+            Err(_) => continue,
+            Ok(m) => {
+                let c = std::ffi::CString::new(dir.as_os_str().as_encoded_bytes()).ok()?;
+                // SAFETY: a valid C string.
+                if unsafe { libc::access(c.as_ptr(), libc::W_OK | libc::X_OK) } != 0 {
+                    return Some(format!(
+                        "uid {euid} has no write permission on {} (owner uid {}, mode {:04o})",
+                        dir.display(),
+                        m.uid(),
+                        m.mode() & 0o7777
+                    ));
+                }
+            }
+        }
+    }
+    None
+}
+
+fn access_hint() -> String {
+    match ipc_access_problem() {
+        Some(p) => format!(" — {p}: iceoryx2's files are private to the user who created them; run plant and controller as the same user"),
+        None => String::new(),
+    }
+}
+
+/// Liveness of an iceoryx2 node as [`list_nodes`] sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NodeLiveness {
+    /// Its process runs.
+    Alive,
+    /// Its process died without cleaning up: stale resources left.
+    Dead,
+    /// Not readable by this user, or inconsistent.
+    Unknown,
+}
+
+/// One iceoryx2 node on this machine.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NodeInfo {
+    /// Process id of the node's creator, if known.
+    pub pid: Option<u32>,
+    /// Alive, dead or unknown.
+    pub liveness: NodeLiveness,
+    /// The node's name (`rbfst-plant`, `rbfst-controller`, ...), if readable.
+    pub name: Option<String>,
+}
+
+/// Every iceoryx2 node on this machine (for tests and diagnostics). Not RT-safe.
+pub fn list_nodes() -> Result<Vec<NodeInfo>, TransportError> {
+    use iceoryx2::node::NodeView;
+    init_iceoryx_logging(LogLevel::Error);
+    let mut out = Vec::new();
+    Node::<Ipc>::list(Config::global_config(), |state| {
+        let pid = state.node_id().pid::<Ipc>().ok().map(|p| p.value() as u32);
+        let (liveness, name) = match &state {
+            NodeState::Alive(v) => (NodeLiveness::Alive, v.details().as_ref().map(|d| d.name().to_string())),
+            NodeState::Dead(v) => (NodeLiveness::Dead, v.details().as_ref().map(|d| d.name().to_string())),
+            _ => (NodeLiveness::Unknown, None),
+        };
+        out.push(NodeInfo { pid, liveness, name });
+        CallbackProgression::Continue
+    })
+    .map_err(|e| TransportError::Cleanup {
+        detail: format!("Node::list failed: {e:?}"),
+    })?;
+    Ok(out)
+}
+
 fn create_node(
     name: &'static str,
     config: &EndpointConfig,
@@ -764,7 +930,7 @@ fn create_node(
         .create::<Ipc>()
         .map_err(|e| TransportError::Node {
             name,
-            detail: format!("{e:?}"),
+            detail: format!("{e:?}{}", access_hint()),
         })?;
     Ok((node, report))
 }
@@ -776,47 +942,108 @@ fn service_name(name: &str) -> Result<ServiceName, TransportError> {
     })
 }
 
+/// Removes the static configuration of service `name` if a process died while creating it:
+/// iceoryx2 writes `{root}/services/iox2_<hash>.service` owner-writable and makes it read-only
+/// when the service is complete; a creator killed in between leaves it writable for ever, and
+/// every later open fails with `HangsInCreation` (the dead-node cleanup does not remove it).
+/// Only a file that names this very service and is older than iceoryx2's creation timeout
+/// (1 s: a live creator finishes in milliseconds) is removed. Returns how many were.
+/// Not RT-safe (file-system work).
+pub fn remove_hung_service(name: &str) -> u64 {
+    use std::os::unix::fs::PermissionsExt;
+    let g = &Config::global_config().global;
+    let dir = std::path::PathBuf::from(g.service_dir().to_string());
+    let min_age = g.creation_timeout;
+    let Ok(rd) = std::fs::read_dir(&dir) else { return 0 };
+    let want = format!("service_name = {name:?}");
+    let mut removed = 0;
+    for e in rd.flatten() {
+        let Ok(m) = e.metadata() else { continue };
+        let unfinalized = m.permissions().mode() & 0o200 != 0;
+        let old = m.modified().ok().and_then(|t| t.elapsed().ok()).is_some_and(|a| a >= min_age);
+        if !(m.is_file() && unfinalized && old) {
+            continue;
+        }
+        let Ok(text) = std::fs::read_to_string(e.path()) else { continue };
+        if text.lines().any(|l| l.trim() == want) && std::fs::remove_file(e.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
+}
+
 /// Opens or creates a publish-subscribe service. Both endpoints call this with the same
-/// settings, so whichever starts first creates the service and the other opens it.
+/// settings, so whichever starts first creates the service and the other opens it. A service
+/// left half-created by a killed process is removed and the open retried once.
 fn open_pubsub<T: core::fmt::Debug + ZeroCopySend>(
     node: &Node<Ipc>,
     name: &str,
     sample: &'static str,
 ) -> Result<PubSubService<Ipc, T, ()>, TransportError> {
-    node.service_builder(&service_name(name)?)
-        .publish_subscribe::<T>()
-        .max_publishers(1)
-        .max_subscribers(MAX_SUBSCRIBERS)
-        .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
-        .subscriber_max_borrowed_samples(2)
-        .history_size(0)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| match e {
+    let attempt = || -> Result<PubSubService<Ipc, T, ()>, Result<TransportError, PublishSubscribeOpenOrCreateError>> {
+        node.service_builder(&service_name(name).map_err(Ok)?)
+            .publish_subscribe::<T>()
+            .max_publishers(1)
+            .max_subscribers(MAX_SUBSCRIBERS)
+            .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+            .subscriber_max_borrowed_samples(2)
+            .history_size(0)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(Err)
+    };
+    let hung = |e: &PublishSubscribeOpenOrCreateError| {
+        matches!(
+            e,
             PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
-                PublishSubscribeOpenError::IncompatibleTypes,
-            ) => TransportError::IncompatibleService {
-                service: name.to_owned(),
-                sample,
-                size: core::mem::size_of::<T>(),
-                align: core::mem::align_of::<T>(),
-            },
-            e => TransportError::Service {
-                service: name.to_owned(),
-                detail: format!("{e:?}"),
-            },
-        })
+                PublishSubscribeOpenError::HangsInCreation
+            )
+        )
+    };
+    let mut result = attempt();
+    if let Err(Err(e)) = &result {
+        if hung(e) && remove_hung_service(name) > 0 {
+            result = attempt();
+        }
+    }
+    result.map_err(|e| match e {
+        Ok(t) => t,
+        Err(PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+            PublishSubscribeOpenError::IncompatibleTypes,
+        )) => TransportError::IncompatibleService {
+            service: name.to_owned(),
+            sample,
+            size: core::mem::size_of::<T>(),
+            align: core::mem::align_of::<T>(),
+        },
+        Err(e) => TransportError::Service {
+            service: name.to_owned(),
+            detail: format!("{e:?}"),
+        },
+    })
 }
 
 fn open_event(node: &Node<Ipc>, name: &str) -> Result<EventService<Ipc>, TransportError> {
-    node.service_builder(&service_name(name)?)
-        .event()
-        .event_id_max_value(EVENT_ID_MAX)
-        .open_or_create()
-        .map_err(|e| TransportError::Service {
+    let attempt = || -> Result<EventService<Ipc>, Result<TransportError, EventOpenOrCreateError>> {
+        node.service_builder(&service_name(name).map_err(Ok)?)
+            .event()
+            .event_id_max_value(EVENT_ID_MAX)
+            .open_or_create()
+            .map_err(Err)
+    };
+    let mut result = attempt();
+    if let Err(Err(EventOpenOrCreateError::EventOpenError(EventOpenError::HangsInCreation))) = &result {
+        if remove_hung_service(name) > 0 {
+            result = attempt();
+        }
+    }
+    result.map_err(|e| match e {
+        Ok(t) => t,
+        Err(e) => TransportError::Service {
             service: name.to_owned(),
             detail: format!("{e:?}"),
-        })
+        },
+    })
 }
 
 fn port_err(service: &str, port: &'static str, e: impl core::fmt::Debug) -> TransportError {
@@ -894,35 +1121,6 @@ impl<T: Checked> Inbox<T> {
         Ok(latest)
     }
 
-    /// Blocks until the listener's socket is readable or `timeout` passes (ppoll(2), an
-    /// hrtimer timeout). RT-safe: no allocation; the one blocking call is the wait itself.
-    fn poll_readable(&self, timeout: Duration) -> Result<(), TransportError> {
-        // SAFETY: the descriptor stays open while `self.listener` lives; used at once, not kept.
-        let fd = unsafe { self.listener.file_descriptor().native_handle() };
-        let mut pfd = libc::pollfd {
-            fd,
-            events: libc::POLLIN,
-            revents: 0,
-        };
-        let ts = libc::timespec {
-            tv_sec: timeout.as_secs() as libc::time_t,
-            tv_nsec: timeout.subsec_nanos() as libc::c_long,
-        };
-        // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
-        let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, core::ptr::null()) };
-        if r < 0 {
-            return Err(if std::io::Error::last_os_error().raw_os_error() == Some(libc::EINTR) {
-                TransportError::Interrupted { event: self.event }
-            } else {
-                TransportError::Wait {
-                    event: self.event,
-                    error: ListenerWaitError::InternalFailure,
-                }
-            });
-        }
-        Ok(())
-    }
-
     /// Waits until a sample for which `accept` holds arrives, at most `timeout`; returns the
     /// newest such sample, or `None` on timeout. RT-safe; blocks (Event) or spins (BusyPoll).
     fn wait_latest(
@@ -941,47 +1139,54 @@ impl<T: Checked> Inbox<T> {
             }
             match self.mode {
                 WaitMode::Event => {
-                    // Drains all pending notifications of the listener, or blocks until one
-                    // arrives. A stale notification (its sample already taken) just loops.
-                    // A remaining time below 1 µs would reach the socket as a zero timeout,
-                    // which means "block forever" (SO_RCVTIMEO): never ask for less than 1 µs,
-                    // and give up instead when less than that remains.
+                    // Sleep in ppoll(2) on the listener's socket until a notification arrives
+                    // or the remaining time passes, then drain the notifications without
+                    // blocking. Not `Listener::timed_wait`: it blocks in recvfrom with
+                    // SO_RCVTIMEO, which the kernel counts in jiffies — on this machine
+                    // (HZ = 250) any timeout below 8 ms waits 8 to 12 ms, so a plant waiting
+                    // 0.8 ms for a torque that does not come stalled for 8 ms (and a zero
+                    // timeout blocks forever). ppoll's hrtimer keeps the microsecond.
                     let remaining = timeout - elapsed;
                     if remaining < Duration::from_micros(1) {
                         return Ok(None);
                     }
-                    if remaining < COARSE_WAIT_MIN {
-                        // Short waits (the plant's wait for the torque, period - margin):
-                        // iceoryx2's `timed_wait` is a `recvfrom` under SO_RCVTIMEO, which the
-                        // kernel rounds up to whole jiffies (CONFIG_HZ=250: a 0.8 ms timeout
-                        // returns after up to 8 ms), so one late torque would overrun several
-                        // ticks. Instead: consume what is pending (`try_wait`; iceoryx2 sends
-                        // no datagram for a notify while the previous one is unconsumed), and
-                        // when nothing was, ppoll(2) the listener's socket with the time left
-                        // (an hrtimer: exact under SCHED_FIFO). docs/latency.md, "before/after".
-                        match self.listener.try_wait(|_| {}) {
-                            Ok(0) => self.poll_readable(remaining)?,
-                            Ok(_) => {}
-                            Err(error) => {
-                                return Err(TransportError::Wait {
+                    // SAFETY: the descriptor lives as long as the listener.
+                    let fd = unsafe { self.listener.file_descriptor().native_handle() };
+                    let mut pfd = libc::pollfd {
+                        fd,
+                        events: libc::POLLIN,
+                        revents: 0,
+                    };
+                    let ts = libc::timespec {
+                        tv_sec: remaining.as_secs() as libc::time_t,
+                        tv_nsec: remaining.subsec_nanos() as libc::c_long,
+                    };
+                    // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+                    let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, core::ptr::null()) };
+                    if r < 0 {
+                        if std::io::Error::last_os_error().raw_os_error() == Some(libc::EINTR) {
+                            return Err(TransportError::Interrupted { event: self.event });
+                        }
+                        return Err(TransportError::Wait {
+                            event: self.event,
+                            error: ListenerWaitError::InternalFailure,
+                        });
+                    }
+                    if r > 0 {
+                        // Drain the notifications; a stale one (its sample already taken)
+                        // just loops.
+                        self.listener
+                            .try_wait(|_| {})
+                            .map_err(|error| match error {
+                                ListenerWaitError::InterruptSignal => {
+                                    TransportError::Interrupted { event: self.event }
+                                }
+                                error => TransportError::Wait {
                                     event: self.event,
                                     error,
-                                })
-                            }
-                        }
-                        continue;
+                                },
+                            })?;
                     }
-                    self.listener
-                        .timed_wait(|_| {}, remaining)
-                        .map_err(|error| match error {
-                            ListenerWaitError::InterruptSignal => {
-                                TransportError::Interrupted { event: self.event }
-                            }
-                            error => TransportError::Wait {
-                                event: self.event,
-                                error,
-                            },
-                        })?;
                 }
                 WaitMode::BusyPoll => core::hint::spin_loop(),
             }
@@ -1092,6 +1297,7 @@ pub struct PlantEndpoint {
     outbox: Outbox<StateSample>,
     inbox: Inbox<TorqueSample>,
     next_seq: u64,
+    pid: u32,
     cleanup: CleanupReport,
     state_service: PubSubService<Ipc, StateSample, ()>,
     torque_service: PubSubService<Ipc, TorqueSample, ()>,
@@ -1105,6 +1311,9 @@ impl PlantEndpoint {
     /// [`TransportError::PrefixInUse`] when another plant is running under the same prefix.
     /// Not RT-safe.
     pub fn create(names: &ServiceNames, config: &EndpointConfig) -> Result<Self, TransportError> {
+        init_iceoryx_logging(config.log_level);
+        check_ipc_directories()?;
+        let _umask = UmaskGuard::restrict();
         let (node, cleanup) = create_node("rbfst-plant", config)?;
         let state_service = open_pubsub::<StateSample>(&node, names.state(), "StateSample")?;
         // The publisher first: a second plant is refused before it touches anything else.
@@ -1140,6 +1349,7 @@ impl PlantEndpoint {
                 skipped: 0,
             },
             next_seq: 0,
+            pid: std::process::id(),
             cleanup,
             state_service,
             torque_service,
@@ -1193,6 +1403,7 @@ impl PlantEndpoint {
         flags: u32,
     ) -> Result<StateStamp, TransportError> {
         let seq = self.next_seq;
+        let pid = self.pid;
         let t_ns = monotonic_ns();
         // SAFETY: every field of StateSample is written below.
         unsafe {
@@ -1208,7 +1419,7 @@ impl PlantEndpoint {
                 addr_of_mut!((*p).q).write(*q);
                 addr_of_mut!((*p).qd).write(*qd);
                 addr_of_mut!((*p).flags).write(flags);
-                addr_of_mut!((*p)._pad).write(0);
+                addr_of_mut!((*p).sender_pid).write(pid);
             })?;
         }
         self.next_seq += 1;
@@ -1261,6 +1472,7 @@ pub struct ControllerEndpoint {
     names: ServiceNames,
     outbox: Outbox<TorqueSample>,
     inbox: Inbox<StateSample>,
+    pid: u32,
     cleanup: CleanupReport,
     state_service: PubSubService<Ipc, StateSample, ()>,
     torque_service: PubSubService<Ipc, TorqueSample, ()>,
@@ -1274,6 +1486,9 @@ impl ControllerEndpoint {
     /// [`TransportError::PrefixInUse`] when another controller runs under the same prefix.
     /// Not RT-safe.
     pub fn create(names: &ServiceNames, config: &EndpointConfig) -> Result<Self, TransportError> {
+        init_iceoryx_logging(config.log_level);
+        check_ipc_directories()?;
+        let _umask = UmaskGuard::restrict();
         let (node, cleanup) = create_node("rbfst-controller", config)?;
         let torque_service = open_pubsub::<TorqueSample>(&node, names.torque(), "TorqueSample")?;
         let publisher = publisher_for(&torque_service, names, names.torque(), "controller")?;
@@ -1307,6 +1522,7 @@ impl ControllerEndpoint {
                 mode: config.wait_mode,
                 skipped: 0,
             },
+            pid: std::process::id(),
             cleanup,
             state_service,
             torque_service,
@@ -1386,6 +1602,7 @@ impl ControllerEndpoint {
         compute_ns: u64,
     ) -> Result<u64, TransportError> {
         let seq = answers.seq;
+        let pid = self.pid;
         let state_t_ns = answers.t_ns;
         let t_ns = monotonic_ns();
         // SAFETY: every field of TorqueSample is written below.
@@ -1399,7 +1616,7 @@ impl ControllerEndpoint {
                 });
                 addr_of_mut!((*p).tau).write(*tau);
                 addr_of_mut!((*p).flags).write(flags);
-                addr_of_mut!((*p)._pad).write(0);
+                addr_of_mut!((*p).sender_pid).write(pid);
                 addr_of_mut!((*p).compute_ns).write(compute_ns);
                 addr_of_mut!((*p).state_t_ns).write(state_t_ns);
                 addr_of_mut!((*p).s).write(*s);
@@ -1480,6 +1697,40 @@ mod tests {
         }
         assert!(ServiceNames::new(&"a".repeat(MAX_PREFIX_LEN)).is_ok());
         assert!(ServiceNames::new(&"a".repeat(MAX_PREFIX_LEN + 1)).is_err());
+    }
+
+    #[test]
+    fn unsafe_ipc_directories_are_refused() {
+        use std::os::unix::fs::PermissionsExt;
+        let base = std::env::temp_dir().join(format!("rbfst-ipcdir-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&base);
+        std::fs::create_dir_all(&base).unwrap();
+        let set = |p: &std::path::Path, m: u32| std::fs::set_permissions(p, std::fs::Permissions::from_mode(m)).unwrap();
+        let d = base.join("ok");
+        std::fs::create_dir(&d).unwrap();
+        set(&d, 0o700);
+        assert!(check_ipc_directory(&d).is_ok());
+        set(&d, 0o750);
+        assert!(check_ipc_directory(&d).is_ok());
+        set(&d, 0o1777);
+        assert!(check_ipc_directory(&d).is_ok(), "sticky: others cannot remove our files");
+        set(&d, 0o777);
+        let e = check_ipc_directory(&d).unwrap_err().to_string();
+        assert!(e.contains("mode 0777 lets every user write into it"), "{e}");
+        assert!(check_ipc_directory(&base.join("missing")).is_ok());
+        let l = base.join("link");
+        std::os::unix::fs::symlink(&d, &l).unwrap();
+        assert!(check_ipc_directory(&l).unwrap_err().to_string().contains("symbolic link"));
+        // SAFETY: geteuid cannot fail.
+        if unsafe { libc::geteuid() } == 0 {
+            set(&d, 0o755);
+            // SAFETY: chown of our own temporary directory to nobody.
+            let r = unsafe { libc::chown(std::ffi::CString::new(d.to_str().unwrap()).unwrap().as_ptr(), 65534, 65534) };
+            assert_eq!(r, 0);
+            let e = check_ipc_directory(&d).unwrap_err().to_string();
+            assert!(e.contains("owned by uid 65534"), "{e}");
+        }
+        std::fs::remove_dir_all(&base).unwrap();
     }
 
     #[test]

@@ -100,22 +100,14 @@ pub fn setup_as_controller(who: &str, c: RtChoice) -> RtGrant {
     rt::setup_realtime(who, &RtOptions { cpu: c.pin.then(|| c.controller_cpu.unwrap_or(ncpu() - 1)), fifo_priority: fifo, mlockall: c.rt, cpu_dma_latency: c.rt })
 }
 
-/// Waits at least this long go through iceoryx2's `Listener::timed_wait` even in
-/// [`ListenerWait::Poll`]: its jiffy rounding (at most 2 jiffies) does not matter there, and it
-/// arms no hrtimer (in this VM, arming and cancelling one costs about 2 µs per wait).
-pub const COARSE_WAIT_MIN: Duration = Duration::from_millis(20);
-
 /// How the event wait blocks on the listener.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum ListenerWait {
-    /// Below [`COARSE_WAIT_MIN`]: `Listener::try_wait` (consumes pending notifications, never
-    /// blocks), and when nothing was pending ppoll(2) on the listener's socket with the time
-    /// left (hrtimer precision); from [`COARSE_WAIT_MIN`] on: `Listener::timed_wait`. The
-    /// default (the transport's proposed wait).
+    /// ppoll(2) on the listener's socket with the time left (an hrtimer timeout), then
+    /// `Listener::try_wait` to consume the notifications when it became readable: the wait of
+    /// `rbfst_shared::transport` (the default).
     #[default]
     Poll,
-    /// try_wait + ppoll for every wait, however long (for measuring the cost of the hrtimer).
-    PollAlways,
     /// iceoryx2 0.10's `Listener::timed_wait` for every wait: a blocking `recvfrom` under
     /// `SO_RCVTIMEO`, which the kernel rounds up to whole jiffies (CONFIG_HZ=250: a 1 ms
     /// timeout returns after about 8 ms) and which blocks forever below 1 µs.
@@ -124,7 +116,7 @@ pub enum ListenerWait {
 
 /// Blocks until `listener`'s socket is readable or `timeout` passes: ppoll(2), whose timeout
 /// is an hrtimer (exact for SCHED_FIFO, the timer slack otherwise). Allocation-free.
-pub fn wait_readable(listener: &Listener<S>, timeout: Duration) -> Result<()> {
+pub fn wait_readable(listener: &Listener<S>, timeout: Duration) -> Result<bool> {
     // SAFETY: the descriptor stays open while `listener` lives; it is used at once, not kept.
     let fd = unsafe { listener.file_descriptor().native_handle() };
     let mut pfd = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
@@ -134,7 +126,7 @@ pub fn wait_readable(listener: &Listener<S>, timeout: Duration) -> Result<()> {
     if r < 0 {
         bail!("ppoll on the listener: {}", std::io::Error::last_os_error());
     }
-    Ok(())
+    Ok(r > 0)
 }
 
 /// One side of the ping-pong: a publisher + notifier out, a subscriber + listener in.
@@ -252,24 +244,16 @@ impl<Tx: ZeroCopySend + core::fmt::Debug + Copy, Rx: ZeroCopySend + core::fmt::D
             match wait {
                 WaitMode::Event => {
                     let left = Duration::from_nanos(until_ns - now);
-                    let precise = match self.listener_wait {
-                        ListenerWait::Poll => left < COARSE_WAIT_MIN,
-                        ListenerWait::PollAlways => true,
-                        ListenerWait::Timed => false,
-                    };
-                    let r = if precise {
-                        // Consume what is pending first (iceoryx2 suppresses the datagram of a
-                        // notify while the last one is unconsumed: blocking in ppoll without
-                        // this would miss it and sleep to the timeout); block only when
-                        // nothing was pending.
-                        match self.listener.try_wait(|_| {}) {
-                            Ok(0) => wait_readable(&self.listener, left),
-                            Ok(_) => Ok(()),
-                            Err(e) => Err(anyhow!("listener try_wait: {e:?}")),
-                        }
-                    } else {
+                    let r = match self.listener_wait {
+                        // The transport's wait: block until readable or the time is up, then
+                        // consume the notifications (a stale one just loops).
+                        ListenerWait::Poll => match wait_readable(&self.listener, left) {
+                            Ok(true) => self.listener.try_wait(|_| {}).map(|_| ()).map_err(|e| anyhow!("listener try_wait: {e:?}")),
+                            Ok(false) => Ok(()),
+                            Err(e) => Err(e),
+                        },
                         // iceoryx2's own: SO_RCVTIMEO in whole jiffies, and 0 µs blocks forever.
-                        self.listener.timed_wait(|_| {}, left.max(Duration::from_micros(1))).map(|_| ()).map_err(|e| anyhow!("listener timed_wait: {e:?}"))
+                        ListenerWait::Timed => self.listener.timed_wait(|_| {}, left.max(Duration::from_micros(1))).map(|_| ()).map_err(|e| anyhow!("listener timed_wait: {e:?}")),
                     };
                     if let Err(e) = r {
                         if rt::STOP.load(Ordering::Relaxed) {
