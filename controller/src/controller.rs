@@ -14,8 +14,11 @@
 //! `dt_max` skips the integration (a gap in the samples freezes the integrators: no wind-up).
 //! `sign(0) = 0`.
 
+use core::mem::MaybeUninit;
+use core::ptr::addr_of_mut;
+
 use crate::dynamics::{self, Workspace};
-use crate::rbf::{RbfNetwork, Weights};
+use crate::rbf::{RbfError, RbfNetwork, Weights, RBF_INPUTS};
 use crate::trajectory::Reference;
 use crate::{JointVec, Model, Real, NJ};
 
@@ -108,6 +111,39 @@ impl core::fmt::Display for ParamError {
 
 #[cfg(feature = "std")]
 impl std::error::Error for ParamError {}
+
+/// Why [`SlidingModeController::init_in_place`] refused its configuration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ConfigError {
+    /// A gain or limit (see [`ParamError`]).
+    Gains(ParamError),
+    /// The RBF centres or width (see [`RbfError`]).
+    Rbf(RbfError),
+}
+
+impl From<ParamError> for ConfigError {
+    fn from(e: ParamError) -> Self {
+        ConfigError::Gains(e)
+    }
+}
+
+impl From<RbfError> for ConfigError {
+    fn from(e: RbfError) -> Self {
+        ConfigError::Rbf(e)
+    }
+}
+
+impl core::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            ConfigError::Gains(e) => e.fmt(f),
+            ConfigError::Rbf(e) => e.fmt(f),
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for ConfigError {}
 
 /// Gains and limits of the controllers, as plain numbers (f64, validated by [`Gains::validate`]).
 #[derive(Clone, Debug, PartialEq)]
@@ -328,7 +364,10 @@ pub struct SlidingModeController<T: Real, const N: usize> {
     active: bool,
     weights: Weights<T, N>,
     v: JointVec<T>,
-    phi_prev: nalgebra::SVector<T, N>,
+    /// Phi of the last two steps: `phi[prev]` is the previous step's basis (the adaptive
+    /// law's), the other buffer receives this step's. Swapping the index replaces a copy.
+    phi: [nalgebra::SVector<T, N>; 2],
+    prev: usize,
     weight_norm: T,
     s_prev: JointVec<T>,
     t_prev: T,
@@ -341,34 +380,117 @@ fn jv<T: Real>(a: &[f64; NJ]) -> JointVec<T> {
 
 impl<T: Real, const N: usize> SlidingModeController<T, N> {
     /// Configure: validates the gains, takes the nominal model and the RBF centres/width.
-    /// Not on the real-time path (but allocation-free).
+    /// Not on the real-time path (but allocation-free). Returns the controller by value (it
+    /// holds the network and W: 76 B x N + 2.4 KB in f32); on a small stack use
+    /// [`SlidingModeController::init_in_place`].
     pub fn new(kind: ControllerKind, model: Model<T>, gains: &Gains, rbf: RbfNetwork<T, N>) -> Result<Self, ParamError> {
         gains.validate()?;
-        Ok(SlidingModeController {
-            kind,
-            model,
-            ws: Workspace::new(),
-            rbf,
-            lambda: jv(&gains.lambda),
-            alpha: jv(&gains.alpha),
-            beta: jv(&gains.beta),
-            smc_gain: jv(&gains.smc_gain),
-            gamma: T::c(gains.gamma),
-            w_max: T::c(gains.w_max),
-            v_clamp: T::c(gains.v_clamp),
-            dt_max: T::c(gains.dt_max_s),
-            torque_limits: jv(&gains.torque_limits_nm),
-            q_max: jv(&gains.q_max_rad),
-            qd_max: jv(&gains.qd_max_rad_s),
-            active: false,
-            weights: Weights::zeros(),
-            v: JointVec::zeros(),
-            phi_prev: nalgebra::SVector::zeros(),
-            weight_norm: T::zero(),
-            s_prev: JointVec::zeros(),
-            t_prev: T::zero(),
-            have_prev: false,
-        })
+        let mut slot = MaybeUninit::<Self>::uninit();
+        let p = slot.as_mut_ptr();
+        // SAFETY: `rbf` is written here, every other field by `write_fields`; no reference to
+        // the uninitialised slot is made before.
+        unsafe {
+            addr_of_mut!((*p).rbf).write(rbf);
+            Self::write_fields(p, kind, &model, gains);
+            Ok(slot.assume_init())
+        }
+    }
+
+    /// Configure in place: what [`SlidingModeController::new`] does, plus the validation and
+    /// construction of the RBF network from its centres and width, written directly into
+    /// `slot` (e.g. a `static` on a microcontroller), without a temporary copy of the
+    /// controller or the network on the stack. On `Err` the slot is left uninitialised.
+    /// Not on the real-time path (allocation-free).
+    pub fn init_in_place<'a>(
+        slot: &'a mut MaybeUninit<Self>,
+        kind: ControllerKind,
+        model: &Model<T>,
+        gains: &Gains,
+        centres: &[[T; RBF_INPUTS]; N],
+        width: T,
+    ) -> Result<&'a mut Self, ConfigError> {
+        gains.validate()?;
+        RbfNetwork::<T, N>::validate(centres, width)?;
+        let p = slot.as_mut_ptr();
+        // SAFETY: the network is built in its field (MaybeUninit<X> has the layout of X, and
+        // the field is not yet initialised), every other field by `write_fields`.
+        unsafe {
+            let rbf = &mut *(addr_of_mut!((*p).rbf) as *mut MaybeUninit<RbfNetwork<T, N>>);
+            RbfNetwork::init_in_place(rbf, centres, width)?;
+            Self::write_fields(p, kind, model, gains);
+            Ok(slot.assume_init_mut())
+        }
+    }
+
+    /// Writes every field but `rbf` of the controller at `p`, large arrays element by element
+    /// (no temporaries of their size).
+    ///
+    /// # Safety
+    /// `p` must be valid for writes of one `Self`.
+    unsafe fn write_fields(p: *mut Self, kind: ControllerKind, model: &Model<T>, gains: &Gains) {
+        // Keeps this list complete: a new field fails to compile here until it is written below.
+        #[allow(dead_code)]
+        fn all_fields<T: Real, const N: usize>(c: &SlidingModeController<T, N>) {
+            let SlidingModeController {
+                kind: _,
+                model: _,
+                ws: _,
+                rbf: _,
+                lambda: _,
+                alpha: _,
+                beta: _,
+                smc_gain: _,
+                gamma: _,
+                w_max: _,
+                v_clamp: _,
+                dt_max: _,
+                torque_limits: _,
+                q_max: _,
+                qd_max: _,
+                active: _,
+                weights: _,
+                v: _,
+                phi: _,
+                prev: _,
+                weight_norm: _,
+                s_prev: _,
+                t_prev: _,
+                have_prev: _,
+            } = c;
+        }
+        // SAFETY (all writes): fields of the valid-for-writes `*p`, through raw pointers.
+        unsafe {
+            addr_of_mut!((*p).kind).write(kind);
+            addr_of_mut!((*p).model).write(*model);
+            addr_of_mut!((*p).ws).write(Workspace::new());
+            addr_of_mut!((*p).lambda).write(jv(&gains.lambda));
+            addr_of_mut!((*p).alpha).write(jv(&gains.alpha));
+            addr_of_mut!((*p).beta).write(jv(&gains.beta));
+            addr_of_mut!((*p).smc_gain).write(jv(&gains.smc_gain));
+            addr_of_mut!((*p).gamma).write(T::c(gains.gamma));
+            addr_of_mut!((*p).w_max).write(T::c(gains.w_max));
+            addr_of_mut!((*p).v_clamp).write(T::c(gains.v_clamp));
+            addr_of_mut!((*p).dt_max).write(T::c(gains.dt_max_s));
+            addr_of_mut!((*p).torque_limits).write(jv(&gains.torque_limits_nm));
+            addr_of_mut!((*p).q_max).write(jv(&gains.q_max_rad));
+            addr_of_mut!((*p).qd_max).write(jv(&gains.qd_max_rad_s));
+            addr_of_mut!((*p).active).write(false);
+            // W (N x 6) and the two Phi buffers (2 x N), scalar by scalar.
+            let w = addr_of_mut!((*p).weights) as *mut T;
+            for i in 0..N * NJ {
+                w.add(i).write(T::zero());
+            }
+            let phi = addr_of_mut!((*p).phi) as *mut T;
+            for i in 0..2 * N {
+                phi.add(i).write(T::zero());
+            }
+            addr_of_mut!((*p).prev).write(0);
+            addr_of_mut!((*p).v).write(JointVec::zeros());
+            addr_of_mut!((*p).weight_norm).write(T::zero());
+            addr_of_mut!((*p).s_prev).write(JointVec::zeros());
+            addr_of_mut!((*p).t_prev).write(T::zero());
+            addr_of_mut!((*p).have_prev).write(false);
+        }
     }
 
     /// Which law this is.
@@ -395,29 +517,49 @@ impl<T: Real, const N: usize> SlidingModeController<T, N> {
         }
     }
 
-    /// Advances v and W by one Euler step with the previous step's s and Phi (eqs. 7, 8).
-    fn integrate(&mut self, dt: T) -> bool {
-        if self.kind.uses_super_twisting() {
-            super_twisting_integral(&mut self.v, &self.beta, &self.s_prev, dt, self.v_clamp);
-        }
-        if self.kind.uses_rbf() {
-            // W += dt Gamma Phi s^T, then back onto the ball (the discrete eq. 8).
-            self.weights.adapt(&self.phi_prev, &self.s_prev, self.gamma * dt);
-            let (projected, norm) = crate::rbf::project_weights_norm(&mut self.weights, self.w_max);
-            self.weight_norm = norm;
-            return projected;
-        }
-        false
+    /// This step's `W^T Phi(x)` (eq. 3), x = [q, qd]; when `gain_dt` is given, W is first
+    /// advanced by the Euler step of eq. (8) with the previous step's Phi and s and projected
+    /// back onto the ball, in one sweep over W with the output (the projection, rare, redoes
+    /// the output with the projected W). Returns `(W^T Phi, projected)`. Real-time safe.
+    #[inline]
+    fn rbf_term(&mut self, q: &JointVec<T>, qd: &JointVec<T>, gain_dt: Option<T>) -> (JointVec<T>, bool) {
+        let (prev, cur) = match &mut self.phi {
+            [a, b] if self.prev == 0 => (&*a, b),
+            [a, b] => (&*b, a),
+        };
+        self.rbf.activations_into(q, qd, cur);
+        let mut projected = false;
+        let f_hat = match gain_dt {
+            Some(g) => {
+                // W += dt Gamma Phi s^T, then back onto the ball (the discrete eq. 8).
+                let (f_hat, norm_sq) = self.weights.adapt_and_output(prev, &self.s_prev, g, cur);
+                let n = norm_sq.sqrt_();
+                if n.finite() && n <= self.w_max {
+                    self.weight_norm = n;
+                    f_hat
+                } else {
+                    let (_, n) = crate::rbf::project_weights_with_norm(&mut self.weights, n, self.w_max);
+                    self.weight_norm = n;
+                    projected = true;
+                    self.weights.output(cur)
+                }
+            }
+            None => self.weights.output(cur),
+        };
+        self.prev ^= 1;
+        (f_hat, projected)
     }
 }
 
 impl<T: Real, const N: usize> JointController<T> for SlidingModeController<T, N> {
     fn activate(&mut self, t: T, _state: &State<T>) {
         self.active = true;
-        self.weights = Weights::zeros();
+        self.weights.set_zero();
         self.weight_norm = T::zero();
         self.v = JointVec::zeros();
-        self.phi_prev = nalgebra::SVector::zeros();
+        for p in self.phi.iter_mut() {
+            p.fill(T::zero());
+        }
         self.s_prev = JointVec::zeros();
         self.t_prev = t;
         self.have_prev = false;
@@ -445,39 +587,40 @@ impl<T: Real, const N: usize> JointController<T> for SlidingModeController<T, N>
         let mut out_flags = 0;
         // Advance the integrators over [t_prev, t] (explicit Euler with the previous s, Phi).
         let dt = t - self.t_prev;
-        if self.have_prev && t.finite() && dt > T::zero() && dt <= self.dt_max {
-            if self.integrate(dt) {
-                out_flags |= flags::PROJECTED;
-            }
-        } else {
+        let integrate = self.have_prev && t.finite() && dt > T::zero() && dt <= self.dt_max;
+        if !integrate {
             out_flags |= flags::INTEGRATION_SKIPPED;
         }
         if t.finite() {
             self.t_prev = t;
         }
+        if integrate && self.kind.uses_super_twisting() {
+            super_twisting_integral(&mut self.v, &self.beta, &self.s_prev, dt, self.v_clamp);
+        }
 
         // eq. (4)
         let (s, e, ed) = sliding_surface(&self.lambda, state, r);
-        // Nominal M0, C0 qd + G0 of eq. (6).
-        let (m0, nle) = dynamics::mass_matrix_and_nle(&self.model, &mut self.ws, &state.q, &state.qd);
         // Robust term entering as M0 u.
         let u = match self.kind {
             ControllerKind::RbfStsmc | ControllerKind::Stsmc => super_twisting(&self.alpha, &s, &self.v),
             ControllerKind::Smc => JointVec::from_fn(|i, _| -self.smc_gain[i] * sign(s[i])),
             ControllerKind::Rbf => JointVec::zeros(),
         };
-        // RBF term W^T Phi(x), x = [q, qd].
-        let (phi, f_hat) = if self.kind.uses_rbf() {
-            let phi = self.rbf.activations(&state.q, &state.qd);
-            (phi, self.weights.output(&phi))
+        // RBF term W^T Phi(x), x = [q, qd], with W advanced by eq. (8) first.
+        let f_hat = if self.kind.uses_rbf() {
+            let (f_hat, projected) = self.rbf_term(&state.q, &state.qd, if integrate { Some(self.gamma * dt) } else { None });
+            if projected {
+                out_flags |= flags::PROJECTED;
+            }
+            f_hat
         } else {
-            (nalgebra::SVector::zeros(), JointVec::zeros())
+            JointVec::zeros()
         };
-        // eq. (6): tau = M0 (qdd_d - Lambda ed + u) + C0 qd + G0 - W^T Phi
+        // eq. (6): tau = M0 (qdd_d - Lambda ed + u) + C0 qd + G0 - W^T Phi, the nominal part as
+        // one inverse-dynamics pass: M0 a + C0 qd + G0 = RNEA(q, qd, a) (armature included).
         let acc = r.qdd - self.lambda.component_mul(&ed) + u;
-        let tau_raw = m0 * acc + nle - f_hat;
+        let tau_raw = dynamics::rnea(&self.model, &mut self.ws, &state.q, &state.qd, &acc) - f_hat;
 
-        self.phi_prev = phi;
         self.s_prev = s;
         self.have_prev = true;
 

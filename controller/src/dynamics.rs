@@ -24,11 +24,7 @@ pub struct Workspace<T: Real> {
     pub world_rot: [Mat3<T>; NJ],
     /// Origin of joint frame i in the world frame, m.
     pub world_pos: [Vec3<T>; NJ],
-    // RNEA scratch: spatial velocity (linear, angular), acceleration, force (linear, moment).
-    v: [Vec3<T>; NJ],
-    w: [Vec3<T>; NJ],
-    a: [Vec3<T>; NJ],
-    alpha: [Vec3<T>; NJ],
+    // RNEA scratch: body forces (linear, moment), joint frames.
     f: [Vec3<T>; NJ],
     n: [Vec3<T>; NJ],
     // CRBA scratch: composite mass, com and inertia about the com, in joint frames.
@@ -53,10 +49,6 @@ impl<T: Real> Workspace<T> {
             trans: [z3; NJ],
             world_rot: [i3; NJ],
             world_pos: [z3; NJ],
-            v: [z3; NJ],
-            w: [z3; NJ],
-            a: [z3; NJ],
-            alpha: [z3; NJ],
             f: [z3; NJ],
             n: [z3; NJ],
             cm: [T::zero(); NJ],
@@ -153,10 +145,6 @@ fn rnea_from_kinematics<T: Real>(
         let l = j.inertia * w + c.cross(&h);
         ws.f[i] = f_ia + w.cross(&h);
         ws.n[i] = n_ia + w.cross(&l) + v.cross(&h);
-        ws.v[i] = v;
-        ws.w[i] = w;
-        ws.a[i] = a;
-        ws.alpha[i] = alpha;
         v_p = v;
         w_p = w;
         a_p = a;
@@ -177,7 +165,9 @@ fn rnea_from_kinematics<T: Real>(
 }
 
 /// Inverse dynamics `tau = M(q) qdd + C(q, qd) qd + g(q)` (armature included), N m.
-/// Real-time safe.
+/// One pass, no M: this is how the controller evaluates `M0 a + C0 qd + G0` of eq. (6)
+/// (half the work of [`mass_matrix_and_nle`] followed by `M0 * a + nle`; equal to it to
+/// rounding, tested). Real-time safe.
 pub fn rnea<T: Real>(
     model: &Model<T>,
     ws: &mut Workspace<T>,

@@ -44,6 +44,6 @@ pub mod controller;
 pub mod rbf;
 pub mod trajectory;
 
-pub use controller::{ControllerKind, Gains, JointController, ParamError, SlidingModeController, State, Torque};
+pub use controller::{ConfigError, ControllerKind, Gains, JointController, ParamError, SlidingModeController, State, Torque};
 pub use rbf::{RbfNetwork, Weights};
 pub use trajectory::{Quintic, Reference, Sinusoid, Trajectory};

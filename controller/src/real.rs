@@ -25,7 +25,12 @@ pub trait Real: RealField + Copy + core::fmt::Debug + Default {
     /// nodes vectorise: Cody-Waite reduction `x = k ln2 + r`, |r| <= ln2/2, a Taylor
     /// polynomial (degree 13 in f64, 7 in f32: truncation below one ulp), and `2^k` built
     /// from the exponent bits. Arguments whose result would be subnormal give 0, and so does
-    /// NaN (the basis of a non-finite input is 0). Agrees with libm's `exp` to a few ulps (tested).
+    /// NaN (the basis of a non-finite input is 0); positive arguments give 1. Agrees with
+    /// libm's `exp` to a few ulps (tested).
+    ///
+    /// Two selects and no branch: an argument below ln(MIN_POSITIVE) (or NaN) is replaced by
+    /// one whose `k` is the exponent-field value 0 below the smallest normal, so that `2^k` is
+    /// built as +0.0 and the product is exactly 0 without a final select.
     fn exp_nonpositive(self) -> Self;
 }
 
@@ -80,12 +85,13 @@ impl Real for f64 {
         const LN2_HI: f64 = 6.931_471_803_691_238_2e-1;
         const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
         const LOG2E: f64 = core::f64::consts::LOG2_E;
-        // Below ln(MIN_POSITIVE) the result would be subnormal: flush to 0.
-        // NaN and +x map into the range by max/min (NaN -> -745 -> 0), no branches.
+        // Below ln(MIN_POSITIVE) the result would be subnormal: flush to 0. NaN fails the
+        // comparison and goes the same way. FLUSH rounds to k = -1023: 2^k is built as +0.0.
         const LN_MIN_POSITIVE: f64 = -708.396_418_532_264_1;
+        const FLUSH: f64 = -709.0;
         const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52: adding it rounds to an integer
-        let x = self.max(-745.0).min(0.0);
-        let xc = x.max(LN_MIN_POSITIVE);
+        let xc = if self >= LN_MIN_POSITIVE { self } else { FLUSH };
+        let xc = if xc < 0.0 { xc } else { 0.0 };
         let t = xc * LOG2E + MAGIC;
         let kf = t - MAGIC;
         let k = t.to_bits().wrapping_sub(MAGIC.to_bits()); // k in two's complement
@@ -106,12 +112,7 @@ impl Real for f64 {
         let b2 = a4 + a5 * r2;
         let p = (b0 + b1 * r4) + (b2 + a6 * r4) * r8;
         let scale = f64::from_bits(k.wrapping_add(1023) << 52);
-        let y = p * scale;
-        if x < LN_MIN_POSITIVE {
-            0.0
-        } else {
-            y
-        }
+        p * scale
     }
 }
 
@@ -134,7 +135,7 @@ impl Real for f32 {
     }
     #[inline(always)]
     fn sqrt_(self) -> Self {
-        libm::sqrtf(self)
+        sqrt_f32(self)
     }
     #[inline(always)]
     fn sin_cos_(self) -> (Self, Self) {
@@ -147,9 +148,9 @@ impl Real for f32 {
         const LOG2E: f32 = core::f32::consts::LOG2_E;
         const LN_MIN_POSITIVE: f32 = -87.336_54;
         const MAGIC: f32 = 12_582_912.0; // 1.5 * 2^23
-        let x = if self > -104.0 { self } else { -104.0 };
-        let x = if x < 0.0 { x } else { 0.0 };
-        let xc = if x > LN_MIN_POSITIVE { x } else { LN_MIN_POSITIVE };
+        const FLUSH: f32 = -88.0; // rounds to k = -127: 2^k is built as +0.0
+        let xc = if self >= LN_MIN_POSITIVE { self } else { FLUSH };
+        let xc = if xc < 0.0 { xc } else { 0.0 };
         let t = xc * LOG2E + MAGIC;
         let kf = t - MAGIC;
         let k = t.to_bits().wrapping_sub(MAGIC.to_bits());
@@ -158,12 +159,40 @@ impl Real for f32 {
         let r4 = r2 * r2;
         let p = ((c[0] + c[1] * r) + (c[2] + c[3] * r) * r2) + ((c[4] + c[5] * r) + (c[6] + c[7] * r) * r2) * r4;
         let scale = f32::from_bits(k.wrapping_add(127) << 23);
-        let y = p * scale;
-        if x < LN_MIN_POSITIVE {
-            0.0
-        } else {
-            y
-        }
+        p * scale
+    }
+}
+
+/// Square root, correctly rounded (IEEE 754), so the same bits on every target: the FPU's
+/// `vsqrt.f32` on an ARM hard-float target (libm's `sqrtf` is a software loop there), libm's
+/// `sqrtf` elsewhere (SSE `sqrtss` on x86-64).
+#[inline(always)]
+pub fn sqrt_f32(x: f32) -> f32 {
+    #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+    {
+        // Stable Rust offers no FPU register class for asm! on this target (the `sreg` class
+        // asks for the `vfp2` feature, which thumbv7em-none-eabihf does not name, rust-lang/rust
+        // #161826), so the value travels through core registers and s0 is restored.
+        let mut bits = x.to_bits();
+        // SAFETY: registers only; s0 is saved in a declared scratch register and restored, so
+        // no undeclared register changes; an eabihf target runs with the FPU enabled.
+        unsafe {
+            core::arch::asm!(
+                "vmov {save}, s0",
+                "vmov s0, {v}",
+                "vsqrt.f32 s0, s0",
+                "vmov {v}, s0",
+                "vmov s0, {save}",
+                v = inout(reg) bits,
+                save = out(reg) _,
+                options(pure, nomem, nostack, preserves_flags),
+            )
+        };
+        f32::from_bits(bits)
+    }
+    #[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+    {
+        libm::sqrtf(x)
     }
 }
 

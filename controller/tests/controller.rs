@@ -69,16 +69,16 @@ fn projection_keeps_weights_on_the_ball() {
             &(prop::collection::vec(-1.0f64..1.0, 8 * NJ), prop::collection::vec(-1.0f64..1.0, 8 * NJ), 0.5f64..1.5, 0.0f64..1e4),
             |(w0, y, radius, step)| {
                 // Start on, inside or outside the boundary; step along random (often outward) Y.
-                let mut w = Weights::<f64, 8>(nalgebra::SMatrix::from_column_slice(&w0));
+                let mut w = Weights::<f64, 8>::from_matrix(&nalgebra::SMatrix::from_column_slice(&w0));
                 let n = w.norm();
                 if n > 0.0 {
-                    w.0 *= radius * w_max / n;
+                    w.scale(radius * w_max / n);
                 }
                 project_weights(&mut w, w_max);
                 prop_assert!(w.norm() <= w_max);
                 let y = nalgebra::SMatrix::<f64, 8, NJ>::from_column_slice(&y);
-                let outward = (w.0.transpose() * y).trace() > 0.0;
-                w.0 += y * step;
+                let outward = (w.matrix().transpose() * y).trace() > 0.0;
+                w = Weights::from_matrix(&(w.matrix() + y * step));
                 let changed = project_weights(&mut w, w_max);
                 prop_assert!(w.norm() <= w_max, "||W|| = {} > W_max after an {} step", w.norm(), if outward { "outward" } else { "inward" });
                 if changed {
@@ -90,7 +90,9 @@ fn projection_keeps_weights_on_the_ball() {
         .unwrap();
     // Non-finite weights are reset, not propagated.
     let mut w = Weights::<f64, 2>::zeros();
-    w.0[(0, 0)] = f64::NAN;
+    let mut m = w.matrix();
+    m[(0, 0)] = f64::NAN;
+    w = Weights::from_matrix(&m);
     project_weights(&mut w, w_max);
     assert_eq!(w.norm(), 0.0);
 }
@@ -138,7 +140,7 @@ fn scalar_closed_loop_lyapunov_is_non_increasing() {
         let sj = JointVec::from([sv, 0.0, 0.0, 0.0, 0.0, 0.0]);
         // Semi-implicit (symplectic) Euler: the law first, then the plant with the new W.
         weights.adapt(&phi, &sj, gamma * dt);
-        w = weights.0[(0, 0)];
+        w = weights.get(0, 0);
         let f_hat = weights.output(&phi)[0];
         sv += dt * ((w_star - f_hat) / m - k * sv / m);
         let vn = v(sv, w);
@@ -305,6 +307,23 @@ fn fast_exp_matches_libm() {
     assert_eq!(f64::NAN.exp_nonpositive(), 0.0);
     assert_eq!(0.0f64.exp_nonpositive(), 1.0);
     assert_eq!(f64::NEG_INFINITY.exp_nonpositive(), 0.0);
+    assert_eq!(f32::NAN.exp_nonpositive(), 0.0);
+    assert_eq!(0.0f32.exp_nonpositive(), 1.0);
+    assert_eq!(f32::NEG_INFINITY.exp_nonpositive(), 0.0);
+    assert_eq!((3.5f64).exp_nonpositive(), 1.0);
+    assert_eq!((3.5f32).exp_nonpositive(), 1.0);
+    // Results that would be subnormal are +0.0 (bits 0), never a subnormal, on both sides of
+    // ln(MIN_POSITIVE); from it on they are normal.
+    for i in 0..20_000 {
+        let x = -700.0 - i as f64 * 0.0025; // -700 .. -750
+        let y = x.exp_nonpositive();
+        assert!(y == 0.0 && y.to_bits() == 0 || y >= f64::MIN_POSITIVE * (1.0 - 4.0 * f64::EPSILON), "exp({x}) = {y:e}");
+        assert_eq!(y == 0.0, x < -708.396_418_532_264_1, "exp({x}) = {y:e}");
+        let xf = -85.0 - i as f32 * 0.0005; // -85 .. -95
+        let yf = xf.exp_nonpositive();
+        assert!(yf == 0.0 && yf.to_bits() == 0 || yf >= f32::MIN_POSITIVE * (1.0 - 4.0 * f32::EPSILON), "exp({xf}) = {yf:e}");
+        assert_eq!(yf == 0.0, xf < -87.336_54, "exp({xf}) = {yf:e}");
+    }
 }
 
 /// The f32-only sin/cos (no software f64 on the MCU) stays within a few ulps of libm over
@@ -319,4 +338,233 @@ fn f32_sincos_matches_libm() {
         worst = worst.max((s as f64 - ls).abs()).max((c as f64 - lc).abs());
     }
     assert!(worst < 2.5e-7, "max abs error {worst:e}");
+}
+
+/// The four laws written directly from the equations (M0 by CRBA and nle by RNEA, Phi with
+/// libm's exp, W as an nalgebra matrix, the projection as a plain rescaling): the core's step
+/// (one RNEA pass with qdd = a, blocked basis, fused weight sweep) gives the same torques to
+/// rounding, with and without projections. The state is prescribed (no plant), so rounding
+/// differences cannot grow.
+#[test]
+fn step_matches_a_direct_implementation_of_the_equations() {
+    use nalgebra::{SMatrix, SVector};
+    use rbfst_controller::dynamics::{self, Workspace};
+    use rbfst_controller::{Quintic, Trajectory};
+    const M: usize = 13; // not a multiple of the basis block: the tail loop runs too
+    let model: Model<f64> = Model::ur10();
+    let net: RbfNetwork<f64, M> = centres();
+    let cs = net.centres();
+    let traj = Quintic::<f64>::paper();
+    let mut projections = 0;
+    for gains in [Gains::default(), Gains { gamma: 400.0, w_max: 2.0, ..Gains::default() }] {
+        let jv = |a: &[f64; NJ]| JointVec::from(*a);
+        let (lambda, alpha, beta) = (jv(&gains.lambda), jv(&gains.alpha), jv(&gains.beta));
+        for kind in ControllerKind::ALL {
+            let mut c = SlidingModeController::new(kind, model, &gains, net.clone()).unwrap();
+            let mut ws = Workspace::new();
+            let (mut w, mut v) = (SMatrix::<f64, M, NJ>::zeros(), JointVec::<f64>::zeros());
+            let (mut phi_prev, mut s_prev) = (SVector::<f64, M>::zeros(), JointVec::<f64>::zeros());
+            let mut t_prev = 0.0;
+            c.activate(0.0, &State { q: traj.sample(0.0).q, qd: JointVec::zeros() });
+            for k in 0..3000 {
+                let t = k as f64 * 1e-3;
+                let r = traj.sample(t);
+                let q = r.q + JointVec::from_fn(|i, _| 0.03 * (t * (1.0 + i as f64) + i as f64).sin());
+                let qd = r.qd + JointVec::from_fn(|i, _| 0.2 * (t * (2.0 + i as f64)).cos());
+                let out = c.step(t, &State { q, qd }, &r);
+                // eqs. (7), (8): Euler steps with the previous s and Phi, then the projection.
+                let dt = t - t_prev;
+                t_prev = t;
+                if k > 0 {
+                    if matches!(kind, ControllerKind::RbfStsmc | ControllerKind::Stsmc) {
+                        v = JointVec::from_fn(|i, _| (v[i] - beta[i] * sign(s_prev[i]) * dt).clamp(-gains.v_clamp, gains.v_clamp));
+                    }
+                    if matches!(kind, ControllerKind::RbfStsmc | ControllerKind::Rbf) {
+                        w += phi_prev * s_prev.transpose() * (gains.gamma * dt);
+                        let n = w.norm();
+                        if n > gains.w_max {
+                            w *= gains.w_max / n;
+                            projections += 1;
+                            assert_ne!(out.report.flags & flags::PROJECTED, 0);
+                        }
+                        assert!((out.report.weight_norm - w.norm()).abs() <= 1e-12 * (1.0 + w.norm()));
+                    }
+                }
+                // eq. (4), the robust term, eq. (3), eq. (6).
+                let (e, ed) = (q - r.q, qd - r.qd);
+                let s = ed + lambda.component_mul(&e);
+                let u = match kind {
+                    ControllerKind::RbfStsmc | ControllerKind::Stsmc => JointVec::from_fn(|i, _| -alpha[i] * s[i].abs().sqrt() * sign(s[i]) + v[i]),
+                    ControllerKind::Smc => JointVec::from_fn(|i, _| -gains.smc_gain[i] * sign(s[i])),
+                    ControllerKind::Rbf => JointVec::zeros(),
+                };
+                let x: [f64; 12] = core::array::from_fn(|i| if i < NJ { q[i] } else { qd[i - NJ] });
+                let phi = SVector::<f64, M>::from_fn(|j, _| {
+                    let d2: f64 = (0..12).map(|i| (x[i] - cs[j][i]).powi(2)).sum();
+                    libm::exp(-d2 / (2.0 * net.width() * net.width()))
+                });
+                let f_hat = if matches!(kind, ControllerKind::RbfStsmc | ControllerKind::Rbf) { w.tr_mul(&phi) } else { JointVec::zeros() };
+                let (m0, nle) = dynamics::mass_matrix_and_nle(&model, &mut ws, &q, &qd);
+                let tau = m0 * (r.qdd - lambda.component_mul(&ed) + u) + nle - f_hat;
+                let tau = JointVec::from_fn(|i, _| tau[i].clamp(-TORQUE_LIMITS_NM[i], TORQUE_LIMITS_NM[i]));
+                for i in 0..NJ {
+                    let tol = 1e-9 * (1.0 + tau[i].abs());
+                    assert!((out.tau[i] - tau[i]).abs() <= tol, "{kind:?} step {k}: tau[{i}] = {}, equations {}", out.tau[i], tau[i]);
+                }
+                phi_prev = phi;
+                s_prev = s;
+            }
+        }
+    }
+    assert!(projections > 100, "the second gain set projects ({projections} projections)");
+}
+
+/// The fused sweep over W (adapt + ||W||^2 + W^T Phi) gives bit for bit what the separate
+/// operations give, and agrees with nalgebra's to rounding; f64 and f32.
+#[test]
+fn fused_weight_sweep_equals_the_separate_operations() {
+    fn check<T: Real>(w0: &[f64], pp: &[f64], phi: &[f64], s: [f64; NJ], g: f64) -> Result<(), TestCaseError> {
+        const M: usize = 13;
+        let m = nalgebra::SMatrix::<T, M, NJ>::from_iterator(w0.iter().map(|&x| T::c(x)));
+        let pp = nalgebra::SVector::<T, M>::from_iterator(pp.iter().map(|&x| T::c(x)));
+        let phi = nalgebra::SVector::<T, M>::from_iterator(phi.iter().map(|&x| T::c(x)));
+        let s = JointVec::from(s.map(T::c));
+        let mut a = Weights::<T, M>::from_matrix(&m);
+        let mut b = a;
+        let (f, nsq) = a.adapt_and_output(&pp, &s, T::c(g), &phi);
+        b.adapt(&pp, &s, T::c(g));
+        prop_assert_eq!(a, b);
+        prop_assert_eq!(f, b.output(&phi));
+        prop_assert_eq!(nsq, b.norm_squared());
+        let eps = T::default_epsilon().to_f64() * 64.0;
+        let want = m + pp * s.transpose() * T::c(g);
+        prop_assert!((b.matrix() - want).abs().max().to_f64() <= eps * 4.0);
+        prop_assert!((want.tr_mul(&phi) - f).abs().max().to_f64() <= eps * 8.0);
+        prop_assert!((want.norm_squared() - nsq).abs().to_f64() <= eps * (1.0 + nsq.to_f64()));
+        Ok(())
+    }
+    runner(1000)
+        .run(
+            &(
+                prop::collection::vec(-1.0f64..1.0, 13 * NJ),
+                prop::collection::vec(0.0f64..1.0, 13),
+                prop::collection::vec(0.0f64..1.0, 13),
+                prop::array::uniform6(-1.0f64..1.0),
+                0.0f64..0.01,
+            ),
+            |(w0, pp, phi, s, g)| {
+                check::<f64>(&w0, &pp, &phi, s, g)?;
+                check::<f32>(&w0, &pp, &phi, s, g)
+            },
+        )
+        .unwrap();
+}
+
+/// The blocked basis (blocks of 8 nodes, then a tail) against the formula with libm's exp.
+#[test]
+fn basis_matches_the_formula() {
+    fn check<T: Real, const M: usize>() {
+        let net: RbfNetwork<T, M> = centres();
+        let cs = net.centres();
+        let b = net.width().to_f64();
+        for k in 0..50 {
+            let q = JointVec::from_fn(|i, _| T::c(((k * 5 + i * 3) % 13) as f64 * 0.15 - 0.9));
+            let qd = JointVec::from_fn(|i, _| T::c(((k * 7 + i) % 11) as f64 * 0.1 - 0.5));
+            let phi = net.activations(&q, &qd);
+            for j in 0..M {
+                let d2: f64 = (0..RBF_INPUTS).map(|i| ((if i < NJ { q[i] } else { qd[i - NJ] }).to_f64() - cs[j][i].to_f64()).powi(2)).sum();
+                let want = libm::exp(-d2 / (2.0 * b * b));
+                let tol = 16.0 * T::default_epsilon().to_f64() * want + 1e-300;
+                assert!((phi[j].to_f64() - want).abs() <= tol, "N = {M}, node {j}: {:e} vs {want:e}", phi[j].to_f64());
+            }
+        }
+    }
+    check::<f64, 13>();
+    check::<f64, 120>();
+    check::<f32, 13>();
+    check::<f32, 120>();
+    check::<f64, 3>();
+}
+
+/// The in-place constructor builds what `new` builds (every field: the Debug forms are equal)
+/// and refuses what `new` and `RbfNetwork::new` refuse, naming the field and value.
+#[test]
+fn init_in_place_builds_what_new_builds() {
+    use core::mem::MaybeUninit;
+    use rbfst_controller::{ConfigError, Quintic, Trajectory};
+    let model: Model<f32> = Model::<f64>::ur10().cast();
+    let raw: [[f32; RBF_INPUTS]; 120] = core::array::from_fn(|j| core::array::from_fn(|k| (((j * 7 + k * 3) % 11) as f32 - 5.0) * 0.2));
+    let net = RbfNetwork::new(raw, 1.5).unwrap();
+    let traj = Quintic::<f32>::paper();
+    for kind in ControllerKind::ALL {
+        let mut a = SlidingModeController::new(kind, model, &Gains::default(), net.clone()).unwrap();
+        let mut slot = MaybeUninit::uninit();
+        let b = SlidingModeController::init_in_place(&mut slot, kind, &model, &Gains::default(), &raw, net.width()).unwrap();
+        assert_eq!(format!("{a:?}"), format!("{b:?}"));
+        let st = State { q: traj.sample(0.0).q, qd: JointVec::zeros() };
+        a.activate(0.0, &st);
+        b.activate(0.0, &st);
+        for k in 0..200 {
+            let t = k as f32 * 1e-3;
+            let r = traj.sample(t);
+            let st = State { q: r.q.map(|x| x + 1e-3), qd: r.qd };
+            assert_eq!(a.step(t, &st, &r), b.step(t, &st, &r));
+        }
+    }
+    let mut slot = MaybeUninit::<SlidingModeController<f32, 120>>::uninit();
+    let g = Gains { w_max: -1.0, ..Gains::default() };
+    let e = SlidingModeController::init_in_place(&mut slot, ControllerKind::RbfStsmc, &model, &g, &net.centres(), net.width()).map(|_| ()).unwrap_err();
+    assert_eq!(e.to_string(), "w_max = -1: must be positive and finite");
+    assert!(matches!(e, ConfigError::Gains(_)));
+    let mut c = net.centres();
+    c[7][11] = f32::INFINITY;
+    let e = SlidingModeController::init_in_place(&mut slot, ControllerKind::RbfStsmc, &model, &Gains::default(), &c, 1.0).map(|_| ()).unwrap_err();
+    assert_eq!(e.to_string(), "rbf centres[7][11] = inf: must be finite");
+    let e = SlidingModeController::init_in_place(&mut slot, ControllerKind::RbfStsmc, &model, &Gains::default(), &net.centres(), 0.0).map(|_| ()).unwrap_err();
+    assert_eq!(e.to_string(), "rbf width b = 0: must be positive and finite");
+}
+
+/// The expanded exponent of the f32 basis (about the mean of the centres) against the direct
+/// formula in f64: clouds of centres of any spread (0.05 to 3 rad) anywhere in the UR10's
+/// range (|q| <= 2 pi), the width b = mean pairwise centre distance (SPEC §2), x anywhere in
+/// the cloud's box, and x at a centre (Phi = 1, the worst cancellation): Phi within 1e-6
+/// relative (plus 1e-30 absolute). A width 10 times narrower than the rule scales the error
+/// by 100 (|s| = 1 / (2 b^2)): within 5e-5 (the direct formula stays near 1e-6 wherever Phi is
+/// not negligible).
+#[test]
+fn f32_basis_rounding_over_the_state_range() {
+    const M: usize = 24;
+    let mut rng = TestRng::from_seed(RngAlgorithm::ChaCha, &[5; 32]);
+    for (narrow, bound) in [(1.0, 1e-6), (0.1, 5e-5)] {
+        let mut worst = 0.0f64;
+        for _ in 0..1000 {
+            let mut u = |m: f64| (rng.next_u32() as f64 / u32::MAX as f64 * 2.0 - 1.0) * m;
+            let spread = 0.05 + (u(1.0) + 1.0) * 1.5;
+            let centre: [f64; RBF_INPUTS] = core::array::from_fn(|k| u(if k < NJ { core::f64::consts::TAU - spread } else { 2.2 }));
+            let c: [[f32; RBF_INPUTS]; M] = core::array::from_fn(|_| core::array::from_fn(|k| (centre[k] + u(spread)) as f32));
+            let mut b = 0.0;
+            for i in 0..M {
+                for j in i + 1..M {
+                    b += (0..RBF_INPUTS).map(|k| (c[i][k] as f64 - c[j][k] as f64).powi(2)).sum::<f64>().sqrt();
+                }
+            }
+            let b = (b / (M * (M - 1) / 2) as f64 * narrow) as f32;
+            let net = RbfNetwork::<f32, M>::new(c, b).unwrap();
+            let x: [f64; RBF_INPUTS] = core::array::from_fn(|k| (centre[k] + u(spread)) as f32 as f64);
+            let bf = b as f64;
+            let mut check = |x: &[f64; RBF_INPUTS]| {
+                let (q, qd) = (JointVec::from_fn(|i, _| x[i] as f32), JointVec::from_fn(|i, _| x[NJ + i] as f32));
+                let phi = net.activations(&q, &qd);
+                for j in 0..M {
+                    let d2: f64 = (0..RBF_INPUTS).map(|k| (x[k] - c[j][k] as f64).powi(2)).sum();
+                    let want = (-d2 / (2.0 * bf * bf)).exp();
+                    worst = worst.max((phi[j] as f64 - want).abs() / (want + 1e-30));
+                }
+            };
+            check(&x);
+            check(&core::array::from_fn(|k| c[3][k] as f64));
+        }
+        assert!(worst <= bound, "width x {narrow}: worst relative error of Phi {worst:e} > {bound:e}");
+        eprintln!("width x {narrow}: worst relative error of the f32 basis {worst:e}");
+    }
 }
