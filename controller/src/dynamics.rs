@@ -127,15 +127,16 @@ fn rnea_from_kinematics<T: Real>(
     let mut alpha_p = Vec3::zeros();
     for i in 0..NJ {
         let j = &model.joints[i];
-        let rt = ws.rot[i].transpose();
+        // R^T x as R.tr_mul(x): no transposed copy of R.
+        let r = &ws.rot[i];
         let t = ws.trans[i];
         let sqd = j.axis * qd[i];
         // v_i = X_i v_{i-1} + S qd_i
-        let w = rt * w_p + sqd;
-        let v = rt * (v_p + w_p.cross(&t));
+        let w = r.tr_mul(&w_p) + sqd;
+        let v = r.tr_mul(&(v_p + w_p.cross(&t)));
         // a_i = X_i a_{i-1} + S qdd_i + v_i x S qd_i   (spatial acceleration)
-        let a = rt * (a_p + alpha_p.cross(&t)) + v.cross(&sqd);
-        let alpha = rt * alpha_p + j.axis * qdd[i] + w.cross(&sqd);
+        let a = r.tr_mul(&(a_p + alpha_p.cross(&t))) + v.cross(&sqd);
+        let alpha = r.tr_mul(&alpha_p) + j.axis * qdd[i] + w.cross(&sqd);
         // f_i = I_i a_i + v_i x* I_i v_i
         let m = j.mass;
         let c = j.com;

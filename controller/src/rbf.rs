@@ -184,16 +184,19 @@ impl<T: Real, const N: usize> RbfNetwork<T, N> {
                     a[l] += xk * c[j0 + l];
                 }
             }
-            for l in 0..LANES {
-                phi[j0 + l] = a[l].exp_nonpositive();
-            }
+            phi[j0..j0 + LANES].copy_from_slice(&a);
         }
         for j in blocks * LANES..N {
             let mut a = x_term + self.centre_terms[j];
             for k in 0..RBF_INPUTS {
                 a += xs[k] * self.centres_by_coord[k][j];
             }
-            phi[j] = a.exp_nonpositive();
+            phi[j] = a;
+        }
+        // The exponentials in their own loop over all nodes: it vectorises (x86) with the
+        // polynomial's constants held in registers.
+        for p in phi.iter_mut() {
+            *p = p.exp_nonpositive();
         }
     }
 }

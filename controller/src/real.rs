@@ -22,38 +22,47 @@ pub trait Real: RealField + Copy + core::fmt::Debug + Default {
     /// `(sin, cos)` in one call, through libm.
     fn sin_cos_(self) -> (Self, Self);
     /// `exp(x)` for `x <= 0` (the Gaussian basis), branch-free so that loops over the RBF
-    /// nodes vectorise: Cody-Waite reduction `x = k ln2 + r`, |r| <= ln2/2, a Taylor
-    /// polynomial (degree 13 in f64, 7 in f32: truncation below one ulp), and `2^k` built
-    /// from the exponent bits. Arguments whose result would be subnormal give 0, and so does
+    /// nodes vectorise: Cody-Waite reduction `x = k ln2 + r`, |r| <= ln2/2, a polynomial
+    /// fitted to exp on that interval (degree 11 in f64, 6 in f32: error far below one ulp),
+    /// and `2^k` built from the exponent bits. Arguments whose result would be subnormal give 0, and so does
     /// NaN (the basis of a non-finite input is 0); positive arguments give 1. Agrees with
     /// libm's `exp` to a few ulps (tested).
     ///
-    /// Two selects and no branch: an argument below ln(MIN_POSITIVE) (or NaN) is replaced by
+    /// No branch: an argument below ln(MIN_POSITIVE) (or NaN) is replaced by
     /// one whose `k` is the exponent-field value 0 below the smallest normal, so that `2^k` is
-    /// built as +0.0 and the product is exactly 0 without a final select.
+    /// built as +0.0 and the product is exactly 0 without a final select; a positive argument
+    /// is replaced by 0 (in f32 with an integer mask, cheaper than a select on the Cortex-M4F).
     fn exp_nonpositive(self) -> Self;
 }
 
-/// 1/i! for i = 0..=13.
-const EXP_TAYLOR_F64: [f64; 14] = [
+/// `exp(r) = 1 + r q(r)` on |r| <= ln2/2: the coefficients of p(r) = 1 + r q(r), degree 11,
+/// from a Chebyshev fit of `(e^r - 1) / r` (mpmath `chebyfit`, 50 digits; relative error of
+/// the fit 6e-18, below f64 rounding).
+const EXP_POLY_F64: [f64; 12] = [
     1.0,
     1.0,
-    0.5,
-    1.0 / 6.0,
-    1.0 / 24.0,
-    1.0 / 120.0,
-    1.0 / 720.0,
-    1.0 / 5_040.0,
-    1.0 / 40_320.0,
-    1.0 / 362_880.0,
-    1.0 / 3_628_800.0,
-    1.0 / 39_916_800.0,
-    1.0 / 479_001_600.0,
-    1.0 / 6_227_020_800.0,
+    0.500_000_000_000_000_561_692_459_3,
+    0.166_666_666_666_666_709_863_326_2,
+    0.041_666_666_666_573_142_610_602_33,
+    0.008_333_333_333_326_140_883_978_706,
+    0.001_388_888_893_248_859_818_134_173,
+    0.000_198_412_698_748_004_919_807_579_7,
+    0.000_024_801_504_346_997_687_255_393_51,
+    0.000_002_755_725_542_574_643_428_181_815,
+    0.000_000_276_263_572_414_472_228_551_535_6,
+    2.510_520_637_395_701_111_603_821e-8,
 ];
 
-/// 1/i! for i = 0..=7.
-const EXP_TAYLOR_F32: [f32; 8] = [1.0, 1.0, 0.5, 1.0 / 6.0, 1.0 / 24.0, 1.0 / 120.0, 1.0 / 720.0, 1.0 / 5_040.0];
+/// `q(r)` of `exp(r) = 1 + r q(r)` on |r| <= ln2/2, degree 5, from a Chebyshev fit of
+/// `(e^r - 1) / r` (relative error of the fit 4e-9, a fifteenth of an f32 ulp).
+const EXP_Q_F32: [f32; 6] = [
+    1.000_000_010_771_570_1,
+    0.500_000_001_345_772_7,
+    0.166_665_052_604_081_2,
+    0.041_666_465_006_040_05,
+    0.008_369_148_490_856_347,
+    0.001_393_364_103_198_670_1,
+];
 
 impl Real for f64 {
     #[inline(always)]
@@ -91,26 +100,27 @@ impl Real for f64 {
         const FLUSH: f64 = -709.0;
         const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52: adding it rounds to an integer
         let xc = if self >= LN_MIN_POSITIVE { self } else { FLUSH };
+        // Positive arguments give 0 (exp = 1). (A compare-and-mask on x86: SSE2 has no 64-bit
+        // arithmetic shift for the f32 version's integer mask.)
         let xc = if xc < 0.0 { xc } else { 0.0 };
         let t = xc * LOG2E + MAGIC;
         let kf = t - MAGIC;
         let k = t.to_bits().wrapping_sub(MAGIC.to_bits()); // k in two's complement
         let r = (xc - kf * LN2_HI) - kf * LN2_LO;
-        // 1 + r + r^2/2! + ... + r^13/13! by Estrin's scheme (short dependency chains).
-        let (r2, c) = (r * r, &EXP_TAYLOR_F64);
+        // p(r) of degree 11 by Estrin's scheme (short dependency chains for the vector units).
+        let (r2, c) = (r * r, &EXP_POLY_F64);
         let r4 = r2 * r2;
         let r8 = r4 * r4;
-        let a0 = c[0] + c[1] * r;
+        let a0 = c[0] + r; // c[1] = 1
         let a1 = c[2] + c[3] * r;
         let a2 = c[4] + c[5] * r;
         let a3 = c[6] + c[7] * r;
         let a4 = c[8] + c[9] * r;
         let a5 = c[10] + c[11] * r;
-        let a6 = c[12] + c[13] * r;
         let b0 = a0 + a1 * r2;
         let b1 = a2 + a3 * r2;
         let b2 = a4 + a5 * r2;
-        let p = (b0 + b1 * r4) + (b2 + a6 * r4) * r8;
+        let p = (b0 + b1 * r4) + b2 * r8;
         let scale = f64::from_bits(k.wrapping_add(1023) << 52);
         p * scale
     }
@@ -150,14 +160,17 @@ impl Real for f32 {
         const MAGIC: f32 = 12_582_912.0; // 1.5 * 2^23
         const FLUSH: f32 = -88.0; // rounds to k = -127: 2^k is built as +0.0
         let xc = if self >= LN_MIN_POSITIVE { self } else { FLUSH };
-        let xc = if xc < 0.0 { xc } else { 0.0 };
+        // Positive arguments give +0 (exp = 1): the sign bit, spread over the word, masks it
+        // (an integer AND instead of a compare-and-select: cheaper on the Cortex-M4F).
+        let b = xc.to_bits();
+        let xc = f32::from_bits(b & ((b as i32 >> 31) as u32));
         let t = xc * LOG2E + MAGIC;
         let kf = t - MAGIC;
         let k = t.to_bits().wrapping_sub(MAGIC.to_bits());
         let r = (xc - kf * LN2_HI) - kf * LN2_LO;
-        let (r2, c) = (r * r, &EXP_TAYLOR_F32);
-        let r4 = r2 * r2;
-        let p = ((c[0] + c[1] * r) + (c[2] + c[3] * r) * r2) + ((c[4] + c[5] * r) + (c[6] + c[7] * r) * r2) * r4;
+        // p(r) = 1 + r q(r) by Horner: 12 operations, the fewest for an in-order FPU.
+        let c = &EXP_Q_F32;
+        let p = 1.0 + r * (c[0] + r * (c[1] + r * (c[2] + r * (c[3] + r * (c[4] + r * c[5])))));
         let scale = f32::from_bits(k.wrapping_add(127) << 23);
         p * scale
     }

@@ -302,6 +302,7 @@ fn fast_exp_matches_libm() {
             worst32 = worst32.max(((c - d) / d).abs());
         }
     }
+    eprintln!("exp_nonpositive: worst relative error f64 {:.2} eps, f32 {:.2} eps", worst64 / f64::EPSILON, worst32 / f32::EPSILON);
     assert!(worst64 < 4.0 * f64::EPSILON, "f64 relative error {worst64:e}");
     assert!(worst32 < 4.0 * f32::EPSILON, "f32 relative error {worst32:e}");
     assert_eq!(f64::NAN.exp_nonpositive(), 0.0);
