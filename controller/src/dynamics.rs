@@ -24,7 +24,7 @@ pub struct Workspace<T: Real> {
     pub world_rot: [Mat3<T>; NJ],
     /// Origin of joint frame i in the world frame, m.
     pub world_pos: [Vec3<T>; NJ],
-    // RNEA scratch: body forces (linear, moment), joint frames.
+    // RNEA scratch: body forces (linear, moment), in the joint frames.
     f: [Vec3<T>; NJ],
     n: [Vec3<T>; NJ],
     // CRBA scratch: composite mass, com and inertia about the com, in joint frames.
@@ -127,16 +127,15 @@ fn rnea_from_kinematics<T: Real>(
     let mut alpha_p = Vec3::zeros();
     for i in 0..NJ {
         let j = &model.joints[i];
-        // R^T x as R.tr_mul(x): no transposed copy of R.
-        let r = &ws.rot[i];
+        let rt = ws.rot[i].transpose();
         let t = ws.trans[i];
         let sqd = j.axis * qd[i];
         // v_i = X_i v_{i-1} + S qd_i
-        let w = r.tr_mul(&w_p) + sqd;
-        let v = r.tr_mul(&(v_p + w_p.cross(&t)));
+        let w = rt * w_p + sqd;
+        let v = rt * (v_p + w_p.cross(&t));
         // a_i = X_i a_{i-1} + S qdd_i + v_i x S qd_i   (spatial acceleration)
-        let a = r.tr_mul(&(a_p + alpha_p.cross(&t))) + v.cross(&sqd);
-        let alpha = r.tr_mul(&alpha_p) + j.axis * qdd[i] + w.cross(&sqd);
+        let a = rt * (a_p + alpha_p.cross(&t)) + v.cross(&sqd);
+        let alpha = rt * alpha_p + j.axis * qdd[i] + w.cross(&sqd);
         // f_i = I_i a_i + v_i x* I_i v_i
         let m = j.mass;
         let c = j.com;

@@ -6,7 +6,8 @@
 //! Cortex-M4F without SIMD) and with one summation order each, so that every target computes
 //! the same bits:
 //! - the basis works on blocks of [`LANES`] nodes: the exponents of a block are accumulated in
-//!   registers (vectorised across the block's nodes on x86), then its exponentials are taken.
+//!   registers (vectorised across the block's nodes on x86), then all N exponentials are
+//!   taken in one loop.
 //!   The exponent is expanded about the mean m of the centres (y = x - m, d_j = c_j - m):
 //!   `-||x - c_j||^2 / (2 b^2) = s ||y||^2 + s ||d_j||^2 + sum_k (-2 s y_k) d_jk` with
 //!   `s = -1 / (2 b^2)`; `s ||d_j||^2` is computed once, so a node costs one multiply-add per
@@ -27,9 +28,11 @@ use nalgebra::SVector;
 /// Inputs of the network: x = [q, qd].
 pub const RBF_INPUTS: usize = 2 * NJ;
 
-/// Nodes per block in the basis loop: 8 squared distances stay in registers (4 SSE2
-/// registers in f64, 2 in f32; 8 of the Cortex-M4F's 32 single-precision registers).
-pub const LANES: usize = 8;
+/// Nodes per block in the basis loop: the block's 12 exponents stay in registers (6 SSE2
+/// registers in f64, 3 in f32; 12 of the Cortex-M4F's 32 single-precision registers), so each
+/// input coordinate is loaded once per block. 12 measured best of 8 and 12 on the M4F
+/// (N = 120: 10 blocks, no tail), equal on x86.
+pub const LANES: usize = 12;
 
 /// Centres and width of the Gaussian basis (computed offline on the std side, k-means).
 #[derive(Clone, Debug, PartialEq)]
