@@ -18,7 +18,7 @@
 //! - W is stored node-major (row j of W, the node's 6 weights, contiguous), and one sweep over
 //!   it does the Euler step of the adaptive law, accumulates ||W||_F^2 and computes W^T Phi
 //!   ([`Weights::adapt_and_output`]). Sums over nodes run in node order, one accumulator per
-//!   joint; the six joint sums of ||W||_F^2 are combined as `((a0 + a1) + (a2 + a3)) + (a4 + a5)`.
+//!   joint; the six joint sums of ||W||_F^2 are combined as `((a0 + a2) + a4) + ((a1 + a3) + a5)`.
 
 use crate::{JointVec, Real, NJ};
 use core::mem::MaybeUninit;
@@ -221,11 +221,11 @@ pub struct Weights<T: Real, const N: usize> {
     rows: [[T; NJ]; N],
 }
 
-/// `((a0 + a1) + (a2 + a3)) + (a4 + a5)`: the one order in which the six joint sums of
-/// ||W||_F^2 are combined.
+/// `((a0 + a2) + a4) + ((a1 + a3) + a5)`: the one order in which the six joint sums of
+/// ||W||_F^2 are combined (on x86 two vertical adds of the joint pairs, then one horizontal).
 #[inline(always)]
 fn sum_joints<T: Real>(a: &[T; NJ]) -> T {
-    ((a[0] + a[1]) + (a[2] + a[3])) + (a[4] + a[5])
+    ((a[0] + a[2]) + a[4]) + ((a[1] + a[3]) + a[5])
 }
 
 impl<T: Real, const N: usize> Weights<T, N> {
