@@ -157,7 +157,7 @@ fn natural_spline_second_derivatives(t: &[f64], q: &[[f64; NJ]]) -> Vec<[f64; NJ
 impl Trajectory<f64> for TableTrajectory {
     fn sample(&self, t: f64) -> Reference<f64> {
         let n = self.t.len();
-        if !(t > self.t[0]) {
+        if !matches!(t.partial_cmp(&self.t[0]), Some(core::cmp::Ordering::Greater)) {
             return Reference::at_rest(JointVec::from(self.q[0]));
         }
         if t >= self.t[n - 1] {

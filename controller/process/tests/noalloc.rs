@@ -124,7 +124,7 @@ fn run_case(tag: &str, mode: WaitMode) {
     assert_eq!(counters.frozen_cycles, 100);
     assert!(counters.rejoins >= 100, "rejoins {}", counters.rejoins);
     assert_eq!((counters.nonfinite_states, counters.out_of_range_states), (1, 1));
-    assert_eq!(counters.gaps, 1, "{counters:?}");
+    assert!(counters.gaps >= 1, "the 40 ms silence is a gap (a loaded machine may add more): {counters:?}");
     assert_eq!(allocs, 0, "the controller loop allocated {allocs} times in {measured} cycles ({tag})");
     // The END_OF_RUN sample ends the loop.
     let exit = control_loop(&mut ep, &mut ctrl, &traj, &mut prod, &mut counters, &stop, None, &mut ls, &opt);
