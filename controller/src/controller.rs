@@ -475,7 +475,9 @@ impl<T: Real, const N: usize> SlidingModeController<T, N> {
             addr_of_mut!((*p).q_max).write(jv(&gains.q_max_rad));
             addr_of_mut!((*p).qd_max).write(jv(&gains.qd_max_rad_s));
             addr_of_mut!((*p).active).write(false);
-            // W (N x 6) and the two Phi buffers (2 x N), scalar by scalar.
+            // W (N x 6) and the two Phi buffers (2 x N), scalar by scalar: `Weights` is
+            // repr(transparent) over [[T; 6]; N]; an SVector is nalgebra's repr(C) Matrix over
+            // its repr(transparent) ArrayStorage [[T; N]; 1], so [SVector; 2] is 2 N scalars.
             let w = addr_of_mut!((*p).weights) as *mut T;
             for i in 0..N * NJ {
                 w.add(i).write(T::zero());

@@ -215,8 +215,10 @@ fn squared_norm<T: Real>(v: &[T; RBF_INPUTS]) -> T {
 }
 
 /// The weight matrix W (N x 6), stored node-major: row j (node j's weights on the six
-/// joints) is contiguous.
+/// joints) is contiguous. `repr(transparent)`: the layout is that of `[[T; 6]; N]` (the
+/// in-place constructor writes it scalar by scalar).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(transparent)]
 pub struct Weights<T: Real, const N: usize> {
     rows: [[T; NJ]; N],
 }
