@@ -381,7 +381,7 @@ fn jv<T: Real>(a: &[f64; NJ]) -> JointVec<T> {
 impl<T: Real, const N: usize> SlidingModeController<T, N> {
     /// Configure: validates the gains, takes the nominal model and the RBF centres/width.
     /// Not on the real-time path (but allocation-free). Returns the controller by value (it
-    /// holds the network and W: 76 B x N + 2.4 KB in f32); on a small stack use
+    /// holds the network, W and two Phi: 84 B x N + 2.1 KB in f32); on a small stack use
     /// [`SlidingModeController::init_in_place`].
     pub fn new(kind: ControllerKind, model: Model<T>, gains: &Gains, rbf: RbfNetwork<T, N>) -> Result<Self, ParamError> {
         gains.validate()?;
