@@ -381,7 +381,7 @@ fn jv<T: Real>(a: &[f64; NJ]) -> JointVec<T> {
 impl<T: Real, const N: usize> SlidingModeController<T, N> {
     /// Configure: validates the gains, takes the nominal model and the RBF centres/width.
     /// Not on the real-time path (but allocation-free). Returns the controller by value (it
-    /// holds the network and W: 76 B x N + 2.4 KB in f32); on a small stack use
+    /// holds the network, W and two Phi: 84 B x N + 2.1 KB in f32); on a small stack use
     /// [`SlidingModeController::init_in_place`].
     pub fn new(kind: ControllerKind, model: Model<T>, gains: &Gains, rbf: RbfNetwork<T, N>) -> Result<Self, ParamError> {
         gains.validate()?;
@@ -475,7 +475,9 @@ impl<T: Real, const N: usize> SlidingModeController<T, N> {
             addr_of_mut!((*p).q_max).write(jv(&gains.q_max_rad));
             addr_of_mut!((*p).qd_max).write(jv(&gains.qd_max_rad_s));
             addr_of_mut!((*p).active).write(false);
-            // W (N x 6) and the two Phi buffers (2 x N), scalar by scalar.
+            // W (N x 6) and the two Phi buffers (2 x N), scalar by scalar: `Weights` is
+            // repr(transparent) over [[T; 6]; N]; an SVector is nalgebra's repr(C) Matrix over
+            // its repr(transparent) ArrayStorage [[T; N]; 1], so [SVector; 2] is 2 N scalars.
             let w = addr_of_mut!((*p).weights) as *mut T;
             for i in 0..N * NJ {
                 w.add(i).write(T::zero());
