@@ -6,6 +6,7 @@
 //! const generics.
 #![cfg_attr(not(feature = "std"), no_std)]
 
+pub mod aba;
 pub mod dynamics;
 pub mod model;
 pub mod real;

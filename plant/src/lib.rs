@@ -1,11 +1,15 @@
 //! The "true" UR10 that the controller does not know exactly (SPEC §1): the nominal model
 //! with perturbed masses, centres of mass and inertias, the paper's joint friction (typo
-//! fixed), a sinusoidal disturbance, torque saturation, and an RK4 integrator with substeps.
+//! fixed), a sinusoidal disturbance, torque saturation, and a Runge-Kutta integrator
+//! (RK3, one step per ms, by default; RK4 with 4 substeps per ms as the reference;
+//! docs/integration.md).
 //!
-//! Equation (1) of the paper: `M(q) qdd + C(q, qd) qd + G(q) + tau_f(qd) = tau + tau_d`.
+//! Equation (1) of the paper: `M(q) qdd + C(q, qd) qd + G(q) + tau_f(qd) = tau + tau_d`,
+//! solved for `qdd` by the articulated-body algorithm ([`rbfst_controller::aba`]).
 
-use rbfst_controller::{dynamics, JointVec, Model, Vec3, Workspace, NJ};
-pub use rbfst_shared::plant_config::{Friction, Perturbation, PlantConfig};
+use rbfst_controller::aba::{self, AbaModel, AbaWorkspace};
+use rbfst_controller::{JointVec, Model, Vec3, NJ};
+pub use rbfst_shared::plant_config::{Friction, Integrator, Perturbation, PlantConfig};
 
 /// The nominal model with a perturbation applied (armature unchanged).
 pub fn perturbed_model(nominal: &Model<f64>, p: &Perturbation) -> Model<f64> {
@@ -33,7 +37,8 @@ pub struct StepReport {
 #[derive(Clone, Debug)]
 pub struct Plant {
     model: Model<f64>,
-    ws: Workspace<f64>,
+    aba: AbaModel<f64>,
+    ws: AbaWorkspace<f64>,
     cfg: PlantConfig,
     /// Joint positions, rad.
     pub q: JointVec<f64>,
@@ -46,7 +51,7 @@ impl Plant {
     pub fn new(cfg: PlantConfig, q0: JointVec<f64>) -> Self {
         let nominal = Model::from_data(&rbfst_controller::ur10_data::UR10, cfg.armature_kgm2);
         let model = perturbed_model(&nominal, &cfg.perturbation);
-        Plant { model, ws: Workspace::new(), cfg, q: q0, qd: JointVec::zeros() }
+        Plant { aba: AbaModel::new(&model), model, ws: AbaWorkspace::new(), cfg, q: q0, qd: JointVec::zeros() }
     }
 
     /// The plant's (perturbed) model.
@@ -79,10 +84,12 @@ impl Plant {
         (out, sat)
     }
 
-    /// Joint accelerations of eq. (1) at (t, q, qd) under the applied torque, rad/s^2.
+    /// Joint accelerations of eq. (1) at (t, q, qd) under the applied torque, rad/s^2, by
+    /// the articulated-body algorithm; `None` when the result is not finite. Real-time safe.
     pub fn acceleration(&mut self, t: f64, q: &JointVec<f64>, qd: &JointVec<f64>, applied: &JointVec<f64>) -> Option<JointVec<f64>> {
         let rhs = applied + self.disturbance(t) - self.cfg.friction.torque(qd);
-        dynamics::forward_dynamics(&self.model, &mut self.ws, q, qd, &rhs)
+        let qdd = aba::aba(&self.aba, &mut self.ws, q, qd, &rhs);
+        qdd.iter().all(|x| x.is_finite()).then_some(qdd)
     }
 
     /// The safe state's torque: zero command plus joint damping `-D qd`, N m.
@@ -91,13 +98,45 @@ impl Plant {
     }
 
     /// Advances the state from `t0` over `dt` (s) with the commanded torque held constant
-    /// (zero-order hold), by `substeps` classical RK4 steps.
+    /// (zero-order hold), by `substeps` steps of the configured integrator. The state
+    /// depends on (state, torque, t0, dt) alone: no history is carried between calls.
+    /// Real-time safe.
     pub fn step(&mut self, tau_cmd: &JointVec<f64>, t0: f64, dt: f64) -> StepReport {
         self.step_with(tau_cmd, t0, dt, self.cfg.substeps.max(1))
     }
 
     /// [`Plant::step`] with an explicit number of substeps (convergence tests).
     pub fn step_with(&mut self, tau_cmd: &JointVec<f64>, t0: f64, dt: f64, substeps: u32) -> StepReport {
+        let substeps = substeps.max(1);
+        match self.cfg.integrator {
+            Integrator::Rk3 => self.step_rk3(tau_cmd, t0, dt, substeps),
+            Integrator::Rk4 => self.step_rk4(tau_cmd, t0, dt, substeps),
+        }
+    }
+
+    /// `substeps` steps of Kutta's third-order method (Kutta 1901; Hairer, Norsett & Wanner,
+    /// *Solving ODEs I*, Table II.1.1): with `y = (q, qd)`, `k1 = f(t, y)`,
+    /// `k2 = f(t + h/2, y + h/2 k1)`, `k3 = f(t + h, y - h k1 + 2h k2)`,
+    /// `y+ = y + h/6 (k1 + 4 k2 + k3)`.
+    fn step_rk3(&mut self, tau_cmd: &JointVec<f64>, t0: f64, dt: f64, substeps: u32) -> StepReport {
+        let (applied, saturated) = self.saturate(tau_cmd);
+        let h = dt / substeps as f64;
+        let (mut q, mut qd) = (self.q, self.qd);
+        for k in 0..substeps {
+            let t = t0 + k as f64 * h;
+            let Some(k1a) = self.acceleration(t, &q, &qd, &applied) else { return self.diverged(applied, saturated) };
+            let (q2, qd2) = (q + qd * (h / 2.0), qd + k1a * (h / 2.0));
+            let Some(k2a) = self.acceleration(t + h / 2.0, &q2, &qd2, &applied) else { return self.diverged(applied, saturated) };
+            let (q3, qd3) = (q + (qd2 * 2.0 - qd) * h, qd + (k2a * 2.0 - k1a) * h);
+            let Some(k3a) = self.acceleration(t + h, &q3, &qd3, &applied) else { return self.diverged(applied, saturated) };
+            q += (qd + qd2 * 4.0 + qd3) * (h / 6.0);
+            qd += (k1a + k2a * 4.0 + k3a) * (h / 6.0);
+        }
+        self.accept(q, qd, applied, saturated)
+    }
+
+    /// `substeps` classical RK4 steps.
+    fn step_rk4(&mut self, tau_cmd: &JointVec<f64>, t0: f64, dt: f64, substeps: u32) -> StepReport {
         let (applied, saturated) = self.saturate(tau_cmd);
         let h = dt / substeps as f64;
         let (mut q, mut qd) = (self.q, self.qd);
@@ -113,6 +152,11 @@ impl Plant {
             q += (qd + qd2 * 2.0 + qd3 * 2.0 + qd4) * (h / 6.0);
             qd += (k1a + k2a * 2.0 + k3a * 2.0 + k4a) * (h / 6.0);
         }
+        self.accept(q, qd, applied, saturated)
+    }
+
+    /// Takes the new state if it is finite; otherwise keeps the old one and reports divergence.
+    fn accept(&mut self, q: JointVec<f64>, qd: JointVec<f64>, applied: JointVec<f64>, saturated: [bool; NJ]) -> StepReport {
         if q.iter().chain(qd.iter()).all(|x| x.is_finite()) {
             self.q = q;
             self.qd = qd;

@@ -81,6 +81,45 @@ impl Default for Friction {
     }
 }
 
+/// How the plant integrates its ODE over one control period (SPEC §1; docs/integration.md).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Integrator {
+    /// Kutta's third-order Runge-Kutta method: three dynamics evaluations per step, one step
+    /// per 1 ms control period. The default.
+    #[default]
+    Rk3,
+    /// Classical fourth-order Runge-Kutta: four evaluations per step, four steps per 1 ms
+    /// control period. The reference.
+    Rk4,
+}
+
+impl Integrator {
+    /// The CLI name: `rk3`, `rk4`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Integrator::Rk3 => "rk3",
+            Integrator::Rk4 => "rk4",
+        }
+    }
+    /// Parses a CLI name.
+    pub fn from_name(s: &str) -> Option<Self> {
+        match s {
+            "rk3" => Some(Integrator::Rk3),
+            "rk4" => Some(Integrator::Rk4),
+            _ => None,
+        }
+    }
+    /// Steps per 1 ms control period that the scheme is validated with (docs/integration.md):
+    /// 1 for RK3, 4 for RK4.
+    pub fn default_substeps(self) -> u32 {
+        match self {
+            Integrator::Rk3 => 1,
+            Integrator::Rk4 => 4,
+        }
+    }
+}
+
 /// Everything the plant needs besides the nominal model.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -95,12 +134,24 @@ pub struct PlantConfig {
     pub disturbance_frequency_hz: f64,
     /// Saturation of every applied torque, N m.
     pub torque_limits_nm: [f64; NJ],
-    /// RK4 substeps per control period (SPEC §1: about 4 per ms with the armature).
+    /// Integration scheme.
+    pub integrator: Integrator,
+    /// Integrator steps per control period (`integrator.default_substeps()` by default:
+    /// 1 for RK3, 4 for RK4; docs/integration.md).
     pub substeps: u32,
     /// Joint damping of the safe state, N m s/rad.
     pub safe_damping_nms: [f64; NJ],
     /// Armature of every joint, kg m^2 (the same as the nominal model's by default).
     pub armature_kgm2: [f64; NJ],
+}
+
+impl PlantConfig {
+    /// This configuration with another integrator, at that integrator's validated step count.
+    pub fn with_integrator(mut self, integrator: Integrator) -> Self {
+        self.integrator = integrator;
+        self.substeps = integrator.default_substeps();
+        self
+    }
 }
 
 impl Default for PlantConfig {
@@ -111,7 +162,8 @@ impl Default for PlantConfig {
             disturbance_amplitude_nm: 0.5,
             disturbance_frequency_hz: 1.0,
             torque_limits_nm: TORQUE_LIMITS_NM,
-            substeps: 4,
+            integrator: Integrator::Rk3,
+            substeps: Integrator::Rk3.default_substeps(),
             safe_damping_nms: [50.0, 50.0, 30.0, 10.0, 10.0, 10.0],
             armature_kgm2: [rbfst_controller::DEFAULT_ARMATURE_KGM2; NJ],
         }

@@ -1,10 +1,30 @@
-//! Criterion bench of the whole 10 s experiment in one process (plant RK4 x 4 substeps +
-//! RBF-STSMC at 1 kHz, metrics), k-means excluded (it runs once at configure).
+//! Criterion benches of the whole 10 s experiment in one process (issue 3, point 7: target
+//! < 20 ms) and of its two shares:
+//!
+//! - `experiment_10s_rbf_stsmc`: the default (plant RK3, one step per ms, + RBF-STSMC at 1 kHz
+//!   + metrics), k-means excluded (it runs once at configure);
+//! - `experiment_10s_rbf_stsmc_rk4x4`: the same with the reference integrator (RK4, 4 steps
+//!   per ms: the default before docs/integration.md);
+//! - `plant_10s_rk3` / `plant_10s_rk4x4`: the plant alone, 10 000 steps of 1 ms under a fixed
+//!   torque (gravity compensation of the nominal model at q0 plus a bias that moves every
+//!   joint), so the plant's cost per simulated ms is the median / 10 000;
+//! - `controller_10s_rbf_stsmc`: the controller alone on the plant's recorded states (10 001
+//!   steps of the default run), so the controller's share is visible too.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use rbfst_controller::ControllerKind;
-use rbfst_shared::scenario::{build_controller, DesiredTrajectory};
+use rbfst_controller::{dynamics, ControllerKind, JointController, JointVec, Model, State, Trajectory, Workspace};
+use rbfst_plant::{Integrator, Plant, PlantConfig};
+use rbfst_shared::scenario::{build_controller, tick_time_s, DesiredTrajectory};
 use rbfst_tools::sim::{simulate_with, SimConfig};
+use std::hint::black_box;
+
+fn plant_10s(cfg: &PlantConfig, q0: JointVec<f64>, tau: &JointVec<f64>) -> JointVec<f64> {
+    let mut p = Plant::new(cfg.clone(), q0);
+    for k in 0..10_000u64 {
+        p.step(tau, tick_time_s(k, 1_000_000), 1e-3);
+    }
+    p.q
+}
 
 fn bench(c: &mut Criterion) {
     let cfg = SimConfig::paper(ControllerKind::RbfStsmc, DesiredTrajectory::from_name("quintic").unwrap());
@@ -15,12 +35,42 @@ fn bench(c: &mut Criterion) {
             simulate_with(&cfg, &mut k, false)
         })
     });
-    let mut one = cfg.clone();
-    one.plant.substeps = 1;
-    c.bench_function("experiment_10s_rbf_stsmc_1_substep", |b| {
+    let mut rk4 = cfg.clone();
+    rk4.plant = rk4.plant.with_integrator(Integrator::Rk4);
+    c.bench_function("experiment_10s_rbf_stsmc_rk4x4", |b| {
         b.iter(|| {
             let mut k = ctrl.clone();
-            simulate_with(&one, &mut k, false)
+            simulate_with(&rk4, &mut k, false)
+        })
+    });
+
+    let q0 = cfg.trajectory.start();
+    let tau = dynamics::gravity(&Model::ur10(), &mut Workspace::new(), &q0) + JointVec::from([8.0, 6.0, 4.0, 1.0, 1.0, 0.5]);
+    c.bench_function("plant_10s_rk3", |b| b.iter(|| plant_10s(black_box(&cfg.plant), q0, &tau)));
+    c.bench_function("plant_10s_rk4x4", |b| b.iter(|| plant_10s(black_box(&rk4.plant), q0, &tau)));
+
+    // The controller alone, on the states of the default run.
+    let mut plant = Plant::new(cfg.plant.clone(), q0);
+    let mut k = ctrl.clone();
+    k.activate(0.0, &State { q: plant.q, qd: plant.qd });
+    let mut samples = Vec::with_capacity(10_001);
+    for i in 0..=10_000u64 {
+        let t = tick_time_s(i, 1_000_000);
+        let state = State { q: plant.q, qd: plant.qd };
+        let r = cfg.trajectory.sample(t);
+        let out = k.step(t, &state, &r);
+        samples.push((t, state, r));
+        plant.step(&out.tau, t, 1e-3);
+    }
+    c.bench_function("controller_10s_rbf_stsmc", |b| {
+        b.iter(|| {
+            let mut k = ctrl.clone();
+            k.activate(0.0, &samples[0].1);
+            let mut acc = 0.0;
+            for (t, state, r) in &samples {
+                acc += k.step(*t, state, r).tau[5];
+            }
+            acc
         })
     });
 }

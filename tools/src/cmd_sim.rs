@@ -29,6 +29,10 @@ pub struct Args {
     /// W_max of the projection.
     #[arg(long)]
     pub w_max: Option<f64>,
+    /// Plant integrator: rk3 (default, 1 step per ms) | rk4 (the reference, 4 steps per ms).
+    /// See docs/integration.md.
+    #[arg(long, default_value = "rk3")]
+    pub integrator: String,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -39,6 +43,10 @@ pub fn run(a: Args) -> Result<()> {
     let traj = DesiredTrajectory::from_name(&a.trajectory)?;
     let mut cfg = SimConfig::paper(kind, traj);
     cfg.delay_samples = a.delay_samples;
+    let Some(integrator) = rbfst_plant::Integrator::from_name(&a.integrator) else {
+        bail!("--integrator {}: must be rk3 or rk4", a.integrator);
+    };
+    cfg.plant = cfg.plant.with_integrator(integrator);
     if let Some(d) = a.disturbance {
         if !d.is_finite() || d < 0.0 {
             bail!("--disturbance {d}: must be a finite amplitude >= 0 N m");

@@ -900,13 +900,14 @@ pub fn report_markdown(o: &Outcome, tables: &[Table], figures: &[String]) -> Res
     let _ = writeln!(w, "- Nominal model M0, C0, G0: the ROS-Industrial UR10 (CB3) URDF, gravity 9.81 m/s² along -z, armature {} kg m² on every joint (SPEC §1).", vec_str(&p.armature_kgm2));
     let _ = writeln!(
         w,
-        "- True plant: mass x{}, centre-of-mass shift {} m (link frame), rotational inertia x{}; the paper's friction `c1 + c2 qd + c3/(1+exp(-c4 (qd + c5)))` with its coefficients; disturbance {} sin(2π·{} t) N m on every joint; torque limits {} N m; RK4 with {} substeps per control period.",
+        "- True plant: mass x{}, centre-of-mass shift {} m (link frame), rotational inertia x{}; the paper's friction `c1 + c2 qd + c3/(1+exp(-c4 (qd + c5)))` with its coefficients; disturbance {} sin(2π·{} t) N m on every joint; torque limits {} N m; {} with {} step(s) per control period (docs/integration.md).",
         vec_str(&p.perturbation.mass_scale),
         vec_str(&p.perturbation.com_shift_m.iter().map(|c| c[0]).collect::<Vec<_>>()).replace('[', "x: ["),
         vec_str(&p.perturbation.inertia_scale),
         p.disturbance_amplitude_nm,
         p.disturbance_frequency_hz,
         vec_str(&p.torque_limits_nm),
+        p.integrator.name().to_uppercase(),
         p.substeps
     );
     let _ = writeln!(
@@ -1191,8 +1192,10 @@ pub fn report_markdown(o: &Outcome, tables: &[Table], figures: &[String]) -> Res
     let _ = writeln!(
         w,
         "6. **Timing and integration.** The paper integrates the plant with explicit Euler at 1 ms; the joint-6 friction sigmoid (c4 = 459) \
-         makes that unstable, so our plant uses RK4 with {} substeps per ms (SPEC §1); the controller's own states use the paper's Euler \
+         makes that unstable, so our plant uses {} with {} step(s) per ms, inside the stiffness bound and checked against RK4 with 4 substeps \
+         (SPEC §1, docs/integration.md); the controller's own states use the paper's Euler \
          step. Zero delay between state and torque (the paper's timing).\n",
+        p.integrator.name().to_uppercase(),
         p.substeps
     );
 
