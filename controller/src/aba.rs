@@ -102,17 +102,96 @@ impl<T: Real> AbaModel<T> {
     }
 }
 
+/// A symmetric 3x3 matrix by its six entries (the linear-linear and angular-angular blocks
+/// of an articulated inertia).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Sym3<T: Real> {
+    xx: T,
+    yy: T,
+    zz: T,
+    xy: T,
+    xz: T,
+    yz: T,
+}
+
+impl<T: Real> Sym3<T> {
+    #[inline(always)]
+    fn zero() -> Self {
+        let z = T::zero();
+        Sym3 { xx: z, yy: z, zz: z, xy: z, xz: z, yz: z }
+    }
+    /// The symmetric part's entries of a matrix that is symmetric.
+    #[inline(always)]
+    fn from_mat(m: &Mat3<T>) -> Self {
+        Sym3 { xx: m[(0, 0)], yy: m[(1, 1)], zz: m[(2, 2)], xy: m[(0, 1)], xz: m[(0, 2)], yz: m[(1, 2)] }
+    }
+    #[inline(always)]
+    fn col2(&self) -> Vec3<T> {
+        Vec3::new(self.xz, self.yz, self.zz)
+    }
+    /// `S v` for `v = (x, y, 0)`.
+    #[inline(always)]
+    fn mul_xy(&self, v: &Vec3<T>) -> Vec3<T> {
+        Vec3::new(self.xx * v[0] + self.xy * v[1], self.xy * v[0] + self.yy * v[1], self.xz * v[0] + self.yz * v[1])
+    }
+    /// `S - a b^T` where `a b^T` is symmetric (`a` parallel to `b`).
+    #[inline(always)]
+    fn sub_outer(&self, a: &Vec3<T>, b: &Vec3<T>) -> Self {
+        Sym3 {
+            xx: self.xx - a[0] * b[0],
+            yy: self.yy - a[1] * b[1],
+            zz: self.zz - a[2] * b[2],
+            xy: self.xy - a[0] * b[1],
+            xz: self.xz - a[0] * b[2],
+            yz: self.yz - a[1] * b[2],
+        }
+    }
+    #[inline(always)]
+    fn add(&mut self, o: &Self) {
+        self.xx += o.xx;
+        self.yy += o.yy;
+        self.zz += o.zz;
+        self.xy += o.xy;
+        self.xz += o.xz;
+        self.yz += o.yz;
+    }
+    /// `R S R^T`.
+    #[inline(always)]
+    fn rotate(&self, r: &Mat3<T>) -> Self {
+        // T = S R^T (columns t_j = S r_j, r_j the j-th row of R), then (R T)_ij for i <= j.
+        let row = |i: usize| Vec3::new(r[(i, 0)], r[(i, 1)], r[(i, 2)]);
+        let s_mul = |v: &Vec3<T>| {
+            Vec3::new(
+                self.xx * v[0] + self.xy * v[1] + self.xz * v[2],
+                self.xy * v[0] + self.yy * v[1] + self.yz * v[2],
+                self.xz * v[0] + self.yz * v[1] + self.zz * v[2],
+            )
+        };
+        let (r0, r1, r2) = (row(0), row(1), row(2));
+        let (t0, t1, t2) = (s_mul(&r0), s_mul(&r1), s_mul(&r2));
+        Sym3 { xx: r0.dot(&t0), yy: r1.dot(&t1), zz: r2.dot(&t2), xy: r0.dot(&t1), xz: r0.dot(&t2), yz: r1.dot(&t2) }
+    }
+    /// `[p]x M` for a symmetric `M` (a general matrix).
+    #[inline(always)]
+    fn cross_left(&self, p: &Vec3<T>) -> Mat3<T> {
+        let c0 = Vec3::new(self.xx, self.xy, self.xz);
+        let c1 = Vec3::new(self.xy, self.yy, self.yz);
+        let c2 = Vec3::new(self.xz, self.yz, self.zz);
+        Mat3::from_columns(&[p.cross(&c0), p.cross(&c1), p.cross(&c2)])
+    }
+}
+
 /// Preallocated data of the ABA. Create once, reuse every call.
 #[derive(Clone, Debug)]
 pub struct AbaWorkspace<T: Real> {
     rot: [Mat3<T>; NJ],
-    // Velocity-product accelerations c_i (linear, angular).
+    // Velocity-product accelerations c_i (linear, angular); their z components are 0.
     c_lin: [Vec3<T>; NJ],
     c_ang: [Vec3<T>; NJ],
     // Articulated inertias [[a, b], [b^T, cc]] and bias forces (linear, angular).
-    ia_a: [Mat3<T>; NJ],
+    ia_a: [Sym3<T>; NJ],
     ia_b: [Mat3<T>; NJ],
-    ia_c: [Mat3<T>; NJ],
+    ia_c: [Sym3<T>; NJ],
     pa_lin: [Vec3<T>; NJ],
     pa_ang: [Vec3<T>; NJ],
     // U_i = I^A_i S_i (linear, angular), D_i, u_i.
@@ -137,9 +216,9 @@ impl<T: Real> AbaWorkspace<T> {
             rot: [m3; NJ],
             c_lin: [z3; NJ],
             c_ang: [z3; NJ],
-            ia_a: [m3; NJ],
+            ia_a: [Sym3::zero(); NJ],
             ia_b: [m3; NJ],
-            ia_c: [m3; NJ],
+            ia_c: [Sym3::zero(); NJ],
             pa_lin: [z3; NJ],
             pa_ang: [z3; NJ],
             u_lin: [z3; NJ],
@@ -203,10 +282,9 @@ pub fn aba_sin_cos<T: Real>(
         ws.pa_lin[i] = w.cross(&h_lin);
         ws.pa_ang[i] = w.cross(&h_ang) + v.cross(&h_lin);
         // I = [[m E, -[mc]x], [[mc]x, I_o]].
-        let mcx = Mat3::new(z, -mc[2], mc[1], mc[2], z, -mc[0], -mc[1], mc[0], z);
-        ws.ia_a[i] = Mat3::from_diagonal_element(m);
-        ws.ia_b[i] = -mcx;
-        ws.ia_c[i] = j.inertia_origin;
+        ws.ia_a[i] = Sym3 { xx: m, yy: m, zz: m, xy: z, xz: z, yz: z };
+        ws.ia_b[i] = Mat3::new(z, mc[2], -mc[1], -mc[2], z, mc[0], mc[1], -mc[0], z);
+        ws.ia_c[i] = Sym3::from_mat(&j.inertia_origin);
         ws.rot[i] = rot;
         v_p = v;
         w_p = w;
@@ -216,7 +294,7 @@ pub fn aba_sin_cos<T: Real>(
         let (a, b, cc) = (ws.ia_a[i], ws.ia_b[i], ws.ia_c[i]);
         // U = I^A S: the angular-z column.
         let u_lin = b.column(2).into_owned();
-        let u_ang = cc.column(2).into_owned();
+        let u_ang = cc.col2();
         let d = u_ang[2] + model.joints[i].armature;
         let u = tau[i] - ws.pa_ang[i][2];
         ws.u_lin[i] = u_lin;
@@ -230,30 +308,40 @@ pub fn aba_sin_cos<T: Real>(
         // I^a = I^A - U U^T / D.
         let ul_s = u_lin * dinv;
         let ua_s = u_ang * dinv;
-        let a = a - ul_s * u_lin.transpose();
+        let a = a.sub_outer(&ul_s, &u_lin);
         let b = b - ul_s * u_ang.transpose();
-        let cc = cc - ua_s * u_ang.transpose();
-        // p^a = p^A + I^a c + U u / D.
+        let cc = cc.sub_outer(&ua_s, &u_ang);
+        // p^a = p^A + I^a c + U u / D (c has no z component).
         let (cl, ca) = (ws.c_lin[i], ws.c_ang[i]);
-        let pl = ws.pa_lin[i] + a * cl + b * ca + ul_s * u;
-        let pn = ws.pa_ang[i] + b.transpose() * cl + cc * ca + ua_s * u;
-        // To the parent: rotate by R, then move the origin by p (X^T I X, X^T f).
+        let b_ca = b.column(0) * ca[0] + b.column(1) * ca[1];
+        let bt_cl = Vec3::new(b[(0, 0)] * cl[0] + b[(1, 0)] * cl[1], b[(0, 1)] * cl[0] + b[(1, 1)] * cl[1], b[(0, 2)] * cl[0] + b[(1, 2)] * cl[1]);
+        let pl = ws.pa_lin[i] + a.mul_xy(&cl) + b_ca + ul_s * u;
+        let pn = ws.pa_ang[i] + bt_cl + cc.mul_xy(&ca) + ua_s * u;
+        // To the parent: rotate by R, then move the origin by p (X^T I X, X^T f):
+        // A' = A_r, B' = B_r - A_r [p]x = B_r + ([p]x A_r)^T,
+        // C' = C_r + [p]x B_r + ([p]x B_r)^T - [p]x A_r [p]x, with -[p]x A_r [p]x = [p]x ([p]x A_r)^T.
         let rot = ws.rot[i];
         let rt = rot.transpose();
         let p = model.joints[i].trans;
-        let ar = rot * a * rt;
+        let ar = a.rotate(&rot);
         let br = rot * b * rt;
-        let cr = rot * cc * rt;
-        // B' = B - A [p]x ; C' = C + [p]x B - B^T [p]x - [p]x A [p]x.
-        let pa = cross_mat(&p, &ar); // [p]x A
-        let pb = cross_mat(&p, &br); // [p]x B
-        // A [p]x = -([p]x A)^T (A symmetric); [p]x A [p]x = -[p]x ([p]x A)^T.
-        let pat = pa.transpose();
-        let b_new = br + pat;
-        let c_new = cr + pb + pb.transpose() + cross_mat(&p, &pat);
-        ws.ia_a[i - 1] += ar;
-        ws.ia_b[i - 1] += b_new;
-        ws.ia_c[i - 1] += c_new;
+        let cr = cc.rotate(&rot);
+        let k = ar.cross_left(&p); // [p]x A_r
+        let l = cross_mat(&p, &br); // [p]x B_r
+        // m = [p]x K^T: entry (i, j) = (p x K^T e_j)_i, K^T e_j = row j of K; only i <= j.
+        let krow = |r: usize| Vec3::new(k[(r, 0)], k[(r, 1)], k[(r, 2)]);
+        let (m0, m1, m2) = (p.cross(&krow(0)), p.cross(&krow(1)), p.cross(&krow(2)));
+        let c_new = Sym3 {
+            xx: cr.xx + l[(0, 0)] * (T::one() + T::one()) + m0[0],
+            yy: cr.yy + l[(1, 1)] * (T::one() + T::one()) + m1[1],
+            zz: cr.zz + l[(2, 2)] * (T::one() + T::one()) + m2[2],
+            xy: cr.xy + l[(0, 1)] + l[(1, 0)] + m1[0],
+            xz: cr.xz + l[(0, 2)] + l[(2, 0)] + m2[0],
+            yz: cr.yz + l[(1, 2)] + l[(2, 1)] + m2[1],
+        };
+        ws.ia_a[i - 1].add(&ar);
+        ws.ia_b[i - 1] += br + k.transpose();
+        ws.ia_c[i - 1].add(&c_new);
         let fl = rot * pl;
         ws.pa_lin[i - 1] += fl;
         ws.pa_ang[i - 1] += rot * pn + p.cross(&fl);

@@ -4,16 +4,18 @@
 //!
 //! - within 1 % of the reference: per-joint RMSE, max |e|, peak torque, chattering, max |s|;
 //!   the ITAE sum; max ||W||_F; max end-effector error;
-//! - per-joint ITAE and steady-state |e|: within 1 % or within twice the reference's own
-//!   sensitivity floor, whichever is larger. The floor is measured here: the spread of the
-//!   reference itself when the disturbance amplitude is changed by +-1e-12 (relative). The
-//!   joints whose errors are ~1e-8 rad (joints 1-3) sit at the sliding-mode noise floor, where
-//!   such a perturbation alone moves ITAE by a few % and the steady-state error by up to ~10 %:
-//!   no integrator can be asked to agree better than the reference agrees with itself.
+//! - per-joint ITAE and steady-state |e|: within 1 %, except on the joints at the sliding-mode
+//!   noise floor (the reference's time-weighted mean |e|, ITAE / (T^2/2), below 1e-6 rad:
+//!   joints 1-3, whose errors after the first second are ~1e-8 rad), where the
+//!   tolerance is 10 % (ITAE) and 30 % (steady-state |e|). There the reference is chaotic:
+//!   changing the disturbance amplitude by 1e-12 (relative) moves its own ITAE by up to ~6 %
+//!   and its steady-state error by up to ~17 % (measured, docs/integration.md; the run below
+//!   prints that floor beside each difference). No integrator can be asked to agree better than
+//!   the reference agrees with itself.
 //!
 //! The final |e| (a single sample) is not compared: its floor is of the order of the value.
 
-use rbfst_controller::ControllerKind;
+use rbfst_controller::{ControllerKind, Trajectory};
 use rbfst_plant::Integrator;
 use rbfst_shared::metrics::TrackingReport;
 use rbfst_shared::scenario::{build_controller, DesiredTrajectory};
@@ -32,6 +34,7 @@ fn runs(trajectory: &'static str) -> Runs {
     let base = SimConfig::paper(ControllerKind::RbfStsmc, DesiredTrajectory::from_name(trajectory).unwrap());
     assert_eq!(base.plant.integrator, Integrator::Rk3, "RK3 is the default");
     assert_eq!(base.plant.substeps, 1);
+    assert_eq!(base.trajectory.duration(), 10.0, "weighted_mean_error assumes T = 10 s");
     let mut reference = base.clone();
     reference.plant = reference.plant.with_integrator(Integrator::Rk4);
     assert_eq!(reference.plant.substeps, 4);
@@ -40,7 +43,7 @@ fn runs(trajectory: &'static str) -> Runs {
         c.plant.disturbance_amplitude_nm *= 1.0 + eps;
         c
     };
-    let cfgs = [base.clone(), reference.clone(), perturb(1e-12), perturb(-1e-12)];
+    let cfgs = [base.clone(), reference.clone(), perturb(1e-12)];
     // The RBF centres (k-means) once; every run starts from a copy of the same controller.
     let ctrl = build_controller(base.kind, &base.gains, &base.trajectory, base.period_ns as f64 / 1e9).unwrap();
     let mut out: Vec<TrackingReport> = std::thread::scope(|s| {
@@ -60,13 +63,28 @@ fn runs(trajectory: &'static str) -> Runs {
     Runs { name: trajectory, candidate, reference, perturbed }
 }
 
-/// Asserts |candidate - reference| <= max(1 % |reference|, floor_factor * floor) per entry.
-fn check(r: &Runs, what: &str, get: impl Fn(&TrackingReport) -> [f64; NJ], floor_factor: f64, failures: &mut Vec<String>) {
+/// Below this time-weighted mean |e| of the reference, ITAE / (T^2 / 2) (rad), a joint is at
+/// the sliding-mode noise floor.
+const NOISE_FLOOR_RAD: f64 = 1e-6;
+
+/// The reference's time-weighted mean |e| per joint, rad (T = 10 s).
+fn weighted_mean_error(m: &TrackingReport) -> [f64; NJ] {
+    m.joints.itae.map(|x| x / 50.0)
+}
+
+/// Asserts |candidate - reference| <= 1 % |reference| per entry, or `noise_floor_tol`
+/// |reference| on the joints at the noise floor (`None`: 1 % everywhere). Prints each relative
+/// difference beside the reference's own change under the 1e-12 perturbation.
+fn check(r: &Runs, what: &str, get: impl Fn(&TrackingReport) -> [f64; NJ], noise_floor_tol: Option<f64>, failures: &mut Vec<String>) {
     let (c, x) = (get(&r.candidate), get(&r.reference));
     let mut line = format!("{:8} {what:18}", r.name);
     for i in 0..NJ {
         let floor = r.perturbed.iter().map(|p| (get(p)[i] - x[i]).abs()).fold(0.0, f64::max);
-        let tol = (0.01 * x[i].abs()).max(floor_factor * floor);
+        let rel = match noise_floor_tol {
+            Some(t) if weighted_mean_error(&r.reference)[i] < NOISE_FLOOR_RAD => t,
+            _ => 0.01,
+        };
+        let tol = rel * x[i].abs();
         let d = (c[i] - x[i]).abs();
         line += &format!(" {:+.1e}(floor {:.0e})", (c[i] - x[i]) / x[i], floor / x[i].abs());
         if d > tol {
@@ -87,13 +105,16 @@ fn check_scalar(r: &Runs, what: &str, get: impl Fn(&TrackingReport) -> f64, fail
 fn compare(trajectory: &'static str) {
     let r = runs(trajectory);
     let mut failures = Vec::new();
-    check(&r, "rmse", |m| m.joints.rmse, 0.0, &mut failures);
-    check(&r, "max_abs_error", |m| m.joints.max_abs_error, 0.0, &mut failures);
-    check(&r, "peak_torque", |m| m.joints.peak_torque, 0.0, &mut failures);
-    check(&r, "chattering", |m| m.joints.chattering, 0.0, &mut failures);
-    check(&r, "max_abs_s", |m| m.joints.max_abs_s, 0.0, &mut failures);
-    check(&r, "itae", |m| m.joints.itae, 2.0, &mut failures);
-    check(&r, "ss_abs_error", |m| m.joints.ss_abs_error, 2.0, &mut failures);
+    check(&r, "rmse", |m| m.joints.rmse, None, &mut failures);
+    check(&r, "max_abs_error", |m| m.joints.max_abs_error, None, &mut failures);
+    check(&r, "peak_torque", |m| m.joints.peak_torque, None, &mut failures);
+    check(&r, "chattering", |m| m.joints.chattering, None, &mut failures);
+    check(&r, "max_abs_s", |m| m.joints.max_abs_s, None, &mut failures);
+    check(&r, "itae", |m| m.joints.itae, Some(0.10), &mut failures);
+    check(&r, "ss_abs_error", |m| m.joints.ss_abs_error, Some(0.30), &mut failures);
+    // The relaxed tolerance is for joints 1-3 only: joints 4-6 carry the ITAE sum.
+    let at_floor = weighted_mean_error(&r.reference).map(|e| e < NOISE_FLOOR_RAD);
+    assert_eq!(at_floor, [true, true, true, false, false, false], "{}: reference ITAE {:?}", r.name, r.reference.joints.itae);
     check_scalar(&r, "itae sum", |m| m.joints.itae.iter().sum(), &mut failures);
     check_scalar(&r, "weight_norm_max", |m| m.weight_norm_max, &mut failures);
     check_scalar(&r, "ee_max_error_m", |m| m.ee_max_error_m, &mut failures);
