@@ -205,6 +205,7 @@ struct RawPlant {
     disturbance_amplitude_nm: Option<f64>,
     disturbance_frequency_hz: Option<f64>,
     torque_limits_nm: Option<Vec<f64>>,
+    integrator: Option<String>,
     substeps: Option<i64>,
     safe_damping_nms: Option<Vec<f64>>,
     brake_delay_s: Option<f64>,
@@ -408,9 +409,13 @@ impl Checker<'_> {
         self.each("plant.safe_damping_nms", &safe_damping_nms, |x| x.is_finite() && x >= 0.0, "must be finite and >= 0")?;
         let armature_kgm2 = p6("armature_kgm2", &p.armature_kgm2, dp.armature_kgm2)?;
         self.each("plant.armature_kgm2", &armature_kgm2, |x| x.is_finite() && x >= 0.0, "must be finite and >= 0")?;
+        let integrator = match &p.integrator {
+            Some(name) => crate::plant_config::Integrator::from_name(name).ok_or_else(|| self.bad("plant.integrator", format!("{name:?}"), "must be \"rk3\" or \"rk4\""))?,
+            None => dp.integrator,
+        };
         let substeps = match p.substeps {
             Some(n) => self.int("plant.substeps", n, 1, 10_000)? as u32,
-            None => dp.substeps,
+            None => integrator.default_substeps(),
         };
         let pe = &p.perturbation;
         let mass_scale = match &pe.mass_scale {
@@ -443,6 +448,7 @@ impl Checker<'_> {
                 None => dp.disturbance_frequency_hz,
             },
             torque_limits_nm,
+            integrator,
             substeps,
             safe_damping_nms,
             brake_delay_s: match p.brake_delay_s {

@@ -148,7 +148,8 @@ pub trait Integrators {
 
 impl<const N: usize> Integrators for SlidingModeController<f64, N> {
     fn integrator_state(&self) -> ([f64; NJ], f64) {
-        ((*self.v()).into(), self.weights().0.sum())
+        let w = self.weights();
+        ((*self.v()).into(), (0..N).map(|i| w.row(i).iter().sum::<f64>()).sum())
     }
 }
 
