@@ -96,9 +96,15 @@ pub struct ControllerConfig {
     pub gains: Gains,
     /// N, the number of RBF nodes (must equal [`RBF_NODES`] in this build).
     pub rbf_nodes: usize,
-    /// Duration of the blend from the measured state back onto the trajectory when the
-    /// controller (re)joins a plant that is not on the trajectory, s.
+    /// Longest blend from the measured state back onto the trajectory when the controller
+    /// (re)joins a plant that is not on the trajectory, s.
     pub rejoin_s: f64,
+    /// A plant is "not on the trajectory" (at activation, after a gap) when some |s_i| of
+    /// eq. (4) exceeds this, rad/s.
+    pub rejoin_above_s: f64,
+    /// The blend is as short as this acceleration allows (at least 0.05 s, at most
+    /// `rejoin_s`), rad/s^2.
+    pub rejoin_acc_rad_s2: f64,
 }
 
 /// Real-time settings of the two processes.
@@ -142,7 +148,7 @@ impl Default for RunConfig {
             prefix: None,
             scenario: ScenarioConfig { controller: ControllerKind::RbfStsmc, trajectory: "quintic".into(), duration_s: None },
             timing: LoopConfig { period_ns: 1_000_000, miss_limit: 10, lockstep: false, busy_poll: false, handshake_timeout_s: 30.0 },
-            controller: ControllerConfig { gains: Gains::default(), rbf_nodes: RBF_NODES, rejoin_s: 1.0 },
+            controller: ControllerConfig { gains: Gains::default(), rbf_nodes: RBF_NODES, rejoin_s: 1.0, rejoin_above_s: 0.1, rejoin_acc_rad_s2: 2.0 },
             plant: PlantConfig::default(),
             rt: RtConfig { enabled: true, pin: true, plant_cpu: None, controller_cpu: None, plant_priority: 85, controller_priority: 80 },
         }
@@ -197,6 +203,8 @@ struct RawController {
     qd_max_rad_s: Option<Vec<f64>>,
     rbf_nodes: Option<i64>,
     rejoin_s: Option<f64>,
+    rejoin_above_s: Option<f64>,
+    rejoin_acc_rad_s2: Option<f64>,
 }
 
 #[derive(Deserialize, Default)]
@@ -380,6 +388,14 @@ impl Checker<'_> {
             Some(x) => self.positive("controller.rejoin_s", x)?,
             None => d.controller.rejoin_s,
         };
+        let rejoin_above_s = match c.rejoin_above_s {
+            Some(x) => self.positive("controller.rejoin_above_s", x)?,
+            None => d.controller.rejoin_above_s,
+        };
+        let rejoin_acc_rad_s2 = match c.rejoin_acc_rad_s2 {
+            Some(x) => self.positive("controller.rejoin_acc_rad_s2", x)?,
+            None => d.controller.rejoin_acc_rad_s2,
+        };
         let period_s = period_ns as f64 / 1e9;
         if period_s > gains.dt_max_s {
             return Err(self.bad("loop.period_ns", period_ns, format!("{period_s} s exceeds controller.dt_max_s = {} s: the controller would never integrate", gains.dt_max_s)));
@@ -467,7 +483,7 @@ impl Checker<'_> {
             prefix: raw.prefix,
             scenario: ScenarioConfig { controller, trajectory, duration_s },
             timing,
-            controller: ControllerConfig { gains, rbf_nodes, rejoin_s },
+            controller: ControllerConfig { gains, rbf_nodes, rejoin_s, rejoin_above_s, rejoin_acc_rad_s2 },
             plant,
             rt,
         })

@@ -99,7 +99,9 @@ fn controller_killed_plant_goes_safe_restart_is_bumpless_and_motion_completes() 
         prev = Some(tau);
     }
     eprintln!("restart: detect {detect} period(s); first 20 torques within {worst_hold:.3} N m of the hold torque, steps <= {worst_step:.3} N m");
-    assert!(worst_hold <= 25.0, "first 20 torques within 25 N m of the hold torque: {worst_hold}");
+    // The blend is sized for 2 rad/s^2 (controller.rejoin_acc_rad_s2): M0 (up to ~15 kg m^2 at
+    // the shoulder) times that, plus the feedback on the plant's model error.
+    assert!(worst_hold <= 40.0, "first 20 torques within 40 N m of the hold torque: {worst_hold}");
     assert!(worst_step <= 6.0, "no bump: consecutive torques within 6 N m: {worst_step}");
     // The motion completes.
     for j in 0..6 {

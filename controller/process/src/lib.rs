@@ -15,8 +15,10 @@
 //!   wind-up), and the reference restarts from the measured state each tick ([`Rejoin`]), so
 //!   the answer that brings the plant out of its safe state is the hold torque.
 //! - **(Re)activation off the trajectory** (a restarted controller, a plant that comes back
-//!   elsewhere): the reference is a quintic [`Rejoin`] blend from the measured state onto the
-//!   trajectory over `rejoin_s`, starting with zero acceleration: with v = 0 and W = 0 the
+//!   elsewhere: some |s_i| above `rejoin_above_s`, 0.1 rad/s by default, three times what
+//!   tracking sees): the reference is a quintic [`Rejoin`] blend from the measured state onto the
+//!   trajectory, as short as an acceleration of `rejoin_acc` allows (at most `rejoin_s`),
+//!   starting with zero acceleration: with v = 0 and W = 0 the
 //!   first torque is `M0 * 0 + C0 qd + G0`, the torque that holds the measured motion.
 //! - **Non-finite or out-of-range state**: the core answers the safe torque (0) with a fault
 //!   flag; counted here.
@@ -81,6 +83,8 @@ pub struct CycleRecord {
     pub activated: bool,
     /// A rejoin blend started at this state.
     pub rejoined: bool,
+    /// ... lasting this long, s.
+    pub rejoin_s: f64,
     /// The state carries the plant's SAFE_STATE flag (integrators frozen).
     pub plant_safe: bool,
     /// The torque answered.
@@ -128,15 +132,23 @@ pub struct LoopCounters {
 pub struct LoopOptions<'a> {
     /// Silence after which a gap is reported, ns (the core's `dt_max`).
     pub gap_ns: u64,
-    /// Duration of the rejoin blend, s.
+    /// Longest rejoin blend, s.
     pub rejoin_s: f64,
+    /// Acceleration the rejoin blend is sized for, rad/s^2: an offset is removed as fast as
+    /// that allows (at least [`Rejoin::MIN_S`], at most `rejoin_s`).
+    pub rejoin_acc: f64,
+    /// On activation and after a gap, rejoin only when some |s_i| of eq. (4) exceeds this,
+    /// rad/s (a plant that is off the trajectory; one still on it is simply tracked).
+    pub rejoin_above_s: f64,
+    /// Lambda of eq. (4), for that test, 1/s.
+    pub lambda: [f64; NJ],
     /// Liveness of the plant's process, for the gap report.
     pub watch: Option<&'a PeerWatch>,
 }
 
 impl Default for LoopOptions<'_> {
     fn default() -> Self {
-        LoopOptions { gap_ns: 20_000_000, rejoin_s: 1.0, watch: None }
+        LoopOptions { gap_ns: 20_000_000, rejoin_s: 1.0, rejoin_acc: 2.0, rejoin_above_s: 0.1, lambda: rbfst_controller::Gains::default().lambda, watch: None }
     }
 }
 
@@ -165,6 +177,26 @@ pub struct Rejoin {
 }
 
 impl Rejoin {
+    /// Shortest blend, s.
+    pub const MIN_S: f64 = 0.05;
+
+    /// How long a blend from `state` onto the trajectory (`desired` now) takes at about `acc`
+    /// rad/s^2: per joint, sqrt(6 |e| / acc) for the position offset (a rest-to-rest quintic
+    /// peaks at 5.77 |e| / T^2) and 1.5 |ed| / acc for the velocity offset; the longest joint,
+    /// clamped to [`Rejoin::MIN_S`, `max_s`]. Real-time safe.
+    pub fn duration(state: &State<f64>, desired: &Reference<f64>, acc: f64, max_s: f64) -> f64 {
+        let mut tt: f64 = Self::MIN_S;
+        for j in 0..NJ {
+            let (e, ed) = ((state.q[j] - desired.q[j]).abs(), (state.qd[j] - desired.qd[j]).abs());
+            tt = tt.max((6.0 * e / acc).sqrt()).max(1.5 * ed / acc);
+        }
+        if tt.is_finite() {
+            tt.min(max_s.max(Self::MIN_S))
+        } else {
+            max_s
+        }
+    }
+
     /// The blend from `state` at `t0` onto `target` (the trajectory at `t0 + duration`).
     pub fn new(t0: f64, state: &State<f64>, target: &Reference<f64>, duration: f64) -> Self {
         let tt = duration;
@@ -220,9 +252,10 @@ fn sample_flags(f: u32) -> u32 {
     out
 }
 
-/// The state is not the reference (beyond rounding): the controller would start with an error.
-fn off_reference(state: &State<f64>, r: &Reference<f64>) -> bool {
-    (0..NJ).any(|i| (state.q[i] - r.q[i]).abs() > 1e-9 || (state.qd[i] - r.qd[i]).abs() > 1e-9)
+/// The state is off the reference by more than `s_max`: some |s_i| = |ed_i + lambda_i e_i|
+/// of eq. (4) above it. Normal tracking keeps |s| below about 0.03 rad/s.
+fn off_reference(state: &State<f64>, r: &Reference<f64>, lambda: &[f64; NJ], s_max: f64) -> bool {
+    (0..NJ).any(|i| ((state.qd[i] - r.qd[i]) + lambda[i] * (state.q[i] - r.q[i])).abs() > s_max)
 }
 
 /// State kept across calls of [`control_loop`] (the noalloc test calls it in slices).
@@ -342,8 +375,12 @@ pub fn control_loop<C: JointController<f64> + Integrators, T: Trajectory<f64> + 
         let plant_safe = sample.flags & state_flags::SAFE_STATE != 0;
         let finite_state = sample.is_finite();
         let mut rejoined = false;
-        if finite_state && (plant_safe || ((activated || gap_end) && off_reference(&state, &traj.sample(t)))) {
-            ls.rejoin = Some(Rejoin::new(t, &state, &traj.sample(t + opt.rejoin_s), opt.rejoin_s));
+        let mut rejoin_len = 0.0;
+        if finite_state && (plant_safe || ((activated || gap_end) && off_reference(&state, &traj.sample(t), &opt.lambda, opt.rejoin_above_s))) {
+            let d = traj.sample(t);
+            let tt = Rejoin::duration(&state, &d, opt.rejoin_acc, opt.rejoin_s);
+            ls.rejoin = Some(Rejoin::new(t, &state, &traj.sample(t + tt), tt));
+            rejoin_len = tt;
             counters.rejoins += 1;
             rejoined = true;
         }
@@ -393,6 +430,7 @@ pub fn control_loop<C: JointController<f64> + Integrators, T: Trajectory<f64> + 
             new_plant,
             activated,
             rejoined,
+            rejoin_s: rejoin_len,
             plant_safe,
             tau,
             ..CycleRecord::default()

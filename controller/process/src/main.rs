@@ -108,15 +108,6 @@ fn run() -> Result<()> {
         None => build_controller(kind, &gains, &traj, dt),
     }
     .context("building the controller")?;
-    let prefix = a.prefix.clone().or(cfg.prefix.clone()).unwrap_or_else(|| DEFAULT_PREFIX.to_string());
-    let names = ServiceNames::new(&prefix)?;
-    let ecfg = EndpointConfig { wait_mode: if busy_poll { WaitMode::BusyPoll } else { WaitMode::Event }, ..EndpointConfig::default() };
-    let mut ep = ControllerEndpoint::create(&names, &ecfg).with_context(|| format!("creating the controller endpoint under prefix '{prefix}'"))?;
-    let cleanup = ep.cleanup_report();
-    if cleanup.removed > 0 {
-        eprintln!("controller: removed the stale iceoryx2 resources of {} dead node(s)", cleanup.removed);
-    }
-    ep.wait_for_plant(Duration::from_secs_f64(a.handshake_timeout.unwrap_or(cfg.timing.handshake_timeout_s))).context("waiting for the plant")?;
 
     let ncpu = core_affinity::get_core_ids().map(|v| v.len()).unwrap_or(1);
     let cpu = if no_pin { None } else { Some(a.cpu.or(cfg.rt.controller_cpu).unwrap_or(ncpu.saturating_sub(1))) };
@@ -176,7 +167,7 @@ fn run() -> Result<()> {
                         "controller: activated at tick {} (plant pid {}){}",
                         r.tick,
                         r.plant_pid,
-                        if r.rejoined { format!(" off the trajectory: rejoining it from the measured state over {rejoin_s} s; first torque {}", fmt_v(&r.tau)) } else { String::new() }
+                        if r.rejoined { format!(" off the trajectory: rejoining it from the measured state over {:.3} s; first torque {}", r.rejoin_s, fmt_v(&r.tau)) } else { String::new() }
                     );
                 }
                 if r.gap_end {
@@ -243,9 +234,20 @@ fn run() -> Result<()> {
     let (watch, watch_thread) = PeerWatch::spawn("ctrl-watch", fifo.map(|p| (p + 1).min(99)))?;
 
     let grant = rt::setup_realtime("controller", &RtOptions { cpu, fifo_priority: fifo, mlockall: !no_rt, cpu_dma_latency: !no_rt });
+    // The endpoint only now, ready to answer: the plant starts ticking as soon as our ports
+    // exist, and a controller still locking its memory would miss the first states.
+    let prefix = a.prefix.clone().or(cfg.prefix.clone()).unwrap_or_else(|| DEFAULT_PREFIX.to_string());
+    let names = ServiceNames::new(&prefix)?;
+    let ecfg = EndpointConfig { wait_mode: if busy_poll { WaitMode::BusyPoll } else { WaitMode::Event }, ..EndpointConfig::default() };
+    let mut ep = ControllerEndpoint::create(&names, &ecfg).with_context(|| format!("creating the controller endpoint under prefix '{prefix}'"))?;
+    let cleanup = ep.cleanup_report();
+    if cleanup.removed > 0 {
+        eprintln!("controller: removed the stale iceoryx2 resources of {} dead node(s)", cleanup.removed);
+    }
+    ep.wait_for_plant(Duration::from_secs_f64(a.handshake_timeout.unwrap_or(cfg.timing.handshake_timeout_s))).context("waiting for the plant")?;
     let mut counters = LoopCounters::default();
     let mut ls = LoopState::default();
-    let opt = LoopOptions { gap_ns: (gains.dt_max_s * 1e9) as u64, rejoin_s, watch: Some(&watch) };
+    let opt = LoopOptions { gap_ns: (gains.dt_max_s * 1e9) as u64, rejoin_s, rejoin_acc: cfg.controller.rejoin_acc_rad_s2, rejoin_above_s: cfg.controller.rejoin_above_s, lambda: gains.lambda, watch: Some(&watch) };
     let exit = control_loop(&mut ep, &mut ctrl, &traj, &mut prod, &mut counters, &rt::STOP, None, &mut ls, &opt);
     finished.store(true, Ordering::Release);
     watch.stop();
