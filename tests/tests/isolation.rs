@@ -79,10 +79,18 @@ fn a_service_left_half_created_is_repaired() {
     pd.args(["--prefix", &p, "--no-rt", "--no-pin", "--handshake-timeout", "3"]);
     let d = Logged::spawn(&mut pd);
     wait_node(d.child.id());
-    let found = std::fs::read_dir(&dir).unwrap().flatten().find_map(|e| {
-        let t = std::fs::read_to_string(e.path()).ok()?;
-        t.lines().any(|l| l.trim() == want).then(|| (e.path(), t))
-    });
+    // The node appears before its services: look again until the plant has created them.
+    let t0 = std::time::Instant::now();
+    let found = loop {
+        let f = std::fs::read_dir(&dir).unwrap().flatten().find_map(|e| {
+            let t = std::fs::read_to_string(e.path()).ok()?;
+            t.lines().any(|l| l.trim() == want).then(|| (e.path(), t))
+        });
+        if f.is_some() || t0.elapsed() > std::time::Duration::from_secs(20) {
+            break f;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
     let (path, text) = found.expect("the torque service's static configuration");
     let _ = d.finish(); // handshake timeout: a clean exit removes the services
     assert!(!path.exists());
