@@ -1,7 +1,7 @@
 //! End-to-end tests of the two-process loop (SPEC §5): real `plant` and `controller`
 //! processes over iceoryx2, started by `rbfst run` or directly.
 
-use rbfst_tests::{bin, json, prefix, run, tmp, TRACKING_KEYS};
+use rbfst_tests::{bin, json, prefix, run, tmp, Logged, TRACKING_KEYS};
 use std::process::Command;
 
 fn sim(extra: &[&str], out: &std::path::Path) -> serde_json::Value {
@@ -100,35 +100,12 @@ fn exit_codes_are_clean() {
     let p = prefix("kill");
     let mut ctrl = Command::new(bin("controller")).args(["--prefix", &p, "--no-rt", "--no-pin", "--quiet"]).spawn().unwrap();
     let summary = tmp("kill_plant.json");
-    let mut plant = Command::new(bin("plant"))
-        .args(["--prefix", &p, "--no-rt", "--no-pin", "--duration", "6", "--miss-limit", "5", "--summary"])
-        .arg(&summary)
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let plant = Logged::spawn(Command::new(bin("plant")).args(["--prefix", &p, "--no-rt", "--no-pin", "--duration", "6", "--miss-limit", "5", "--summary"]).arg(&summary));
     // Kill the controller once the loop runs (the plant's status line says so).
-    let stderr = plant.stderr.take().unwrap();
-    let (tx, rx) = std::sync::mpsc::channel::<String>();
-    let reader = std::thread::spawn(move || {
-        use std::io::BufRead;
-        let mut all = String::new();
-        for line in std::io::BufReader::new(stderr).lines().map_while(Result::ok) {
-            let _ = tx.send(line.clone());
-            all.push_str(&line);
-            all.push('\n');
-        }
-        all
-    });
-    loop {
-        let line = rx.recv().expect("plant status line");
-        if line.starts_with("plant: tick") {
-            break;
-        }
-    }
+    plant.wait_line(std::time::Duration::from_secs(120), |l| l.starts_with("plant: tick")).expect("plant status line");
     ctrl.kill().unwrap();
     ctrl.wait().unwrap();
-    let status = plant.wait().unwrap();
-    let err = reader.join().unwrap();
+    let (status, err) = plant.finish();
     assert!(status.success(), "the plant completes its run after losing the controller:\n{err}");
     assert!(err.contains("SAFE STATE"), "plant says it went safe:\n{err}");
     let s = json(&summary);

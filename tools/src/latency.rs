@@ -515,7 +515,7 @@ pub fn curve(h: &Histogram<u64>) -> Vec<(f64, f64)> {
 /// p99, p99.9 and the maximum at x = log10(count).
 pub fn curve_from_percentiles(p: &rbfst_shared::rt::Percentiles, count: u64) -> Vec<(f64, f64)> {
     let xmax = (count.max(2) as f64).log10().max(3.0);
-    vec![(0.30103, p.p50), (1.0, p.p90), (2.0, p.p99), (3.0, p.p999), (xmax, p.max)]
+    vec![(std::f64::consts::LOG10_2, p.p50), (1.0, p.p90), (2.0, p.p99), (3.0, p.p999), (xmax, p.max)]
 }
 
 fn percentile_label(x: f64) -> String {
