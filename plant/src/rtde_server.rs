@@ -831,10 +831,10 @@ pub fn run(o: Options) -> Result<()> {
             "out_of_range_states": 0,
             "stale_periods": st.stale_periods,
             "rejected_torques": st.rejected,
-            "answered": st.answered,
-            "period_ns": period_ns,
         }),
     );
+    m.insert("answered".into(), st.answered.into());
+    m.insert("period_ns".into(), period_ns.into());
     m.insert("lockstep".into(), false.into());
     m.insert("wait".into(), "poll".into());
     m.insert("rt".into(), serde_json::to_value(&grant)?);

@@ -49,7 +49,7 @@ fn run_via_rtde_tracks_the_point_to_point_motion() {
         assert!(r[j].is_finite() && r[j] < RMSE_BOUND, "joint {} RMSE {} (bound {RMSE_BOUND})", j + 1, r[j]);
         eprintln!("J{}: RMSE via RTDE {:.3e} rad, one-process sim 2 ms {:.3e}, 1 ms {:.3e}", j + 1, r[j], sim["sim_2ms"][j].as_f64().unwrap(), sim["sim_1ms"][j].as_f64().unwrap());
     }
-    assert!(v["faults"]["answered"].as_u64().unwrap() > 1000, "{}", v["faults"]);
+    assert!(v["answered"].as_u64().unwrap() > 1000, "{}", v["answered"]);
     assert!(v["latency_us"]["p50"].as_f64().unwrap() > 0.0);
     assert_eq!(v["bridge"]["torque_mode"], true);
     assert!(v["bridge"]["counters"]["torques_written"].as_u64().unwrap() > 1000, "{}", v["bridge"]["counters"]);
@@ -105,8 +105,8 @@ fn bridge_reconnects_when_the_robot_restarts() {
     let p2s = json(&dir.join("plant2.json"));
     let b = json(&dir.join("bridge.json"));
     let c = json(&dir.join("controller.json"));
-    assert!(p1s["faults"]["answered"].as_u64().unwrap() > 100, "{}", p1s["faults"]);
-    assert!(p2s["faults"]["answered"].as_u64().unwrap() > 500, "after the reconnect: {}", p2s["faults"]);
+    assert!(p1s["answered"].as_u64().unwrap() > 100, "{}", p1s["answered"]);
+    assert!(p2s["answered"].as_u64().unwrap() > 500, "after the reconnect: {}", p2s["answered"]);
     assert_eq!(p2s["cycles"], 751);
     for (j, r) in rmse(&p2s).iter().enumerate() {
         assert!(r.is_finite() && *r < RMSE_BOUND, "plant2 joint {} RMSE {r}", j + 1);

@@ -390,7 +390,7 @@ pub fn run(a: Args) -> Result<()> {
     let loop_late = pct(&summary["jitter_us"])?;
     let misses = summary["deadline_misses"].as_u64().unwrap_or(0);
     let cycles = summary["cycles"].as_u64().unwrap_or(0);
-    let answered = summary["faults"]["answered"].as_u64().unwrap_or(cycles);
+    let answered = summary["answered"].as_u64().or(summary["faults"]["answered"].as_u64()).unwrap_or(cycles);
     // Full distributions when the plant reports them (`latency_hist_ns`, `compute_hist_ns`).
     let loop_hist = summary.get("latency_hist_ns").map(latency::hist_from_json).transpose()?;
     let compute_hist = summary.get("compute_hist_ns").map(latency::hist_from_json).transpose()?;
