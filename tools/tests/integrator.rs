@@ -2,16 +2,16 @@
 //! 4 steps per ms) on the default scenario and the sinusoid (RBF-STSMC, SPEC §4 metrics),
 //! with the tolerances stated in docs/integration.md:
 //!
-//! - within 1 % of the reference: per-joint RMSE, max |e|, peak torque, chattering, max |s|;
-//!   the ITAE sum; max ||W||_F; max end-effector error;
-//! - per-joint ITAE and steady-state |e|: within 1 %, except on the joints at the sliding-mode
-//!   noise floor (the reference's time-weighted mean |e|, ITAE / (T^2/2), below 1e-6 rad:
-//!   joints 1-3, whose errors after the first second are ~1e-8 rad), where the
-//!   tolerance is 10 % (ITAE) and 30 % (steady-state |e|). There the reference is chaotic:
-//!   changing the disturbance amplitude by 1e-12 (relative) moves its own ITAE by up to ~6 %
-//!   and its steady-state error by up to ~17 % (measured, docs/integration.md; the run below
-//!   prints that floor beside each difference). No integrator can be asked to agree better than
-//!   the reference agrees with itself.
+//! - within 1 % of the reference: per-joint RMSE, max |e|, peak torque, max |s|; the ITAE sum;
+//!   max ||W||_F; max end-effector error;
+//! - per-joint ITAE, steady-state |e| and chattering: within 1 %, except on the joints at the
+//!   sliding-mode noise floor (the reference's time-weighted mean |e|, ITAE / (T^2/2), below
+//!   1e-6 rad: joints 1-3, whose errors after the first second are ~1e-8 rad), where the
+//!   tolerance is 10 % (ITAE), 30 % (steady-state |e|) and 5 % (chattering). There the
+//!   reference is chaotic: changing the disturbance amplitude by 1e-12 (relative) moves its own
+//!   ITAE by up to ~6 %, its steady-state error by up to ~17 % and its chattering by up to ~2 %
+//!   (measured, docs/integration.md; the run below prints that floor beside each difference).
+//!   No integrator can be asked to agree better than the reference agrees with itself.
 //!
 //! The final |e| (a single sample) is not compared: its floor is of the order of the value.
 
@@ -108,7 +108,7 @@ fn compare(trajectory: &'static str) {
     check(&r, "rmse", |m| m.joints.rmse, None, &mut failures);
     check(&r, "max_abs_error", |m| m.joints.max_abs_error, None, &mut failures);
     check(&r, "peak_torque", |m| m.joints.peak_torque, None, &mut failures);
-    check(&r, "chattering", |m| m.joints.chattering, None, &mut failures);
+    check(&r, "chattering", |m| m.joints.chattering, Some(0.05), &mut failures);
     check(&r, "max_abs_s", |m| m.joints.max_abs_s, None, &mut failures);
     check(&r, "itae", |m| m.joints.itae, Some(0.10), &mut failures);
     check(&r, "ss_abs_error", |m| m.joints.ss_abs_error, Some(0.30), &mut failures);
