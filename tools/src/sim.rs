@@ -1,6 +1,9 @@
 //! The experiment in one process, as fast as the machine allows (`rbfst sim`): the plant
-//! integrated with RK4 substeps, the controller at 1 kHz with zero-order hold, optionally
-//! one sample of delay (the two-process loop's), metrics and an optional full trace.
+//! integrated by its configured scheme (RK3, one step per ms, by default; RK4 with 4 substeps
+//! as the reference; docs/integration.md), the controller at 1 kHz with zero-order hold,
+//! optionally one sample of delay (the two-process loop's), metrics and an optional full trace.
+//! Of a 10 s run's cost (tools/benches/experiment.rs) the plant and the controller take nearly
+//! all; this loop itself (state copies, reference sampling, the delay) is below 0.5 %.
 
 use rbfst_controller::{ControllerKind, Gains, JointController, JointVec, State, Trajectory, NJ};
 use rbfst_plant::{Plant, PlantConfig};
