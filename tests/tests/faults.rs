@@ -298,3 +298,52 @@ fn plant_refuses_nonfinite_and_over_limit_torques() {
     assert_eq!(s["faults"]["safe_stops"], 2, "each burst of 20 exceeds the miss limit of 5");
     assert!(err.contains("torque(s) refused"), "{err}");
 }
+
+/// Point 4, what a miss was: a controller stopped for 60 ms (SIGSTOP, then SIGCONT) costs the
+/// plant deadline misses, which its summary lists one by one (`miss_events`: the tick, the state
+/// that went unanswered, how late the plant itself was); the controller's summary lists the late
+/// answer on its side (`late_cycle_events`) with the time split into waiting for a CPU and its own
+/// compute, and here the states it skipped while stopped: the cause is the stop, not the compute.
+#[test]
+fn a_stalled_controller_misses_are_listed_and_attributed() {
+    let p = prefix("stall");
+    let (csum, psum) = (tmp("stall_ctrl.json"), tmp("stall_plant.json"));
+    let mut cc = Command::new(bin("controller"));
+    cc.args(["--prefix", &p, "--no-rt", "--no-pin", "--quiet", "--summary"]).arg(&csum);
+    let ctrl = Logged::spawn(&mut cc);
+    let mut pc = Command::new(bin("plant"));
+    pc.args(["--prefix", &p, "--no-rt", "--no-pin", "--duration", "4", "--summary"]).arg(&psum);
+    let plant = Logged::spawn(&mut pc);
+    plant.wait_line(Duration::from_secs(120), |l| l.starts_with("plant: tick 1")).expect("the plant runs");
+    let pid = ctrl.child.id().to_string();
+    let sig = |s: &str| assert!(Command::new("kill").args([s, &pid]).status().expect("kill").success(), "kill {s} {pid}");
+    sig("-STOP");
+    std::thread::sleep(Duration::from_millis(60));
+    sig("-CONT");
+    let (sp, ep) = plant.finish();
+    assert!(sp.success(), "{ep}");
+    let (sc, ec) = ctrl.finish();
+    assert!(sc.success(), "{ec}");
+    let s = json(&psum);
+    let misses = s["deadline_misses"].as_u64().unwrap();
+    assert!(misses >= 20, "a 60 ms stop at 1 kHz costs tens of misses, got {misses}");
+    let ev = s["miss_events"].as_array().unwrap();
+    assert_eq!(ev.len() as u64, misses.min(64), "every miss listed, up to 64");
+    for e in ev {
+        assert_eq!(e["state_tick"].as_u64().unwrap() + 1, e["tick"].as_u64().unwrap(), "a miss at tick k is tick k - 1's state: {e}");
+        assert!(e["state_published_late_us"].as_f64().unwrap() >= 0.0 && e["tick_woke_late_us"].as_f64().unwrap() >= 0.0, "{e}");
+    }
+    assert!(ep.contains("plant: deadline miss at tick"), "the plant says so on stderr:\n{ep}");
+    let c = json(&csum);
+    let late = c["late_cycle_events"].as_array().unwrap();
+    assert!(c["late_cycles"].as_u64().unwrap() >= late.len() as u64 && !late.is_empty(), "{c}");
+    // The answer after the stop: the states that came meanwhile were skipped (or the one it
+    // answered had waited for the whole stop), and its compute was no part of the delay.
+    let stop = late.iter().find(|e| e["states_skipped"].as_u64().unwrap() >= 20 || e["wake_us"].as_f64().unwrap() >= 20_000.0);
+    let stop = stop.unwrap_or_else(|| panic!("no late answer covering the 60 ms stop: {late:?}"));
+    assert!(stop["compute_us"].as_f64().unwrap() < 500.0, "{stop}");
+    // The plant's misses fall inside the states that late answer skipped or waited for.
+    let t = stop["tick"].as_u64().unwrap();
+    let first = t - stop["states_skipped"].as_u64().unwrap();
+    assert!(ev.iter().any(|e| (first..=t).contains(&e["state_tick"].as_u64().unwrap())), "a listed miss is one of ticks {first}..={t}: {ev:?}");
+}

@@ -133,6 +133,14 @@ fn run() -> Result<()> {
         let mut gaps: Vec<serde_json::Value> = Vec::new();
         let mut open_gap: Option<CycleRecord> = None;
         let mut safe_since: Option<u64> = None;
+        // Cycles whose answer could not reach the plant in time: the state waited longer than
+        // the plant's answer window (4/5 of a period) before it was answered, or states were
+        // skipped (the controller was not running when they came and took the newest). With
+        // each one, what took the time: the wait for a CPU (wake) or the controller's own work
+        // (compute). The first LATE_EVENTS_KEPT are listed; all are counted.
+        const LATE_EVENTS_KEPT: usize = 64;
+        let window_ns = period_ns * 4 / 5;
+        let (mut late_cycles, mut late_events, mut prev_tick) = (0u64, Vec::<serde_json::Value>::new(), None::<u64>);
         loop {
             let mut got = false;
             while let Ok(r) = cons.pop() {
@@ -162,6 +170,24 @@ fn run() -> Result<()> {
                 win_n += 1;
                 compute.saturating_record(r.compute_ns.max(1));
                 wake.saturating_record(r.wake_ns.max(1));
+                let skipped = match prev_tick {
+                    Some(p) if r.tick > p + 1 && !r.gap_end && !r.new_plant => r.tick - p - 1,
+                    _ => 0,
+                };
+                prev_tick = Some(r.tick);
+                if !r.activated && (r.wake_ns + r.compute_ns > window_ns || skipped > 0) {
+                    late_cycles += 1;
+                    if late_events.len() < LATE_EVENTS_KEPT {
+                        let (w, c) = (r.wake_ns as f64 / 1e3, r.compute_ns as f64 / 1e3);
+                        let cause = if r.compute_ns > window_ns / 2 { "the controller's own work" } else { "waiting for a CPU (the state was stamped, the controller not running)" };
+                        eprintln!(
+                            "controller: late answer to tick {}: state stamp -> controller running {w:.1} µs, compute {c:.1} µs, {skipped} state(s) skipped before it; the plant's window is {:.0} µs: {cause}",
+                            r.tick,
+                            window_ns as f64 / 1e3
+                        );
+                        late_events.push(serde_json::json!({"tick": r.tick, "wake_us": w, "compute_us": c, "states_skipped": skipped}));
+                    }
+                }
                 if r.activated {
                     eprintln!(
                         "controller: activated at tick {} (plant pid {}){}",
@@ -230,7 +256,7 @@ fn run() -> Result<()> {
                 std::thread::sleep(Duration::from_millis(20));
             }
         }
-        (Percentiles::from_ns(&compute), Percentiles::from_ns(&wake), n, gaps)
+        (Percentiles::from_ns(&compute), Percentiles::from_ns(&wake), n, gaps, late_cycles, late_events)
     })?;
     // The plant's liveness (pidfd): sleeps until the plant exits; SCHED_FIFO above the loop.
     let (watch, watch_thread) = PeerWatch::spawn("ctrl-watch", fifo.map(|p| (p + 1).min(99)))?;
@@ -254,7 +280,7 @@ fn run() -> Result<()> {
     finished.store(true, Ordering::Release);
     watch.stop();
     let _ = watch_thread.join();
-    let (compute, wake, n, gaps) = stats.join().map_err(|_| anyhow::anyhow!("statistics thread panicked"))?;
+    let (compute, wake, n, gaps, late_cycles, late_events) = stats.join().map_err(|_| anyhow::anyhow!("statistics thread panicked"))?;
     let summary = serde_json::json!({
         "controller": kind.name(),
         "pid": std::process::id(),
@@ -267,6 +293,8 @@ fn run() -> Result<()> {
         "out_of_range_states": counters.out_of_range_states,
         "stale_periods": counters.stale_periods,
         "gaps": gaps,
+        "late_cycles": late_cycles,
+        "late_cycle_events": late_events,
         "plant_restarts": counters.plant_restarts,
         "frozen_cycles": counters.frozen_cycles,
         "rejoins": counters.rejoins,

@@ -117,7 +117,13 @@ struct Events {
     safe_stops: Vec<serde_json::Value>,
     controller_pids: Vec<u32>,
     answered: u64,
+    /// The first [`MISS_EVENTS_KEPT`] deadline misses: which state went unanswered and how late
+    /// the plant itself was on that tick and on the next (machine stalls show there).
+    misses: Vec<serde_json::Value>,
 }
+
+/// Deadline misses listed one by one in the summary (and on stderr); beyond this, only counted.
+const MISS_EVENTS_KEPT: usize = 64;
 
 fn kinds(mask: u8) -> String {
     FaultKind::ALL.into_iter().filter(|k| mask & k.bit() != 0).map(|k| k.name()).collect::<Vec<_>>().join("+")
@@ -197,7 +203,10 @@ fn run() -> Result<()> {
             }
             None => None,
         };
-        let mut ev = Events { safe_stops: Vec::new(), controller_pids: Vec::new(), answered: 0 };
+        let mut ev = Events { safe_stops: Vec::new(), controller_pids: Vec::new(), answered: 0, misses: Vec::new() };
+        // Wake-up lateness of the previous tick, ns: a miss at tick k is the answer to tick
+        // k - 1's state, published that late.
+        let mut prev_lateness_ns = 0u64;
         let (mut misses, mut rejected_window, mut last_mask) = (0u64, 0u64, 0u8);
         let mut last_print = Instant::now();
         let mut ticks = 0u64;
@@ -220,6 +229,17 @@ fn run() -> Result<()> {
                 }
                 if r.missed {
                     misses += 1;
+                    if ev.misses.len() < MISS_EVENTS_KEPT {
+                        let (state_tick, pub_late, now_late) = (r.tick.saturating_sub(1), prev_lateness_ns as f64 / 1e3, r.lateness_ns as f64 / 1e3);
+                        eprintln!(
+                            "plant: deadline miss at tick {} (t = {:.3} s): no torque for tick {state_tick}'s state, which was published {pub_late:.1} µs after its deadline; this tick woke {now_late:.1} µs late; previous torque held",
+                            r.tick, r.t
+                        );
+                        ev.misses.push(serde_json::json!({"tick": r.tick, "state_tick": state_tick, "state_published_late_us": pub_late, "tick_woke_late_us": now_late}));
+                    }
+                }
+                if !r.late_answer {
+                    prev_lateness_ns = r.lateness_ns;
                 }
                 if r.rejected || r.dropped {
                     rejected_window += 1;
@@ -343,6 +363,7 @@ fn run() -> Result<()> {
     m.insert("jitter_us".into(), serde_json::to_value(Percentiles::from_ns(st.lateness.as_ref().unwrap()))?);
     m.insert("faults".into(), faults);
     m.insert("safe_stop_events".into(), ev.safe_stops.into());
+    m.insert("miss_events".into(), ev.misses.into());
     m.insert("controller_pids".into(), ev.controller_pids.into());
     m.insert(
         "injections".into(),
