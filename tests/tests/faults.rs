@@ -334,6 +334,9 @@ fn a_stalled_controller_misses_are_listed_and_attributed() {
         assert!(e["state_published_late_us"].as_f64().unwrap() >= 0.0 && e["tick_woke_late_us"].as_f64().unwrap() >= 0.0, "{e}");
     }
     assert!(ep.contains("plant: deadline miss at tick"), "the plant says so on stderr:\n{ep}");
+    // The latency distribution in full: one count per answered tick.
+    let n: u64 = s["latency_hist_ns"].as_array().unwrap().iter().map(|b| b[1].as_u64().unwrap()).sum();
+    assert_eq!(n, s["answered"].as_u64().unwrap(), "latency_hist_ns counts every answer");
     let c = json(&csum);
     let late = c["late_cycle_events"].as_array().unwrap();
     assert!(c["late_cycles"].as_u64().unwrap() >= late.len() as u64 && !late.is_empty(), "{c}");

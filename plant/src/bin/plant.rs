@@ -364,6 +364,11 @@ fn run() -> Result<()> {
     m.insert("faults".into(), faults);
     m.insert("safe_stop_events".into(), ev.safe_stops.into());
     m.insert("miss_events".into(), ev.misses.into());
+    // The whole distributions ([value_ns, count] per recorded bucket), for percentile plots
+    // (`rbfst latency --plot`) beyond the five percentiles above.
+    let hist = |h: &hdrhistogram::Histogram<u64>| -> serde_json::Value { h.iter_recorded().map(|v| serde_json::json!([v.value_iterated_to(), v.count_at_value()])).collect::<Vec<_>>().into() };
+    m.insert("latency_hist_ns".into(), hist(st.latency.as_ref().unwrap()));
+    m.insert("compute_hist_ns".into(), hist(st.compute.as_ref().unwrap()));
     m.insert("controller_pids".into(), ev.controller_pids.into());
     m.insert(
         "injections".into(),
