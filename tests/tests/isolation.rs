@@ -117,7 +117,9 @@ fn other_users_cannot_open_the_services() {
     let p = prefix("perm");
     let sa = tmp("perm_a.json");
     let mut pa = Command::new(bin("plant"));
-    pa.args(["--prefix", &p, "--no-rt", "--no-pin", "--lockstep", "--duration", "0.3", "--summary"]).arg(&sa);
+    // The real controller clusters its RBF centres (seconds in a debug build, more on a loaded
+    // machine) before it connects: the plant waits for it longer than the default 30 s.
+    pa.args(["--prefix", &p, "--no-rt", "--no-pin", "--lockstep", "--duration", "0.3", "--handshake-timeout", "300", "--summary"]).arg(&sa);
     let plant = Logged::spawn(&mut pa);
     wait_node(plant.child.id());
     // Every file and directory iceoryx2 keeps: no write bit for group or others.
