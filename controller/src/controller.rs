@@ -368,6 +368,18 @@ pub struct SlidingModeController<T: Real, const N: usize> {
     /// law's), the other buffer receives this step's. Swapping the index replaces a copy.
     phi: [nalgebra::SVector<T, N>; 2],
     prev: usize,
+    /// `||phi[i]||^2` of the two buffers (the recurrence's `||a||^2`).
+    phi_sq: [T; 2],
+    /// `W^T Phi` of the last RBF term, with the W and Phi it was computed from (f_{k-1}).
+    f_prev: JointVec<T>,
+    /// ||W||_F^2 by the recurrence of eq. (8)'s Euler step (see `rbf_term`), and a bound on
+    /// its distance from the exact ||W||_F^2 of the stored W.
+    nsq: T,
+    nsq_err: T,
+    /// `(N + 16) eps`: the rounding of one step of the recurrence, relative (see `rbf_term`).
+    nsq_err_coef: T,
+    /// `W_max^2 (1 - 8 eps)`: the recurrence is trusted below this, with its error bound.
+    nsq_limit: T,
     weight_norm: T,
     s_prev: JointVec<T>,
     t_prev: T,
@@ -452,6 +464,12 @@ impl<T: Real, const N: usize> SlidingModeController<T, N> {
                 v: _,
                 phi: _,
                 prev: _,
+                phi_sq: _,
+                f_prev: _,
+                nsq: _,
+                nsq_err: _,
+                nsq_err_coef: _,
+                nsq_limit: _,
                 weight_norm: _,
                 s_prev: _,
                 t_prev: _,
@@ -487,6 +505,14 @@ impl<T: Real, const N: usize> SlidingModeController<T, N> {
                 phi.add(i).write(T::zero());
             }
             addr_of_mut!((*p).prev).write(0);
+            addr_of_mut!((*p).phi_sq).write([T::zero(); 2]);
+            addr_of_mut!((*p).f_prev).write(JointVec::zeros());
+            addr_of_mut!((*p).nsq).write(T::zero());
+            addr_of_mut!((*p).nsq_err).write(T::zero());
+            let eps = T::default_epsilon();
+            addr_of_mut!((*p).nsq_err_coef).write(T::c(N as f64 + 16.0) * eps);
+            let w_max = T::c(gains.w_max);
+            addr_of_mut!((*p).nsq_limit).write(w_max * w_max * (T::one() - T::c(8.0) * eps));
             addr_of_mut!((*p).v).write(JointVec::zeros());
             addr_of_mut!((*p).weight_norm).write(T::zero());
             addr_of_mut!((*p).s_prev).write(JointVec::zeros());
@@ -521,8 +547,21 @@ impl<T: Real, const N: usize> SlidingModeController<T, N> {
 
     /// This step's `W^T Phi(x)` (eq. 3), x = [q, qd]; when `gain_dt` is given, W is first
     /// advanced by the Euler step of eq. (8) with the previous step's Phi and s and projected
-    /// back onto the ball, in one sweep over W with the output (the projection, rare, redoes
-    /// the output with the projected W). Returns `(W^T Phi, projected)`. Real-time safe.
+    /// back onto the ball, in one sweep over W with the output. Returns `(W^T Phi, projected)`.
+    /// Real-time safe.
+    ///
+    /// ||W||_F^2 after the Euler step `W_k = W_{k-1} + a c^T` (a = Phi_{k-1}, c = gamma dt
+    /// s_{k-1}) follows from the previous step's output `f_{k-1} = W_{k-1}^T a`:
+    /// `||W_k||^2 = ||W_{k-1}||^2 + 2 c . f_{k-1} + ||a||^2 ||c||^2` (O(N) instead of a third
+    /// multiply-add per weight). The recurrence carries a bound `err` on its distance from
+    /// the exact ||W||_F^2 of the stored W, grown each step by `(N + 16) eps` times
+    /// `(2 (nsq + err) + |pred| + 2 sum_k |c_k f_k| + 2 ||a||^2 ||c||^2)` (the rounding of
+    /// f, of the stored update and of the recurrence itself, each below half of that). It is
+    /// used only while `(pred + err) (1 + (N + 16) eps) <= W_max^2 (1 - 8 eps)`, which keeps
+    /// the computed ||W||_F (`Weights::norm`) at or below W_max; otherwise the sweep also
+    /// computes ||W||_F^2 exactly, the projection acts on that, and the recurrence restarts
+    /// from it. A skipped integration leaves W and the recurrence as they are; the output
+    /// is `W^T Phi` of the W and Phi kept, as the recurrence needs.
     #[inline]
     fn rbf_term(&mut self, q: &JointVec<T>, qd: &JointVec<T>, gain_dt: Option<T>) -> (JointVec<T>, bool) {
         let (prev, cur) = match &mut self.phi {
@@ -530,24 +569,50 @@ impl<T: Real, const N: usize> SlidingModeController<T, N> {
             [a, b] => (&*b, a),
         };
         self.rbf.activations_into(q, qd, cur);
+        let cur_sq = {
+            let mut acc = [T::zero(); 4];
+            let c: &[T; N] = &cur.data.0[0];
+            for (i, &p) in c.iter().enumerate() {
+                acc[i % 4] += p * p;
+            }
+            (acc[0] + acc[2]) + (acc[1] + acc[3])
+        };
         let mut projected = false;
         let f_hat = match gain_dt {
             Some(g) => {
-                // W += dt Gamma Phi s^T, then back onto the ball (the discrete eq. 8).
-                let (f_hat, norm_sq) = self.weights.adapt_and_output(prev, &self.s_prev, g, cur);
-                let n = norm_sq.sqrt_();
-                if n.finite() && n <= self.w_max {
-                    self.weight_norm = n;
-                    f_hat
+                let (mut cf, mut cf_abs, mut cc) = (T::zero(), T::zero(), T::zero());
+                for k in 0..NJ {
+                    let ck = g * self.s_prev[k];
+                    let p = ck * self.f_prev[k];
+                    cf += p;
+                    cf_abs += p.abs();
+                    cc += ck * ck;
+                }
+                let ac = self.phi_sq[self.prev] * cc;
+                let pred = (self.nsq + (cf + cf)) + ac;
+                let hi = self.nsq + self.nsq_err;
+                let err = self.nsq_err + self.nsq_err_coef * (((hi + hi) + pred.abs()) + ((cf_abs + cf_abs) + (ac + ac)));
+                if (pred + err) * (T::one() + self.nsq_err_coef) <= self.nsq_limit {
+                    // Inside the ball with margin: W += dt Gamma Phi s^T needs no projection.
+                    self.nsq = pred;
+                    self.nsq_err = err;
+                    self.weight_norm = pred.sqrt_();
+                    self.weights.adapt_and_output_only(prev, &self.s_prev, g, cur)
                 } else {
-                    let (_, n) = crate::rbf::project_weights_with_norm(&mut self.weights, n, self.w_max);
+                    // W += dt Gamma Phi s^T, then back onto the ball (the discrete eq. 8).
+                    let (f_hat, nsq) = self.weights.adapt_and_output(prev, &self.s_prev, g, cur);
+                    let (p, n, nsq, out) = crate::rbf::project_weights_and_output(&mut self.weights, nsq, self.w_max, cur);
                     self.weight_norm = n;
-                    projected = true;
-                    self.weights.output(cur)
+                    self.nsq = nsq;
+                    self.nsq_err = self.nsq_err_coef * nsq;
+                    projected = p;
+                    out.unwrap_or(f_hat)
                 }
             }
             None => self.weights.output(cur),
         };
+        self.phi_sq[self.prev ^ 1] = cur_sq;
+        self.f_prev = f_hat;
         self.prev ^= 1;
         (f_hat, projected)
     }
@@ -558,6 +623,10 @@ impl<T: Real, const N: usize> JointController<T> for SlidingModeController<T, N>
         self.active = true;
         self.weights.set_zero();
         self.weight_norm = T::zero();
+        self.phi_sq = [T::zero(); 2];
+        self.f_prev = JointVec::zeros();
+        self.nsq = T::zero();
+        self.nsq_err = T::zero();
         self.v = JointVec::zeros();
         for p in self.phi.iter_mut() {
             p.fill(T::zero());

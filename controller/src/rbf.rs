@@ -37,12 +37,20 @@ pub const LANES: usize = 12;
 /// Centres and width of the Gaussian basis (computed offline on the std side, k-means).
 #[derive(Clone, Debug, PartialEq)]
 pub struct RbfNetwork<T: Real, const N: usize> {
-    /// The centres relative to their mean, `d_j = c_j - m`, coordinate-major (`[k][j]`), so
-    /// that a block of nodes is contiguous.
+    /// The centres' coordinates in the basis U of their own subspace, `z_j = U^T (c_j - m)`,
+    /// coordinate-major (`[i][j]`, rows `rank..` zero), so that a block of nodes is
+    /// contiguous. Without rotation (rank 12) U = I and these are `d_j = c_j - m`.
     centres_by_coord: [[T; N]; RBF_INPUTS],
+    /// U^T: row i is the i-th orthonormal direction of the centres' subspace (rows
+    /// `rank..` zero; the identity when `rotated` is false).
+    basis: [[T; RBF_INPUTS]; RBF_INPUTS],
+    /// r = dim span{c_j - m} to rounding (see [`RbfNetwork::rank`]).
+    rank: usize,
+    /// `false` when r = 12: then U = I and the step skips `u = U^T y`.
+    rotated: bool,
     /// The mean m of the centres.
     mean: [T; RBF_INPUTS],
-    /// `s ||d_j||^2`, s = -1 / (2 b^2): the centre's part of the expanded exponent.
+    /// `s ||z_j||^2`, s = -1 / (2 b^2): the centre's part of the expanded exponent.
     centre_terms: [T; N],
     width: T,
     neg_inv_2b2: T,
@@ -76,9 +84,18 @@ impl core::fmt::Display for RbfError {
 #[cfg(feature = "std")]
 impl std::error::Error for RbfError {}
 
+/// The subspace tolerance in units of the scalar's epsilon: a direction is kept while some
+/// centre's residual (its distance from the span of the directions kept so far) exceeds
+/// `SUBSPACE_TOL_EPS * eps * max_j ||c_j||`. The f32 cast of f64 centres that lie in a plane
+/// leaves residuals of at most about `eps / 2 * ||c_j||` (measured on the quintic's k-means
+/// centres: about 0.3 eps max ||c_j||), so 16 leaves a wide margin; it is also the bound on how far a centre
+/// moves when it is projected onto the subspace.
+pub const SUBSPACE_TOL_EPS: f64 = 16.0;
+
 impl<T: Real, const N: usize> RbfNetwork<T, N> {
     /// Validating constructor: finite centres, positive finite width. The network is returned
     /// by value (N x 12 scalars); on a small stack use [`RbfNetwork::init_in_place`].
+    /// The centres are projected onto their own affine subspace (see the module docs).
     pub fn new(centres: [[T; RBF_INPUTS]; N], width: T) -> Result<Self, RbfError> {
         let mut slot = MaybeUninit::uninit();
         Self::init_in_place(&mut slot, &centres, width)?;
@@ -103,18 +120,30 @@ impl<T: Real, const N: usize> RbfNetwork<T, N> {
 
     /// The validating constructor building the network in `slot` (a `static`, a field of a
     /// bigger object) without a temporary copy on the stack. On `Err` the slot is left
-    /// uninitialised. Not on the real-time path (allocation-free).
+    /// uninitialised. Not on the real-time path (allocation-free; O(12 r N) work, r the rank).
+    ///
+    /// Finds U by Gram-Schmidt with pivoting on the deviations `d_j = c_j - m`: the next
+    /// direction is that of the largest residual (ties: lowest j), orthogonalised twice
+    /// against the directions kept, until every residual is at most
+    /// [`SUBSPACE_TOL_EPS`]` * eps * max_j ||c_j||`. Only `+ - * /` and the correctly rounded
+    /// `sqrt_` in fixed order: host and MCU build the same bits.
     pub fn init_in_place<'a>(slot: &'a mut MaybeUninit<Self>, centres: &[[T; RBF_INPUTS]; N], width: T) -> Result<&'a mut Self, RbfError> {
         Self::validate(centres, width)?;
         let p = slot.as_mut_ptr();
         // SAFETY: `p` points to writable memory for one Self; every field is written once
-        // through a raw pointer (no reference to uninitialised memory is made), the centres
-        // element by element ([[T; N]; 12] is contiguous: (k, j) at k * N + j).
+        // through a raw pointer before the slot is read (no reference to uninitialised memory
+        // is made), the centres element by element ([[T; N]; 12] is contiguous: (k, j) at
+        // k * N + j), the residuals of the pivoting written there first and then overwritten.
         unsafe {
             let mut mean = [T::zero(); RBF_INPUTS];
+            let mut scale = T::zero();
             for cj in centres.iter() {
                 for k in 0..RBF_INPUTS {
                     mean[k] += cj[k];
+                }
+                let n = squared_norm(cj);
+                if n > scale {
+                    scale = n;
                 }
             }
             let n = T::c(N as f64);
@@ -123,31 +152,112 @@ impl<T: Real, const N: usize> RbfNetwork<T, N> {
             }
             addr_of_mut!((*p).mean).write(mean);
             let c = addr_of_mut!((*p).centres_by_coord) as *mut T;
+            let at = |k: usize, j: usize| c.add(k * N + j);
+            // The residuals r_j, first d_j.
             for k in 0..RBF_INPUTS {
                 for (j, cj) in centres.iter().enumerate() {
-                    c.add(k * N + j).write(cj[k] - mean[k]);
+                    at(k, j).write(cj[k] - mean[k]);
                 }
             }
+            let tol = T::c(SUBSPACE_TOL_EPS) * T::default_epsilon() * scale.sqrt_();
+            let tol_sq = tol * tol;
+            let mut basis = [[T::zero(); RBF_INPUTS]; RBF_INPUTS];
+            let mut rank = 0;
+            while rank < RBF_INPUTS {
+                let (mut best, mut best_sq) = (0, T::zero());
+                for j in 0..N {
+                    let mut a = T::zero();
+                    for k in 0..RBF_INPUTS {
+                        let v = *at(k, j);
+                        a += v * v;
+                    }
+                    if a > best_sq {
+                        best = j;
+                        best_sq = a;
+                    }
+                }
+                if best_sq <= tol_sq {
+                    break;
+                }
+                let mut v: [T; RBF_INPUTS] = core::array::from_fn(|k| *at(k, best));
+                for _ in 0..2 {
+                    for u in basis[..rank].iter() {
+                        let d = dot(u, &v);
+                        for k in 0..RBF_INPUTS {
+                            v[k] -= d * u[k];
+                        }
+                    }
+                    let inv = T::one() / squared_norm(&v).sqrt_();
+                    for x in v.iter_mut() {
+                        *x *= inv;
+                    }
+                }
+                for j in 0..N {
+                    let mut d = T::zero();
+                    for k in 0..RBF_INPUTS {
+                        d += v[k] * *at(k, j);
+                    }
+                    for k in 0..RBF_INPUTS {
+                        *at(k, j) -= d * v[k];
+                    }
+                }
+                basis[rank] = v;
+                rank += 1;
+            }
+            let rotated = rank < RBF_INPUTS;
+            if !rotated {
+                basis = core::array::from_fn(|i| core::array::from_fn(|k| if i == k { T::one() } else { T::zero() }));
+            }
+            // z_j = U^T d_j (d_j itself without rotation), then s ||z_j||^2.
             let s = -T::one() / (T::c(2.0) * width * width);
             let e = addr_of_mut!((*p).centre_terms) as *mut T;
             for (j, cj) in centres.iter().enumerate() {
                 let d: [T; RBF_INPUTS] = core::array::from_fn(|k| cj[k] - mean[k]);
-                e.add(j).write(s * squared_norm(&d));
+                let z: [T; RBF_INPUTS] = if rotated { core::array::from_fn(|i| if i < rank { dot(&basis[i], &d) } else { T::zero() }) } else { d };
+                for (i, &zi) in z.iter().enumerate() {
+                    at(i, j).write(zi);
+                }
+                e.add(j).write(s * squared_norm(&z));
             }
+            addr_of_mut!((*p).basis).write(basis);
+            addr_of_mut!((*p).rank).write(rank);
+            addr_of_mut!((*p).rotated).write(rotated);
             addr_of_mut!((*p).width).write(width);
             addr_of_mut!((*p).neg_inv_2b2).write(s);
             Ok(slot.assume_init_mut())
         }
     }
 
-    /// The centres c_j, to rounding (the network keeps them relative to their mean:
-    /// `(c_j - m) + m`).
+    /// The centres the network computes with, `m + U z_j`: the given centres projected onto
+    /// their affine subspace (each moved by at most [`SUBSPACE_TOL_EPS`]` * eps * max ||c_j||`
+    /// plus rounding; without rotation `(c_j - m) + m`, the given centres to rounding).
     pub fn centres(&self) -> [[T; RBF_INPUTS]; N] {
-        core::array::from_fn(|j| core::array::from_fn(|k| self.centres_by_coord[k][j] + self.mean[k]))
+        core::array::from_fn(|j| {
+            core::array::from_fn(|k| {
+                if !self.rotated {
+                    return self.centres_by_coord[k][j] + self.mean[k];
+                }
+                let mut x = T::zero();
+                for i in 0..self.rank {
+                    x += self.basis[i][k] * self.centres_by_coord[i][j];
+                }
+                x + self.mean[k]
+            })
+        })
     }
     /// The width b.
     pub fn width(&self) -> T {
         self.width
+    }
+    /// r, the dimension of the centres' affine subspace to rounding (0..=12): the number of
+    /// multiply-adds per node in the basis. 2 for the k-means centres of a quintic
+    /// point-to-point motion (its states lie in a plane), 12 for per-joint sinusoids.
+    pub fn rank(&self) -> usize {
+        self.rank
+    }
+    /// The mean m of the centres.
+    pub fn mean(&self) -> &[T; RBF_INPUTS] {
+        &self.mean
     }
 
     /// `Phi(x)`, x = [q, qd], returned by value. Real-time safe; constant work.
@@ -159,42 +269,36 @@ impl<T: Real, const N: usize> RbfNetwork<T, N> {
         phi
     }
 
-    /// `Phi(x)` written into `phi`. Real-time safe; constant work.
+    /// `Phi(x)` written into `phi`. Real-time safe; constant work for a given network.
     ///
-    /// `Phi_j = exp_nonpositive(a_j)` with the exponent of eq. (3) expanded about the mean m of
-    /// the centres: `a_j = (s ||y||^2 + s ||d_j||^2) + sum_k (-2 s y_k) d_jk`, y = x - m,
-    /// d_j = c_j - m, s = -1 / (2 b^2), the sum taken in coordinate order k = 0..12 (see the
-    /// module docs for its rounding).
+    /// `Phi_j = exp_nonpositive(a_j)` with the exponent of eq. (3) in the centres' subspace:
+    /// `a_j = (s ||y||^2 + s ||z_j||^2) + sum_i (-2 s u_i) z_ji`, y = x - m, u = U^T y,
+    /// z_j = U^T (c_j - m), s = -1 / (2 b^2), the sum taken in order i = 0..r (see the module
+    /// docs for its rounding).
     #[inline]
     pub fn activations_into(&self, q: &JointVec<T>, qd: &JointVec<T>, phi: &mut SVector<T, N>) {
         let s = self.neg_inv_2b2;
-        let mut x = [T::zero(); RBF_INPUTS];
+        let mut y = [T::zero(); RBF_INPUTS];
         for i in 0..NJ {
-            x[i] = q[i] - self.mean[i];
-            x[NJ + i] = qd[i] - self.mean[NJ + i];
+            y[i] = q[i] - self.mean[i];
+            y[NJ + i] = qd[i] - self.mean[NJ + i];
         }
-        let x_term = s * squared_norm(&x);
+        let x_term = s * squared_norm(&y);
         let minus_2s = -(s + s);
-        let xs: [T; RBF_INPUTS] = core::array::from_fn(|k| minus_2s * x[k]);
         let phi: &mut [T; N] = &mut phi.data.0[0];
-        let blocks = N / LANES;
-        for b in 0..blocks {
-            let j0 = b * LANES;
-            let mut a: [T; LANES] = core::array::from_fn(|l| x_term + self.centre_terms[j0 + l]);
-            for k in 0..RBF_INPUTS {
-                let (xk, c) = (xs[k], &self.centres_by_coord[k]);
-                for l in 0..LANES {
-                    a[l] += xk * c[j0 + l];
-                }
+        if self.rotated {
+            let r = self.rank.min(RBF_INPUTS);
+            let mut xs = [T::zero(); RBF_INPUTS];
+            for i in 0..r {
+                xs[i] = minus_2s * dot(&self.basis[i], &y);
             }
-            phi[j0..j0 + LANES].copy_from_slice(&a);
-        }
-        for j in blocks * LANES..N {
-            let mut a = x_term + self.centre_terms[j];
+            self.exponents(x_term, &xs[..r], phi);
+        } else {
+            let mut xs = [T::zero(); RBF_INPUTS];
             for k in 0..RBF_INPUTS {
-                a += xs[k] * self.centres_by_coord[k][j];
+                xs[k] = minus_2s * y[k];
             }
-            phi[j] = a;
+            self.exponents(x_term, &xs, phi);
         }
         // The exponentials in their own loop over all nodes: it vectorises (x86) with the
         // polynomial's constants held in registers.
@@ -202,6 +306,45 @@ impl<T: Real, const N: usize> RbfNetwork<T, N> {
             *p = p.exp_nonpositive();
         }
     }
+
+    /// `a_j = (x_term + s ||z_j||^2) + sum_i xs_i z_ji`, i in order, into `phi`: blocks of
+    /// [`LANES`] nodes whose exponents stay in registers, then the tail.
+    #[inline(always)]
+    fn exponents(&self, x_term: T, xs: &[T], phi: &mut [T; N]) {
+        let rows = &self.centres_by_coord[..xs.len()];
+        for b in 0..N / LANES {
+            let j0 = b * LANES;
+            let ct = &self.centre_terms[j0..j0 + LANES];
+            let mut a = [T::zero(); LANES];
+            for l in 0..LANES {
+                a[l] = x_term + ct[l];
+            }
+            for (&xk, c) in xs.iter().zip(rows.iter()) {
+                let c = &c[j0..j0 + LANES];
+                for l in 0..LANES {
+                    a[l] += xk * c[l];
+                }
+            }
+            phi[j0..j0 + LANES].copy_from_slice(&a);
+        }
+        for j in N / LANES * LANES..N {
+            let mut a = x_term + self.centre_terms[j];
+            for (&xk, c) in xs.iter().zip(rows.iter()) {
+                a += xk * c[j];
+            }
+            phi[j] = a;
+        }
+    }
+}
+
+/// `sum_k u_k v_k` in index order.
+#[inline(always)]
+fn dot<T: Real>(u: &[T; RBF_INPUTS], v: &[T; RBF_INPUTS]) -> T {
+    let mut acc = T::zero();
+    for k in 0..RBF_INPUTS {
+        acc += u[k] * v[k];
+    }
+    acc
 }
 
 /// `sum_k v_k^2` in index order.
@@ -329,6 +472,40 @@ impl<T: Real, const N: usize> Weights<T, N> {
         }
         (JointVec::from(out), sum_joints(&nsq))
     }
+    /// [`Weights::adapt`] with `phi_prev`, then `W^T phi` of the updated W, in one sweep over
+    /// W, without ||W||_F^2 (the controller tracks it by the recurrence of the module docs).
+    /// Bit for bit what `adapt`, then `output` give. Real-time safe.
+    #[inline]
+    pub fn adapt_and_output_only(&mut self, phi_prev: &SVector<T, N>, s: &JointVec<T>, gain_dt: T, phi: &SVector<T, N>) -> JointVec<T> {
+        let (pp, phi): (&[T; N], &[T; N]) = (&phi_prev.data.0[0], &phi.data.0[0]);
+        let c: [T; NJ] = core::array::from_fn(|k| gain_dt * s[k]);
+        let mut out = [T::zero(); NJ];
+        for ((r, &a), &p) in self.rows.iter_mut().zip(pp.iter()).zip(phi.iter()) {
+            for k in 0..NJ {
+                let w = r[k] + c[k] * a;
+                r[k] = w;
+                out[k] += w * p;
+            }
+        }
+        JointVec::from(out)
+    }
+    /// W *= `factor`, then `(W^T phi, ||W||_F^2)` of the scaled W, in one sweep. Bit for bit
+    /// what `scale`, then `output` and `norm_squared` give. Real-time safe.
+    #[inline]
+    pub fn scale_and_output(&mut self, factor: T, phi: &SVector<T, N>) -> (JointVec<T>, T) {
+        let phi: &[T; N] = &phi.data.0[0];
+        let mut out = [T::zero(); NJ];
+        let mut nsq = [T::zero(); NJ];
+        for (r, &p) in self.rows.iter_mut().zip(phi.iter()) {
+            for k in 0..NJ {
+                let w = r[k] * factor;
+                r[k] = w;
+                nsq[k] += w * w;
+                out[k] += w * p;
+            }
+        }
+        (JointVec::from(out), sum_joints(&nsq))
+    }
 }
 
 /// The raw update direction of eq. (8), `Y = Gamma Phi s^T` (Gamma = gamma I).
@@ -347,6 +524,34 @@ pub fn project_weights<T: Real, const N: usize>(w: &mut Weights<T, N>, w_max: T)
 pub fn project_weights_norm<T: Real, const N: usize>(w: &mut Weights<T, N>, w_max: T) -> (bool, T) {
     let n = w.norm();
     project_weights_with_norm(w, n, w_max)
+}
+
+/// [`project_weights_with_norm`] for a W whose `nsq` = ||W||_F^2 is known, also returning
+/// `W^T phi` of the projected W: the scaling, the norm and the output in one sweep per scaling
+/// ([`Weights::scale_and_output`]); bit for bit what `project_weights_with_norm(w,
+/// nsq.sqrt_(), w_max)` then [`Weights::output`] give. Returns `(projected, ||W||_F,
+/// ||W||_F^2, W^T phi)`, the output `None` when W is inside the ball (the caller has it).
+/// Real-time safe.
+pub fn project_weights_and_output<T: Real, const N: usize>(w: &mut Weights<T, N>, nsq: T, w_max: T, phi: &SVector<T, N>) -> (bool, T, T, Option<JointVec<T>>) {
+    let n = nsq.sqrt_();
+    if !n.finite() {
+        w.set_zero();
+        return (true, T::zero(), T::zero(), Some(JointVec::zeros()));
+    }
+    if n <= w_max {
+        return (false, n, nsq, None);
+    }
+    let (mut out, mut nsq) = w.scale_and_output(w_max / n, phi);
+    let shrink = T::one() - T::default_epsilon() * T::c(4.0);
+    let mut n = nsq.sqrt_();
+    for _ in 0..4 {
+        if n <= w_max {
+            break;
+        }
+        (out, nsq) = w.scale_and_output(shrink, phi);
+        n = nsq.sqrt_();
+    }
+    (true, n, nsq, Some(out))
 }
 
 /// [`project_weights_norm`] for a W whose norm `n` = ||W||_F is already known (from

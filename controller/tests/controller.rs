@@ -569,3 +569,90 @@ fn f32_basis_rounding_over_the_state_range() {
         eprintln!("width x {narrow}: worst relative error of the f32 basis {worst:e}");
     }
 }
+
+/// Centres in a 2-D affine subspace (as the k-means centres of a quintic are: x = [q0 + D p,
+/// D p'] spans [D, 0] and [0, D] about [q0, 0]) give r = 2 in f64 and in f32 (the f32 cast's
+/// rounding is below the tolerance); the projected centres (`centres()`) are within the
+/// stated bound of the given ones, and the basis matches the direct formula on them. Centres
+/// spanning all 12 directions keep r = 12 and the given centres to rounding.
+#[test]
+fn basis_in_the_centres_subspace() {
+    use rbfst_controller::rbf::SUBSPACE_TOL_EPS;
+    use rbfst_controller::{Quintic, Trajectory};
+    fn check<T: Real>(planar: bool) {
+        const M: usize = 40;
+        let traj = Quintic::<f64>::paper();
+        let c: [[T; RBF_INPUTS]; M] = core::array::from_fn(|j| {
+            let r = traj.sample(10.0 * j as f64 / (M - 1) as f64);
+            core::array::from_fn(|k| {
+                let x = if k < NJ { r.q[k] } else { r.qd[k - NJ] };
+                // Off the plane: a different wiggle per coordinate.
+                T::c(if planar { x } else { x + 0.05 * ((j * (k + 1)) as f64 * 0.7).sin() })
+            })
+        });
+        let width = T::c(0.4);
+        let net = RbfNetwork::new(c, width).unwrap();
+        assert_eq!(net.rank(), if planar { 2 } else { 12 }, "{}", core::any::type_name::<T>());
+        let cs = net.centres();
+        let eps = T::default_epsilon().to_f64();
+        let scale = c.iter().map(|x| x.iter().map(|v| v.to_f64().powi(2)).sum::<f64>().sqrt()).fold(0.0, f64::max);
+        let moved = cs.iter().zip(c.iter()).map(|(a, b)| (0..RBF_INPUTS).map(|k| (a[k].to_f64() - b[k].to_f64()).powi(2)).sum::<f64>().sqrt()).fold(0.0, f64::max);
+        // The projection's bound plus the rounding of m + U z.
+        assert!(moved <= (SUBSPACE_TOL_EPS + 8.0) * eps * scale, "centres moved by {moved:e}");
+        let b = width.to_f64();
+        for k in 0..60 {
+            let r = traj.sample(k as f64 * 0.17);
+            let q = JointVec::from_fn(|i, _| T::c(r.q[i] + 0.02 * ((k + i) as f64).sin()));
+            let qd = JointVec::from_fn(|i, _| T::c(r.qd[i] + 0.05 * ((k * 3 + i) as f64).cos()));
+            let phi = net.activations(&q, &qd);
+            for j in 0..M {
+                let d2: f64 = (0..RBF_INPUTS).map(|i| ((if i < NJ { q[i] } else { qd[i - NJ] }).to_f64() - cs[j][i].to_f64()).powi(2)).sum();
+                let want = libm::exp(-d2 / (2.0 * b * b));
+                // Rounding relative to the exponent's terms (module docs of rbf.rs).
+                let tol = 64.0 * eps * (1.0 + d2 / (b * b)) * want + 1e-300;
+                assert!((phi[j].to_f64() - want).abs() <= tol, "planar {planar}, node {j}: {:e} vs {want:e}", phi[j].to_f64());
+            }
+        }
+    }
+    for planar in [true, false] {
+        check::<f64>(planar);
+        check::<f32>(planar);
+    }
+}
+
+/// ||W||_F by the recurrence of `rbf_term` stays within rounding of the exact norm of the
+/// stored W over a long run, with and without projections, f64 and f32; the reported norm
+/// never exceeds W_max and neither does the exact one.
+#[test]
+fn weight_norm_recurrence_tracks_the_exact_norm() {
+    use rbfst_controller::{Quintic, Trajectory};
+    fn check<T: Real>(w_max: f64, gamma: f64) -> usize {
+        let gains = Gains { w_max, gamma, ..Gains::default() };
+        let mut c = SlidingModeController::<T, 13>::new(ControllerKind::RbfStsmc, Model::<f64>::ur10().cast(), &gains, centres()).unwrap();
+        let traj = Quintic::<f64>::paper();
+        c.activate(T::zero(), &State { q: traj.sample(0.0).q.map(T::c), qd: JointVec::zeros() });
+        let mut projections = 0;
+        let eps = T::default_epsilon().to_f64();
+        for k in 0..6000 {
+            let t = k as f64 * 1e-3;
+            let r = traj.sample(t);
+            let q = r.q + JointVec::from_fn(|i, _| 0.03 * (t * (1.0 + i as f64) + i as f64).sin());
+            let qd = r.qd + JointVec::from_fn(|i, _| 0.2 * (t * (2.0 + i as f64)).cos());
+            let cv = |v: JointVec<f64>| v.map(T::c);
+            let rr = rbfst_controller::Reference { q: cv(r.q), qd: cv(r.qd), qdd: cv(r.qdd) };
+            // Every 500 steps a gap: the integration is skipped.
+            let tt = if k % 500 == 499 { t + 1.0 } else { t };
+            let out = c.step(T::c(tt), &State { q: cv(q), qd: cv(qd) }, &rr);
+            projections += (out.report.flags & flags::PROJECTED != 0) as usize;
+            let exact = c.weights().norm().to_f64();
+            let got = out.report.weight_norm.to_f64();
+            assert!(exact <= w_max && got <= w_max, "step {k}: ||W|| {exact}, reported {got}, W_max {w_max}");
+            assert!((got - exact).abs() <= 1e4 * eps * (exact + 1e-30), "step {k}: reported {got:e}, exact {exact:e}");
+        }
+        projections
+    }
+    assert_eq!(check::<f64>(200.0, 0.5), 0);
+    assert_eq!(check::<f32>(200.0, 0.5), 0);
+    assert!(check::<f64>(2.0, 400.0) > 100);
+    assert!(check::<f32>(2.0, 400.0) > 100);
+}

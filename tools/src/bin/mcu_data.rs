@@ -53,6 +53,10 @@ enum Cmd {
         /// Expected torques (host f32 core on the same samples).
         #[arg(long)]
         expected: PathBuf,
+        /// Desired trajectory of the recorded run: `quintic` (the default scenario, r = 2)
+        /// or `sine` (per-joint sinusoids: the basis' worst case, r = 12).
+        #[arg(long, default_value = "quintic")]
+        trajectory: String,
     },
     /// Compare the firmware's output with the expected torques; print the JSON line.
     Report {
@@ -216,10 +220,10 @@ fn hex_row(out: &mut String, xs: impl IntoIterator<Item = f32>) {
     out.push(']');
 }
 
-fn gen(start: u64, steps: usize, data: &Path, expected: &Path) -> Result<()> {
+fn gen(start: u64, steps: usize, data: &Path, expected: &Path, trajectory: &str) -> Result<()> {
     let cfg = SimConfig::paper(
         ControllerKind::RbfStsmc,
-        DesiredTrajectory::from_name("quintic")?,
+        DesiredTrajectory::from_name(trajectory)?,
     );
     ensure!(
         steps > 0 && start + steps as u64 <= cfg.steps() + 1,
@@ -232,6 +236,29 @@ fn gen(start: u64, steps: usize, data: &Path, expected: &Path) -> Result<()> {
     let centres: [[f32; RBF_INPUTS]; RBF_NODES] =
         core::array::from_fn(|j| c64[j].map(|x| x as f32));
     let width = w64 as f32;
+    {
+        let net = RbfNetwork::new(centres, width)?;
+        let moved = net
+            .centres()
+            .iter()
+            .zip(centres.iter())
+            .map(|(a, b)| {
+                (0..RBF_INPUTS)
+                    .map(|k| (a[k] as f64 - b[k] as f64).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .fold(0.0, f64::max);
+        let scale = centres
+            .iter()
+            .map(|c| c.iter().map(|&x| (x as f64).powi(2)).sum::<f64>().sqrt())
+            .fold(0.0, f64::max);
+        eprintln!(
+            "mcu_data: {trajectory}: basis rank r = {} of {RBF_INPUTS}; centres moved by the projection onto their subspace: max {moved:.3e} = {:.3} eps max ||c_j||",
+            net.rank(),
+            moved / (f32::EPSILON as f64 * scale)
+        );
+    }
 
     // The host f32 closed loop: its states are the samples.
     let mut lp = F32Loop {
@@ -774,7 +801,8 @@ fn main() {
             steps,
             data,
             expected,
-        } => gen(start, steps, &data, &expected).map(|_| true),
+            trajectory,
+        } => gen(start, steps, &data, &expected, &trajectory).map(|_| true),
         Cmd::Report {
             expected,
             log,
