@@ -298,7 +298,7 @@ impl<T: Real, const N: usize> RbfNetwork<T, N> {
             for k in 0..RBF_INPUTS {
                 xs[k] = minus_2s * y[k];
             }
-            self.exponents(x_term, &xs, phi);
+            self.exponents_all(x_term, &xs, phi);
         }
         // The exponentials in their own loop over all nodes: it vectorises (x86) with the
         // polynomial's constants held in registers.
@@ -331,6 +331,33 @@ impl<T: Real, const N: usize> RbfNetwork<T, N> {
             let mut a = x_term + self.centre_terms[j];
             for (&xk, c) in xs.iter().zip(rows.iter()) {
                 a += xk * c[j];
+            }
+            phi[j] = a;
+        }
+    }
+}
+
+impl<T: Real, const N: usize> RbfNetwork<T, N> {
+    /// [`RbfNetwork::exponents`] for r = 12 (no rotation), with the coordinate loop of known
+    /// length (unrolled: each block's 12 exponents stay in registers). The same sums.
+    #[inline(always)]
+    fn exponents_all(&self, x_term: T, xs: &[T; RBF_INPUTS], phi: &mut [T; N]) {
+        let blocks = N / LANES;
+        for b in 0..blocks {
+            let j0 = b * LANES;
+            let mut a: [T; LANES] = core::array::from_fn(|l| x_term + self.centre_terms[j0 + l]);
+            for k in 0..RBF_INPUTS {
+                let (xk, c) = (xs[k], &self.centres_by_coord[k]);
+                for l in 0..LANES {
+                    a[l] += xk * c[j0 + l];
+                }
+            }
+            phi[j0..j0 + LANES].copy_from_slice(&a);
+        }
+        for j in blocks * LANES..N {
+            let mut a = x_term + self.centre_terms[j];
+            for k in 0..RBF_INPUTS {
+                a += xs[k] * self.centres_by_coord[k][j];
             }
             phi[j] = a;
         }
