@@ -344,11 +344,11 @@ pub fn super_twisting_integral<T: Real>(v: &mut JointVec<T>, beta: &JointVec<T>,
 
 /// RBF-STSMC and its baselines, with an RBF of `N` nodes. Model + workspace + states.
 #[derive(Clone, Debug)]
+#[repr(C)]
 pub struct SlidingModeController<T: Real, const N: usize> {
     kind: ControllerKind,
     model: Model<T>,
     ws: Workspace<T>,
-    rbf: RbfNetwork<T, N>,
     lambda: JointVec<T>,
     alpha: JointVec<T>,
     beta: JointVec<T>,
@@ -362,11 +362,7 @@ pub struct SlidingModeController<T: Real, const N: usize> {
     qd_max: JointVec<T>,
     // States.
     active: bool,
-    weights: Weights<T, N>,
     v: JointVec<T>,
-    /// Phi of the last two steps: `phi[prev]` is the previous step's basis (the adaptive
-    /// law's), the other buffer receives this step's. Swapping the index replaces a copy.
-    phi: [nalgebra::SVector<T, N>; 2],
     prev: usize,
     /// `||phi[i]||^2` of the two buffers (the recurrence's `||a||^2`).
     phi_sq: [T; 2],
@@ -384,6 +380,15 @@ pub struct SlidingModeController<T: Real, const N: usize> {
     s_prev: JointVec<T>,
     t_prev: T,
     have_prev: bool,
+    // The N-sized arrays last (repr(C), the order as written): with the compiler's own
+    // layout the model and workspace landed behind them and the Cortex-M4F step took 350
+    // cycles more (address arithmetic where an immediate offset did before; measured with
+    // `run-qemu --profile`).
+    weights: Weights<T, N>,
+    /// Phi of the last two steps: `phi[prev]` is the previous step's basis (the adaptive
+    /// law's), the other buffer receives this step's. Swapping the index replaces a copy.
+    phi: [nalgebra::SVector<T, N>; 2],
+    rbf: RbfNetwork<T, N>,
 }
 
 fn jv<T: Real>(a: &[f64; NJ]) -> JointVec<T> {
