@@ -5,20 +5,41 @@
 //! The loops are written for speed on both targets the core has (x86-64 with SSE2, a
 //! Cortex-M4F without SIMD) and with one summation order each, so that every target computes
 //! the same bits:
-//! - the basis works on blocks of [`LANES`] nodes: the exponents of a block are accumulated in
+//! - the basis (eq. 3) works in the centres' own affine subspace. With m the mean of the
+//!   centres, d_j = c_j - m, U (12 x r, orthonormal columns) spanning the d_j, z_j = U^T d_j,
+//!   y = x - m, u = U^T y and s = -1 / (2 b^2):
+//!   `-||x - c_j||^2 / (2 b^2) = s (||y||^2 + ||z_j||^2) + sum_i (-2 s u_i) z_ji`,
+//!   exact when d_j lies in span(U) (||y||^2 carries the part of y off the subspace).
+//!   `s ||z_j||^2` is computed once, so a node costs r multiply-adds. The k-means centres of
+//!   a quintic point-to-point motion lie in a plane (q_d = q0 + D p(t), qd_d = D p'(t): x is
+//!   [q0, 0] + p [D, 0] + p' [0, D], and means of such points too): r = 2 instead of 12.
+//!   U and r come from a Gram-Schmidt with pivoting at configure
+//!   ([`RbfNetwork::init_in_place`]: `+ - * /` and the correctly rounded `sqrt_` in a fixed
+//!   order, so host f32 and the MCU build the same bits), keeping a direction while some
+//!   centre's residual exceeds [`SUBSPACE_TOL_EPS`]` * eps * max_j ||c_j||`. The centres are
+//!   then projected onto m + span(U), each moving by at most that tolerance plus rounding
+//!   (f32 default scenario: 3.7e-7 rad or rad/s, 1.4 eps max ||c_j||); [`RbfNetwork::centres`]
+//!   returns the projected centres, which are the ones the step computes with. When r = 12
+//!   (e.g. per-joint sinusoids of different frequencies) U = I and the loop is the old one:
+//!   the same cost and bits as the expansion about m alone.
+//!   Nodes are taken in blocks of [`LANES`]: a block's exponents are accumulated in
 //!   registers (vectorised across the block's nodes on x86), then all N exponentials are
-//!   taken in one loop.
-//!   The exponent is expanded about the mean m of the centres (y = x - m, d_j = c_j - m):
-//!   `-||x - c_j||^2 / (2 b^2) = s ||y||^2 + s ||d_j||^2 + sum_k (-2 s y_k) d_jk` with
-//!   `s = -1 / (2 b^2)`; `s ||d_j||^2` is computed once, so a node costs one multiply-add per
-//!   coordinate instead of a subtraction and a multiply-add. The price is rounding relative
-//!   to `|s| (||y||^2 + ||d_j||^2)` instead of to the exponent itself; with the width rule
-//!   b = mean pairwise centre distance and x within the cloud of centres that is a few ulps
-//!   of Phi (tested against the direct formula, f32: within 1e-6 relative);
+//!   taken in one loop. The rounding is relative to `|s| (||y||^2 + ||z_j||^2)` instead of
+//!   to the exponent itself; with the width rule b = mean pairwise centre distance and x
+//!   within the cloud of centres that is a few ulps of Phi (tested against the direct
+//!   formula on `centres()`, f32: within 1e-6 relative);
 //! - W is stored node-major (row j of W, the node's 6 weights, contiguous), and one sweep over
-//!   it does the Euler step of the adaptive law, accumulates ||W||_F^2 and computes W^T Phi
-//!   ([`Weights::adapt_and_output`]). Sums over nodes run in node order, one accumulator per
-//!   joint; the six joint sums of ||W||_F^2 are combined as `((a0 + a2) + a4) + ((a1 + a3) + a5)`.
+//!   it does the Euler step of the adaptive law of eq. (8) and computes W^T Phi
+//!   ([`Weights::adapt_and_output_only`]). ||W||_F^2 for the projection of eq. (8) then
+//!   follows from the previous step's output f_{k-1} = W_{k-1}^T a (a = Phi_{k-1},
+//!   c = gamma dt s_{k-1}, `W_k = W_{k-1} + a c^T`):
+//!   `||W_k||_F^2 = ||W_{k-1}||_F^2 + 2 c . f_{k-1} + ||a||^2 ||c||^2`, O(N) instead of a
+//!   multiply-add per weight. The controller uses it only while a bound on its rounding
+//!   proves ||W||_F <= W_max; otherwise [`Weights::adapt_and_output`] also accumulates
+//!   ||W||_F^2 exactly and [`project_weights_and_output`] scales W back onto the ball, the new
+//!   norm and the output in one sweep. Sums over nodes run in node order, one accumulator
+//!   per joint; the six joint sums of ||W||_F^2 are combined as
+//!   `((a0 + a2) + a4) + ((a1 + a3) + a5)`.
 
 use crate::{JointVec, Real, NJ};
 use core::mem::MaybeUninit;
@@ -87,9 +108,10 @@ impl std::error::Error for RbfError {}
 /// The subspace tolerance in units of the scalar's epsilon: a direction is kept while some
 /// centre's residual (its distance from the span of the directions kept so far) exceeds
 /// `SUBSPACE_TOL_EPS * eps * max_j ||c_j||`. The f32 cast of f64 centres that lie in a plane
-/// leaves residuals of at most about `eps / 2 * ||c_j||` (measured on the quintic's k-means
-/// centres: about 0.3 eps max ||c_j||), so 16 leaves a wide margin; it is also the bound on how far a centre
-/// moves when it is projected onto the subspace.
+/// leaves residuals of about `eps / 2 * ||c_j||` (the default scenario's f32 centres move by
+/// at most 1.4 eps max ||c_j||, the rounding of `m + U z_j` included), so 16 leaves a wide
+/// margin; it is also the bound on how far a centre moves when it is projected onto the
+/// subspace (plus rounding).
 pub const SUBSPACE_TOL_EPS: f64 = 16.0;
 
 impl<T: Real, const N: usize> RbfNetwork<T, N> {

@@ -752,7 +752,7 @@ fn profile(elf: &Path, log: &Path) -> Result<()> {
     println!("profile: {windows} steps, {:.0} instructions/step, {:.0} cycles/step (Cortex-M4 TRM timings, 0 wait states), CPI {:.2}", total as f64 / w, cycles / w, cycles / total as f64);
     println!("\nper function (instructions/step):");
     let mut f: Vec<_> = per_fn.into_iter().collect();
-    f.sort_by(|a, b| b.1.cmp(&a.1));
+    f.sort_by_key(|e| std::cmp::Reverse(e.1));
     for (n, c) in f.iter().take(25) {
         println!("{:>9.0}  {n}", *c as f64 / w);
     }
