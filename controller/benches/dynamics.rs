@@ -1,7 +1,9 @@
-//! Criterion benches of the dynamics: RNEA, CRBA, and M0 + nle together (what the controller
-//! needs each cycle), f64 and f32.
+//! Criterion benches of the dynamics: RNEA, CRBA, M0 + nle together, the CRBA + Cholesky
+//! forward dynamics, the ABA (what the plant evaluates 3 times per simulated ms) and the tool0
+//! forward kinematics (the metrics'), f64 and f32.
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use rbfst_controller::aba::{aba, AbaModel, AbaWorkspace};
 use rbfst_controller::{dynamics, JointVec, Model, Real, Workspace};
 use std::hint::black_box;
 
@@ -16,6 +18,11 @@ fn bench_scalar<T: Real>(c: &mut Criterion, name: &str) {
     c.bench_function(&format!("crba_{name}"), |b| b.iter(|| dynamics::crba(&model, &mut ws, black_box(&q))));
     c.bench_function(&format!("m0_and_nle_{name}"), |b| b.iter(|| dynamics::mass_matrix_and_nle(&model, &mut ws, black_box(&q), black_box(&qd))));
     c.bench_function(&format!("forward_dynamics_{name}"), |b| b.iter(|| dynamics::forward_dynamics(&model, &mut ws, black_box(&q), black_box(&qd), black_box(&tau))));
+    let am = AbaModel::new(&model);
+    let mut aws = AbaWorkspace::<T>::new();
+    c.bench_function(&format!("aba_{name}"), |b| b.iter(|| aba(&am, &mut aws, black_box(&q), black_box(&qd), black_box(&tau))));
+    c.bench_function(&format!("tool0_pose_{name}"), |b| b.iter(|| dynamics::tool0_pose(&model, &mut ws, black_box(&q))));
+    c.bench_function(&format!("tool0_position_{name}"), |b| b.iter(|| dynamics::tool0_position(&model, &mut ws, black_box(&q))));
 }
 
 fn benches(c: &mut Criterion) {

@@ -3,13 +3,14 @@
 //! forming or factorising M. What the plant's integrator evaluates several times per
 //! millisecond; the controller keeps the CRBA (it needs M itself, eq. 6).
 //!
-//! The model is preprocessed once ([`AbaModel::new`]): every joint frame is re-expressed in an
-//! *aligned* frame whose z axis is the joint axis (`frame_i' = frame_i A_i`, `A_i e_z = axis_i`,
-//! exact signed permutations for coordinate axes). Then every joint is a rotation about z —
-//! `X_i = (A_{i-1}^T P_i A_i) Rz(q_i)` — and the motion subspace is `S = e_z` (angular), so the
-//! algorithm reads single matrix columns instead of multiplying by S. Accelerations are
-//! frame-independent, so the result equals [`crate::dynamics::forward_dynamics`] (tested to
-//! 1e-10, and against Pinocchio's `aba` to 1e-9).
+//! The model is preprocessed once ([`AbaModel::new`]): link inertias about the joint origins
+//! and first moments `m c`. Joints classified [`JointFrame::X`]/`Y`/`Z` (axis `e_k`,
+//! placement a rotation about it: every UR10 joint; see [`crate::model::JointFrame`]) move by
+//! the plane rotation `X_i = R_k(theta0 + q_i)` and have the motion subspace `S = e_k`
+//! (angular): a rotation of a 3-vector is 4 multiplications, of a symmetric 3x3 block 11, of
+//! a general one 24 (instead of 9, 45 and 54), and `U = I^A S` is a column. Other joints take
+//! the dense path. The result equals [`crate::dynamics::forward_dynamics`] (tested to 1e-10,
+//! also with skew and negative axes) and Pinocchio's `aba` to 1e-9.
 //!
 //! Conventions are those of [`crate::dynamics`]: spatial vectors (linear, angular) in the
 //! body frame at its origin, gravity as a base acceleration `-g`, armature `a_i` adds to the
@@ -18,20 +19,26 @@
 //! Real-time safe: no allocation, no locks, no syscalls, no panics, constant work whatever
 //! the input (non-finite inputs give non-finite outputs).
 
+use crate::dynamics::{compose, with_rot, AxisRot, DenseRot, JointRot};
+use crate::model::JointFrame;
 use crate::{JointVec, Mat3, Model, Real, Vec3, NJ};
 
-/// One joint of the preprocessed model, in aligned frames (joint axis = z).
+/// One joint of the preprocessed model, in its joint frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AbaJoint<T: Real> {
-    /// Rotation of the aligned joint frame at q = 0 in the parent's aligned frame: `A_{i-1}^T P_i A_i`.
-    pub rot0: Mat3<T>,
-    /// Origin of the joint frame in the parent's aligned frame, m.
+    /// How the joint rotation is formed (from [`Model::frames`]).
+    pub frame: JointFrame<T>,
+    /// Rotation of the joint frame at q = 0 in the parent's frame (dense path only).
+    pub placement_rotation: Mat3<T>,
+    /// Unit axis in the joint frame (dense path only).
+    pub axis: Vec3<T>,
+    /// Origin of the joint frame in the parent's frame, m.
     pub trans: Vec3<T>,
     /// Link mass, kg.
     pub mass: T,
-    /// First moment `m c` (c: centre of mass in the aligned frame), kg m.
+    /// First moment `m c` (c: centre of mass in the joint frame), kg m.
     pub mass_com: Vec3<T>,
-    /// Rotational inertia about the joint origin, aligned axes: `I_c + m (|c|^2 E - c c^T)`, kg m^2.
+    /// Rotational inertia about the joint origin, joint-frame axes: `I_c + m (|c|^2 E - c c^T)`, kg m^2.
     pub inertia_origin: Mat3<T>,
     /// Armature (reflected rotor inertia), kg m^2.
     pub armature: T,
@@ -46,59 +53,30 @@ pub struct AbaModel<T: Real> {
     pub gravity: Vec3<T>,
 }
 
-/// A rotation `A` with `A e_z = k` for a unit `k`: an exact signed permutation when `k` is a
-/// coordinate axis (the URDF's case), otherwise the rotation about `e_z x k`.
-fn align_z_to<T: Real>(k: &Vec3<T>) -> Mat3<T> {
-    let (o, z) = (T::one(), T::zero());
-    let exact = |x: T| x == o || x == -o;
-    if exact(k[2]) && k[0] == z && k[1] == z {
-        // z -> +-z: identity, or a half turn about x.
-        return if k[2] == o { Mat3::identity() } else { Mat3::new(o, z, z, z, -o, z, z, z, -o) };
-    }
-    if exact(k[1]) && k[0] == z && k[2] == z {
-        // z -> +-y: a quarter turn about -+x. Columns: e_x, -+e_z, +-e_y.
-        let s = k[1];
-        return Mat3::new(o, z, z, z, z, s, z, -s, z);
-    }
-    if exact(k[0]) && k[1] == z && k[2] == z {
-        // z -> +-x: a quarter turn about +-y. Columns: -+e_z, e_y, +-e_x.
-        let s = k[0];
-        return Mat3::new(z, z, s, z, o, z, -s, z, z);
-    }
-    // General axis: Rodrigues rotation taking e_z to k (k not +-e_z here).
-    let ez = Vec3::new(z, z, o);
-    let axis = ez.cross(k);
-    let s = axis.norm();
-    let c = k[2];
-    let n = axis / s;
-    let kx = Mat3::new(z, -n[2], n[1], n[2], z, -n[0], -n[1], n[0], z);
-    Mat3::identity() + kx * s + kx * kx * (o - c)
-}
-
 impl<T: Real> AbaModel<T> {
     /// Preprocesses `model` (joint axes must be unit vectors, as [`Model`] has them).
     /// Not real-time relevant (called once at configure).
     pub fn new(model: &Model<T>) -> Self {
-        let mut prev = Mat3::identity();
         let joints = core::array::from_fn(|i| {
             let j = &model.joints[i];
-            let a = align_z_to(&j.axis);
-            let at = a.transpose();
-            let c = at * j.com;
-            let ic = at * j.inertia * a;
-            let inertia_origin = ic + (Mat3::identity() * c.norm_squared() - c * c.transpose()) * j.mass;
-            let joint = AbaJoint {
-                rot0: prev.transpose() * j.placement_rotation * a,
-                trans: prev.transpose() * j.placement_translation,
+            let c = j.com;
+            let inertia_origin =
+                j.inertia + (Mat3::identity() * c.norm_squared() - c * c.transpose()) * j.mass;
+            AbaJoint {
+                frame: model.frames()[i],
+                placement_rotation: j.placement_rotation,
+                axis: j.axis,
+                trans: j.placement_translation,
                 mass: j.mass,
                 mass_com: c * j.mass,
                 inertia_origin,
                 armature: j.armature,
-            };
-            prev = a;
-            joint
+            }
         });
-        AbaModel { joints, gravity: model.gravity }
+        AbaModel {
+            joints,
+            gravity: model.gravity,
+        }
     }
 }
 
@@ -118,21 +96,68 @@ impl<T: Real> Sym3<T> {
     #[inline(always)]
     fn zero() -> Self {
         let z = T::zero();
-        Sym3 { xx: z, yy: z, zz: z, xy: z, xz: z, yz: z }
+        Sym3 {
+            xx: z,
+            yy: z,
+            zz: z,
+            xy: z,
+            xz: z,
+            yz: z,
+        }
     }
     /// The symmetric part's entries of a matrix that is symmetric.
     #[inline(always)]
     fn from_mat(m: &Mat3<T>) -> Self {
-        Sym3 { xx: m[(0, 0)], yy: m[(1, 1)], zz: m[(2, 2)], xy: m[(0, 1)], xz: m[(0, 2)], yz: m[(1, 2)] }
+        Sym3 {
+            xx: m[(0, 0)],
+            yy: m[(1, 1)],
+            zz: m[(2, 2)],
+            xy: m[(0, 1)],
+            xz: m[(0, 2)],
+            yz: m[(1, 2)],
+        }
     }
+    /// Column `k` (`k < 3`; a constant at every call site).
     #[inline(always)]
-    fn col2(&self) -> Vec3<T> {
-        Vec3::new(self.xz, self.yz, self.zz)
+    fn col(&self, k: usize) -> Vec3<T> {
+        match k {
+            0 => Vec3::new(self.xx, self.xy, self.xz),
+            1 => Vec3::new(self.xy, self.yy, self.yz),
+            _ => Vec3::new(self.xz, self.yz, self.zz),
+        }
     }
-    /// `S v` for `v = (x, y, 0)`.
+    /// `S v`.
     #[inline(always)]
-    fn mul_xy(&self, v: &Vec3<T>) -> Vec3<T> {
-        Vec3::new(self.xx * v[0] + self.xy * v[1], self.xy * v[0] + self.yy * v[1], self.xz * v[0] + self.yz * v[1])
+    fn mul(&self, v: &Vec3<T>) -> Vec3<T> {
+        Vec3::new(
+            self.xx * v[0] + self.xy * v[1] + self.xz * v[2],
+            self.xy * v[0] + self.yy * v[1] + self.yz * v[2],
+            self.xz * v[0] + self.yz * v[1] + self.zz * v[2],
+        )
+    }
+    /// Entry `(i, j)` (constants at every call site).
+    #[inline(always)]
+    fn at(&self, i: usize, j: usize) -> T {
+        match (i.min(j), i.max(j)) {
+            (0, 0) => self.xx,
+            (1, 1) => self.yy,
+            (2, 2) => self.zz,
+            (0, 1) => self.xy,
+            (0, 2) => self.xz,
+            _ => self.yz,
+        }
+    }
+    /// Sets entry `(i, j)` and `(j, i)`.
+    #[inline(always)]
+    fn set(&mut self, i: usize, j: usize, x: T) {
+        match (i.min(j), i.max(j)) {
+            (0, 0) => self.xx = x,
+            (1, 1) => self.yy = x,
+            (2, 2) => self.zz = x,
+            (0, 1) => self.xy = x,
+            (0, 2) => self.xz = x,
+            _ => self.yz = x,
+        }
     }
     /// `S - a b^T` where `a b^T` is symmetric (`a` parallel to `b`).
     #[inline(always)]
@@ -169,7 +194,14 @@ impl<T: Real> Sym3<T> {
         };
         let (r0, r1, r2) = (row(0), row(1), row(2));
         let (t0, t1, t2) = (s_mul(&r0), s_mul(&r1), s_mul(&r2));
-        Sym3 { xx: r0.dot(&t0), yy: r1.dot(&t1), zz: r2.dot(&t2), xy: r0.dot(&t1), xz: r0.dot(&t2), yz: r1.dot(&t2) }
+        Sym3 {
+            xx: r0.dot(&t0),
+            yy: r1.dot(&t1),
+            zz: r2.dot(&t2),
+            xy: r0.dot(&t1),
+            xz: r0.dot(&t2),
+            yz: r1.dot(&t2),
+        }
     }
     /// `[p]x M` for a symmetric `M` (a general matrix).
     #[inline(always)]
@@ -181,11 +213,80 @@ impl<T: Real> Sym3<T> {
     }
 }
 
+/// What the ABA needs of a joint rotation beyond [`JointRot`]: rotations of the articulated
+/// inertia's blocks and the columns `U = I^A S`.
+trait AbaRot<T: Real>: JointRot<T> {
+    /// `X S X^T` for a symmetric `S`.
+    fn rot_sym(&self, m: &Sym3<T>) -> Sym3<T>;
+    /// `M S` for a symmetric `M`.
+    fn sym_s(&self, m: &Sym3<T>) -> Vec3<T>;
+    /// `M S` for a general `M`.
+    fn mat_s(&self, m: &Mat3<T>) -> Vec3<T>;
+}
+
+impl<T: Real, const K: usize> AbaRot<T> for AxisRot<T, K> {
+    #[inline(always)]
+    fn rot_sym(&self, m: &Sym3<T>) -> Sym3<T> {
+        let (a, b) = (Self::A, Self::B);
+        let (s, c) = (self.s, self.c);
+        let mut o = *m;
+        // Column k: R (m_ak, m_bk) in the (a, b) plane; the (a, b) block: R2 M2 R2^T.
+        let (mka, mkb) = (m.at(K, a), m.at(K, b));
+        o.set(K, a, c * mka - s * mkb);
+        o.set(K, b, s * mka + c * mkb);
+        let (maa, mbb, mab) = (m.at(a, a), m.at(b, b), m.at(a, b));
+        let (cc, ss, cs) = (c * c, s * s, c * s);
+        let cs2 = cs + cs;
+        o.set(a, a, cc * maa + ss * mbb - cs2 * mab);
+        o.set(b, b, ss * maa + cc * mbb + cs2 * mab);
+        o.set(a, b, cs * (maa - mbb) + (cc - ss) * mab);
+        o
+    }
+    #[inline(always)]
+    fn sym_s(&self, m: &Sym3<T>) -> Vec3<T> {
+        m.col(K)
+    }
+    #[inline(always)]
+    fn mat_s(&self, m: &Mat3<T>) -> Vec3<T> {
+        m.column(K).into_owned()
+    }
+}
+
+impl<T: Real> AbaRot<T> for DenseRot<T> {
+    #[inline(always)]
+    fn rot_sym(&self, m: &Sym3<T>) -> Sym3<T> {
+        m.rotate(&self.r)
+    }
+    #[inline(always)]
+    fn sym_s(&self, m: &Sym3<T>) -> Vec3<T> {
+        m.mul(&self.axis)
+    }
+    #[inline(always)]
+    fn mat_s(&self, m: &Mat3<T>) -> Vec3<T> {
+        m * self.axis
+    }
+}
+
+/// [`with_rot`] for joint `$i` of an [`AbaModel`] with the rotations of this call.
+macro_rules! aba_rot {
+    ($model:expr, $ws:expr, $i:expr, |$x:ident| $body:expr) => {
+        with_rot!(
+            $model.joints[$i].frame,
+            $ws.sc[$i],
+            $ws.rot[$i],
+            $model.joints[$i].axis,
+            |$x| $body
+        )
+    };
+}
+
 /// Preallocated data of the ABA. Create once, reuse every call.
 #[derive(Clone, Debug)]
 pub struct AbaWorkspace<T: Real> {
+    // Joint rotations: (sin, cos) of X/Y/Z joints, the matrix of General ones.
+    sc: [(T, T); NJ],
     rot: [Mat3<T>; NJ],
-    // Velocity-product accelerations c_i (linear, angular); their z components are 0.
+    // Velocity-product accelerations c_i (linear, angular).
     c_lin: [Vec3<T>; NJ],
     c_ang: [Vec3<T>; NJ],
     // Articulated inertias [[a, b], [b^T, cc]] and bias forces (linear, angular).
@@ -213,6 +314,7 @@ impl<T: Real> AbaWorkspace<T> {
         let z3 = Vec3::zeros();
         let m3 = Mat3::zeros();
         AbaWorkspace {
+            sc: [(T::zero(), T::one()); NJ],
             rot: [m3; NJ],
             c_lin: [z3; NJ],
             c_ang: [z3; NJ],
@@ -232,134 +334,204 @@ impl<T: Real> AbaWorkspace<T> {
 /// `[p]x M`: the cross product of `p` with each column of `m`.
 #[inline(always)]
 fn cross_mat<T: Real>(p: &Vec3<T>, m: &Mat3<T>) -> Mat3<T> {
-    Mat3::from_columns(&[p.cross(&m.column(0)), p.cross(&m.column(1)), p.cross(&m.column(2))])
+    Mat3::from_columns(&[
+        p.cross(&m.column(0)),
+        p.cross(&m.column(1)),
+        p.cross(&m.column(2)),
+    ])
 }
 
 /// Forward dynamics `qdd = M(q)^-1 (tau - C(q, qd) qd - g(q))`, rad/s^2 (armature included),
 /// by the ABA. Non-finite inputs give non-finite outputs; a non-positive articulated inertia
 /// `D_i` (impossible for a physical model) gives a non-finite result too. Real-time safe.
-pub fn aba<T: Real>(model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, q: &JointVec<T>, qd: &JointVec<T>, tau: &JointVec<T>) -> JointVec<T> {
-    let mut sin_cos = [(T::zero(), T::one()); NJ];
-    for i in 0..NJ {
-        sin_cos[i] = q[i].sin_cos_();
-    }
-    aba_sin_cos(model, ws, &sin_cos, qd, tau)
-}
-
-/// [`aba`] with `(sin q_i, cos q_i)` given (callers that already have them). Real-time safe.
-pub fn aba_sin_cos<T: Real>(
+pub fn aba<T: Real>(
     model: &AbaModel<T>,
     ws: &mut AbaWorkspace<T>,
-    sin_cos: &[(T, T); NJ],
+    q: &JointVec<T>,
     qd: &JointVec<T>,
     tau: &JointVec<T>,
 ) -> JointVec<T> {
-    let z = T::zero();
-    // Pass 1, outwards: placements, velocities, velocity-product accelerations, rigid-body
-    // inertias and bias forces.
+    for i in 0..NJ {
+        let j = &model.joints[i];
+        match j.frame {
+            JointFrame::X { c0, s0 } | JointFrame::Y { c0, s0 } | JointFrame::Z { c0, s0 } => {
+                ws.sc[i] = compose(c0, s0, q[i])
+            }
+            JointFrame::General => ws.rot[i] = j.placement_rotation * axis_angle(&j.axis, q[i]),
+        }
+    }
+    // Pass 1, outwards.
     let mut v_p = Vec3::zeros();
     let mut w_p = Vec3::zeros();
     for i in 0..NJ {
-        let j = &model.joints[i];
-        let (s, c) = sin_cos[i];
-        // R = rot0 Rz(q): columns (r0 c + r1 s, -r0 s + r1 c, r2).
-        let r0 = j.rot0.column(0).into_owned();
-        let r1 = j.rot0.column(1).into_owned();
-        let rot = Mat3::from_columns(&[r0 * c + r1 * s, r1 * c - r0 * s, j.rot0.column(2).into_owned()]);
-        let rt = rot.transpose();
-        let mut w = rt * w_p;
-        w[2] += qd[i];
-        let v = rt * (v_p + w_p.cross(&j.trans));
-        // c = v x (S qd) with S = (0, e_z): (v x e_z qd, w x e_z qd).
-        ws.c_lin[i] = Vec3::new(v[1] * qd[i], -v[0] * qd[i], z);
-        ws.c_ang[i] = Vec3::new(w[1] * qd[i], -w[0] * qd[i], z);
-        // h = I v: linear m v - mc x w, angular mc x v + I_o w.
-        let m = j.mass;
-        let mc = j.mass_com;
-        let h_lin = v * m - mc.cross(&w);
-        let h_ang = mc.cross(&v) + j.inertia_origin * w;
-        // p = v x* h = (w x h_lin, w x h_ang + v x h_lin).
-        ws.pa_lin[i] = w.cross(&h_lin);
-        ws.pa_ang[i] = w.cross(&h_ang) + v.cross(&h_lin);
-        // I = [[m E, -[mc]x], [[mc]x, I_o]].
-        ws.ia_a[i] = Sym3 { xx: m, yy: m, zz: m, xy: z, xz: z, yz: z };
-        ws.ia_b[i] = Mat3::new(z, mc[2], -mc[1], -mc[2], z, mc[0], mc[1], -mc[0], z);
-        ws.ia_c[i] = Sym3::from_mat(&j.inertia_origin);
-        ws.rot[i] = rot;
-        v_p = v;
-        w_p = w;
+        aba_rot!(model, ws, i, |x| aba_pass1(
+            &x,
+            &model.joints[i],
+            ws,
+            i,
+            &mut v_p,
+            &mut w_p,
+            qd[i]
+        ));
     }
-    // Pass 2, inwards: articulated inertias and bias forces.
+    // Pass 2, inwards.
     for i in (0..NJ).rev() {
-        let (a, b, cc) = (ws.ia_a[i], ws.ia_b[i], ws.ia_c[i]);
-        // U = I^A S: the angular-z column.
-        let u_lin = b.column(2).into_owned();
-        let u_ang = cc.col2();
-        let d = u_ang[2] + model.joints[i].armature;
-        let u = tau[i] - ws.pa_ang[i][2];
-        ws.u_lin[i] = u_lin;
-        ws.u_ang[i] = u_ang;
-        ws.d[i] = d;
-        ws.u[i] = u;
-        if i == 0 {
-            break;
-        }
-        let dinv = T::one() / d;
-        // I^a = I^A - U U^T / D.
-        let ul_s = u_lin * dinv;
-        let ua_s = u_ang * dinv;
-        let a = a.sub_outer(&ul_s, &u_lin);
-        let b = b - ul_s * u_ang.transpose();
-        let cc = cc.sub_outer(&ua_s, &u_ang);
-        // p^a = p^A + I^a c + U u / D (c has no z component).
-        let (cl, ca) = (ws.c_lin[i], ws.c_ang[i]);
-        let b_ca = b.column(0) * ca[0] + b.column(1) * ca[1];
-        let bt_cl = Vec3::new(b[(0, 0)] * cl[0] + b[(1, 0)] * cl[1], b[(0, 1)] * cl[0] + b[(1, 1)] * cl[1], b[(0, 2)] * cl[0] + b[(1, 2)] * cl[1]);
-        let pl = ws.pa_lin[i] + a.mul_xy(&cl) + b_ca + ul_s * u;
-        let pn = ws.pa_ang[i] + bt_cl + cc.mul_xy(&ca) + ua_s * u;
-        // To the parent: rotate by R, then move the origin by p (X^T I X, X^T f):
-        // A' = A_r, B' = B_r - A_r [p]x = B_r + ([p]x A_r)^T,
-        // C' = C_r + [p]x B_r + ([p]x B_r)^T - [p]x A_r [p]x, with -[p]x A_r [p]x = [p]x ([p]x A_r)^T.
-        let rot = ws.rot[i];
-        let rt = rot.transpose();
-        let p = model.joints[i].trans;
-        let ar = a.rotate(&rot);
-        let br = rot * b * rt;
-        let cr = cc.rotate(&rot);
-        let k = ar.cross_left(&p); // [p]x A_r
-        let l = cross_mat(&p, &br); // [p]x B_r
-        // m = [p]x K^T: entry (i, j) = (p x K^T e_j)_i, K^T e_j = row j of K; only i <= j.
-        let krow = |r: usize| Vec3::new(k[(r, 0)], k[(r, 1)], k[(r, 2)]);
-        let (m0, m1, m2) = (p.cross(&krow(0)), p.cross(&krow(1)), p.cross(&krow(2)));
-        let c_new = Sym3 {
-            xx: cr.xx + l[(0, 0)] * (T::one() + T::one()) + m0[0],
-            yy: cr.yy + l[(1, 1)] * (T::one() + T::one()) + m1[1],
-            zz: cr.zz + l[(2, 2)] * (T::one() + T::one()) + m2[2],
-            xy: cr.xy + l[(0, 1)] + l[(1, 0)] + m1[0],
-            xz: cr.xz + l[(0, 2)] + l[(2, 0)] + m2[0],
-            yz: cr.yz + l[(1, 2)] + l[(2, 1)] + m2[1],
-        };
-        ws.ia_a[i - 1].add(&ar);
-        ws.ia_b[i - 1] += br + k.transpose();
-        ws.ia_c[i - 1].add(&c_new);
-        let fl = rot * pl;
-        ws.pa_lin[i - 1] += fl;
-        ws.pa_ang[i - 1] += rot * pn + p.cross(&fl);
+        aba_rot!(model, ws, i, |x| aba_pass2(&x, model, ws, i, tau[i]));
     }
     // Pass 3, outwards: accelerations.
     let mut a_p = -model.gravity;
     let mut alpha_p = Vec3::zeros();
     let mut qdd = JointVec::zeros();
     for i in 0..NJ {
-        let rt = ws.rot[i].transpose();
-        let p = model.joints[i].trans;
-        let a = rt * (a_p + alpha_p.cross(&p)) + ws.c_lin[i];
-        let mut alpha = rt * alpha_p + ws.c_ang[i];
-        let x = (ws.u[i] - ws.u_lin[i].dot(&a) - ws.u_ang[i].dot(&alpha)) / ws.d[i];
-        alpha[2] += x;
-        qdd[i] = x;
-        a_p = a;
-        alpha_p = alpha;
+        qdd[i] = aba_rot!(model, ws, i, |x| aba_pass3(
+            &x,
+            &model.joints[i],
+            ws,
+            i,
+            &mut a_p,
+            &mut alpha_p
+        ));
     }
+    qdd
+}
+
+/// Rotation by `angle` about the unit `axis` (Rodrigues), for the dense path.
+#[inline]
+fn axis_angle<T: Real>(k: &Vec3<T>, angle: T) -> Mat3<T> {
+    let (s, c) = angle.sin_cos_();
+    let v = T::one() - c;
+    let (x, y, z) = (k[0], k[1], k[2]);
+    Mat3::new(
+        c + v * x * x,
+        v * x * y - s * z,
+        v * x * z + s * y,
+        v * x * y + s * z,
+        c + v * y * y,
+        v * y * z - s * x,
+        v * x * z - s * y,
+        v * y * z + s * x,
+        c + v * z * z,
+    )
+}
+
+/// Pass 1 at joint `i`: velocity, velocity-product acceleration, rigid-body inertia and bias
+/// force (Table 7.1, first loop).
+#[inline(always)]
+fn aba_pass1<T: Real, R: AbaRot<T>>(
+    x: &R,
+    j: &AbaJoint<T>,
+    ws: &mut AbaWorkspace<T>,
+    i: usize,
+    v_p: &mut Vec3<T>,
+    w_p: &mut Vec3<T>,
+    qd: T,
+) {
+    let z = T::zero();
+    let w = x.rot_t(w_p) + x.s(qd);
+    let v = x.rot_t(&(*v_p + w_p.cross(&j.trans)));
+    // c = v x (S qd) with S = (0, axis): (v x axis qd, w x axis qd).
+    ws.c_lin[i] = x.cross_s(&v, qd);
+    ws.c_ang[i] = x.cross_s(&w, qd);
+    // h = I v: linear m v - mc x w, angular mc x v + I_o w.
+    let m = j.mass;
+    let mc = j.mass_com;
+    let h_lin = v * m - mc.cross(&w);
+    let h_ang = mc.cross(&v) + j.inertia_origin * w;
+    // p = v x* h = (w x h_lin, w x h_ang + v x h_lin).
+    ws.pa_lin[i] = w.cross(&h_lin);
+    ws.pa_ang[i] = w.cross(&h_ang) + v.cross(&h_lin);
+    // I = [[m E, -[mc]x], [[mc]x, I_o]].
+    ws.ia_a[i] = Sym3 {
+        xx: m,
+        yy: m,
+        zz: m,
+        xy: z,
+        xz: z,
+        yz: z,
+    };
+    ws.ia_b[i] = Mat3::new(z, mc[2], -mc[1], -mc[2], z, mc[0], mc[1], -mc[0], z);
+    ws.ia_c[i] = Sym3::from_mat(&j.inertia_origin);
+    *v_p = v;
+    *w_p = w;
+}
+
+/// Pass 2 at joint `i`: `U`, `D`, `u`, and the articulated inertia and bias force added to the
+/// parent's (Table 7.1, second loop).
+#[inline(always)]
+fn aba_pass2<T: Real, R: AbaRot<T>>(
+    x: &R,
+    model: &AbaModel<T>,
+    ws: &mut AbaWorkspace<T>,
+    i: usize,
+    tau: T,
+) {
+    let (a, b, cc) = (ws.ia_a[i], ws.ia_b[i], ws.ia_c[i]);
+    // U = I^A S, D = S^T U + armature, u = tau - S^T p^A.
+    let u_lin = x.mat_s(&b);
+    let u_ang = x.sym_s(&cc);
+    let d = x.s_dot(&u_ang) + model.joints[i].armature;
+    let u = tau - x.s_dot(&ws.pa_ang[i]);
+    ws.u_lin[i] = u_lin;
+    ws.u_ang[i] = u_ang;
+    ws.d[i] = d;
+    ws.u[i] = u;
+    if i == 0 {
+        return;
+    }
+    let dinv = T::one() / d;
+    // I^a = I^A - U U^T / D.
+    let ul_s = u_lin * dinv;
+    let ua_s = u_ang * dinv;
+    let a = a.sub_outer(&ul_s, &u_lin);
+    let b = b - ul_s * u_ang.transpose();
+    let cc = cc.sub_outer(&ua_s, &u_ang);
+    // p^a = p^A + I^a c + U u / D.
+    let (cl, ca) = (ws.c_lin[i], ws.c_ang[i]);
+    let pl = ws.pa_lin[i] + a.mul(&cl) + b * ca + ul_s * u;
+    let pn = ws.pa_ang[i] + b.tr_mul(&cl) + cc.mul(&ca) + ua_s * u;
+    // To the parent: rotate by X, then move the origin by p (X^T I X, X^T f):
+    // A' = A_r, B' = B_r - A_r [p]x = B_r + ([p]x A_r)^T,
+    // C' = C_r + [p]x B_r + ([p]x B_r)^T - [p]x A_r [p]x, with -[p]x A_r [p]x = [p]x ([p]x A_r)^T.
+    let p = model.joints[i].trans;
+    let ar = x.rot_sym(&a);
+    let br = x.rot_mat(&b);
+    let cr = x.rot_sym(&cc);
+    let k = ar.cross_left(&p); // [p]x A_r
+    let l = cross_mat(&p, &br); // [p]x B_r
+                                // m = [p]x K^T: entry (i, j) = (p x K^T e_j)_i, K^T e_j = row j of K; only i <= j.
+    let krow = |r: usize| Vec3::new(k[(r, 0)], k[(r, 1)], k[(r, 2)]);
+    let (m0, m1, m2) = (p.cross(&krow(0)), p.cross(&krow(1)), p.cross(&krow(2)));
+    let two = T::one() + T::one();
+    let c_new = Sym3 {
+        xx: cr.xx + l[(0, 0)] * two + m0[0],
+        yy: cr.yy + l[(1, 1)] * two + m1[1],
+        zz: cr.zz + l[(2, 2)] * two + m2[2],
+        xy: cr.xy + l[(0, 1)] + l[(1, 0)] + m1[0],
+        xz: cr.xz + l[(0, 2)] + l[(2, 0)] + m2[0],
+        yz: cr.yz + l[(1, 2)] + l[(2, 1)] + m2[1],
+    };
+    ws.ia_a[i - 1].add(&ar);
+    ws.ia_b[i - 1] += br + k.transpose();
+    ws.ia_c[i - 1].add(&c_new);
+    let fl = x.rot(&pl);
+    ws.pa_lin[i - 1] += fl;
+    ws.pa_ang[i - 1] += x.rot(&pn) + p.cross(&fl);
+}
+
+/// Pass 3 at joint `i`: the joint acceleration and the body's (Table 7.1, third loop).
+#[inline(always)]
+fn aba_pass3<T: Real, R: AbaRot<T>>(
+    x: &R,
+    j: &AbaJoint<T>,
+    ws: &AbaWorkspace<T>,
+    i: usize,
+    a_p: &mut Vec3<T>,
+    alpha_p: &mut Vec3<T>,
+) -> T {
+    let a = x.rot_t(&(*a_p + alpha_p.cross(&j.trans))) + ws.c_lin[i];
+    let alpha = x.rot_t(alpha_p) + ws.c_ang[i];
+    let qdd = (ws.u[i] - ws.u_lin[i].dot(&a) - ws.u_ang[i].dot(&alpha)) / ws.d[i];
+    *a_p = a;
+    *alpha_p = alpha + x.s(qdd);
     qdd
 }

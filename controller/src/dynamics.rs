@@ -6,24 +6,35 @@
 //! spatial vectors are (linear, angular) expressed in the body frame at its origin;
 //! gravity enters RNEA as a base acceleration `-g`.
 //!
+//! Joints classified [`JointFrame::X`]/`Y`/`Z` at configure (axis `e_k`, placement a rotation
+//! about it: every UR10 joint) are applied as plane rotations `R_k(theta0 + q)` (4
+//! multiplications per 3-vector instead of 9, `v x S` a swap, no 3x3 products to form the
+//! joint rotation); other joints take the dense path. The specialised formulas are the dense
+//! ones with the exact zeros and ones of `P` and `Rot(e_k, q)` dropped.
+//!
 //! Every function here is real-time safe: no allocation, no locks, no syscalls, no panics,
 //! constant work whatever the input (non-finite inputs give non-finite outputs; callers
 //! check, see [`crate::controller`]).
 
+use crate::model::JointFrame;
 use crate::{JointMat, JointVec, Mat3, Model, Real, Vec3, NJ};
 use nalgebra::Cholesky;
 
 /// Preallocated data for the algorithms (Pinocchio's `Data`). Create once, reuse every cycle.
 #[derive(Clone, Debug)]
 pub struct Workspace<T: Real> {
-    /// Rotation of joint frame i in its parent's frame at the current q.
+    /// Rotation of joint frame i in its parent's frame at the current q. Filled for every
+    /// joint by [`joint_placements`] and [`forward_kinematics`]; RNEA and CRBA fill it only for
+    /// [`JointFrame::General`] joints (the others use `(sin, cos)` of their plane rotation).
     pub rot: [Mat3<T>; NJ],
-    /// Origin of joint frame i in its parent's frame, m.
+    /// Origin of joint frame i in its parent's frame, m (filled by [`joint_placements`]).
     pub trans: [Vec3<T>; NJ],
     /// Rotation of joint frame i in the world (base) frame.
     pub world_rot: [Mat3<T>; NJ],
     /// Origin of joint frame i in the world frame, m.
     pub world_pos: [Vec3<T>; NJ],
+    // (sin, cos) of the plane rotation R_k(theta0 + q_i) of X/Y/Z joints.
+    sc: [(T, T); NJ],
     // RNEA scratch: body forces (linear, moment), in the joint frames.
     f: [Vec3<T>; NJ],
     n: [Vec3<T>; NJ],
@@ -49,6 +60,7 @@ impl<T: Real> Workspace<T> {
             trans: [z3; NJ],
             world_rot: [i3; NJ],
             world_pos: [z3; NJ],
+            sc: [(T::zero(), T::one()); NJ],
             f: [z3; NJ],
             n: [z3; NJ],
             cm: [T::zero(); NJ],
@@ -78,15 +90,251 @@ fn axis_angle<T: Real>(k: &Vec3<T>, angle: T) -> Mat3<T> {
     )
 }
 
+/// A joint rotation `X` (child frame in its parent's frame) at the current q, and its motion
+/// subspace `S` (the unit axis), as the algorithms apply them.
+pub(crate) trait JointRot<T: Real> {
+    /// `X v`.
+    fn rot(&self, v: &Vec3<T>) -> Vec3<T>;
+    /// `X^T v`.
+    fn rot_t(&self, v: &Vec3<T>) -> Vec3<T>;
+    /// `S x`.
+    fn s(&self, x: T) -> Vec3<T>;
+    /// `S^T f`.
+    fn s_dot(&self, f: &Vec3<T>) -> T;
+    /// `v x (S x)`.
+    fn cross_s(&self, v: &Vec3<T>, x: T) -> Vec3<T>;
+    /// `X M X^T`.
+    fn rot_mat(&self, m: &Mat3<T>) -> Mat3<T>;
+}
+
+/// `R_k(phi)`, the plane rotation about `e_K` (`(K, A, B)` cyclic) with `(sin, cos) = (s, c)`.
+#[derive(Clone, Copy)]
+pub(crate) struct AxisRot<T: Real, const K: usize> {
+    pub(crate) s: T,
+    pub(crate) c: T,
+}
+
+impl<T: Real, const K: usize> AxisRot<T, K> {
+    pub(crate) const A: usize = (K + 1) % 3;
+    pub(crate) const B: usize = (K + 2) % 3;
+    #[inline(always)]
+    pub(crate) fn new(sc: (T, T)) -> Self {
+        AxisRot { s: sc.0, c: sc.1 }
+    }
+}
+
+impl<T: Real, const K: usize> JointRot<T> for AxisRot<T, K> {
+    #[inline(always)]
+    fn rot(&self, v: &Vec3<T>) -> Vec3<T> {
+        let mut o = *v;
+        o[Self::A] = self.c * v[Self::A] - self.s * v[Self::B];
+        o[Self::B] = self.s * v[Self::A] + self.c * v[Self::B];
+        o
+    }
+    #[inline(always)]
+    fn rot_t(&self, v: &Vec3<T>) -> Vec3<T> {
+        let mut o = *v;
+        o[Self::A] = self.c * v[Self::A] + self.s * v[Self::B];
+        o[Self::B] = self.c * v[Self::B] - self.s * v[Self::A];
+        o
+    }
+    #[inline(always)]
+    fn s(&self, x: T) -> Vec3<T> {
+        let mut o = Vec3::zeros();
+        o[K] = x;
+        o
+    }
+    #[inline(always)]
+    fn s_dot(&self, f: &Vec3<T>) -> T {
+        f[K]
+    }
+    #[inline(always)]
+    fn cross_s(&self, v: &Vec3<T>, x: T) -> Vec3<T> {
+        // v x e_K = e_A v_B - e_B v_A.
+        let mut o = Vec3::zeros();
+        o[Self::A] = v[Self::B] * x;
+        o[Self::B] = -(v[Self::A] * x);
+        o
+    }
+    #[inline(always)]
+    fn rot_mat(&self, m: &Mat3<T>) -> Mat3<T> {
+        // X M (columns rotated), then (X (X M)^T)^T.
+        let xm = Mat3::from_columns(&[
+            self.rot(&m.column(0).into_owned()),
+            self.rot(&m.column(1).into_owned()),
+            self.rot(&m.column(2).into_owned()),
+        ]);
+        let t = xm.transpose();
+        Mat3::from_columns(&[
+            self.rot(&t.column(0).into_owned()),
+            self.rot(&t.column(1).into_owned()),
+            self.rot(&t.column(2).into_owned()),
+        ])
+        .transpose()
+    }
+}
+
+/// The dense rotation of a [`JointFrame::General`] joint.
+pub(crate) struct DenseRot<T: Real> {
+    pub(crate) r: Mat3<T>,
+    pub(crate) axis: Vec3<T>,
+}
+
+impl<T: Real> JointRot<T> for DenseRot<T> {
+    #[inline(always)]
+    fn rot(&self, v: &Vec3<T>) -> Vec3<T> {
+        self.r * v
+    }
+    #[inline(always)]
+    fn rot_t(&self, v: &Vec3<T>) -> Vec3<T> {
+        self.r.tr_mul(v)
+    }
+    #[inline(always)]
+    fn s(&self, x: T) -> Vec3<T> {
+        self.axis * x
+    }
+    #[inline(always)]
+    fn s_dot(&self, f: &Vec3<T>) -> T {
+        self.axis.dot(f)
+    }
+    #[inline(always)]
+    fn cross_s(&self, v: &Vec3<T>, x: T) -> Vec3<T> {
+        v.cross(&(self.axis * x))
+    }
+    #[inline(always)]
+    fn rot_mat(&self, m: &Mat3<T>) -> Mat3<T> {
+        self.r * m * self.r.transpose()
+    }
+}
+
+/// Runs `$body` with `$x` bound to a joint's rotation at the current q, given its frame
+/// classification, `(sin, cos)` (X/Y/Z) and dense rotation and axis (General): one match per
+/// joint, the body monomorphised per kind.
+macro_rules! with_rot {
+    ($frame:expr, $sc:expr, $rot:expr, $axis:expr, |$x:ident| $body:expr) => {
+        match $frame {
+            $crate::model::JointFrame::X { .. } => {
+                let $x = $crate::dynamics::AxisRot::<T, 0>::new($sc);
+                $body
+            }
+            $crate::model::JointFrame::Y { .. } => {
+                let $x = $crate::dynamics::AxisRot::<T, 1>::new($sc);
+                $body
+            }
+            $crate::model::JointFrame::Z { .. } => {
+                let $x = $crate::dynamics::AxisRot::<T, 2>::new($sc);
+                $body
+            }
+            $crate::model::JointFrame::General => {
+                let $x = $crate::dynamics::DenseRot {
+                    r: $rot,
+                    axis: $axis,
+                };
+                $body
+            }
+        }
+    };
+}
+pub(crate) use with_rot;
+
+/// [`with_rot`] for joint `$i` of a [`Model`] whose rotations [`joint_rotations`] filled.
+macro_rules! joint_rot {
+    ($model:expr, $ws:expr, $i:expr, |$x:ident| $body:expr) => {
+        with_rot!(
+            $model.frames()[$i],
+            $ws.sc[$i],
+            $ws.rot[$i],
+            $model.joints[$i].axis,
+            |$x| $body
+        )
+    };
+}
+
+/// `(sin, cos)` of `theta0 + q` from `(c0, s0)` and `sin_cos(q)`: the entries of
+/// `R_k(theta0) R_k(q)`, formed exactly as the dense product forms them.
+#[inline(always)]
+pub(crate) fn compose<T: Real>(c0: T, s0: T, q: T) -> (T, T) {
+    let (s, c) = q.sin_cos_();
+    (s0 * c + c0 * s, c0 * c - s0 * s)
+}
+
+/// What RNEA and CRBA need of the joint rotations at `q`: `ws.sc` of X/Y/Z joints, `ws.rot`
+/// of General ones. Real-time safe.
+#[inline]
+fn joint_rotations<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>) {
+    for i in 0..NJ {
+        match model.frames()[i] {
+            JointFrame::X { c0, s0 } | JointFrame::Y { c0, s0 } | JointFrame::Z { c0, s0 } => {
+                ws.sc[i] = compose(c0, s0, q[i])
+            }
+            JointFrame::General => {
+                let j = &model.joints[i];
+                ws.rot[i] = j.placement_rotation * axis_angle(&j.axis, q[i]);
+            }
+        }
+    }
+}
+
+/// The dense matrix of joint `i`'s rotation, from [`joint_rotations`]' result.
+#[inline(always)]
+fn rot_matrix<T: Real>(model: &Model<T>, ws: &Workspace<T>, i: usize) -> Mat3<T> {
+    let (s, c) = ws.sc[i];
+    let (o, z) = (T::one(), T::zero());
+    match model.frames()[i] {
+        JointFrame::X { .. } => Mat3::new(o, z, z, z, c, -s, z, s, c),
+        JointFrame::Y { .. } => Mat3::new(c, z, s, z, o, z, -s, z, c),
+        JointFrame::Z { .. } => Mat3::new(c, -s, z, s, c, z, z, z, o),
+        JointFrame::General => ws.rot[i],
+    }
+}
+
 /// Joint placements relative to their parents at configuration `q`: fills `ws.rot` and
-/// `ws.trans` (what RNEA and CRBA need). Real-time safe.
+/// `ws.trans`. Real-time safe.
 #[inline]
 pub fn joint_placements<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>) {
+    joint_rotations(model, ws, q);
     for i in 0..NJ {
-        let j = &model.joints[i];
-        ws.rot[i] = j.placement_rotation * axis_angle(&j.axis, q[i]);
-        ws.trans[i] = j.placement_translation;
+        ws.rot[i] = rot_matrix(model, ws, i);
+        ws.trans[i] = model.joints[i].placement_translation;
     }
+}
+
+/// `r X`, right-multiplication by joint `i`'s rotation (two columns mixed for X/Y/Z joints).
+#[inline(always)]
+fn mul_rot<T: Real>(model: &Model<T>, ws: &Workspace<T>, i: usize, r: &Mat3<T>) -> Mat3<T> {
+    #[inline(always)]
+    fn plane<T: Real, const K: usize>(r: &Mat3<T>, (s, c): (T, T)) -> Mat3<T> {
+        // Columns of R_K: e_A c + e_B s, -e_A s + e_B c.
+        let (a, b) = ((K + 1) % 3, (K + 2) % 3);
+        let (ra, rb) = (r.column(a).into_owned(), r.column(b).into_owned());
+        let mut o = *r;
+        o.set_column(a, &(ra * c + rb * s));
+        o.set_column(b, &(rb * c - ra * s));
+        o
+    }
+    match model.frames()[i] {
+        JointFrame::X { .. } => plane::<T, 0>(r, ws.sc[i]),
+        JointFrame::Y { .. } => plane::<T, 1>(r, ws.sc[i]),
+        JointFrame::Z { .. } => plane::<T, 2>(r, ws.sc[i]),
+        JointFrame::General => r * ws.rot[i],
+    }
+}
+
+/// tool0's origin in the world frame, m, without filling the workspace's placements (what
+/// the tracking metrics need). Equal to [`tool0_pose`]'s position. Real-time safe.
+pub fn tool0_position<T: Real>(
+    model: &Model<T>,
+    ws: &mut Workspace<T>,
+    q: &JointVec<T>,
+) -> Vec3<T> {
+    joint_rotations(model, ws, q);
+    let mut r_world = Mat3::identity();
+    let mut p_world = Vec3::zeros();
+    for i in 0..NJ {
+        p_world += r_world * model.joints[i].placement_translation;
+        r_world = mul_rot(model, ws, i, &r_world);
+    }
+    p_world + r_world * model.tool0_translation
 }
 
 /// Joint placements at configuration `q`, relative and in the world: fills `ws.rot`,
@@ -97,7 +345,7 @@ pub fn forward_kinematics<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &
     let mut p_world = Vec3::zeros();
     for i in 0..NJ {
         p_world += r_world * ws.trans[i];
-        r_world *= ws.rot[i];
+        r_world = mul_rot(model, ws, i, &r_world);
         ws.world_rot[i] = r_world;
         ws.world_pos[i] = p_world;
     }
@@ -105,14 +353,58 @@ pub fn forward_kinematics<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &
 
 /// Pose of the tool0 frame in the world frame: (rotation, position in m).
 /// Real-time safe.
-pub fn tool0_pose<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>) -> (Mat3<T>, Vec3<T>) {
+pub fn tool0_pose<T: Real>(
+    model: &Model<T>,
+    ws: &mut Workspace<T>,
+    q: &JointVec<T>,
+) -> (Mat3<T>, Vec3<T>) {
     forward_kinematics(model, ws, q);
     let r6 = ws.world_rot[NJ - 1];
     let p = ws.world_pos[NJ - 1] + r6 * model.tool0_translation;
     (r6 * model.tool0_rotation, p)
 }
 
-/// RNEA on placements already computed by [`forward_kinematics`].
+/// Spatial velocity and acceleration of a body (linear, angular), in its joint frame.
+#[derive(Clone, Copy)]
+struct Motion<T: Real> {
+    v: Vec3<T>,
+    w: Vec3<T>,
+    a: Vec3<T>,
+    alpha: Vec3<T>,
+}
+
+/// One joint of the RNEA's forward pass: the body's motion from its parent's, and the body
+/// force `(f, n)` it needs.
+#[inline(always)]
+fn rnea_forward_joint<T: Real, R: JointRot<T>>(
+    x: &R,
+    j: &crate::model::Joint<T>,
+    p: &Motion<T>,
+    qd: T,
+    qdd: T,
+) -> (Motion<T>, Vec3<T>, Vec3<T>) {
+    let t = j.placement_translation;
+    // v_i = X_i v_{i-1} + S qd_i
+    let w = x.rot_t(&p.w) + x.s(qd);
+    let v = x.rot_t(&(p.v + p.w.cross(&t)));
+    // a_i = X_i a_{i-1} + S qdd_i + v_i x S qd_i   (spatial acceleration)
+    let a = x.rot_t(&(p.a + p.alpha.cross(&t))) + x.cross_s(&v, qd);
+    let alpha = x.rot_t(&p.alpha) + x.s(qdd) + x.cross_s(&w, qd);
+    // f_i = I_i a_i + v_i x* I_i v_i
+    let m = j.mass;
+    let c = j.com;
+    let f_ia = (a + alpha.cross(&c)) * m;
+    let n_ia = j.inertia * alpha + c.cross(&f_ia);
+    let h = (v + w.cross(&c)) * m;
+    let l = j.inertia * w + c.cross(&h);
+    (
+        Motion { v, w, a, alpha },
+        f_ia + w.cross(&h),
+        n_ia + w.cross(&l) + v.cross(&h),
+    )
+}
+
+/// RNEA on rotations already computed by [`joint_rotations`].
 fn rnea_from_kinematics<T: Real>(
     model: &Model<T>,
     ws: &mut Workspace<T>,
@@ -120,46 +412,36 @@ fn rnea_from_kinematics<T: Real>(
     qdd: &JointVec<T>,
     with_gravity: bool,
 ) -> JointVec<T> {
-    let mut v_p = Vec3::zeros();
-    let mut w_p = Vec3::zeros();
+    let z = Vec3::zeros();
     // Gravity as a fictitious base acceleration -g (Featherstone / Pinocchio).
-    let mut a_p = if with_gravity { -model.gravity } else { Vec3::zeros() };
-    let mut alpha_p = Vec3::zeros();
+    let mut p = Motion {
+        v: z,
+        w: z,
+        a: if with_gravity { -model.gravity } else { z },
+        alpha: z,
+    };
     for i in 0..NJ {
         let j = &model.joints[i];
-        let rt = ws.rot[i].transpose();
-        let t = ws.trans[i];
-        let sqd = j.axis * qd[i];
-        // v_i = X_i v_{i-1} + S qd_i
-        let w = rt * w_p + sqd;
-        let v = rt * (v_p + w_p.cross(&t));
-        // a_i = X_i a_{i-1} + S qdd_i + v_i x S qd_i   (spatial acceleration)
-        let a = rt * (a_p + alpha_p.cross(&t)) + v.cross(&sqd);
-        let alpha = rt * alpha_p + j.axis * qdd[i] + w.cross(&sqd);
-        // f_i = I_i a_i + v_i x* I_i v_i
-        let m = j.mass;
-        let c = j.com;
-        let f_ia = (a + alpha.cross(&c)) * m;
-        let n_ia = j.inertia * alpha + c.cross(&f_ia);
-        let h = (v + w.cross(&c)) * m;
-        let l = j.inertia * w + c.cross(&h);
-        ws.f[i] = f_ia + w.cross(&h);
-        ws.n[i] = n_ia + w.cross(&l) + v.cross(&h);
-        v_p = v;
-        w_p = w;
-        a_p = a;
-        alpha_p = alpha;
+        let (m, f, n) = joint_rot!(model, ws, i, |x| rnea_forward_joint(
+            &x, j, &p, qd[i], qdd[i]
+        ));
+        ws.f[i] = f;
+        ws.n[i] = n;
+        p = m;
     }
     let mut tau = JointVec::zeros();
     for i in (0..NJ).rev() {
         let j = &model.joints[i];
-        tau[i] = j.axis.dot(&ws.n[i]) + j.armature * qdd[i];
-        if i > 0 {
-            let fp = ws.rot[i] * ws.f[i];
-            let np = ws.rot[i] * ws.n[i] + ws.trans[i].cross(&fp);
-            ws.f[i - 1] += fp;
-            ws.n[i - 1] += np;
-        }
+        let (f, n) = (ws.f[i], ws.n[i]);
+        joint_rot!(model, ws, i, |x| {
+            tau[i] = x.s_dot(&n) + j.armature * qdd[i];
+            if i > 0 {
+                let fp = x.rot(&f);
+                let np = x.rot(&n) + j.placement_translation.cross(&fp);
+                ws.f[i - 1] += fp;
+                ws.n[i - 1] += np;
+            }
+        });
     }
     tau
 }
@@ -175,24 +457,29 @@ pub fn rnea<T: Real>(
     qd: &JointVec<T>,
     qdd: &JointVec<T>,
 ) -> JointVec<T> {
-    joint_placements(model, ws, q);
+    joint_rotations(model, ws, q);
     rnea_from_kinematics(model, ws, qd, qdd, true)
 }
 
 /// Nonlinear effects `C(q, qd) qd + g(q)`, N m. Real-time safe.
-pub fn nonlinear_effects<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>, qd: &JointVec<T>) -> JointVec<T> {
-    joint_placements(model, ws, q);
+pub fn nonlinear_effects<T: Real>(
+    model: &Model<T>,
+    ws: &mut Workspace<T>,
+    q: &JointVec<T>,
+    qd: &JointVec<T>,
+) -> JointVec<T> {
+    joint_rotations(model, ws, q);
     rnea_from_kinematics(model, ws, qd, &JointVec::zeros(), true)
 }
 
 /// Generalised gravity `g(q)`, N m. Real-time safe.
 pub fn gravity<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>) -> JointVec<T> {
-    joint_placements(model, ws, q);
+    joint_rotations(model, ws, q);
     let z = JointVec::zeros();
     rnea_from_kinematics(model, ws, &z, &z, true)
 }
 
-/// CRBA on placements already computed by [`forward_kinematics`].
+/// CRBA on rotations already computed by [`joint_rotations`].
 fn crba_from_kinematics<T: Real>(model: &Model<T>, ws: &mut Workspace<T>) -> JointMat<T> {
     // Composite rigid bodies, from the tip inwards, each in its own joint frame.
     for i in (0..NJ).rev() {
@@ -200,12 +487,17 @@ fn crba_from_kinematics<T: Real>(model: &Model<T>, ws: &mut Workspace<T>) -> Joi
         let (mut m, mut c, mut ic) = (j.mass, j.com, j.inertia);
         if i + 1 < NJ {
             // Child composite, moved into this frame: c' = R c + t, I' = R I R^T.
-            let r = ws.rot[i + 1];
             let m2 = ws.cm[i + 1];
-            let c2 = r * ws.cc[i + 1] + ws.trans[i + 1];
-            let i2 = r * ws.ci[i + 1] * r.transpose();
+            let (c2, i2) = joint_rot!(model, ws, i + 1, |x| (
+                x.rot(&ws.cc[i + 1]) + model.joints[i + 1].placement_translation,
+                x.rot_mat(&ws.ci[i + 1])
+            ));
             let mt = m + m2;
-            let ct = if mt > T::zero() { (c * m + c2 * m2) / mt } else { Vec3::zeros() };
+            let ct = if mt > T::zero() {
+                (c * m + c2 * m2) / mt
+            } else {
+                Vec3::zeros()
+            };
             let d1 = c - ct;
             let d2 = c2 - ct;
             ic = ic + i2 + parallel_axis(m, &d1) + parallel_axis(m2, &d2);
@@ -218,17 +510,26 @@ fn crba_from_kinematics<T: Real>(model: &Model<T>, ws: &mut Workspace<T>) -> Joi
     }
     let mut mm = JointMat::zeros();
     for jx in 0..NJ {
-        let axis = model.joints[jx].axis;
         let (m, c) = (ws.cm[jx], ws.cc[jx]);
         // F = I^c_j S_j (spatial force of a unit acceleration of joint j on its subtree).
-        let mut f = axis.cross(&c) * m;
-        let mut n = ws.ci[jx] * axis + c.cross(&f);
-        mm[(jx, jx)] = axis.dot(&n) + model.joints[jx].armature;
+        let (mut f, mut n) = joint_rot!(model, ws, jx, |x| {
+            let f = x.cross_s(&c, T::one()) * -m;
+            let n = ws.ci[jx] * x.s(T::one()) + c.cross(&f);
+            mm[(jx, jx)] = x.s_dot(&n) + model.joints[jx].armature;
+            (f, n)
+        });
         for i in (0..jx).rev() {
-            let fp = ws.rot[i + 1] * f;
-            n = ws.rot[i + 1] * n + ws.trans[i + 1].cross(&fp);
+            // To joint i's frame through joint i+1's placement, then S_i^T n.
+            let (fp, np) = joint_rot!(model, ws, i + 1, |x| {
+                let fp = x.rot(&f);
+                (
+                    fp,
+                    x.rot(&n) + model.joints[i + 1].placement_translation.cross(&fp),
+                )
+            });
             f = fp;
-            let mij = model.joints[i].axis.dot(&n);
+            n = np;
+            let mij = joint_rot!(model, ws, i, |x| x.s_dot(&n));
             mm[(i, jx)] = mij;
             mm[(jx, i)] = mij;
         }
@@ -244,7 +545,7 @@ fn parallel_axis<T: Real>(m: T, d: &Vec3<T>) -> Mat3<T> {
 
 /// Joint-space inertia matrix `M(q)` (armature on the diagonal), kg m^2. Real-time safe.
 pub fn crba<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>) -> JointMat<T> {
-    joint_placements(model, ws, q);
+    joint_rotations(model, ws, q);
     crba_from_kinematics(model, ws)
 }
 
@@ -256,7 +557,7 @@ pub fn mass_matrix_and_nle<T: Real>(
     q: &JointVec<T>,
     qd: &JointVec<T>,
 ) -> (JointMat<T>, JointVec<T>) {
-    joint_placements(model, ws, q);
+    joint_rotations(model, ws, q);
     let nle = rnea_from_kinematics(model, ws, qd, &JointVec::zeros(), true);
     let m = crba_from_kinematics(model, ws);
     (m, nle)
@@ -279,7 +580,12 @@ pub fn forward_dynamics<T: Real>(
 
 /// Kinetic energy `1/2 qd^T M qd` plus potential energy `sum m_i g_z z_i`, J, of the chain
 /// (armature's kinetic energy included). Used by the energy-conservation tests. Real-time safe.
-pub fn total_energy<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>, qd: &JointVec<T>) -> T {
+pub fn total_energy<T: Real>(
+    model: &Model<T>,
+    ws: &mut Workspace<T>,
+    q: &JointVec<T>,
+    qd: &JointVec<T>,
+) -> T {
     let m = crba(model, ws, q);
     forward_kinematics(model, ws, q);
     let ke = (qd.transpose() * m * qd)[(0, 0)] * T::c(0.5);

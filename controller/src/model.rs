@@ -66,7 +66,77 @@ pub struct Joint<T: Real> {
     pub armature: T,
 }
 
-/// The immutable model: joints, gravity and the tool frame.
+/// How a joint's rotation at `q` is formed, classified once from its placement rotation `P`
+/// and axis ([`JointFrame::classify`], called by [`Model::new`]).
+///
+/// When the axis is a coordinate axis `e_k` of the joint frame and `P` is a rotation by some
+/// `theta0` about that same axis (the UR10's case: `P` is identity or `Ry(1.57079632679)`,
+/// axes y or z), the joint rotation `P Rot(e_k, q)` is the plane rotation `R_k(theta0 + q)`:
+/// applying it to a 3-vector takes 4 multiplications, and `v x S` with `S = e_k` is a swap.
+/// `(c0, s0) = (cos theta0, sin theta0)` are read from `P` itself, so `R_k` is formed with the
+/// same products as `P * Rot(e_k, q)` would be.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum JointFrame<T: Real> {
+    /// Axis `e_x`, `P` a rotation about x.
+    X {
+        /// `cos theta0` (`P[(1, 1)]`).
+        c0: T,
+        /// `sin theta0` (`P[(2, 1)]`).
+        s0: T,
+    },
+    /// Axis `e_y`, `P` a rotation about y.
+    Y {
+        /// `cos theta0` (`P[(2, 2)]`).
+        c0: T,
+        /// `sin theta0` (`P[(0, 2)]`).
+        s0: T,
+    },
+    /// Axis `e_z`, `P` a rotation about z.
+    Z {
+        /// `cos theta0` (`P[(0, 0)]`).
+        c0: T,
+        /// `sin theta0` (`P[(1, 0)]`).
+        s0: T,
+    },
+    /// Anything else (skew or negative axis, `P` not about the axis): the dense
+    /// `P * Rot(axis, q)`.
+    General,
+}
+
+impl<T: Real> JointFrame<T> {
+    /// Classifies a joint by exact comparisons (no tolerance: a joint is specialised only
+    /// when the specialised formulas are the dense ones with exact zeros and ones dropped).
+    /// Not real-time relevant (called once at configure).
+    pub fn classify(placement_rotation: &Mat3<T>, axis: &Vec3<T>) -> Self {
+        let (o, z) = (T::one(), T::zero());
+        let p = placement_rotation;
+        for k in 0..3 {
+            // (k, a, b) cyclic: R_k rotates the (a, b) plane.
+            let (a, b) = ((k + 1) % 3, (k + 2) % 3);
+            let is_axis = axis[k] == o && axis[a] == z && axis[b] == z;
+            let about_axis = p[(k, k)] == o
+                && p[(k, a)] == z
+                && p[(k, b)] == z
+                && p[(a, k)] == z
+                && p[(b, k)] == z
+                && p[(a, a)] == p[(b, b)]
+                && p[(b, a)] == -p[(a, b)];
+            if is_axis && about_axis {
+                let (c0, s0) = (p[(a, a)], p[(b, a)]);
+                return match k {
+                    0 => JointFrame::X { c0, s0 },
+                    1 => JointFrame::Y { c0, s0 },
+                    _ => JointFrame::Z { c0, s0 },
+                };
+            }
+        }
+        JointFrame::General
+    }
+}
+
+/// The immutable model: joints, gravity and the tool frame, plus each joint's
+/// [`JointFrame`] classification (derived by [`Model::new`]; after editing a joint's
+/// `placement_rotation` or `axis`, rebuild the model with [`Model::new`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Model<T: Real> {
     /// Joints from the base outwards.
@@ -77,6 +147,8 @@ pub struct Model<T: Real> {
     pub tool0_rotation: Mat3<T>,
     /// tool0 origin in the last joint frame, m.
     pub tool0_translation: Vec3<T>,
+    /// Classification of each joint (derived from `joints` by [`Model::new`]).
+    frames: [JointFrame<T>; NJ],
 }
 
 /// URDF roll-pitch-yaw to a rotation matrix: `R = Rz(yaw) * Ry(pitch) * Rx(roll)`.
@@ -106,6 +178,39 @@ fn m3<T: Real>(a: [[f64; 3]; 3]) -> Mat3<T> {
 }
 
 impl<T: Real> Model<T> {
+    /// The model of these joints, gravity (base frame, m/s^2) and tool0 placement (in the
+    /// last joint frame), with the joints classified ([`JointFrame::classify`]).
+    /// Not real-time relevant (called once at configure).
+    pub fn new(
+        joints: [Joint<T>; NJ],
+        gravity: Vec3<T>,
+        tool0_rotation: Mat3<T>,
+        tool0_translation: Vec3<T>,
+    ) -> Self {
+        let frames = core::array::from_fn(|i| {
+            JointFrame::classify(&joints[i].placement_rotation, &joints[i].axis)
+        });
+        Model {
+            joints,
+            gravity,
+            tool0_rotation,
+            tool0_translation,
+            frames,
+        }
+    }
+
+    /// The same model with every joint on the dense path ([`JointFrame::General`]): the
+    /// reference the specialised formulas are tested against. Not real-time relevant.
+    pub fn with_dense_frames(mut self) -> Self {
+        self.frames = [JointFrame::General; NJ];
+        self
+    }
+
+    /// Each joint's classification.
+    pub fn frames(&self) -> &[JointFrame<T>; NJ] {
+        &self.frames
+    }
+
     /// Builds the model from generated data, with the given armature per joint (kg m^2) and
     /// gravity `[0, 0, -9.81]` m/s^2. Not real-time relevant (called once at configure).
     pub fn from_data(data: &ModelData, armature: [f64; NJ]) -> Self {
@@ -121,12 +226,12 @@ impl<T: Real> Model<T> {
                 armature: T::c(armature[i]),
             }
         });
-        Model {
+        Model::new(
             joints,
-            gravity: Vec3::new(T::zero(), T::zero(), T::c(-crate::GRAVITY_MPS2)),
-            tool0_rotation: rpy_to_rotation(data.tool0_rpy),
-            tool0_translation: v3(data.tool0_xyz),
-        }
+            Vec3::new(T::zero(), T::zero(), T::c(-crate::GRAVITY_MPS2)),
+            rpy_to_rotation(data.tool0_rpy),
+            v3(data.tool0_xyz),
+        )
     }
 
     /// The nominal UR10 of `data/ur10.urdf` with the default armature
@@ -142,10 +247,16 @@ impl<T: Real> Model<T> {
 
     /// The same model in another scalar (e.g. the f64 model as f32 for the MCU).
     pub fn cast<U: Real>(&self) -> Model<U> {
-        let cv = |v: &Vec3<T>| Vec3::new(U::c(v[0].to_f64()), U::c(v[1].to_f64()), U::c(v[2].to_f64()));
+        let cv = |v: &Vec3<T>| {
+            Vec3::new(
+                U::c(v[0].to_f64()),
+                U::c(v[1].to_f64()),
+                U::c(v[2].to_f64()),
+            )
+        };
         let cm = |m: &Mat3<T>| Mat3::from_fn(|r, c| U::c(m[(r, c)].to_f64()));
-        Model {
-            joints: core::array::from_fn(|i| {
+        Model::new(
+            core::array::from_fn(|i| {
                 let j = &self.joints[i];
                 Joint {
                     placement_rotation: cm(&j.placement_rotation),
@@ -157,9 +268,9 @@ impl<T: Real> Model<T> {
                     armature: U::c(j.armature.to_f64()),
                 }
             }),
-            gravity: cv(&self.gravity),
-            tool0_rotation: cm(&self.tool0_rotation),
-            tool0_translation: cv(&self.tool0_translation),
-        }
+            cv(&self.gravity),
+            cm(&self.tool0_rotation),
+            cv(&self.tool0_translation),
+        )
     }
 }

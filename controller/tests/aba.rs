@@ -74,10 +74,14 @@ fn aba_on_other_joint_axes() {
         Vec3::new(0.48, 0.6, 0.64),
         Vec3::new(0.0, 0.6, -0.8),
     ];
-    let mut model = Model::<f64>::ur10();
+    let ur10 = Model::<f64>::ur10();
+    let mut joints = ur10.joints;
     for (i, a) in axes.iter().enumerate() {
-        model.joints[i].axis = *a;
+        joints[i].axis = *a;
     }
+    // Model::new classifies the joints again (X, then General for the negative and skew
+    // axes: the CRBA reference and the ABA take the dense path there).
+    let model = Model::new(joints, ur10.gravity, ur10.tool0_rotation, ur10.tool0_translation);
     let am = AbaModel::new(&model);
     let (mut ws, mut aws) = (Workspace::new(), AbaWorkspace::new());
     for k in 0..50 {
@@ -87,6 +91,22 @@ fn aba_on_other_joint_axes() {
         let tau = JointVec::from_fn(|i, _| (x * 0.7 - i as f64).sin() * 50.0);
         let reference = dynamics::forward_dynamics(&model, &mut ws, &q, &qd, &tau).unwrap();
         assert_close("other axes", &aba(&am, &mut aws, &q, &qd, &tau), &reference, 1e-10);
+    }
+}
+
+/// The specialised path (UR10: every joint a plane rotation about y or z) equals the dense
+/// path on the same model to rounding.
+#[test]
+fn aba_specialised_equals_dense_path() {
+    let model = Model::<f64>::ur10();
+    let (am, ad) = (AbaModel::new(&model), AbaModel::new(&model.with_dense_frames()));
+    let (mut ws, mut wd) = (AbaWorkspace::new(), AbaWorkspace::new());
+    for k in 0..200 {
+        let x = k as f64 * 0.53;
+        let q = JointVec::from_fn(|i, _| (x + i as f64).sin() * 3.0);
+        let qd = JointVec::from_fn(|i, _| (x * 1.3 + i as f64).cos() * 2.0);
+        let tau = JointVec::from_fn(|i, _| (x * 0.7 - i as f64).sin() * 50.0);
+        assert_close("dense path", &aba(&am, &mut ws, &q, &qd, &tau), &aba(&ad, &mut wd, &q, &qd, &tau), 1e-12);
     }
 }
 

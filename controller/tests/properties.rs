@@ -102,3 +102,33 @@ fn rnea_crba_and_forward_dynamics_are_consistent() {
         })
         .unwrap();
 }
+
+/// The UR10's joints are specialised (plane rotations about y or z); the dense path on the
+/// same model gives the same RNEA, CRBA and forward kinematics to rounding.
+#[test]
+fn specialised_joints_equal_the_dense_path() {
+    use rbfst_controller::model::JointFrame;
+    let model = Model::<f64>::ur10();
+    assert!(model.frames().iter().all(|f| matches!(f, JointFrame::Y { .. } | JointFrame::Z { .. })), "{:?}", model.frames());
+    let dense = model.with_dense_frames();
+    let (mut ws, mut wd) = (Workspace::new(), Workspace::new());
+    let mut worst: f64 = 0.0;
+    for k in 0..200 {
+        let x = k as f64 * 0.61;
+        let q = JointVec::from_fn(|i, _| (x + i as f64).sin() * 3.0);
+        let qd = JointVec::from_fn(|i, _| (x * 1.3 + i as f64).cos() * 2.0);
+        let qdd = JointVec::from_fn(|i, _| (x * 0.7 - i as f64).sin() * 50.0);
+        let a = dynamics::rnea(&model, &mut ws, &q, &qd, &qdd);
+        let b = dynamics::rnea(&dense, &mut wd, &q, &qd, &qdd);
+        worst = worst.max(((a - b).abs().max()) / b.abs().max().max(1.0));
+        let (ma, mb) = (dynamics::crba(&model, &mut ws, &q), dynamics::crba(&dense, &mut wd, &q));
+        worst = worst.max((ma - mb).abs().max() / mb.abs().max());
+        let ((ra, pa), (rb, pb)) = (dynamics::tool0_pose(&model, &mut ws, &q), dynamics::tool0_pose(&dense, &mut wd, &q));
+        worst = worst.max((ra - rb).abs().max()).max((pa - pb).abs().max());
+        for i in 0..NJ {
+            worst = worst.max((ws.world_pos[i] - wd.world_pos[i]).abs().max()).max((ws.world_rot[i] - wd.world_rot[i]).abs().max());
+        }
+        assert_eq!(dynamics::tool0_position(&model, &mut ws, &q), pa);
+    }
+    assert!(worst < 1e-14, "specialised vs dense: {worst:e}");
+}

@@ -120,8 +120,8 @@ impl TrackingMetrics {
         self.max_s = self.max_s.sup(&s.abs());
         self.w_max = self.w_max.max(weight_norm);
         self.w_last = weight_norm;
-        let (_, p) = dynamics::tool0_pose(&self.model, &mut self.ws, q);
-        let (_, pd) = dynamics::tool0_pose(&self.model, &mut self.ws, q_des);
+        let p = dynamics::tool0_position(&self.model, &mut self.ws, q);
+        let pd = dynamics::tool0_position(&self.model, &mut self.ws, q_des);
         let ee = (p - pd).norm();
         self.ee_max = self.ee_max.max(ee);
         self.ee_last = ee;

@@ -102,8 +102,8 @@ pub fn simulate_with<C: JointController<f64>>(cfg: &SimConfig, ctrl: &mut C, rec
             tr.tau.push(out.tau.into());
             tr.s.push(out.report.s.into());
             tr.weight_norm.push(out.report.weight_norm);
-            let (_, p) = rbfst_controller::dynamics::tool0_pose(&model, &mut ws, &state.q);
-            let (_, pd) = rbfst_controller::dynamics::tool0_pose(&model, &mut ws, &r.q);
+            let p = rbfst_controller::dynamics::tool0_position(&model, &mut ws, &state.q);
+            let pd = rbfst_controller::dynamics::tool0_position(&model, &mut ws, &r.q);
             tr.ee.push(p.into());
             tr.ee_des.push(pd.into());
         }
