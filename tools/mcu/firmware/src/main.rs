@@ -89,12 +89,8 @@ fn model_from_bits(b: &[u32; data::MODEL_LEN]) -> Model<f32> {
         inertia: m3(take(9)),
         armature: f(take(1), 0),
     });
-    Model {
-        joints,
-        gravity: v3(take(3)),
-        tool0_rotation: m3(take(9)),
-        tool0_translation: v3(take(3)),
-    }
+    // Model::new also classifies the joints (dynamics specialised to the axes).
+    Model::new(joints, v3(take(3)), m3(take(9)), v3(take(3)))
 }
 
 /// Markers for `mcu_data profile` (QEMU exec log): the instructions executed between the
