@@ -5,24 +5,28 @@
 //!   + metrics), k-means excluded (it runs once at configure);
 //! - `experiment_10s_rbf_stsmc_rk4x4`: the same with the reference integrator (RK4, 4 steps
 //!   per ms: the default before docs/integration.md);
-//! - `plant_10s_rk3` / `plant_10s_rk4x4`: the plant alone, 10 000 steps of 1 ms under a fixed
-//!   torque (gravity compensation of the nominal model at q0 plus a bias that moves every
-//!   joint), so the plant's cost per simulated ms is the median / 10 000;
+//! - `plant_10s_rk3` / `plant_10s_rk4x4`: the plant alone, 10 000 steps of 1 ms replaying the
+//!   torques of the default run (so the RK3 plant goes through exactly the default run's
+//!   states), so the plant's cost per simulated ms is the median / 10 000. (A fixed torque,
+//!   as before, spun the free arm up until RK3 diverged at 5.7 s: 43 % of the steps were then
+//!   refused evaluations at |q| ~ 1e30, timing libm's argument reduction.)
 //! - `controller_10s_rbf_stsmc`: the controller alone on the plant's recorded states (10 001
 //!   steps of the default run), so the controller's share is visible too.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use rbfst_controller::{dynamics, ControllerKind, JointController, JointVec, Model, State, Trajectory, Workspace};
+use rbfst_controller::{ControllerKind, JointController, JointVec, State, Trajectory};
 use rbfst_plant::{Integrator, Plant, PlantConfig};
 use rbfst_shared::scenario::{build_controller, tick_time_s, DesiredTrajectory};
 use rbfst_tools::sim::{simulate_with, SimConfig};
 use std::hint::black_box;
 
-fn plant_10s(cfg: &PlantConfig, q0: JointVec<f64>, tau: &JointVec<f64>) -> JointVec<f64> {
+fn plant_10s(cfg: &PlantConfig, q0: JointVec<f64>, taus: &[JointVec<f64>]) -> JointVec<f64> {
     let mut p = Plant::new(cfg.clone(), q0);
-    for k in 0..10_000u64 {
-        p.step(tau, tick_time_s(k, 1_000_000), 1e-3);
+    let mut diverged = 0;
+    for (k, tau) in taus.iter().enumerate() {
+        diverged += p.step(tau, tick_time_s(k as u64, 1_000_000), 1e-3).diverged as u32;
     }
+    assert_eq!(diverged, 0, "the replayed plant diverged");
     p.q
 }
 
@@ -44,24 +48,28 @@ fn bench(c: &mut Criterion) {
         })
     });
 
+    // The default run, recorded: the controller's states and the torques it commanded.
     let q0 = cfg.trajectory.start();
-    let tau = dynamics::gravity(&Model::ur10(), &mut Workspace::new(), &q0) + JointVec::from([8.0, 6.0, 4.0, 1.0, 1.0, 0.5]);
-    c.bench_function("plant_10s_rk3", |b| b.iter(|| plant_10s(black_box(&cfg.plant), q0, &tau)));
-    c.bench_function("plant_10s_rk4x4", |b| b.iter(|| plant_10s(black_box(&rk4.plant), q0, &tau)));
-
-    // The controller alone, on the states of the default run.
     let mut plant = Plant::new(cfg.plant.clone(), q0);
     let mut k = ctrl.clone();
     k.activate(0.0, &State { q: plant.q, qd: plant.qd });
     let mut samples = Vec::with_capacity(10_001);
+    let mut taus = Vec::with_capacity(10_000);
     for i in 0..=10_000u64 {
         let t = tick_time_s(i, 1_000_000);
         let state = State { q: plant.q, qd: plant.qd };
         let r = cfg.trajectory.sample(t);
         let out = k.step(t, &state, &r);
         samples.push((t, state, r));
-        plant.step(&out.tau, t, 1e-3);
+        if i < 10_000 {
+            plant.step(&out.tau, t, 1e-3);
+            taus.push(out.tau);
+        }
     }
+    c.bench_function("plant_10s_rk3", |b| b.iter(|| plant_10s(black_box(&cfg.plant), q0, &taus)));
+    c.bench_function("plant_10s_rk4x4", |b| b.iter(|| plant_10s(black_box(&rk4.plant), q0, &taus)));
+
+    // The controller alone, on the states of the default run.
     c.bench_function("controller_10s_rbf_stsmc", |b| {
         b.iter(|| {
             let mut k = ctrl.clone();
