@@ -229,7 +229,7 @@ fn tick(v: f64, span: f64) -> String {
     if v == 0.0 || v.abs() < 1e-6 * span.abs() {
         return "0".into();
     }
-    if span < 1e-2 || span >= 1e5 {
+    if !(1e-2..1e5).contains(&span) {
         format!("{v:.1e}")
     } else if span < 1.0 {
         format!("{v:.3}")
@@ -275,9 +275,12 @@ where
     Ok(())
 }
 
+/// One panel of a multi-panel figure: (title, y label, its series with their points).
+type Panel<'a> = (String, String, Vec<(Series<'a>, Vec<(f64, f64)>)>);
+
 /// Splits `root` into a title band, a legend band and the plot area; fills white.
-fn frame<'r, DB: Backend>(
-    root: &'r DrawingArea<DB, Shift>,
+fn frame<DB: Backend>(
+    root: &DrawingArea<DB, Shift>,
     title: &str,
     legend: &[(String, RGBColor, LineKind)],
 ) -> std::result::Result<DrawingArea<DB, Shift>, Box<dyn std::error::Error + Send + Sync>>
@@ -494,7 +497,7 @@ pub fn joint_grid(dir: &Path, stem: &str, title: &str, series: &[Series], signal
 }
 
 /// One time-series panel per entry of `panels` (side by side), each with its own y range.
-fn draw_panels<DB: Backend>(root: &DrawingArea<DB, Shift>, title: &str, legend: &[Series], panels: &[(String, String, Vec<(Series, Vec<(f64, f64)>)>)], log_y: bool) -> DrawResult
+fn draw_panels<DB: Backend>(root: &DrawingArea<DB, Shift>, title: &str, legend: &[Series], panels: &[Panel<'_>], log_y: bool) -> DrawResult
 where
     DB::ErrorType: 'static,
 {
@@ -556,7 +559,7 @@ where
 /// pure RBF and RBF-STSMC differ by orders of magnitude); otherwise one panel.
 pub fn weight_norm(dir: &Path, stem: &str, title: &str, series: &[Series], separate: bool) -> Result<Vec<PathBuf>> {
     let pts = |s: &Series| reduce_minmax(&s.trace.t, &s.trace.weight_norm, BUCKETS);
-    let panels: Vec<(String, String, Vec<(Series, Vec<(f64, f64)>)>)> = if separate {
+    let panels: Vec<Panel<'_>> = if separate {
         series
             .iter()
             .enumerate()

@@ -468,7 +468,10 @@ pub fn table2(o: &Outcome) -> Result<Table> {
     Ok(t)
 }
 
-fn per_joint_table(o: &Outcome, name: &str, title: &str, traj: &str, metric: &str, f: fn(&TrackingReport) -> [f64; NJ], extra: Option<(&str, fn(&[f64; NJ]) -> f64)>) -> Result<Table> {
+/// A last column of a per-joint table: its header and how it is computed from the six values.
+type ExtraColumn<'a> = (&'a str, fn(&[f64; NJ]) -> f64);
+
+fn per_joint_table(o: &Outcome, name: &str, title: &str, traj: &str, metric: &str, f: fn(&TrackingReport) -> [f64; NJ], extra: Option<ExtraColumn>) -> Result<Table> {
     let last: Vec<&str> = extra.iter().map(|e| e.0).collect();
     let mut t = Table::new(name, title, header_joints(&["controller", "metric"], &last));
     for kind in TABLE_ORDER {

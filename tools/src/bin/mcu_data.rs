@@ -356,8 +356,12 @@ fn parse_hex(s: &str) -> Result<u32> {
     u32::from_str_radix(s, 16).with_context(|| format!("bad hex '{s}'"))
 }
 
+/// One parsed step line: the torque's status flags, the SysTick ticks if the line has them,
+/// the six torques.
+type StepLine = (u32, Option<u32>, [f32; NJ]);
+
 /// `s k flags [ticks] tau0..tau5` lines.
-fn parse_steps(text: &str, with_ticks: bool) -> Result<Vec<(u32, Option<u32>, [f32; NJ])>> {
+fn parse_steps(text: &str, with_ticks: bool) -> Result<Vec<StepLine>> {
     let mut v = Vec::new();
     for l in text.lines() {
         let f: Vec<&str> = l.split_whitespace().collect();
