@@ -19,7 +19,7 @@
 //! Real-time safe: no allocation, no locks, no syscalls, no panics, constant work whatever
 //! the input (non-finite inputs give non-finite outputs).
 
-use crate::dynamics::{compose, with_rot, AxisRot, DenseRot, JointRot};
+use crate::dynamics::{axis_angle, compose, with_rot, AxisRot, DenseRot, JointRot};
 use crate::model::JointFrame;
 use crate::{JointVec, Mat3, Model, Real, Vec3, NJ};
 
@@ -393,25 +393,6 @@ pub fn aba<T: Real>(
         ));
     }
     qdd
-}
-
-/// Rotation by `angle` about the unit `axis` (Rodrigues), for the dense path.
-#[inline]
-fn axis_angle<T: Real>(k: &Vec3<T>, angle: T) -> Mat3<T> {
-    let (s, c) = angle.sin_cos_();
-    let v = T::one() - c;
-    let (x, y, z) = (k[0], k[1], k[2]);
-    Mat3::new(
-        c + v * x * x,
-        v * x * y - s * z,
-        v * x * z + s * y,
-        v * x * y + s * z,
-        c + v * y * y,
-        v * y * z - s * x,
-        v * x * z - s * y,
-        v * y * z + s * x,
-        c + v * z * z,
-    )
 }
 
 /// Pass 1 at joint `i`: velocity, velocity-product acceleration, rigid-body inertia and bias

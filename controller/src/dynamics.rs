@@ -72,8 +72,9 @@ impl<T: Real> Workspace<T> {
 
 /// Rotation by `angle` about the unit `axis` (Rodrigues, written out:
 /// `R = c I + s [k]x + (1 - c) k k^T`).
+/// Also the ABA's dense path ([`crate::aba`]).
 #[inline]
-fn axis_angle<T: Real>(k: &Vec3<T>, angle: T) -> Mat3<T> {
+pub(crate) fn axis_angle<T: Real>(k: &Vec3<T>, angle: T) -> Mat3<T> {
     let (s, c) = angle.sin_cos_();
     let v = T::one() - c;
     let (x, y, z) = (k[0], k[1], k[2]);
