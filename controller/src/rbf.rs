@@ -569,16 +569,19 @@ pub fn project_weights<T: Real, const N: usize>(w: &mut Weights<T, N>, w_max: T)
     project_weights_norm(w, w_max).0
 }
 
-/// [`project_weights`], also returning ||W||_F after the projection.
+/// [`project_weights`], also returning ||W||_F after the projection: the controller's own
+/// [`project_weights_and_output`] (its output for a zero Phi is discarded), so the tests of
+/// this function test the projection the step runs.
 pub fn project_weights_norm<T: Real, const N: usize>(w: &mut Weights<T, N>, w_max: T) -> (bool, T) {
-    let n = w.norm();
-    project_weights_with_norm(w, n, w_max)
+    let (projected, n, _, _) = project_weights_and_output(w, w.norm_squared(), w_max, &SVector::zeros());
+    (projected, n)
 }
 
-/// [`project_weights_with_norm`] for a W whose `nsq` = ||W||_F^2 is known, also returning
-/// `W^T phi` of the projected W: the scaling, the norm and the output in one sweep per scaling
-/// ([`Weights::scale_and_output`]); bit for bit what `project_weights_with_norm(w,
-/// nsq.sqrt_(), w_max)` then [`Weights::output`] give. Returns `(projected, ||W||_F,
+/// The projection for a W whose `nsq` = ||W||_F^2 is known, also returning `W^T phi` of the
+/// projected W: scale W onto the ball (a non-finite W is reset to 0), then, since rounding can
+/// leave the norm a few ulps above W_max, shrink by `1 - 4 eps` until it is not (at most 4
+/// times); the scaling, the norm and the output in one sweep per scaling
+/// ([`Weights::scale_and_output`]). Returns `(projected, ||W||_F,
 /// ||W||_F^2, W^T phi)`, the output `None` when W is inside the ball (the caller has it).
 /// Real-time safe.
 pub fn project_weights_and_output<T: Real, const N: usize>(w: &mut Weights<T, N>, nsq: T, w_max: T, phi: &SVector<T, N>) -> (bool, T, T, Option<JointVec<T>>) {
@@ -601,28 +604,4 @@ pub fn project_weights_and_output<T: Real, const N: usize>(w: &mut Weights<T, N>
         n = nsq.sqrt_();
     }
     (true, n, nsq, Some(out))
-}
-
-/// [`project_weights_norm`] for a W whose norm `n` = ||W||_F is already known (from
-/// [`Weights::adapt_and_output`]). Real-time safe.
-pub fn project_weights_with_norm<T: Real, const N: usize>(w: &mut Weights<T, N>, n: T, w_max: T) -> (bool, T) {
-    if !n.finite() {
-        w.set_zero();
-        return (true, T::zero());
-    }
-    if n <= w_max {
-        return (false, n);
-    }
-    w.scale(w_max / n);
-    // Rounding can leave the norm a few ulps above W_max: shrink until it is not.
-    let shrink = T::one() - T::default_epsilon() * T::c(4.0);
-    let mut n = w.norm();
-    for _ in 0..4 {
-        if n <= w_max {
-            break;
-        }
-        w.scale(shrink);
-        n = w.norm();
-    }
-    (true, n)
 }
