@@ -573,15 +573,7 @@ impl<T: Real, const N: usize> SlidingModeController<T, N> {
             [a, b] if self.prev == 0 => (&*a, b),
             [a, b] => (&*b, a),
         };
-        self.rbf.activations_into(q, qd, cur);
-        let cur_sq = {
-            let mut acc = [T::zero(); 4];
-            let c: &[T; N] = &cur.data.0[0];
-            for (i, &p) in c.iter().enumerate() {
-                acc[i % 4] += p * p;
-            }
-            (acc[0] + acc[2]) + (acc[1] + acc[3])
-        };
+        let cur_sq = self.rbf.activations_into(q, qd, cur);
         let mut projected = false;
         let f_hat = match gain_dt {
             Some(g) => {

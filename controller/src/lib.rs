@@ -8,6 +8,10 @@
 
 pub mod aba;
 pub mod dynamics;
+#[cfg(all(feature = "m4f-asm", target_arch = "arm"))]
+mod m4f;
+#[cfg(all(feature = "m4f-asm", not(target_arch = "arm")))]
+compile_error!("feature `m4f-asm` is the Cortex-M4F (thumbv7em-none-eabihf) assembly of the weight sweep: build it for that target only");
 pub mod model;
 pub mod real;
 /// The URDF's numbers are kept as written (1.57079632679, not pi/2): Pinocchio uses them too.

@@ -291,14 +291,15 @@ impl<T: Real, const N: usize> RbfNetwork<T, N> {
         phi
     }
 
-    /// `Phi(x)` written into `phi`. Real-time safe; constant work for a given network.
+    /// `Phi(x)` written into `phi`; returns ||Phi||^2 (for the ||W||_F^2 recurrence of the
+    /// next step). Real-time safe; constant work for a given network.
     ///
     /// `Phi_j = exp_nonpositive(a_j)` with the exponent of eq. (3) in the centres' subspace:
     /// `a_j = (s ||y||^2 + s ||z_j||^2) + sum_i (-2 s u_i) z_ji`, y = x - m, u = U^T y,
     /// z_j = U^T (c_j - m), s = -1 / (2 b^2), the sum taken in order i = 0..r (see the module
     /// docs for its rounding).
     #[inline]
-    pub fn activations_into(&self, q: &JointVec<T>, qd: &JointVec<T>, phi: &mut SVector<T, N>) {
+    pub fn activations_into(&self, q: &JointVec<T>, qd: &JointVec<T>, phi: &mut SVector<T, N>) -> T {
         let s = self.neg_inv_2b2;
         let mut y = [T::zero(); RBF_INPUTS];
         for i in 0..NJ {
@@ -314,19 +315,38 @@ impl<T: Real, const N: usize> RbfNetwork<T, N> {
             for i in 0..r {
                 xs[i] = minus_2s * dot(&self.basis[i], &y);
             }
+            if let Some(sq) = T::rbf_basis_kernel(x_term, &self.centre_terms, &self.centres_by_coord, &xs[..r], phi) {
+                return sq;
+            }
             self.exponents(x_term, &xs[..r], phi);
         } else {
             let mut xs = [T::zero(); RBF_INPUTS];
             for k in 0..RBF_INPUTS {
                 xs[k] = minus_2s * y[k];
             }
+            if let Some(sq) = T::rbf_basis_kernel(x_term, &self.centre_terms, &self.centres_by_coord, &xs, phi) {
+                return sq;
+            }
             self.exponents_all(x_term, &xs, phi);
         }
         // The exponentials in their own loop over all nodes: it vectorises (x86) with the
-        // polynomial's constants held in registers.
-        for p in phi.iter_mut() {
-            *p = p.exp_nonpositive();
+        // polynomial's constants held in registers. ||Phi||^2 on the way, in four partial
+        // sums (node j into sum j mod 4), combined as (0 + 2) + (1 + 3).
+        let mut acc = [T::zero(); 4];
+        let mut chunks = phi.chunks_exact_mut(4);
+        for ch in &mut chunks {
+            for l in 0..4 {
+                let e = ch[l].exp_nonpositive();
+                ch[l] = e;
+                acc[l] += e * e;
+            }
         }
+        for (l, p) in chunks.into_remainder().iter_mut().enumerate() {
+            let e = p.exp_nonpositive();
+            *p = e;
+            acc[l] += e * e;
+        }
+        (acc[0] + acc[2]) + (acc[1] + acc[3])
     }
 
     /// `a_j = (x_term + s ||z_j||^2) + sum_i xs_i z_ji`, i in order, into `phi`: blocks of
@@ -528,15 +548,7 @@ impl<T: Real, const N: usize> Weights<T, N> {
     pub fn adapt_and_output_only(&mut self, phi_prev: &SVector<T, N>, s: &JointVec<T>, gain_dt: T, phi: &SVector<T, N>) -> JointVec<T> {
         let (pp, phi): (&[T; N], &[T; N]) = (&phi_prev.data.0[0], &phi.data.0[0]);
         let c: [T; NJ] = core::array::from_fn(|k| gain_dt * s[k]);
-        let mut out = [T::zero(); NJ];
-        for ((r, &a), &p) in self.rows.iter_mut().zip(pp.iter()).zip(phi.iter()) {
-            for k in 0..NJ {
-                let w = r[k] + c[k] * a;
-                r[k] = w;
-                out[k] += w * p;
-            }
-        }
-        JointVec::from(out)
+        JointVec::from(T::adapt_rows_and_output(&mut self.rows, pp, phi, &c))
     }
     /// W *= `factor`, then `(W^T phi, ||W||_F^2)` of the scaled W, in one sweep. Bit for bit
     /// what `scale`, then `output` and `norm_squared` give. Real-time safe.

@@ -5,6 +5,8 @@
 
 use nalgebra::RealField;
 
+use crate::NJ;
+
 /// A real scalar the core computes in. Implemented for `f32` and `f64`.
 ///
 /// Real-time safe: every method is a pure arithmetic operation.
@@ -33,6 +35,45 @@ pub trait Real: RealField + Copy + core::fmt::Debug + Default {
     /// built as +0.0 and the product is exactly 0 without a final select; a positive argument
     /// is replaced by 0 (in f32 with an integer mask, cheaper than a select on the Cortex-M4F).
     fn exp_nonpositive(self) -> Self;
+
+    /// One sweep over W for the Euler step of eq. (8) and the output of eq. (3): for each
+    /// node i in order, per joint k, `w = W_ik + c_k a_i` (one multiply, one add), stored,
+    /// and `out_k += w phi_i`; returns `out` (= W^T phi of the updated W). The loop of
+    /// [`adapt_rows_and_output_loop`]; the f32 build for a Cortex-M4F with the feature
+    /// `m4f-asm` runs an assembly routine instead (`controller/src/m4f.rs`: the same
+    /// operations in the same order, bit-identical, with VLDM/VSTM of two rows at a time).
+    /// Real-time safe.
+    #[inline(always)]
+    fn adapt_rows_and_output<const N: usize>(rows: &mut [[Self; NJ]; N], a: &[Self; N], phi: &[Self; N], c: &[Self; NJ]) -> [Self; NJ] {
+        adapt_rows_and_output_loop(rows, a, phi, c)
+    }
+
+    /// A target's own kernel for the whole Gaussian basis, when it has one: for every node j,
+    /// `phi_j = exp_nonpositive((x_term + ct_j) + sum_k xs_k coords_kj)` (k = 0..xs.len() in
+    /// order, each term one multiply and one add), and returns ||phi||^2 as
+    /// [`crate::RbfNetwork::activations_into`] sums it (node j into partial sum j mod 4,
+    /// combined as (0 + 2) + (1 + 3)). `None` (the default): the caller runs its loops.
+    /// The f32 build for a Cortex-M4F with the feature `m4f-asm` has one (`m4f.rs`,
+    /// bit-identical). Real-time safe.
+    #[inline(always)]
+    fn rbf_basis_kernel<const N: usize>(x_term: Self, ct: &[Self; N], coords: &[[Self; N]; 2 * NJ], xs: &[Self], phi: &mut [Self; N]) -> Option<Self> {
+        let _ = (x_term, ct, coords, xs, phi);
+        None
+    }
+}
+
+/// The loop of [`Real::adapt_rows_and_output`]. Real-time safe.
+#[inline(always)]
+pub fn adapt_rows_and_output_loop<T: Real, const N: usize>(rows: &mut [[T; NJ]; N], a: &[T; N], phi: &[T; N], c: &[T; NJ]) -> [T; NJ] {
+    let mut out = [T::zero(); NJ];
+    for ((r, &a), &p) in rows.iter_mut().zip(a.iter()).zip(phi.iter()) {
+        for k in 0..NJ {
+            let w = r[k] + c[k] * a;
+            r[k] = w;
+            out[k] += w * p;
+        }
+    }
+    out
 }
 
 /// `exp(r) = 1 + r q(r)` on |r| <= ln2/2: the coefficients of p(r) = 1 + r q(r), degree 11,
@@ -55,7 +96,7 @@ const EXP_POLY_F64: [f64; 12] = [
 
 /// `q(r)` of `exp(r) = 1 + r q(r)` on |r| <= ln2/2, degree 5, from a Chebyshev fit of
 /// `(e^r - 1) / r` (relative error of the fit 4e-9, a fifteenth of an f32 ulp).
-const EXP_Q_F32: [f32; 6] = [
+pub(crate) const EXP_Q_F32: [f32; 6] = [
     1.000_000_010_771_570_1,
     0.500_000_001_345_772_7,
     0.166_665_052_604_081_2,
@@ -151,14 +192,27 @@ impl Real for f32 {
     fn sin_cos_(self) -> (Self, Self) {
         sincos_f32(self)
     }
+    #[cfg(all(feature = "m4f-asm", target_arch = "arm"))]
+    #[inline(always)]
+    fn adapt_rows_and_output<const N: usize>(rows: &mut [[f32; NJ]; N], a: &[f32; N], phi: &[f32; N], c: &[f32; NJ]) -> [f32; NJ] {
+        if N >= 2 && N % 2 == 0 {
+            crate::m4f::adapt_rows_and_output(rows, a, phi, c)
+        } else {
+            adapt_rows_and_output_loop(rows, a, phi, c)
+        }
+    }
+    #[cfg(all(feature = "m4f-asm", target_arch = "arm"))]
+    #[inline(always)]
+    fn rbf_basis_kernel<const N: usize>(x_term: f32, ct: &[f32; N], coords: &[[f32; N]; 2 * NJ], xs: &[f32], phi: &mut [f32; N]) -> Option<f32> {
+        if N >= 4 && N % 4 == 0 {
+            Some(crate::m4f::rbf_basis(x_term, ct, coords, xs, phi))
+        } else {
+            None
+        }
+    }
     #[inline(always)]
     fn exp_nonpositive(self) -> Self {
-        const LN2_HI: f32 = 6.931_457_5e-1;
-        const LN2_LO: f32 = 1.428_606_8e-6;
-        const LOG2E: f32 = core::f32::consts::LOG2_E;
-        const LN_MIN_POSITIVE: f32 = -87.336_54;
-        const MAGIC: f32 = 12_582_912.0; // 1.5 * 2^23
-        const FLUSH: f32 = -88.0; // rounds to k = -127: 2^k is built as +0.0
+        use f32_exp::*;
         let xc = if self >= LN_MIN_POSITIVE { self } else { FLUSH };
         // Positive arguments give +0 (exp = 1): the sign bit, spread over the word, masks it
         // (an integer AND instead of a compare-and-select: cheaper on the Cortex-M4F).
@@ -174,6 +228,16 @@ impl Real for f32 {
         let scale = f32::from_bits(k.wrapping_add(127) << 23);
         p * scale
     }
+}
+
+/// The constants of the f32 `exp_nonpositive` (also read by the Cortex-M4F basis kernel).
+pub(crate) mod f32_exp {
+    pub const LN2_HI: f32 = 6.931_457_5e-1;
+    pub const LN2_LO: f32 = 1.428_606_8e-6;
+    pub const LOG2E: f32 = core::f32::consts::LOG2_E;
+    pub const LN_MIN_POSITIVE: f32 = -87.336_54;
+    pub const MAGIC: f32 = 12_582_912.0; // 1.5 * 2^23
+    pub const FLUSH: f32 = -88.0; // rounds to k = -127: 2^k is built as +0.0
 }
 
 /// Square root, correctly rounded (IEEE 754), so the same bits on every target: the FPU's

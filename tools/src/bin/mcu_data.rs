@@ -93,6 +93,10 @@ enum Cmd {
             default_value = "torques,flags,text,ram,time"
         )]
         gate: Vec<String>,
+        /// The output of `profile` (run-qemu --profile): then the time target is also checked
+        /// on the worst step's Cortex-M4 TRM cycles, and the JSON reports them.
+        #[arg(long)]
+        profile: Option<PathBuf>,
     },
     /// Per-function and per-class instruction profile of the measured steps.
     Profile {
@@ -444,6 +448,7 @@ fn report(
     max_text: u64,
     max_ram: u64,
     gate: &[String],
+    profile: Option<&Path>,
 ) -> Result<bool> {
     let exp_text = std::fs::read_to_string(expected)
         .with_context(|| format!("reading {}", expected.display()))?;
@@ -507,6 +512,20 @@ fn report(
     let bss = sum(&|n, _| n == ".bss" || n == ".uninit");
     let ram = data + bss + stack[0];
     let est_us = insn_max * cpi / mhz;
+    // The worst step's TRM cycles from the profile ("profile: worst step N cycles ...").
+    let trm_cycles = match profile {
+        Some(p) => {
+            let t = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            let n = t
+                .lines()
+                .find_map(|l| l.strip_prefix("profile: worst step "))
+                .and_then(|r| r.split_whitespace().next())
+                .and_then(|v| v.parse::<f64>().ok())
+                .with_context(|| format!("no 'worst step' line in {}", p.display()))?;
+            Some(n)
+        }
+        None => None,
+    };
 
     let mut fails = Vec::new();
     let mut failed: Vec<&str> = Vec::new();
@@ -531,6 +550,9 @@ fn report(
     if est_us > max_us {
         failed.push("time");
         fails.push(format!("{insn_max:.0} instructions/step x CPI {cpi} at {mhz} MHz = {est_us:.1} µs > {max_us} µs"));
+    } else if let Some(c) = trm_cycles.filter(|c| c / mhz > max_us) {
+        failed.push("time");
+        fails.push(format!("worst step {c:.0} cycles (Cortex-M4 TRM timings) at {mhz} MHz = {:.1} µs > {max_us} µs", c / mhz));
     }
     // Keys in this order (serde_json's map would sort them).
     let fields: Vec<(&str, serde_json::Value)> = vec![
@@ -555,6 +577,14 @@ fn report(
                 (insn_max / mhz * 10.0).round() / 10.0,
                 (insn_max * 1.5 / mhz * 10.0).round() / 10.0
             ]),
+        ),
+        (
+            "cycles_per_step_trm",
+            serde_json::json!(trm_cycles.map(|c| c.round() as u64)),
+        ),
+        (
+            "est_us_at_168mhz_trm",
+            serde_json::json!(trm_cycles.map(|c| (c / mhz * 10.0).round() / 10.0)),
         ),
         (
             "instructions_per_step_mean",
@@ -685,6 +715,8 @@ fn profile(elf: &Path, log: &Path) -> Result<()> {
     let mut insn: HashMap<u32, (String, String)> = HashMap::new();
     let mut count: HashMap<u32, u64> = HashMap::new();
     let (mut on, mut windows, mut last_pc) = (false, 0u64, u32::MAX);
+    // TRM cycles of each window (each step), for the worst step.
+    let (mut window_cycles, mut cur_cycles) = (Vec::<f64>::new(), 0.0f64);
     for l in reader.split(b'\n') {
         let l = l?;
         let l = String::from_utf8_lossy(&l);
@@ -726,12 +758,19 @@ fn profile(elf: &Path, log: &Path) -> Result<()> {
             if pc == begin {
                 if !on {
                     windows += 1;
+                    cur_cycles = 0.0;
                 }
                 on = true;
             } else if pc == end {
+                if on {
+                    window_cycles.push(cur_cycles);
+                }
                 on = false;
             } else if on {
                 *count.entry(pc).or_default() += 1;
+                if let Some((m, ops)) = insn.get(&pc) {
+                    cur_cycles += m4_cycles(m, ops).1;
+                }
             }
         }
     }
@@ -754,6 +793,8 @@ fn profile(elf: &Path, log: &Path) -> Result<()> {
     }
     let w = windows as f64;
     println!("profile: {windows} steps, {:.0} instructions/step, {:.0} cycles/step (Cortex-M4 TRM timings, 0 wait states), CPI {:.2}", total as f64 / w, cycles / w, cycles / total as f64);
+    let worst = window_cycles.iter().copied().fold(0.0, f64::max);
+    println!("profile: worst step {worst:.0} cycles ({:.1} µs at 168 MHz)", worst / 168.0);
     println!("\nper function (instructions/step):");
     let mut f: Vec<_> = per_fn.into_iter().collect();
     f.sort_by_key(|e| std::cmp::Reverse(e.1));
@@ -765,6 +806,20 @@ fn profile(elf: &Path, log: &Path) -> Result<()> {
     c.sort_by(|a, b| b.1 .1.total_cmp(&a.1 .1));
     for (n, (i, cy)) in c {
         println!("{:>9.0} {:>9.0}  {n}", i as f64 / w, cy / w);
+    }
+    // Per instruction, in address order (executions per step, cycles per step), for reading
+    // the hot loops: RBFST_MCU_PROFILE_PCS=FILE.
+    if let Some(path) = std::env::var_os("RBFST_MCU_PROFILE_PCS") {
+        use std::fmt::Write as _;
+        let mut pcs: Vec<_> = count.iter().collect();
+        pcs.sort();
+        let mut out = String::new();
+        for (&pc, &c) in pcs {
+            let (m, ops) = insn.get(&pc).map(|(a, b)| (a.as_str(), b.as_str())).unwrap_or(("?", ""));
+            let cyc = m4_cycles(m, ops).1;
+            let _ = writeln!(out, "{pc:08x} {:>8.2} {:>8.2}  {m} {ops}  <{}>", c as f64 / w, c as f64 * cyc / w, rustc_demangle_lite(func_of(pc)));
+        }
+        std::fs::write(&path, out).with_context(|| format!("writing {}", std::path::Path::new(&path).display()))?;
     }
     Ok(())
 }
@@ -818,8 +873,9 @@ fn main() {
             max_text,
             max_ram,
             gate,
+            profile,
         } => report(
-            &expected, &log, &elf, rel, cpi, mhz, max_us, max_text, max_ram, &gate,
+            &expected, &log, &elf, rel, cpi, mhz, max_us, max_text, max_ram, &gate, profile.as_deref(),
         ),
         Cmd::Profile { elf, log } => profile(&elf, &log).map(|_| true),
     };
