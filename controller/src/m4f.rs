@@ -142,6 +142,8 @@ struct BasisIo {
     xs: *const f32,
     exp_consts: *const f32,
     exp_bias_bits: u32,
+    /// 0 when no exponent can fall below ln(MIN_POSITIVE): the clamp is left out.
+    clamp: u32,
 }
 
 /// `exp_nonpositive`'s f32 constants in the order the kernel loads them into s14-s26.
@@ -175,10 +177,20 @@ extern "C" {
 /// ln(MIN_POSITIVE) or for NaN, the sign mask, the Cody-Waite reduction, the Horner
 /// polynomial, 2^k from the exponent bits) with its 13 constants held in s14-s26, and the
 /// squares go into four partial sums. The Rust code stores the exponents and reloads them
-/// for the exponentials (two loops, VLDR/VSTR per node); this does neither.
+/// for the exponentials (two loops, VLDR/VSTR per node); this does neither. When the step's
+/// `x_term` and the centres' most negative `ct_min` prove that no exponent is below
+/// ln(MIN_POSITIVE), a second copy of the loop leaves out the clamp (4 instructions per
+/// node), which then could not change a bit.
 #[inline(always)]
-pub(crate) fn rbf_basis<const N: usize>(x_term: f32, ct: &[f32; N], coords: &[[f32; N]; 2 * NJ], xs: &[f32], phi: &mut [f32; N]) -> f32 {
+pub(crate) fn rbf_basis<const N: usize>(x_term: f32, ct: &[f32; N], ct_min: f32, coords: &[[f32; N]; 2 * NJ], xs: &[f32], phi: &mut [f32; N]) -> f32 {
     debug_assert!(N >= 4 && N % 4 == 0 && xs.len() <= 2 * NJ);
+    // No exponent below ln(MIN_POSITIVE) = -87.34, so exp_nonpositive's clamp to FLUSH would
+    // change nothing: a_j = s ||u - z_j||^2 + s ||y_perp||^2 >= 2 s ||y||^2 + 2 s ||z_j||^2
+    // = 2 (x_term + ct_j) >= 2 (x_term + ct_min) exactly (s < 0, ||u - z||^2 <= 2 ||u||^2 +
+    // 2 ||z||^2), and the computed sums differ from the exact ones by a few hundred eps of
+    // their terms (|x_term|, |ct_j|, |xs_k z_kj| <= 2 (|x_term| + |ct_j|)), far inside the
+    // margin from -86 to -87.34. NaN fails the comparison and keeps the clamp.
+    let clamp = !(x_term + ct_min >= -43.0);
     let io = BasisIo {
         x_term,
         blocks: (N / 4) as u32,
@@ -190,6 +202,7 @@ pub(crate) fn rbf_basis<const N: usize>(x_term: f32, ct: &[f32; N], coords: &[[f
         exp_consts: EXP_CONSTS.as_ptr(),
         // (k + 127) << 23 with k = bits(t) - bits(MAGIC): bits(t) << 23 plus this.
         exp_bias_bits: 127u32.wrapping_sub(f32_exp::MAGIC.to_bits()) << 23,
+        clamp: clamp as u32,
     };
     // SAFETY: `ct` and `phi` hold N f32, `coords` 12 rows of N (row k at k N), `xs` at
     // least `coords_used` (<= 12) values, EXP_CONSTS 13; the routine reads only those and
@@ -209,11 +222,13 @@ core::arch::global_asm!(
     .fpu fpv4-sp-d16
     .thumb
 
-    .macro RBFST_EXP_NONPOSITIVE x, acc
+    .macro RBFST_EXP_NONPOSITIVE x, acc, clamp
+    .if \clamp
     vcmp.f32 \x, s14
     vmrs APSR_nzcv, fpscr
     it lt
     vmovlt.f32 \x, s15
+    .endif
     vmov r10, \x
     and r10, r10, r10, asr #31
     vmov \x, r10
@@ -244,27 +259,7 @@ core::arch::global_asm!(
     vadd.f32 \acc, \acc, s7
     .endm
 
-    .section .text.rbfst_m4f_rbf_basis,"ax",%progbits
-    .global rbfst_m4f_rbf_basis
-    .p2align 2
-    .type rbfst_m4f_rbf_basis,%function
-    .thumb_func
-rbfst_m4f_rbf_basis:
-    push {r4-r10, lr}
-    vpush {s16-s29}
-    ldr r12, [r0, #4]
-    ldr r6, [r0, #8]
-    ldr r7, [r0, #12]
-    ldr r2, [r0, #16]
-    ldr r3, [r0, #20]
-    ldr r8, [r0, #24]
-    ldr r4, [r0, #28]
-    ldr r9, [r0, #32]
-    vldr s8, [r0]
-    vldmia r4, {s14-s26}
-    movs r10, #0
-    vmov s10, s11, r10, r10
-    vmov s12, s13, r10, r10
+    .macro RBFST_BASIS_BLOCKS clamp
 1:
     vldmia r2!, {s4-s7}
     vadd.f32 s0, s8, s4
@@ -291,13 +286,44 @@ rbfst_m4f_rbf_basis:
     bne 2b
 3:
     adds r3, r3, #16
-    RBFST_EXP_NONPOSITIVE s0, s10
-    RBFST_EXP_NONPOSITIVE s1, s11
-    RBFST_EXP_NONPOSITIVE s2, s12
-    RBFST_EXP_NONPOSITIVE s3, s13
+    RBFST_EXP_NONPOSITIVE s0, s10, \clamp
+    RBFST_EXP_NONPOSITIVE s1, s11, \clamp
+    RBFST_EXP_NONPOSITIVE s2, s12, \clamp
+    RBFST_EXP_NONPOSITIVE s3, s13, \clamp
     vstmia r1!, {s0-s3}
     subs r12, r12, #1
     bne 1b
+    .endm
+
+    .section .text.rbfst_m4f_rbf_basis,"ax",%progbits
+    .global rbfst_m4f_rbf_basis
+    .p2align 2
+    .type rbfst_m4f_rbf_basis,%function
+    .thumb_func
+rbfst_m4f_rbf_basis:
+    push {r4-r10, lr}
+    vpush {s16-s29}
+    ldr r12, [r0, #4]
+    ldr r6, [r0, #8]
+    ldr r7, [r0, #12]
+    ldr r2, [r0, #16]
+    ldr r3, [r0, #20]
+    ldr r8, [r0, #24]
+    ldr r4, [r0, #28]
+    ldr r9, [r0, #32]
+    ldr r5, [r0, #36]
+    vldr s8, [r0]
+    vldmia r4, {s14-s26}
+    movs r10, #0
+    vmov s10, s11, r10, r10
+    vmov s12, s13, r10, r10
+    cmp r5, #0
+    beq.w 8f
+    RBFST_BASIS_BLOCKS 1
+    b 9f
+8:
+    RBFST_BASIS_BLOCKS 0
+9:
     vadd.f32 s0, s10, s12
     vadd.f32 s1, s11, s13
     vadd.f32 s0, s0, s1

@@ -73,6 +73,8 @@ pub struct RbfNetwork<T: Real, const N: usize> {
     mean: [T; RBF_INPUTS],
     /// `s ||z_j||^2`, s = -1 / (2 b^2): the centre's part of the expanded exponent.
     centre_terms: [T; N],
+    /// min_j of `centre_terms` (the most negative).
+    centre_term_min: T,
     width: T,
     neg_inv_2b2: T,
 }
@@ -233,14 +235,20 @@ impl<T: Real, const N: usize> RbfNetwork<T, N> {
             // z_j = U^T d_j (d_j itself without rotation), then s ||z_j||^2.
             let s = -T::one() / (T::c(2.0) * width * width);
             let e = addr_of_mut!((*p).centre_terms) as *mut T;
+            let mut ct_min = T::zero();
             for (j, cj) in centres.iter().enumerate() {
                 let d: [T; RBF_INPUTS] = core::array::from_fn(|k| cj[k] - mean[k]);
                 let z: [T; RBF_INPUTS] = if rotated { core::array::from_fn(|i| if i < rank { dot(&basis[i], &d) } else { T::zero() }) } else { d };
                 for (i, &zi) in z.iter().enumerate() {
                     at(i, j).write(zi);
                 }
-                e.add(j).write(s * squared_norm(&z));
+                let ct = s * squared_norm(&z);
+                e.add(j).write(ct);
+                if ct < ct_min {
+                    ct_min = ct;
+                }
             }
+            addr_of_mut!((*p).centre_term_min).write(ct_min);
             addr_of_mut!((*p).basis).write(basis);
             addr_of_mut!((*p).rank).write(rank);
             addr_of_mut!((*p).rotated).write(rotated);
@@ -315,7 +323,7 @@ impl<T: Real, const N: usize> RbfNetwork<T, N> {
             for i in 0..r {
                 xs[i] = minus_2s * dot(&self.basis[i], &y);
             }
-            if let Some(sq) = T::rbf_basis_kernel(x_term, &self.centre_terms, &self.centres_by_coord, &xs[..r], phi) {
+            if let Some(sq) = T::rbf_basis_kernel(x_term, &self.centre_terms, self.centre_term_min, &self.centres_by_coord, &xs[..r], phi) {
                 return sq;
             }
             self.exponents(x_term, &xs[..r], phi);
@@ -324,7 +332,7 @@ impl<T: Real, const N: usize> RbfNetwork<T, N> {
             for k in 0..RBF_INPUTS {
                 xs[k] = minus_2s * y[k];
             }
-            if let Some(sq) = T::rbf_basis_kernel(x_term, &self.centre_terms, &self.centres_by_coord, &xs, phi) {
+            if let Some(sq) = T::rbf_basis_kernel(x_term, &self.centre_terms, self.centre_term_min, &self.centres_by_coord, &xs, phi) {
                 return sq;
             }
             self.exponents_all(x_term, &xs, phi);

@@ -50,14 +50,14 @@ pub trait Real: RealField + Copy + core::fmt::Debug + Default {
 
     /// A target's own kernel for the whole Gaussian basis, when it has one: for every node j,
     /// `phi_j = exp_nonpositive((x_term + ct_j) + sum_k xs_k coords_kj)` (k = 0..xs.len() in
-    /// order, each term one multiply and one add), and returns ||phi||^2 as
+    /// order, each term one multiply and one add; `ct_min` = min_j ct_j), and returns ||phi||^2 as
     /// [`crate::RbfNetwork::activations_into`] sums it (node j into partial sum j mod 4,
     /// combined as (0 + 2) + (1 + 3)). `None` (the default): the caller runs its loops.
     /// The f32 build for a Cortex-M4F with the feature `m4f-asm` has one (`m4f.rs`,
     /// bit-identical). Real-time safe.
     #[inline(always)]
-    fn rbf_basis_kernel<const N: usize>(x_term: Self, ct: &[Self; N], coords: &[[Self; N]; 2 * NJ], xs: &[Self], phi: &mut [Self; N]) -> Option<Self> {
-        let _ = (x_term, ct, coords, xs, phi);
+    fn rbf_basis_kernel<const N: usize>(x_term: Self, ct: &[Self; N], ct_min: Self, coords: &[[Self; N]; 2 * NJ], xs: &[Self], phi: &mut [Self; N]) -> Option<Self> {
+        let _ = (x_term, ct, ct_min, coords, xs, phi);
         None
     }
 }
@@ -203,9 +203,9 @@ impl Real for f32 {
     }
     #[cfg(all(feature = "m4f-asm", target_arch = "arm"))]
     #[inline(always)]
-    fn rbf_basis_kernel<const N: usize>(x_term: f32, ct: &[f32; N], coords: &[[f32; N]; 2 * NJ], xs: &[f32], phi: &mut [f32; N]) -> Option<f32> {
+    fn rbf_basis_kernel<const N: usize>(x_term: f32, ct: &[f32; N], ct_min: f32, coords: &[[f32; N]; 2 * NJ], xs: &[f32], phi: &mut [f32; N]) -> Option<f32> {
         if N >= 4 && N % 4 == 0 {
-            Some(crate::m4f::rbf_basis(x_term, ct, coords, xs, phi))
+            Some(crate::m4f::rbf_basis(x_term, ct, ct_min, coords, xs, phi))
         } else {
             None
         }

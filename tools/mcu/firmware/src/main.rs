@@ -351,8 +351,35 @@ fn main() -> ! {
     Line::new(b"stack_step")
         .dec(step_stack as u32)
         .send(&mut out);
+
+    // Basis probes (data::PROBES, some far from the centres): test code, after the stack
+    // measurement (which is the configure's and the steps').
+    basis_probes(ctrl, &mut out);
+
     Line::new(b"end").send(&mut out);
     exit(true)
+}
+
+/// `activations_into` on each of data::PROBES through the same basis kernel as the steps;
+/// prints "b probe fnv1a(Phi bits) ||Phi||^2-bits zeros" for run-qemu to compare with the
+/// host. Not inlined: its N-vectors stay out of main's frame (the steps' stack).
+#[inline(never)]
+fn basis_probes(ctrl: &Ctrl, out: &mut hio::HostStream) {
+    for (k, x) in data::PROBES.iter().enumerate() {
+        let q = JointVec::<f32>::from_fn(|i, _| f32::from_bits(x[i]));
+        let qd = JointVec::<f32>::from_fn(|i, _| f32::from_bits(x[NJ + i]));
+        let mut phi = ctrl.rbf().activations(&q, &qd);
+        let sq = ctrl.rbf().activations_into(&q, &qd, &mut phi);
+        let mut h: u32 = 0x811c_9dc5;
+        let mut zeros = 0u32;
+        for p in phi.iter() {
+            for b in p.to_bits().to_le_bytes() {
+                h = (h ^ b as u32).wrapping_mul(0x0100_0193);
+            }
+            zeros += (*p == 0.0) as u32;
+        }
+        Line::new(b"b").dec(k as u32).hex(h).hex(sq.to_bits()).dec(zeros).send(out);
+    }
 }
 
 #[exception]
