@@ -8,6 +8,7 @@
 
 pub mod aba;
 pub mod dynamics;
+pub mod fastmath;
 pub mod model;
 pub mod real;
 /// The URDF's numbers are kept as written (1.57079632679, not pi/2): Pinocchio uses them too.

@@ -38,7 +38,7 @@ pub trait Real: RealField + Copy + core::fmt::Debug + Default {
 /// `exp(r) = 1 + r q(r)` on |r| <= ln2/2: the coefficients of p(r) = 1 + r q(r), degree 11,
 /// from a Chebyshev fit of `(e^r - 1) / r` (mpmath `chebyfit`, 50 digits; relative error of
 /// the fit 6e-18, below f64 rounding).
-const EXP_POLY_F64: [f64; 12] = [
+pub(crate) const EXP_POLY_F64: [f64; 12] = [
     1.0,
     1.0,
     0.500_000_000_000_000_561_692_459_3,

@@ -64,9 +64,10 @@ impl Plant {
         &self.cfg
     }
 
-    /// Disturbance torque at simulated time `t` (s), N m.
+    /// Disturbance torque at simulated time `t` (s), N m. The sine is libm's kernel inlined
+    /// ([`rbfst_controller::fastmath::sin_cos`], within 1 ulp of libm).
     pub fn disturbance(&self, t: f64) -> JointVec<f64> {
-        let a = self.cfg.disturbance_amplitude_nm * (2.0 * core::f64::consts::PI * self.cfg.disturbance_frequency_hz * t).sin();
+        let a = self.cfg.disturbance_amplitude_nm * rbfst_controller::fastmath::sin_cos(2.0 * core::f64::consts::PI * self.cfg.disturbance_frequency_hz * t).0;
         JointVec::repeat(a)
     }
 

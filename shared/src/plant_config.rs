@@ -66,11 +66,12 @@ impl Friction {
     pub fn none() -> Self {
         Friction { coefficients: [[0.0; 5]; NJ] }
     }
-    /// Friction torque at joint velocity `qd` (rad/s), N m.
+    /// Friction torque at joint velocity `qd` (rad/s), N m. The sigmoid's `exp` is
+    /// [`rbfst_controller::fastmath::exp`] (inlined; within 2 ulp of libm's).
     pub fn torque(&self, qd: &JointVec<f64>) -> JointVec<f64> {
         JointVec::from_fn(|i, _| {
             let [c1, c2, c3, c4, c5] = self.coefficients[i];
-            c1 + c2 * qd[i] + c3 / (1.0 + (-c4 * (qd[i] + c5)).exp())
+            c1 + c2 * qd[i] + c3 / (1.0 + rbfst_controller::fastmath::exp(-c4 * (qd[i] + c5)))
         })
     }
 }

@@ -1,0 +1,83 @@
+//! A deterministic workload for callgrind (docs/integration.md, Cost): the default 10 s
+//! experiment (RBF-STSMC, quintic, RK3) once, then the plant alone replaying that run's
+//! torques, each in a function of its own so that `--toggle-collect` can pick it:
+//!
+//! ```text
+//! cargo build --release -p rbfst-tools --example profile_sim
+//! valgrind --tool=callgrind --toggle-collect='profile_sim::experiment' target/release/examples/profile_sim
+//! valgrind --tool=callgrind --toggle-collect='profile_sim::plant_replay' target/release/examples/profile_sim
+//! ```
+//!
+//! The RBF centres come from `rbf_centres_cached` (first argument: the cache file, default
+//! `/tmp/rbfst_profile_centres.json`), so that k-means (17 G instructions, rayon) does not
+//! have to run under valgrind every time; a cached run equals a computed one to the bit. A
+//! second argument `N` times both N times (wall clock, min and median) for a quick A/B.
+
+use rbfst_controller::{ControllerKind, JointController, JointVec, State, Trajectory};
+use rbfst_plant::Plant;
+use rbfst_shared::scenario::{build_controller_from_centres, rbf_centres_cached, tick_time_s, DesiredTrajectory, HostController, RBF_NODES};
+use rbfst_tools::sim::{simulate_with, SimConfig, SimResult};
+use std::hint::black_box;
+
+#[inline(never)]
+fn experiment(cfg: &SimConfig, ctrl: &HostController) -> SimResult {
+    let mut k = ctrl.clone();
+    simulate_with(cfg, &mut k, false)
+}
+
+#[inline(never)]
+fn plant_replay(cfg: &SimConfig, taus: &[JointVec<f64>]) -> JointVec<f64> {
+    let mut p = Plant::new(cfg.plant.clone(), cfg.trajectory.start());
+    for (k, tau) in taus.iter().enumerate() {
+        p.step(tau, tick_time_s(k as u64, cfg.period_ns), 1e-3);
+    }
+    p.q
+}
+
+/// Minimum and median wall time of `f` over `n` runs, ms.
+fn time(n: usize, mut f: impl FnMut()) -> (f64, f64) {
+    let mut v: Vec<f64> = (0..n)
+        .map(|_| {
+            let t = std::time::Instant::now();
+            f();
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    v.sort_by(f64::total_cmp);
+    (v[0], v[n / 2])
+}
+
+fn main() {
+    let cache = std::env::args().nth(1).unwrap_or_else(|| "/tmp/rbfst_profile_centres.json".into());
+    // Second argument: a number of repetitions to time (wall clock: min and median, ms).
+    let reps: usize = std::env::args().nth(2).map(|s| s.parse().unwrap()).unwrap_or(0);
+    let cfg = SimConfig::paper(ControllerKind::RbfStsmc, DesiredTrajectory::from_name("quintic").unwrap());
+    let dt = cfg.period_ns as f64 / 1e9;
+    let (centres, width) = rbf_centres_cached(&cfg.trajectory, "quintic", RBF_NODES, dt, cache.as_ref()).unwrap();
+    let ctrl = build_controller_from_centres(cfg.kind, &cfg.gains, centres, width).unwrap();
+    let res = experiment(&cfg, &ctrl);
+    let j = &res.report.joints;
+    println!("itae {:?}\nrmse {:?}\nee_max {:e}", j.itae, j.rmse, res.report.ee_max_error_m);
+
+    // The run's torques, recorded outside the profiled functions.
+    let mut plant = Plant::new(cfg.plant.clone(), cfg.trajectory.start());
+    let mut k = ctrl.clone();
+    k.activate(0.0, &State { q: plant.q, qd: plant.qd });
+    let mut taus = Vec::with_capacity(cfg.steps() as usize);
+    for i in 0..cfg.steps() {
+        let t = tick_time_s(i, cfg.period_ns);
+        let out = k.step(t, &State { q: plant.q, qd: plant.qd }, &cfg.trajectory.sample(t));
+        plant.step(&out.tau, t, dt);
+        taus.push(out.tau);
+    }
+    println!("replay q {:?}", black_box(plant_replay(&cfg, &taus)));
+    if reps > 0 {
+        let (emin, emed) = time(reps, || {
+            black_box(experiment(&cfg, &ctrl));
+        });
+        let (pmin, pmed) = time(reps, || {
+            black_box(plant_replay(&cfg, &taus));
+        });
+        println!("experiment min {emin:.2} ms, median {emed:.2} ms; plant min {pmin:.2} ms, median {pmed:.2} ms");
+    }
+}
