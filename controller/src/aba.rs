@@ -295,10 +295,10 @@ pub struct AbaWorkspace<T: Real> {
     ia_c: [Sym3<T>; NJ],
     pa_lin: [Vec3<T>; NJ],
     pa_ang: [Vec3<T>; NJ],
-    // U_i = I^A_i S_i (linear, angular), D_i, u_i.
+    // U_i = I^A_i S_i (linear, angular), 1 / D_i, u_i.
     u_lin: [Vec3<T>; NJ],
     u_ang: [Vec3<T>; NJ],
-    d: [T; NJ],
+    dinv: [T; NJ],
     u: [T; NJ],
 }
 
@@ -325,7 +325,7 @@ impl<T: Real> AbaWorkspace<T> {
             pa_ang: [z3; NJ],
             u_lin: [z3; NJ],
             u_ang: [z3; NJ],
-            d: [T::zero(); NJ],
+            dinv: [T::zero(); NJ],
             u: [T::zero(); NJ],
         }
     }
@@ -454,12 +454,13 @@ fn aba_pass2<T: Real, R: AbaRot<T>>(
     let u = tau - x.s_dot(&ws.pa_ang[i]);
     ws.u_lin[i] = u_lin;
     ws.u_ang[i] = u_ang;
-    ws.d[i] = d;
+    // 1 / D once: pass 2 scales U by it, pass 3 multiplies by it (off pass 3's chain).
+    let dinv = T::one() / d;
+    ws.dinv[i] = dinv;
     ws.u[i] = u;
     if i == 0 {
         return;
     }
-    let dinv = T::one() / d;
     // I^a = I^A - U U^T / D.
     let ul_s = u_lin * dinv;
     let ua_s = u_ang * dinv;
@@ -511,7 +512,7 @@ fn aba_pass3<T: Real, R: AbaRot<T>>(
 ) -> T {
     let a = x.rot_t(&(*a_p + alpha_p.cross(&j.trans))) + ws.c_lin[i];
     let alpha = x.rot_t(alpha_p) + ws.c_ang[i];
-    let qdd = (ws.u[i] - ws.u_lin[i].dot(&a) - ws.u_ang[i].dot(&alpha)) / ws.d[i];
+    let qdd = (ws.u[i] - ws.u_lin[i].dot(&a) - ws.u_ang[i].dot(&alpha)) * ws.dinv[i];
     *a_p = a;
     *alpha_p = alpha + x.s(qdd);
     qdd
