@@ -19,7 +19,7 @@
 //! Real-time safe: no allocation, no locks, no syscalls, no panics, constant work whatever
 //! the input (non-finite inputs give non-finite outputs).
 
-use crate::dynamics::{axis_angle, compose, with_rot, AxisRot, DenseRot, JointRot};
+use crate::dynamics::{axis_angle_sc, with_rot, AxisRot, DenseRot, JointRot};
 use crate::model::JointFrame;
 use crate::{JointVec, Mat3, Model, Real, Vec3, NJ};
 
@@ -351,13 +351,38 @@ pub fn aba<T: Real>(
     qd: &JointVec<T>,
     tau: &JointVec<T>,
 ) -> JointVec<T> {
+    aba_sin_cos(model, ws, &joint_sin_cos(q), qd, tau)
+}
+
+/// `(sin q_i, cos q_i)` of every joint, as [`aba_sin_cos`] takes them. Real-time safe.
+#[inline]
+pub fn joint_sin_cos<T: Real>(q: &JointVec<T>) -> [(T, T); NJ] {
+    core::array::from_fn(|i| q[i].sin_cos_())
+}
+
+/// [`aba`] at the configuration whose joint angles have the sines and cosines `sc`
+/// (`sc[i] = (sin q_i, cos q_i)`): for a caller that has them already (the plant's
+/// Runge-Kutta stages, `rbfst_plant`). `aba(q)` is `aba_sin_cos(joint_sin_cos(q))` to the
+/// bit. Real-time safe.
+pub fn aba_sin_cos<T: Real>(
+    model: &AbaModel<T>,
+    ws: &mut AbaWorkspace<T>,
+    sc: &[(T, T); NJ],
+    qd: &JointVec<T>,
+    tau: &JointVec<T>,
+) -> JointVec<T> {
     for i in 0..NJ {
         let j = &model.joints[i];
+        let (s, c) = sc[i];
         match j.frame {
+            // (sin, cos) of theta0 + q: the entries of R_k(theta0) R_k(q), formed as
+            // `dynamics::compose` forms them.
             JointFrame::X { c0, s0 } | JointFrame::Y { c0, s0 } | JointFrame::Z { c0, s0 } => {
-                ws.sc[i] = compose(c0, s0, q[i])
+                ws.sc[i] = (s0 * c + c0 * s, c0 * c - s0 * s)
             }
-            JointFrame::General => ws.rot[i] = j.placement_rotation * axis_angle(&j.axis, q[i]),
+            JointFrame::General => {
+                ws.rot[i] = j.placement_rotation * axis_angle_sc(&j.axis, s, c)
+            }
         }
     }
     // Pass 1, outwards.

@@ -76,6 +76,12 @@ impl<T: Real> Workspace<T> {
 #[inline]
 pub(crate) fn axis_angle<T: Real>(k: &Vec3<T>, angle: T) -> Mat3<T> {
     let (s, c) = angle.sin_cos_();
+    axis_angle_sc(k, s, c)
+}
+
+/// [`axis_angle`] from the angle's `(sin, cos)`.
+#[inline]
+pub(crate) fn axis_angle_sc<T: Real>(k: &Vec3<T>, s: T, c: T) -> Mat3<T> {
     let v = T::one() - c;
     let (x, y, z) = (k[0], k[1], k[2]);
     Mat3::new(

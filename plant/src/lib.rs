@@ -88,8 +88,15 @@ impl Plant {
     /// Joint accelerations of eq. (1) at (t, q, qd) under the applied torque, rad/s^2, by
     /// the articulated-body algorithm; `None` when the result is not finite. Real-time safe.
     pub fn acceleration(&mut self, t: f64, q: &JointVec<f64>, qd: &JointVec<f64>, applied: &JointVec<f64>) -> Option<JointVec<f64>> {
+        self.acceleration_sc(t, &aba::joint_sin_cos(q), qd, applied)
+    }
+
+    /// [`Plant::acceleration`] at the configuration whose joint angles have the sines and
+    /// cosines `sc` (`(sin q_i, cos q_i)`).
+    #[inline]
+    fn acceleration_sc(&mut self, t: f64, sc: &SinCos, qd: &JointVec<f64>, applied: &JointVec<f64>) -> Option<JointVec<f64>> {
         let rhs = applied + self.disturbance(t) - self.cfg.friction.torque(qd);
-        let qdd = aba::aba(&self.aba, &mut self.ws, q, qd, &rhs);
+        let qdd = aba::aba_sin_cos(&self.aba, &mut self.ws, sc, qd, &rhs);
         qdd.iter().all(|x| x.is_finite()).then_some(qdd)
     }
 
@@ -125,11 +132,12 @@ impl Plant {
         let (mut q, mut qd) = (self.q, self.qd);
         for k in 0..substeps {
             let t = t0 + k as f64 * h;
-            let Some(k1a) = self.acceleration(t, &q, &qd, &applied) else { return self.diverged(applied, saturated) };
+            let sc = aba::joint_sin_cos(&q);
+            let Some(k1a) = self.acceleration_sc(t, &sc, &qd, &applied) else { return self.diverged(applied, saturated) };
             let (q2, qd2) = (q + qd * (h / 2.0), qd + k1a * (h / 2.0));
-            let Some(k2a) = self.acceleration(t + h / 2.0, &q2, &qd2, &applied) else { return self.diverged(applied, saturated) };
+            let Some(k2a) = self.acceleration_sc(t + h / 2.0, &shifted_sin_cos(&sc, &q, &q2), &qd2, &applied) else { return self.diverged(applied, saturated) };
             let (q3, qd3) = (q + (qd2 * 2.0 - qd) * h, qd + (k2a * 2.0 - k1a) * h);
-            let Some(k3a) = self.acceleration(t + h, &q3, &qd3, &applied) else { return self.diverged(applied, saturated) };
+            let Some(k3a) = self.acceleration_sc(t + h, &shifted_sin_cos(&sc, &q, &q3), &qd3, &applied) else { return self.diverged(applied, saturated) };
             q += (qd + qd2 * 4.0 + qd3) * (h / 6.0);
             qd += (k1a + k2a * 4.0 + k3a) * (h / 6.0);
         }
@@ -143,13 +151,14 @@ impl Plant {
         let (mut q, mut qd) = (self.q, self.qd);
         for k in 0..substeps {
             let t = t0 + k as f64 * h;
-            let Some(k1a) = self.acceleration(t, &q, &qd, &applied) else { return self.diverged(applied, saturated) };
+            let sc = aba::joint_sin_cos(&q);
+            let Some(k1a) = self.acceleration_sc(t, &sc, &qd, &applied) else { return self.diverged(applied, saturated) };
             let (q2, qd2) = (q + qd * (h / 2.0), qd + k1a * (h / 2.0));
-            let Some(k2a) = self.acceleration(t + h / 2.0, &q2, &qd2, &applied) else { return self.diverged(applied, saturated) };
+            let Some(k2a) = self.acceleration_sc(t + h / 2.0, &shifted_sin_cos(&sc, &q, &q2), &qd2, &applied) else { return self.diverged(applied, saturated) };
             let (q3, qd3) = (q + qd2 * (h / 2.0), qd + k2a * (h / 2.0));
-            let Some(k3a) = self.acceleration(t + h / 2.0, &q3, &qd3, &applied) else { return self.diverged(applied, saturated) };
+            let Some(k3a) = self.acceleration_sc(t + h / 2.0, &shifted_sin_cos(&sc, &q, &q3), &qd3, &applied) else { return self.diverged(applied, saturated) };
             let (q4, qd4) = (q + qd3 * h, qd + k3a * h);
-            let Some(k4a) = self.acceleration(t + h, &q4, &qd4, &applied) else { return self.diverged(applied, saturated) };
+            let Some(k4a) = self.acceleration_sc(t + h, &shifted_sin_cos(&sc, &q, &q4), &qd4, &applied) else { return self.diverged(applied, saturated) };
             q += (qd + qd2 * 2.0 + qd3 * 2.0 + qd4) * (h / 6.0);
             qd += (k1a + k2a * 2.0 + k3a * 2.0 + k4a) * (h / 6.0);
         }
@@ -171,4 +180,62 @@ impl Plant {
         StepReport { applied_nm: applied, saturated, diverged: true }
     }
 }
+/// `(sin q_i, cos q_i)` of every joint.
+type SinCos = [(f64, f64); NJ];
+
+/// `(sin, cos)` of the stage angles `q_new` from those of the step's start `q` (`sc`), by the
+/// angle-addition formulas with `d = q_new - q`: the Runge-Kutta stages move each joint by
+/// `|d| <= h |qd|` (1e-3 rad at 1 rad/s), so `sin d`, `cos d - 1` are short Taylor series
+/// (truncation below 1e-19 for `|d| <= 1/32`; a larger `d` takes libm). Absolute error a few
+/// 1e-17, the order of the rounding of `sin(theta0 + q)` that the joint rotation composes
+/// anyway (`dynamics::compose`); 12 of a step's 18 libm `sincos` calls saved.
+#[inline]
+fn shifted_sin_cos(sc: &SinCos, q: &JointVec<f64>, q_new: &JointVec<f64>) -> SinCos {
+    core::array::from_fn(|i| {
+        let d = q_new[i] - q[i];
+        if !(d.abs() <= 1.0 / 32.0) {
+            return rbfst_controller::Real::sin_cos_(q_new[i]);
+        }
+        let (s, c) = sc[i];
+        let d2 = d * d;
+        // sin d = d (1 - d^2/3! + d^4/5! - d^6/7!), cos d - 1 = -d^2/2! + d^4/4! - d^6/6! + d^8/8!.
+        let sd = d + d * d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0)));
+        let cdm1 = d2 * (-0.5 + d2 * (1.0 / 24.0 + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40320.0))));
+        (s + (s * cdm1 + c * sd), c + (c * cdm1 - s * sd))
+    })
+}
+
 pub mod rt;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The stage rotations by angle addition agree with libm's sincos of the stage angle to
+    /// 2e-16 (absolute), over the joint range and every shift up to the fallback bound, and a
+    /// larger shift takes libm itself.
+    #[test]
+    fn shifted_sin_cos_matches_libm() {
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut uniform = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut worst: f64 = 0.0;
+        for _ in 0..20_000 {
+            let q = JointVec::from_fn(|_, _| -7.0 + 14.0 * uniform());
+            let q_new = q + JointVec::from_fn(|i, _| (2.0 * uniform() - 1.0) / 32.0 * [1.0, 1e-1, 1e-2, 1e-3, 1e-5, 1e-9][i]);
+            let got = shifted_sin_cos(&aba::joint_sin_cos(&q), &q, &q_new);
+            for i in 0..NJ {
+                let (s, c) = rbfst_controller::Real::sin_cos_(q_new[i]); // libm::sincos
+                worst = worst.max((got[i].0 - s).abs()).max((got[i].1 - c).abs());
+            }
+        }
+        assert!(worst <= 2e-16, "worst absolute error {worst:e}");
+        let q = JointVec::repeat(0.3);
+        let q_new = q + JointVec::repeat(0.04);
+        assert_eq!(shifted_sin_cos(&aba::joint_sin_cos(&q), &q, &q_new), aba::joint_sin_cos(&q_new));
+    }
+}
