@@ -8,7 +8,6 @@
 
 pub mod aba;
 pub mod dynamics;
-pub mod fastmath;
 pub mod model;
 pub mod real;
 /// The URDF's numbers are kept as written (1.57079632679, not pi/2): Pinocchio uses them too.
@@ -43,6 +42,7 @@ pub type JointVec<T> = nalgebra::SVector<T, NJ>;
 pub type JointMat<T> = nalgebra::SMatrix<T, NJ, NJ>;
 
 pub mod controller;
+pub mod fastmath;
 pub mod rbf;
 pub mod trajectory;
 
