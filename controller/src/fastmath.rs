@@ -30,7 +30,7 @@
 /// 1.5 * 2^52: adding it rounds a double of magnitude below 2^51 to an integer (in the low
 /// bits of the sum).
 const TO_INT: f64 = 6_755_399_441_055_744.0;
-const INV_PIO2: f64 = 6.36619772367581382433e-01;
+const INV_PIO2: f64 = core::f64::consts::FRAC_2_PI; // libm's 0x3FE45F30_6DC9C883
 /// pi/2 = PIO2_1 + PIO2_2 + PIO2_2T (33 + 33 + 53 bits), libm's `rem_pio2` constants.
 const PIO2_1: f64 = 1.57079632673412561417e+00;
 const PIO2_2: f64 = 6.07710050630396597660e-11;
@@ -77,7 +77,7 @@ fn k_cos(x: f64, y: f64) -> f64 {
 /// `(sin x, cos x)`. See the module docs for accuracy and range.
 #[inline(always)]
 pub fn sin_cos(x: f64) -> (f64, f64) {
-    if !(x.abs() <= MEDIUM) {
+    if x.is_nan() || x.abs() > MEDIUM {
         return cold_sin_cos(x);
     }
     // n = round(x 2/pi), as libm's rem_pio2 rounds it.

@@ -193,7 +193,7 @@ type SinCos = [(f64, f64); NJ];
 fn shifted_sin_cos(sc: &SinCos, q: &JointVec<f64>, q_new: &JointVec<f64>) -> SinCos {
     core::array::from_fn(|i| {
         let d = q_new[i] - q[i];
-        if !(d.abs() <= 1.0 / 32.0) {
+        if d.is_nan() || d.abs() > 1.0 / 32.0 {
             return rbfst_controller::Real::sin_cos_(q_new[i]);
         }
         let (s, c) = sc[i];

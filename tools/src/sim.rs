@@ -147,7 +147,7 @@ pub fn simulate_with<C: JointController<f64>>(cfg: &SimConfig, ctrl: &mut C, rec
                     }
                 }
             }
-            if (k as usize + 1) % METRICS_BATCH == 0 {
+            if (k + 1).is_multiple_of(METRICS_BATCH as u64) {
                 wake();
             }
             if let Some(tr) = trace.as_mut() {
