@@ -19,7 +19,7 @@
 //! Real-time safe: no allocation, no locks, no syscalls, no panics, constant work whatever
 //! the input (non-finite inputs give non-finite outputs).
 
-use crate::dynamics::{axis_angle, compose, with_rot, AxisRot, DenseRot, JointRot};
+use crate::dynamics::{axis_angle_sc, with_rot, AxisRot, DenseRot, JointRot};
 use crate::model::JointFrame;
 use crate::{JointVec, Mat3, Model, Real, Vec3, NJ};
 
@@ -295,10 +295,10 @@ pub struct AbaWorkspace<T: Real> {
     ia_c: [Sym3<T>; NJ],
     pa_lin: [Vec3<T>; NJ],
     pa_ang: [Vec3<T>; NJ],
-    // U_i = I^A_i S_i (linear, angular), D_i, u_i.
+    // U_i = I^A_i S_i (linear, angular), 1 / D_i, u_i.
     u_lin: [Vec3<T>; NJ],
     u_ang: [Vec3<T>; NJ],
-    d: [T; NJ],
+    dinv: [T; NJ],
     u: [T; NJ],
 }
 
@@ -325,7 +325,7 @@ impl<T: Real> AbaWorkspace<T> {
             pa_ang: [z3; NJ],
             u_lin: [z3; NJ],
             u_ang: [z3; NJ],
-            d: [T::zero(); NJ],
+            dinv: [T::zero(); NJ],
             u: [T::zero(); NJ],
         }
     }
@@ -351,13 +351,38 @@ pub fn aba<T: Real>(
     qd: &JointVec<T>,
     tau: &JointVec<T>,
 ) -> JointVec<T> {
+    aba_sin_cos(model, ws, &joint_sin_cos(q), qd, tau)
+}
+
+/// `(sin q_i, cos q_i)` of every joint, as [`aba_sin_cos`] takes them. Real-time safe.
+#[inline]
+pub fn joint_sin_cos<T: Real>(q: &JointVec<T>) -> [(T, T); NJ] {
+    core::array::from_fn(|i| q[i].sin_cos_())
+}
+
+/// [`aba`] at the configuration whose joint angles have the sines and cosines `sc`
+/// (`sc[i] = (sin q_i, cos q_i)`): for a caller that has them already (the plant's
+/// Runge-Kutta stages, `rbfst_plant`). `aba(q)` is `aba_sin_cos(joint_sin_cos(q))` to the
+/// bit. Real-time safe.
+pub fn aba_sin_cos<T: Real>(
+    model: &AbaModel<T>,
+    ws: &mut AbaWorkspace<T>,
+    sc: &[(T, T); NJ],
+    qd: &JointVec<T>,
+    tau: &JointVec<T>,
+) -> JointVec<T> {
     for i in 0..NJ {
         let j = &model.joints[i];
+        let (s, c) = sc[i];
         match j.frame {
+            // (sin, cos) of theta0 + q: the entries of R_k(theta0) R_k(q), formed as
+            // `dynamics::compose` forms them.
             JointFrame::X { c0, s0 } | JointFrame::Y { c0, s0 } | JointFrame::Z { c0, s0 } => {
-                ws.sc[i] = compose(c0, s0, q[i])
+                ws.sc[i] = (s0 * c + c0 * s, c0 * c - s0 * s)
             }
-            JointFrame::General => ws.rot[i] = j.placement_rotation * axis_angle(&j.axis, q[i]),
+            JointFrame::General => {
+                ws.rot[i] = j.placement_rotation * axis_angle_sc(&j.axis, s, c)
+            }
         }
     }
     // Pass 1, outwards.
@@ -454,12 +479,13 @@ fn aba_pass2<T: Real, R: AbaRot<T>>(
     let u = tau - x.s_dot(&ws.pa_ang[i]);
     ws.u_lin[i] = u_lin;
     ws.u_ang[i] = u_ang;
-    ws.d[i] = d;
+    // 1 / D once: pass 2 scales U by it, pass 3 multiplies by it (off pass 3's chain).
+    let dinv = T::one() / d;
+    ws.dinv[i] = dinv;
     ws.u[i] = u;
     if i == 0 {
         return;
     }
-    let dinv = T::one() / d;
     // I^a = I^A - U U^T / D.
     let ul_s = u_lin * dinv;
     let ua_s = u_ang * dinv;
@@ -511,7 +537,7 @@ fn aba_pass3<T: Real, R: AbaRot<T>>(
 ) -> T {
     let a = x.rot_t(&(*a_p + alpha_p.cross(&j.trans))) + ws.c_lin[i];
     let alpha = x.rot_t(alpha_p) + ws.c_ang[i];
-    let qdd = (ws.u[i] - ws.u_lin[i].dot(&a) - ws.u_ang[i].dot(&alpha)) / ws.d[i];
+    let qdd = (ws.u[i] - ws.u_lin[i].dot(&a) - ws.u_ang[i].dot(&alpha)) * ws.dinv[i];
     *a_p = a;
     *alpha_p = alpha + x.s(qdd);
     qdd

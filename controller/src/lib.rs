@@ -46,6 +46,7 @@ pub type JointVec<T> = nalgebra::SVector<T, NJ>;
 pub type JointMat<T> = nalgebra::SMatrix<T, NJ, NJ>;
 
 pub mod controller;
+pub mod fastmath;
 pub mod rbf;
 pub mod trajectory;
 
