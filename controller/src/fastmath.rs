@@ -97,7 +97,7 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     let swap = n & 1 != 0;
     let (sv, cv) = if swap { (c, s) } else { (s, c) };
     let sin_sign = ((n >> 1) & 1) as u64; // quadrants 2, 3
-    let cos_sign = (((n + 1) >> 1) & 1) as u64; // quadrants 1, 2
+    let cos_sign = ((n.wrapping_add(1) >> 1) & 1) as u64; // quadrants 1, 2 (n mod 4)
     (f64::from_bits(sv.to_bits() ^ (sin_sign << 63)), f64::from_bits(cv.to_bits() ^ (cos_sign << 63)))
 }
 
