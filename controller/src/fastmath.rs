@@ -110,29 +110,8 @@ fn cold_sin_cos(x: f64) -> (f64, f64) {
 /// `e^x`. See the module docs for accuracy and the clamp.
 #[inline(always)]
 pub fn exp(x: f64) -> f64 {
-    const LN2_HI: f64 = 6.931_471_803_691_238_2e-1;
-    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
-    const LOG2E: f64 = core::f64::consts::LOG2_E;
     // max/min: a NaN argument stays NaN through neither; see below.
-    let xc = x.clamp_nan(-708.0, 709.0);
-    let t = xc * LOG2E + TO_INT;
-    let kf = t - TO_INT;
-    let k = t.to_bits().wrapping_sub(TO_INT.to_bits()); // k in two's complement
-    let r = (xc - kf * LN2_HI) - kf * LN2_LO;
-    let (r2, c) = (r * r, &crate::real::EXP_POLY_F64);
-    let r4 = r2 * r2;
-    let r8 = r4 * r4;
-    let a0 = c[0] + r; // c[1] = 1
-    let a1 = c[2] + c[3] * r;
-    let a2 = c[4] + c[5] * r;
-    let a3 = c[6] + c[7] * r;
-    let a4 = c[8] + c[9] * r;
-    let a5 = c[10] + c[11] * r;
-    let b0 = a0 + a1 * r2;
-    let b1 = a2 + a3 * r2;
-    let b2 = a4 + a5 * r2;
-    let p = (b0 + b1 * r4) + b2 * r8;
-    p * f64::from_bits(k.wrapping_add(1023) << 52)
+    crate::real::exp_f64_in_range(x.clamp_nan(-708.0, 709.0))
 }
 
 trait ClampNan {

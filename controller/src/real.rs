@@ -132,39 +132,47 @@ impl Real for f64 {
     }
     #[inline(always)]
     fn exp_nonpositive(self) -> Self {
-        const LN2_HI: f64 = 6.931_471_803_691_238_2e-1;
-        const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
-        const LOG2E: f64 = core::f64::consts::LOG2_E;
         // Below ln(MIN_POSITIVE) the result would be subnormal: flush to 0. NaN fails the
         // comparison and goes the same way. FLUSH rounds to k = -1023: 2^k is built as +0.0.
         const LN_MIN_POSITIVE: f64 = -708.396_418_532_264_1;
         const FLUSH: f64 = -709.0;
-        const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52: adding it rounds to an integer
         let xc = if self >= LN_MIN_POSITIVE { self } else { FLUSH };
         // Positive arguments give 0 (exp = 1). (A compare-and-mask on x86: SSE2 has no 64-bit
         // arithmetic shift for the f32 version's integer mask.)
         let xc = if xc < 0.0 { xc } else { 0.0 };
-        let t = xc * LOG2E + MAGIC;
-        let kf = t - MAGIC;
-        let k = t.to_bits().wrapping_sub(MAGIC.to_bits()); // k in two's complement
-        let r = (xc - kf * LN2_HI) - kf * LN2_LO;
-        // p(r) of degree 11 by Estrin's scheme (short dependency chains for the vector units).
-        let (r2, c) = (r * r, &EXP_POLY_F64);
-        let r4 = r2 * r2;
-        let r8 = r4 * r4;
-        let a0 = c[0] + r; // c[1] = 1
-        let a1 = c[2] + c[3] * r;
-        let a2 = c[4] + c[5] * r;
-        let a3 = c[6] + c[7] * r;
-        let a4 = c[8] + c[9] * r;
-        let a5 = c[10] + c[11] * r;
-        let b0 = a0 + a1 * r2;
-        let b1 = a2 + a3 * r2;
-        let b2 = a4 + a5 * r2;
-        let p = (b0 + b1 * r4) + b2 * r8;
-        let scale = f64::from_bits(k.wrapping_add(1023) << 52);
-        p * scale
+        exp_f64_in_range(xc)
     }
+}
+
+/// `e^x` for `x` in [-709, 709] (the callers clamp): Cody-Waite reduction `x = k ln2 + r`,
+/// |r| <= ln2/2, p(r) of degree 11 ([`EXP_POLY_F64`]) by Estrin's scheme (short dependency
+/// chains for the vector units), `2^k` from the exponent bits (x = -709 gives k = -1023: +0.0).
+/// NaN gives NaN. The kernel of f64 `exp_nonpositive` and of `fastmath::exp`. Real-time safe.
+#[inline(always)]
+pub(crate) fn exp_f64_in_range(xc: f64) -> f64 {
+    const LN2_HI: f64 = 6.931_471_803_691_238_2e-1;
+    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+    const LOG2E: f64 = core::f64::consts::LOG2_E;
+    const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52: adding it rounds to an integer
+    let t = xc * LOG2E + MAGIC;
+    let kf = t - MAGIC;
+    let k = t.to_bits().wrapping_sub(MAGIC.to_bits()); // k in two's complement
+    let r = (xc - kf * LN2_HI) - kf * LN2_LO;
+    let (r2, c) = (r * r, &EXP_POLY_F64);
+    let r4 = r2 * r2;
+    let r8 = r4 * r4;
+    let a0 = c[0] + r; // c[1] = 1
+    let a1 = c[2] + c[3] * r;
+    let a2 = c[4] + c[5] * r;
+    let a3 = c[6] + c[7] * r;
+    let a4 = c[8] + c[9] * r;
+    let a5 = c[10] + c[11] * r;
+    let b0 = a0 + a1 * r2;
+    let b1 = a2 + a3 * r2;
+    let b2 = a4 + a5 * r2;
+    let p = (b0 + b1 * r4) + b2 * r8;
+    let scale = f64::from_bits(k.wrapping_add(1023) << 52);
+    p * scale
 }
 
 impl Real for f32 {
