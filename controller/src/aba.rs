@@ -19,7 +19,7 @@
 //! Real-time safe: no allocation, no locks, no syscalls, no panics, constant work whatever
 //! the input (non-finite inputs give non-finite outputs).
 
-use crate::dynamics::{axis_angle_sc, with_rot, AxisRot, DenseRot, JointRot};
+use crate::dynamics::{axis_angle_sc, compose_sc, with_rot, AxisRot, DenseRot, JointRot};
 use crate::model::JointFrame;
 use crate::{JointVec, Mat3, Model, Real, Vec3, NJ};
 
@@ -375,10 +375,9 @@ pub fn aba_sin_cos<T: Real>(
         let j = &model.joints[i];
         let (s, c) = sc[i];
         match j.frame {
-            // (sin, cos) of theta0 + q: the entries of R_k(theta0) R_k(q), formed as
-            // `dynamics::compose` forms them.
+            // (sin, cos) of theta0 + q: the entries of R_k(theta0) R_k(q).
             JointFrame::X { c0, s0 } | JointFrame::Y { c0, s0 } | JointFrame::Z { c0, s0 } => {
-                ws.sc[i] = (s0 * c + c0 * s, c0 * c - s0 * s)
+                ws.sc[i] = compose_sc(c0, s0, s, c)
             }
             JointFrame::General => {
                 ws.rot[i] = j.placement_rotation * axis_angle_sc(&j.axis, s, c)

@@ -262,6 +262,12 @@ macro_rules! joint_rot {
 #[inline(always)]
 pub(crate) fn compose<T: Real>(c0: T, s0: T, q: T) -> (T, T) {
     let (s, c) = q.sin_cos_();
+    compose_sc(c0, s0, s, c)
+}
+
+/// [`compose`] from `q`'s `(sin, cos)`.
+#[inline(always)]
+pub(crate) fn compose_sc<T: Real>(c0: T, s0: T, s: T, c: T) -> (T, T) {
     (s0 * c + c0 * s, c0 * c - s0 * s)
 }
 

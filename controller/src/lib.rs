@@ -8,10 +8,10 @@
 
 pub mod aba;
 pub mod dynamics;
-#[cfg(all(feature = "m4f-asm", target_arch = "arm"))]
+#[cfg(all(feature = "m4f-asm", target_arch = "arm", target_abi = "eabihf"))]
 mod m4f;
-#[cfg(all(feature = "m4f-asm", not(target_arch = "arm")))]
-compile_error!("feature `m4f-asm` is the Cortex-M4F (thumbv7em-none-eabihf) assembly of the weight sweep: build it for that target only");
+#[cfg(all(feature = "m4f-asm", not(all(target_arch = "arm", target_abi = "eabihf"))))]
+compile_error!("feature `m4f-asm` is the Cortex-M4F (thumbv7em-none-eabihf, hard-float ABI) assembly of the weight sweep and the RBF basis: build it for that target only");
 pub mod model;
 pub mod real;
 /// The URDF's numbers are kept as written (1.57079632679, not pi/2): Pinocchio uses them too.

@@ -73,7 +73,8 @@ pub struct RbfNetwork<T: Real, const N: usize> {
     mean: [T; RBF_INPUTS],
     /// `s ||z_j||^2`, s = -1 / (2 b^2): the centre's part of the expanded exponent.
     centre_terms: [T; N],
-    /// min_j of `centre_terms` (the most negative).
+    /// min_j of `centre_terms` (the most negative): the Cortex-M4F basis kernel proves with it
+    /// that no exponent can reach the exp's flush threshold (`m4f.rs`).
     centre_term_min: T,
     width: T,
     neg_inv_2b2: T,

@@ -200,7 +200,7 @@ impl Real for f32 {
     fn sin_cos_(self) -> (Self, Self) {
         sincos_f32(self)
     }
-    #[cfg(all(feature = "m4f-asm", target_arch = "arm"))]
+    #[cfg(all(feature = "m4f-asm", target_arch = "arm", target_abi = "eabihf"))]
     #[inline(always)]
     fn adapt_rows_and_output<const N: usize>(rows: &mut [[f32; NJ]; N], a: &[f32; N], phi: &[f32; N], c: &[f32; NJ]) -> [f32; NJ] {
         if N >= 2 && N % 2 == 0 {
@@ -209,7 +209,7 @@ impl Real for f32 {
             adapt_rows_and_output_loop(rows, a, phi, c)
         }
     }
-    #[cfg(all(feature = "m4f-asm", target_arch = "arm"))]
+    #[cfg(all(feature = "m4f-asm", target_arch = "arm", target_abi = "eabihf"))]
     #[inline(always)]
     fn rbf_basis_kernel<const N: usize>(x_term: f32, ct: &[f32; N], ct_min: f32, coords: &[[f32; N]; 2 * NJ], xs: &[f32], phi: &mut [f32; N]) -> Option<f32> {
         if N >= 4 && N % 4 == 0 {

@@ -180,6 +180,7 @@ impl Plant {
         StepReport { applied_nm: applied, saturated, diverged: true }
     }
 }
+
 /// `(sin q_i, cos q_i)` of every joint.
 type SinCos = [(f64, f64); NJ];
 
