@@ -78,3 +78,27 @@ fn kmeans_centres_are_deterministic_and_width_is_mean_distance() {
         assert!(best < 0.05, "centre {c:?} is {best} from the trajectory");
     }
 }
+
+/// `rbfst run` hands the controller process a centres cache (`--centres-cache`): a run from the
+/// cache must equal one that computes the centres, to the bit. (serde_json's default float
+/// parser is not correctly rounded, and a cached run differed from a computed one in the last
+/// bits until the workspace enabled its `float_roundtrip` feature.)
+#[test]
+fn cached_centres_equal_computed_ones_to_the_bit() {
+    use rbfst_shared::scenario::rbf_centres_cached;
+    let q = Quintic::<f64>::paper();
+    let dir = std::env::temp_dir().join(format!("rbfst-centres-cache-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cache = dir.join("centres.json");
+    let _ = std::fs::remove_file(&cache);
+    let (computed, w0) = rbf_centres(&q, 120, 1e-3).unwrap();
+    let (first, w1) = rbf_centres_cached(&q, "quintic", 120, 1e-3, &cache).unwrap();
+    assert!(cache.exists(), "the cache file was written");
+    let (cached, w2) = rbf_centres_cached(&q, "quintic", 120, 1e-3, &cache).unwrap();
+    let bits = |v: &[[f64; 12]]| v.iter().flat_map(|r| r.iter().map(|x| x.to_bits())).collect::<Vec<u64>>();
+    assert_eq!(bits(&first), bits(&computed));
+    assert_eq!(bits(&cached), bits(&computed), "centres read back from the cache differ from the computed ones");
+    assert_eq!(w2.to_bits(), w0.to_bits());
+    assert_eq!(w1.to_bits(), w0.to_bits());
+    let _ = std::fs::remove_dir_all(&dir);
+}
