@@ -34,6 +34,9 @@ pub struct AbaJoint<T: Real> {
     pub axis: Vec3<T>,
     /// Origin of the joint frame in the parent's frame, m.
     pub trans: Vec3<T>,
+    /// Which components of `trans` are non-zero (bit 0: x, 1: y, 2: z): the ABA's cross
+    /// products with `trans` leave out the zero ones ([`Trans`]).
+    pub trans_mask: u8,
     /// Link mass, kg.
     pub mass: T,
     /// First moment `m c` (c: centre of mass in the joint frame), kg m.
@@ -67,6 +70,7 @@ impl<T: Real> AbaModel<T> {
                 placement_rotation: j.placement_rotation,
                 axis: j.axis,
                 trans: j.placement_translation,
+                trans_mask: (0..3).map(|k| ((j.placement_translation[k] != T::zero()) as u8) << k).sum(),
                 mass: j.mass,
                 mass_com: c * j.mass,
                 inertia_origin,
@@ -205,11 +209,51 @@ impl<T: Real> Sym3<T> {
     }
     /// `[p]x M` for a symmetric `M` (a general matrix).
     #[inline(always)]
-    fn cross_left(&self, p: &Vec3<T>) -> Mat3<T> {
+    fn cross_left<const M: u8>(&self, p: &Trans<T, M>) -> Mat3<T> {
         let c0 = Vec3::new(self.xx, self.xy, self.xz);
         let c1 = Vec3::new(self.xy, self.yy, self.yz);
         let c2 = Vec3::new(self.xz, self.yz, self.zz);
         Mat3::from_columns(&[p.cross(&c0), p.cross(&c1), p.cross(&c2)])
+    }
+}
+
+/// A joint translation `p` whose zero components are known at compile time (`M`: bit 0 x,
+/// bit 1 y, bit 2 z non-zero; 7 = dense). The UR10's are all of one or two components (z, y,
+/// yz, z, y, z), so its twelve cross products per joint and evaluation drop their products
+/// with zero. Every remaining product and difference is the dense formula's, so a result
+/// differs from the dense one at most in the sign of a zero (`-(a b)` for `0 - a b`), which no
+/// later operation of the ABA turns into a different non-zero value (no division by, or
+/// product with, an infinity). Tested against the dense `M = 7` path (bits) and the CRBA.
+#[derive(Clone, Copy)]
+pub(crate) struct Trans<T: Real, const M: u8>(Vec3<T>);
+
+impl<T: Real, const M: u8> Trans<T, M> {
+    #[inline(always)]
+    fn product(&self, k: usize, x: T) -> Option<T> {
+        (M & (1 << k) != 0).then(|| self.0[k] * x)
+    }
+    /// `p x v` (nalgebra's formula, without the zero products).
+    #[inline(always)]
+    fn cross(&self, v: &Vec3<T>) -> Vec3<T> {
+        let m = |k, x| self.product(k, x);
+        Vec3::new(diff(m(1, v[2]), m(2, v[1])), diff(m(2, v[0]), m(0, v[2])), diff(m(0, v[1]), m(1, v[0])))
+    }
+    /// `v x p`.
+    #[inline(always)]
+    fn rcross(&self, v: &Vec3<T>) -> Vec3<T> {
+        let m = |k, x| self.product(k, x);
+        Vec3::new(diff(m(2, v[1]), m(1, v[2])), diff(m(0, v[2]), m(2, v[0])), diff(m(1, v[0]), m(0, v[1])))
+    }
+}
+
+/// `a - b` where an absent term is a zero product.
+#[inline(always)]
+fn diff<T: Real>(a: Option<T>, b: Option<T>) -> T {
+    match (a, b) {
+        (Some(a), Some(b)) => a - b,
+        (Some(a), None) => a,
+        (None, Some(b)) => -b,
+        (None, None) => T::zero(),
     }
 }
 
@@ -278,6 +322,26 @@ macro_rules! aba_rot {
             |$x| $body
         )
     };
+    ($model:expr, $ws:expr, $i:expr, |$x:ident, $p:ident| $body:expr) => {
+        match $model.joints[$i].trans_mask {
+            0b100 => {
+                let $p = Trans::<T, 0b100>($model.joints[$i].trans);
+                aba_rot!($model, $ws, $i, |$x| $body)
+            }
+            0b010 => {
+                let $p = Trans::<T, 0b010>($model.joints[$i].trans);
+                aba_rot!($model, $ws, $i, |$x| $body)
+            }
+            0b110 => {
+                let $p = Trans::<T, 0b110>($model.joints[$i].trans);
+                aba_rot!($model, $ws, $i, |$x| $body)
+            }
+            _ => {
+                let $p = Trans::<T, 0b111>($model.joints[$i].trans);
+                aba_rot!($model, $ws, $i, |$x| $body)
+            }
+        }
+    };
 }
 
 /// Preallocated data of the ABA. Create once, reuse every call.
@@ -333,11 +397,11 @@ impl<T: Real> AbaWorkspace<T> {
 
 /// `[p]x M`: the cross product of `p` with each column of `m`.
 #[inline(always)]
-fn cross_mat<T: Real>(p: &Vec3<T>, m: &Mat3<T>) -> Mat3<T> {
+fn cross_mat<T: Real, const M: u8>(p: &Trans<T, M>, m: &Mat3<T>) -> Mat3<T> {
     Mat3::from_columns(&[
-        p.cross(&m.column(0)),
-        p.cross(&m.column(1)),
-        p.cross(&m.column(2)),
+        p.cross(&m.column(0).into_owned()),
+        p.cross(&m.column(1).into_owned()),
+        p.cross(&m.column(2).into_owned()),
     ])
 }
 
@@ -388,8 +452,9 @@ pub fn aba_sin_cos<T: Real>(
     let mut v_p = Vec3::zeros();
     let mut w_p = Vec3::zeros();
     for i in 0..NJ {
-        aba_rot!(model, ws, i, |x| aba_pass1(
+        aba_rot!(model, ws, i, |x, p| aba_pass1(
             &x,
+            &p,
             &model.joints[i],
             ws,
             i,
@@ -400,16 +465,16 @@ pub fn aba_sin_cos<T: Real>(
     }
     // Pass 2, inwards.
     for i in (0..NJ).rev() {
-        aba_rot!(model, ws, i, |x| aba_pass2(&x, model, ws, i, tau[i]));
+        aba_rot!(model, ws, i, |x, p| aba_pass2(&x, &p, model, ws, i, tau[i]));
     }
     // Pass 3, outwards: accelerations.
     let mut a_p = -model.gravity;
     let mut alpha_p = Vec3::zeros();
     let mut qdd = JointVec::zeros();
     for i in 0..NJ {
-        qdd[i] = aba_rot!(model, ws, i, |x| aba_pass3(
+        qdd[i] = aba_rot!(model, ws, i, |x, p| aba_pass3(
             &x,
-            &model.joints[i],
+            &p,
             ws,
             i,
             &mut a_p,
@@ -422,8 +487,9 @@ pub fn aba_sin_cos<T: Real>(
 /// Pass 1 at joint `i`: velocity, velocity-product acceleration, rigid-body inertia and bias
 /// force (Table 7.1, first loop).
 #[inline(always)]
-fn aba_pass1<T: Real, R: AbaRot<T>>(
+fn aba_pass1<T: Real, R: AbaRot<T>, const M: u8>(
     x: &R,
+    p: &Trans<T, M>,
     j: &AbaJoint<T>,
     ws: &mut AbaWorkspace<T>,
     i: usize,
@@ -433,7 +499,7 @@ fn aba_pass1<T: Real, R: AbaRot<T>>(
 ) {
     let z = T::zero();
     let w = x.rot_t(w_p) + x.s(qd);
-    let v = x.rot_t(&(*v_p + w_p.cross(&j.trans)));
+    let v = x.rot_t(&(*v_p + p.rcross(w_p)));
     // c = v x (S qd) with S = (0, axis): (v x axis qd, w x axis qd).
     ws.c_lin[i] = x.cross_s(&v, qd);
     ws.c_ang[i] = x.cross_s(&w, qd);
@@ -463,8 +529,9 @@ fn aba_pass1<T: Real, R: AbaRot<T>>(
 /// Pass 2 at joint `i`: `U`, `D`, `u`, and the articulated inertia and bias force added to the
 /// parent's (Table 7.1, second loop).
 #[inline(always)]
-fn aba_pass2<T: Real, R: AbaRot<T>>(
+fn aba_pass2<T: Real, R: AbaRot<T>, const M: u8>(
     x: &R,
+    p: &Trans<T, M>,
     model: &AbaModel<T>,
     ws: &mut AbaWorkspace<T>,
     i: usize,
@@ -498,12 +565,11 @@ fn aba_pass2<T: Real, R: AbaRot<T>>(
     // To the parent: rotate by X, then move the origin by p (X^T I X, X^T f):
     // A' = A_r, B' = B_r - A_r [p]x = B_r + ([p]x A_r)^T,
     // C' = C_r + [p]x B_r + ([p]x B_r)^T - [p]x A_r [p]x, with -[p]x A_r [p]x = [p]x ([p]x A_r)^T.
-    let p = model.joints[i].trans;
     let ar = x.rot_sym(&a);
     let br = x.rot_mat(&b);
     let cr = x.rot_sym(&cc);
-    let k = ar.cross_left(&p); // [p]x A_r
-    let l = cross_mat(&p, &br); // [p]x B_r
+    let k = ar.cross_left(p); // [p]x A_r
+    let l = cross_mat(p, &br); // [p]x B_r
                                 // m = [p]x K^T: entry (i, j) = (p x K^T e_j)_i, K^T e_j = row j of K; only i <= j.
     let krow = |r: usize| Vec3::new(k[(r, 0)], k[(r, 1)], k[(r, 2)]);
     let (m0, m1, m2) = (p.cross(&krow(0)), p.cross(&krow(1)), p.cross(&krow(2)));
@@ -526,15 +592,15 @@ fn aba_pass2<T: Real, R: AbaRot<T>>(
 
 /// Pass 3 at joint `i`: the joint acceleration and the body's (Table 7.1, third loop).
 #[inline(always)]
-fn aba_pass3<T: Real, R: AbaRot<T>>(
+fn aba_pass3<T: Real, R: AbaRot<T>, const M: u8>(
     x: &R,
-    j: &AbaJoint<T>,
+    p: &Trans<T, M>,
     ws: &AbaWorkspace<T>,
     i: usize,
     a_p: &mut Vec3<T>,
     alpha_p: &mut Vec3<T>,
 ) -> T {
-    let a = x.rot_t(&(*a_p + alpha_p.cross(&j.trans))) + ws.c_lin[i];
+    let a = x.rot_t(&(*a_p + p.rcross(alpha_p))) + ws.c_lin[i];
     let alpha = x.rot_t(alpha_p) + ws.c_ang[i];
     let qdd = (ws.u[i] - ws.u_lin[i].dot(&a) - ws.u_ang[i].dot(&alpha)) * ws.dinv[i];
     *a_p = a;

@@ -341,25 +341,9 @@ impl<T: Real, const N: usize> RbfNetwork<T, N> {
         // The exponentials in their own loop over all nodes: it vectorises (x86) with the
         // polynomial's constants held in registers. ||Phi||^2 on the way, in four partial
         // sums (node j into sum j mod 4), combined as (0 + 2) + (1 + 3).
-        let mut acc = [T::zero(); 4];
-        let mut chunks = phi.chunks_exact_mut(4);
-        for ch in &mut chunks {
-            for l in 0..4 {
-                let e = ch[l].exp_nonpositive();
-                ch[l] = e;
-                acc[l] += e * e;
-            }
-        }
-        for (l, p) in chunks.into_remainder().iter_mut().enumerate() {
-            let e = p.exp_nonpositive();
-            *p = e;
-            acc[l] += e * e;
-        }
-        (acc[0] + acc[2]) + (acc[1] + acc[3])
+        T::exp_nonpositive_in_place(phi)
     }
 
-    /// `a_j = (x_term + s ||z_j||^2) + sum_i xs_i z_ji`, i in order, into `phi`: blocks of
-    /// [`LANES`] nodes whose exponents stay in registers, then the tail.
     #[inline(always)]
     fn exponents(&self, x_term: T, xs: &[T], phi: &mut [T; N]) {
         let rows = &self.centres_by_coord[..xs.len()];

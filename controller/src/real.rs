@@ -60,6 +60,140 @@ pub trait Real: RealField + Copy + core::fmt::Debug + Default {
         let _ = (x_term, ct, ct_min, coords, xs, phi);
         None
     }
+
+    /// `phi_j = exp_nonpositive(phi_j)` for every node, in place, and ||phi||^2 summed as
+    /// [`crate::RbfNetwork::activations_into`] sums it (node j into partial sum j mod 4,
+    /// combined as (0 + 2) + (1 + 3)): the loop of [`exp_nonpositive_in_place_loop`]. The f64
+    /// build on x86-64 with `std` runs that same loop compiled for AVX2 when the CPU has it
+    /// (see [`exp_nonpositive_in_place_loop`]); the same bits either way. Real-time safe.
+    #[inline(always)]
+    fn exp_nonpositive_in_place<const N: usize>(phi: &mut [Self; N]) -> Self {
+        exp_nonpositive_in_place_loop(phi)
+    }
+}
+
+/// Which f64 RBF kernels this build runs on this CPU: `"avx2"` (x86-64 with `std`, the CPU
+/// has AVX2) or `"portable"`. The same bits either way; for reports and benches.
+pub fn f64_rbf_kernels() -> &'static str {
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    if x86::avx2() {
+        return "avx2";
+    }
+    "portable"
+}
+
+/// The loop of [`Real::exp_nonpositive_in_place`]. Real-time safe.
+///
+/// Vectorised, lane l of a 4-wide vector is partial sum l, so the sum order is the scalar
+/// loop's; exp_nonpositive has no fused or reordered operation either: an AVX2 (or SSE2, or
+/// scalar) build gives the same bits.
+#[inline(always)]
+pub fn exp_nonpositive_in_place_loop<T: Real, const N: usize>(phi: &mut [T; N]) -> T {
+    let mut acc = [T::zero(); 4];
+    let mut chunks = phi.chunks_exact_mut(4);
+    for ch in &mut chunks {
+        for l in 0..4 {
+            let e = ch[l].exp_nonpositive();
+            ch[l] = e;
+            acc[l] += e * e;
+        }
+    }
+    for (l, p) in chunks.into_remainder().iter_mut().enumerate() {
+        let e = p.exp_nonpositive();
+        *p = e;
+        acc[l] += e * e;
+    }
+    (acc[0] + acc[2]) + (acc[1] + acc[3])
+}
+
+/// The f64 RBF loops compiled for AVX2, chosen at run time (`std` on x86-64 only): the
+/// same Rust loops as the portable build, so the same operations in the same order (Rust
+/// never contracts `a * b + c` into a fused multiply-add, and FMA is not enabled here), and
+/// so the same bits, only in 4-wide registers. `is_x86_feature_detected!` is a load of a
+/// cached word after its first call, and the first runs `cpuid` (an instruction: no syscall,
+/// no allocation). Real-time safe.
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+pub(crate) mod x86 {
+    use super::*;
+
+    /// Whether the AVX2 versions run (the CPU has AVX2).
+    #[inline(always)]
+    pub fn avx2() -> bool {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+
+    /// [`exp_nonpositive_in_place_loop`] for AVX2.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 ([`avx2`]).
+    ///
+    /// Written with AVX intrinsics (LLVM's vectoriser kept the loop in 2-wide registers): four
+    /// nodes per register, lane l = partial sum l; each lane does exactly the operations of
+    /// f64 `exp_nonpositive` (the clamps as compare-and-blend and min, Cody-Waite, Estrin,
+    /// the exponent bits), each `+ - *` separately rounded, so the bits are the scalar loop's
+    /// (tested on every exponent range, NaN and signed zeros included).
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn exp_nonpositive_in_place_avx2<const N: usize>(phi: &mut [f64; N]) -> f64 {
+        use core::arch::x86_64::*;
+        const LN_MIN_POSITIVE: f64 = -708.396_418_532_264_1;
+        const FLUSH: f64 = -709.0;
+        const LN2_HI: f64 = 6.931_471_803_691_238_2e-1;
+        const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+        const MAGIC: f64 = 6_755_399_441_055_744.0;
+        let c = &EXP_POLY_F64;
+        let v = |x: f64| _mm256_set1_pd(x);
+        let (ln_min, flush, zero, log2e, magic) = (v(LN_MIN_POSITIVE), v(FLUSH), _mm256_setzero_pd(), v(core::f64::consts::LOG2_E), v(MAGIC));
+        let (ln2_hi, ln2_lo) = (v(LN2_HI), v(LN2_LO));
+        let magic_bits = _mm256_set1_epi64x(MAGIC.to_bits() as i64);
+        let bias = _mm256_set1_epi64x(1023);
+        let mut acc = zero;
+        let blocks = N / 4;
+        let p = phi.as_mut_ptr();
+        for b in 0..blocks {
+            // SAFETY: 4 b + 3 < N.
+            let x = unsafe { _mm256_loadu_pd(p.add(4 * b)) };
+            // `if x >= LN_MIN_POSITIVE { x } else { FLUSH }` (NaN: FLUSH), then `if xc < 0 { xc } else { 0 }`.
+            let xc = _mm256_blendv_pd(flush, x, _mm256_cmp_pd::<_CMP_GE_OQ>(x, ln_min));
+            let xc = _mm256_min_pd(xc, zero);
+            let t = _mm256_add_pd(_mm256_mul_pd(xc, log2e), magic);
+            let kf = _mm256_sub_pd(t, magic);
+            let k = _mm256_sub_epi64(_mm256_castpd_si256(t), magic_bits);
+            let r = _mm256_sub_pd(_mm256_sub_pd(xc, _mm256_mul_pd(kf, ln2_hi)), _mm256_mul_pd(kf, ln2_lo));
+            let r2 = _mm256_mul_pd(r, r);
+            let r4 = _mm256_mul_pd(r2, r2);
+            let r8 = _mm256_mul_pd(r4, r4);
+            let lin = |c0: f64, c1: f64| _mm256_add_pd(v(c0), _mm256_mul_pd(v(c1), r));
+            let a0 = _mm256_add_pd(v(c[0]), r);
+            let (a1, a2, a3, a4, a5) = (lin(c[2], c[3]), lin(c[4], c[5]), lin(c[6], c[7]), lin(c[8], c[9]), lin(c[10], c[11]));
+            let b0 = _mm256_add_pd(a0, _mm256_mul_pd(a1, r2));
+            let b1 = _mm256_add_pd(a2, _mm256_mul_pd(a3, r2));
+            let b2 = _mm256_add_pd(a4, _mm256_mul_pd(a5, r2));
+            let poly = _mm256_add_pd(_mm256_add_pd(b0, _mm256_mul_pd(b1, r4)), _mm256_mul_pd(b2, r8));
+            let scale = _mm256_castsi256_pd(_mm256_slli_epi64::<52>(_mm256_add_epi64(k, bias)));
+            let e = _mm256_mul_pd(poly, scale);
+            // SAFETY: as the load.
+            unsafe { _mm256_storeu_pd(p.add(4 * b), e) };
+            acc = _mm256_add_pd(acc, _mm256_mul_pd(e, e));
+        }
+        let mut lanes = [0.0f64; 4];
+        // SAFETY: 4 f64.
+        unsafe { _mm256_storeu_pd(lanes.as_mut_ptr(), acc) };
+        for (l, x) in phi[blocks * 4..].iter_mut().enumerate() {
+            let e = x.exp_nonpositive();
+            *x = e;
+            lanes[l] += e * e;
+        }
+        (lanes[0] + lanes[2]) + (lanes[1] + lanes[3])
+    }
+
+    /// [`adapt_rows_and_output_loop`] for AVX2.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 ([`avx2`]).
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn adapt_rows_and_output_avx2<const N: usize>(rows: &mut [[f64; NJ]; N], a: &[f64; N], phi: &[f64; N], c: &[f64; NJ]) -> [f64; NJ] {
+        adapt_rows_and_output_loop(rows, a, phi, c)
+    }
 }
 
 /// The loop of [`Real::adapt_rows_and_output`]. Real-time safe.
@@ -109,6 +243,26 @@ impl Real for f64 {
     #[inline(always)]
     fn c(x: f64) -> Self {
         x
+    }
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[inline(always)]
+    fn exp_nonpositive_in_place<const N: usize>(phi: &mut [f64; N]) -> f64 {
+        if x86::avx2() {
+            // SAFETY: the CPU has AVX2.
+            unsafe { x86::exp_nonpositive_in_place_avx2(phi) }
+        } else {
+            exp_nonpositive_in_place_loop(phi)
+        }
+    }
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[inline(always)]
+    fn adapt_rows_and_output<const N: usize>(rows: &mut [[f64; NJ]; N], a: &[f64; N], phi: &[f64; N], c: &[f64; NJ]) -> [f64; NJ] {
+        if x86::avx2() {
+            // SAFETY: the CPU has AVX2.
+            unsafe { x86::adapt_rows_and_output_avx2(rows, a, phi, c) }
+        } else {
+            adapt_rows_and_output_loop(rows, a, phi, c)
+        }
     }
     #[inline(always)]
     fn to_f64(self) -> f64 {
