@@ -46,6 +46,8 @@ fn all<M: Measurement + 'static>(c: &mut Criterion<M>, suffix: &str) {
 }
 
 fn wall(c: &mut Criterion) {
+    // The f64 kernels this CPU runs (the same bits whichever; src/real.rs).
+    eprintln!("f64 RBF kernels: {}", rbfst_controller::real::f64_rbf_kernels());
     all(c, "");
 }
 

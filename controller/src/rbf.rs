@@ -2,9 +2,10 @@
 //! over x = [q, qd] (12 inputs), weights W (N x 6), the adaptive law and the projection of
 //! eq. (8). Const-generic in the number of nodes N; everything on the stack or in place.
 //!
-//! The loops are written for speed on both targets the core has (x86-64 with SSE2, a
-//! Cortex-M4F without SIMD) and with one summation order each, so that every target computes
-//! the same bits:
+//! The loops are written for speed on both targets the core has (x86-64 with SSE2, and AVX2
+//! at run time for f64 where the CPU has it, [`crate::real::f64_rbf_kernels`]; a Cortex-M4F
+//! without SIMD) and with one summation order each, so that every target computes the same
+//! bits:
 //! - the basis (eq. 3) works in the centres' own affine subspace. With m the mean of the
 //!   centres, d_j = c_j - m, U (12 x r, orthonormal columns) spanning the d_j, z_j = U^T d_j,
 //!   y = x - m, u = U^T y and s = -1 / (2 b^2):

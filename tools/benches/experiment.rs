@@ -31,6 +31,8 @@ fn plant_10s(cfg: &PlantConfig, q0: JointVec<f64>, taus: &[JointVec<f64>]) -> Jo
 }
 
 fn bench(c: &mut Criterion) {
+    // The f64 kernels this CPU runs (the same bits whichever; controller/src/real.rs).
+    eprintln!("f64 RBF kernels: {}", rbfst_controller::real::f64_rbf_kernels());
     let cfg = SimConfig::paper(ControllerKind::RbfStsmc, DesiredTrajectory::from_name("quintic").unwrap());
     let ctrl = build_controller(cfg.kind, &cfg.gains, &cfg.trajectory, 1e-3).unwrap();
     c.bench_function("experiment_10s_rbf_stsmc", |b| {
