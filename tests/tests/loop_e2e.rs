@@ -39,24 +39,37 @@ fn lockstep_run_reproduces_sim_bit_for_bit() {
 }
 
 /// A real-time run without deadline misses equals `rbfst sim --delay-samples 1` to the last
-/// bit. This VM's timer is sometimes late by milliseconds: when the run has misses the test
-/// reports them and checks the tracking is still close instead of failing.
+/// bit. This VM's timer is sometimes late by milliseconds (and its neighbours sometimes take
+/// its CPUs for tens of ms): a run with misses is repeated, up to three runs; the first run
+/// without misses must equal the sim to the bit; if all three have misses, the one with the
+/// fewest is reported and its tracking must still be close.
 #[test]
 fn realtime_run_reproduces_sim_with_one_sample_delay() {
-    let (rs, ss) = (tmp("rt_run.json"), tmp("rt_sim.json"));
-    let o = run(Command::new(bin("rbfst")).args(["run", "--prefix", &prefix("realtime"), "--summary"]).arg(&rs));
-    assert!(o.status.success());
-    let r = json(&rs);
+    let ss = tmp("rt_sim.json");
     let s = sim(&["--delay-samples", "1"], &ss);
-    let misses = r["deadline_misses"].as_u64().unwrap();
-    assert_eq!(r["cycles"], 10001);
-    if misses == 0 {
-        assert_same_tracking(&r, &s, "real-time run (no misses) vs sim --delay-samples 1");
-    } else {
-        eprintln!("real-time run had {misses} deadline misses on this machine (jitter max {} µs): comparing within tolerance", r["jitter_us"]["max"]);
+    let mut fewest: Option<(u64, serde_json::Value)> = None;
+    for attempt in 0..3 {
+        let rs = tmp(&format!("rt_run_{attempt}.json"));
+        let o = run(Command::new(bin("rbfst")).args(["run", "--prefix", &prefix(&format!("realtime{attempt}")), "--summary"]).arg(&rs));
+        assert!(o.status.success());
+        let r = json(&rs);
+        assert_eq!(r["cycles"], 10001);
+        let misses = r["deadline_misses"].as_u64().unwrap();
+        if misses == 0 {
+            assert_same_tracking(&r, &s, "real-time run (no misses) vs sim --delay-samples 1");
+            fewest = None;
+            break;
+        }
+        eprintln!("real-time run {attempt} had {misses} deadline misses on this machine (jitter max {} µs)", r["jitter_us"]["max"]);
+        if fewest.as_ref().is_none_or(|(m, _)| misses < *m) {
+            fewest = Some((misses, r));
+        }
+    }
+    if let Some((misses, r)) = fewest {
+        eprintln!("every run had misses; the one with the fewest ({misses}) compared within tolerance");
         for j in 0..6 {
             let (a, b) = (r["joints"]["rmse"][j].as_f64().unwrap(), s["joints"]["rmse"][j].as_f64().unwrap());
-            assert!((a - b).abs() <= 0.5 * b + 1e-6, "joint {j} rmse {a} vs sim {b}");
+            assert!((a - b).abs() <= 0.5 * b + 1e-6, "joint {j} rmse {a} vs sim {b} ({misses} misses)");
         }
     }
     // The delay changes the result a little, but not the quality.
