@@ -339,12 +339,14 @@ impl<T: Real, const N: usize> RbfNetwork<T, N> {
             }
             self.exponents_all(x_term, &xs, phi);
         }
-        // The exponentials in their own loop over all nodes: it vectorises (x86) with the
+        // The exponentials in their own loop over all nodes (4-wide on x86 with AVX2), the
         // polynomial's constants held in registers. ||Phi||^2 on the way, in four partial
         // sums (node j into sum j mod 4), combined as (0 + 2) + (1 + 3).
         T::exp_nonpositive_in_place(phi)
     }
 
+    /// `a_j = (x_term + s ||z_j||^2) + sum_i xs_i z_ji`, i in order, into `phi`: blocks of
+    /// [`LANES`] nodes whose exponents stay in registers, then the tail.
     #[inline(always)]
     fn exponents(&self, x_term: T, xs: &[T], phi: &mut [T; N]) {
         let rows = &self.centres_by_coord[..xs.len()];

@@ -64,8 +64,8 @@ pub trait Real: RealField + Copy + core::fmt::Debug + Default {
     /// `phi_j = exp_nonpositive(phi_j)` for every node, in place, and ||phi||^2 summed as
     /// [`crate::RbfNetwork::activations_into`] sums it (node j into partial sum j mod 4,
     /// combined as (0 + 2) + (1 + 3)): the loop of [`exp_nonpositive_in_place_loop`]. The f64
-    /// build on x86-64 with `std` runs that same loop compiled for AVX2 when the CPU has it
-    /// (see [`exp_nonpositive_in_place_loop`]); the same bits either way. Real-time safe.
+    /// build on x86-64 with `std` runs an AVX2 version of it when the CPU has it (`x86`,
+    /// four nodes per register); the same bits either way. Real-time safe.
     #[inline(always)]
     fn exp_nonpositive_in_place<const N: usize>(phi: &mut [Self; N]) -> Self {
         exp_nonpositive_in_place_loop(phi)
@@ -115,11 +115,13 @@ pub fn exp_nonpositive_in_place_loop<T: Real, const N: usize>(phi: &mut [T; N]) 
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 pub(crate) mod x86 {
     use super::*;
+    #[cfg(feature = "std")]
+    use std::arch::is_x86_feature_detected;
 
     /// Whether the AVX2 versions run (the CPU has AVX2).
     #[inline(always)]
     pub fn avx2() -> bool {
-        std::arch::is_x86_feature_detected!("avx2")
+        is_x86_feature_detected!("avx2")
     }
 
     /// [`exp_nonpositive_in_place_loop`] for AVX2.
@@ -134,15 +136,11 @@ pub(crate) mod x86 {
     /// (tested on every exponent range, NaN and signed zeros included).
     #[target_feature(enable = "avx2")]
     pub unsafe fn exp_nonpositive_in_place_avx2<const N: usize>(phi: &mut [f64; N]) -> f64 {
+        use super::f64_exp::{FLUSH, LN2_HI, LN2_LO, LN_MIN_POSITIVE, LOG2E, MAGIC};
         use core::arch::x86_64::*;
-        const LN_MIN_POSITIVE: f64 = -708.396_418_532_264_1;
-        const FLUSH: f64 = -709.0;
-        const LN2_HI: f64 = 6.931_471_803_691_238_2e-1;
-        const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
-        const MAGIC: f64 = 6_755_399_441_055_744.0;
         let c = &EXP_POLY_F64;
         let v = |x: f64| _mm256_set1_pd(x);
-        let (ln_min, flush, zero, log2e, magic) = (v(LN_MIN_POSITIVE), v(FLUSH), _mm256_setzero_pd(), v(core::f64::consts::LOG2_E), v(MAGIC));
+        let (ln_min, flush, zero, log2e, magic) = (v(LN_MIN_POSITIVE), v(FLUSH), _mm256_setzero_pd(), v(LOG2E), v(MAGIC));
         let (ln2_hi, ln2_lo) = (v(LN2_HI), v(LN2_LO));
         let magic_bits = _mm256_set1_epi64x(MAGIC.to_bits() as i64);
         let bias = _mm256_set1_epi64x(1023);
@@ -288,8 +286,7 @@ impl Real for f64 {
     fn exp_nonpositive(self) -> Self {
         // Below ln(MIN_POSITIVE) the result would be subnormal: flush to 0. NaN fails the
         // comparison and goes the same way. FLUSH rounds to k = -1023: 2^k is built as +0.0.
-        const LN_MIN_POSITIVE: f64 = -708.396_418_532_264_1;
-        const FLUSH: f64 = -709.0;
+        use f64_exp::{FLUSH, LN_MIN_POSITIVE};
         let xc = if self >= LN_MIN_POSITIVE { self } else { FLUSH };
         // Positive arguments give 0 (exp = 1). (A compare-and-mask on x86: SSE2 has no 64-bit
         // arithmetic shift for the f32 version's integer mask.)
@@ -304,10 +301,7 @@ impl Real for f64 {
 /// NaN gives NaN. The kernel of f64 `exp_nonpositive` and of `fastmath::exp`. Real-time safe.
 #[inline(always)]
 pub(crate) fn exp_f64_in_range(xc: f64) -> f64 {
-    const LN2_HI: f64 = 6.931_471_803_691_238_2e-1;
-    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
-    const LOG2E: f64 = core::f64::consts::LOG2_E;
-    const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52: adding it rounds to an integer
+    use f64_exp::{LN2_HI, LN2_LO, LOG2E, MAGIC};
     let t = xc * LOG2E + MAGIC;
     let kf = t - MAGIC;
     let k = t.to_bits().wrapping_sub(MAGIC.to_bits()); // k in two's complement
@@ -390,6 +384,17 @@ impl Real for f32 {
         let scale = f32::from_bits(k.wrapping_add(127) << 23);
         p * scale
     }
+}
+
+/// The constants of the f64 `exp_nonpositive` and [`exp_f64_in_range`] (also read by the AVX2
+/// kernel, `x86`).
+pub(crate) mod f64_exp {
+    pub const LN2_HI: f64 = 6.931_471_803_691_238_2e-1;
+    pub const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+    pub const LOG2E: f64 = core::f64::consts::LOG2_E;
+    pub const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52: adding it rounds to an integer
+    pub const LN_MIN_POSITIVE: f64 = -708.396_418_532_264_1;
+    pub const FLUSH: f64 = -709.0; // rounds to k = -1023: 2^k is built as +0.0
 }
 
 /// The constants of the f32 `exp_nonpositive` (also read by the Cortex-M4F basis kernel).
