@@ -35,7 +35,8 @@ pub struct AbaJoint<T: Real> {
     /// Origin of the joint frame in the parent's frame, m.
     pub trans: Vec3<T>,
     /// Which components of `trans` are non-zero (bit 0: x, 1: y, 2: z): the ABA's cross
-    /// products with `trans` leave out the zero ones ([`Trans`]).
+    /// products with `trans` leave out the others (`Trans`). Derived by [`AbaModel::new`]:
+    /// a changed `trans` needs a new model (or `0b111`, always correct).
     pub trans_mask: u8,
     /// Link mass, kg.
     pub mass: T,

@@ -106,15 +106,17 @@ pub fn exp_nonpositive_in_place_loop<T: Real, const N: usize>(phi: &mut [T; N]) 
     (acc[0] + acc[2]) + (acc[1] + acc[3])
 }
 
-/// The f64 RBF loops compiled for AVX2, chosen at run time (`std` on x86-64 only): the
-/// same Rust loops as the portable build, so the same operations in the same order (Rust
-/// never contracts `a * b + c` into a fused multiply-add, and FMA is not enabled here), and
+/// The f64 RBF kernels for AVX2, chosen at run time (`std` on x86-64 only): the weight sweep
+/// is the portable loop compiled for AVX2, the basis exponential the portable loop's
+/// operations written with AVX2 intrinsics; either way the same operations in the same order
+/// (Rust never contracts `a * b + c` into a fused multiply-add, and FMA is not enabled here),
 /// so the same bits, only in 4-wide registers. `is_x86_feature_detected!` is a load of a
 /// cached word after its first call, and the first runs `cpuid` (an instruction: no syscall,
 /// no allocation). Real-time safe.
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 pub(crate) mod x86 {
     use super::*;
+    // (The module is std-only already; tools/mcu/check-no-std wants the cfg beside each std::.)
     #[cfg(feature = "std")]
     use std::arch::is_x86_feature_detected;
 
@@ -124,16 +126,15 @@ pub(crate) mod x86 {
         is_x86_feature_detected!("avx2")
     }
 
-    /// [`exp_nonpositive_in_place_loop`] for AVX2.
+    /// [`exp_nonpositive_in_place_loop`] for AVX2, written with intrinsics (LLVM's vectoriser
+    /// kept the loop in 2-wide registers): four nodes per register, lane l = partial sum l;
+    /// each lane does exactly the operations of f64 `exp_nonpositive` and
+    /// [`exp_f64_in_range`] (the clamps as compare-and-blend and min, Cody-Waite, Estrin, the
+    /// exponent bits), each `+ - *` separately rounded, so the bits are the scalar loop's
+    /// (`controller/tests/simd_kernels.rs`: every exponent range, NaN and signed zeros).
     ///
     /// # Safety
     /// The CPU must have AVX2 ([`avx2`]).
-    ///
-    /// Written with AVX intrinsics (LLVM's vectoriser kept the loop in 2-wide registers): four
-    /// nodes per register, lane l = partial sum l; each lane does exactly the operations of
-    /// f64 `exp_nonpositive` (the clamps as compare-and-blend and min, Cody-Waite, Estrin,
-    /// the exponent bits), each `+ - *` separately rounded, so the bits are the scalar loop's
-    /// (tested on every exponent range, NaN and signed zeros included).
     #[target_feature(enable = "avx2")]
     pub unsafe fn exp_nonpositive_in_place_avx2<const N: usize>(phi: &mut [f64; N]) -> f64 {
         use super::f64_exp::{FLUSH, LN2_HI, LN2_LO, LN_MIN_POSITIVE, LOG2E, MAGIC};

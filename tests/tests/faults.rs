@@ -343,12 +343,14 @@ fn a_stalled_controller_misses_are_listed_and_attributed() {
     let late = c["late_cycle_events"].as_array().unwrap();
     assert!(c["late_cycles"].as_u64().unwrap() >= late.len() as u64 && !late.is_empty(), "{c}");
     // The answer after the stop: the states that came meanwhile were skipped (or the one it
-    // answered had waited for the whole stop), and its compute was no part of the delay: under
-    // a tenth of the 60 ms stop (a debug-build step takes a few µs, but a CI run on a VM whose
-    // host was taking its CPUs measured 633 µs for that first step after SIGCONT).
+    // answered had waited for the whole stop), and its compute was no part of the delay: a
+    // tenth of the delay it reports at most (skipped states at 1 ms each, or its wait). No
+    // absolute bound on the compute time: a CI run on a VM whose host was taking its CPUs
+    // measured 633 µs for that first step after SIGCONT, against 61 states skipped.
     let stop = late.iter().find(|e| e["states_skipped"].as_u64().unwrap() >= 20 || e["wake_us"].as_f64().unwrap() >= 20_000.0);
     let stop = stop.unwrap_or_else(|| panic!("no late answer covering the 60 ms stop: {late:?}"));
-    assert!(stop["compute_us"].as_f64().unwrap() < 6_000.0, "{stop}");
+    let delay_us = (stop["states_skipped"].as_f64().unwrap() * 1000.0).max(stop["wake_us"].as_f64().unwrap());
+    assert!(stop["compute_us"].as_f64().unwrap() * 10.0 < delay_us, "compute is a part of the delay: {stop}");
     // The plant's misses fall inside the states that late answer skipped or waited for.
     let t = stop["tick"].as_u64().unwrap();
     let first = t - stop["states_skipped"].as_u64().unwrap();
