@@ -8,3 +8,4 @@ pub mod metrics;
 pub mod rt;
 pub mod config;
 pub mod peer;
+pub mod replay;

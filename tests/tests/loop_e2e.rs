@@ -31,6 +31,10 @@ fn lockstep_run_reproduces_sim_bit_for_bit() {
     assert_eq!(r["cycles"], 10001);
     assert_eq!(r["samples"], 10001);
     assert_eq!(r["deadline_misses"], 0);
+    // A lockstep run is no replay's input (it is the sim itself): refused, naming the field.
+    let o = run(Command::new(bin("rbfst")).args(["sim", "--replay"]).arg(&rs));
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("lockstep = true"), "{}", String::from_utf8_lossy(&o.stderr));
     for k in ["latency_us", "compute_us", "jitter_us"] {
         for p in ["p50", "p90", "p99", "p999", "max"] {
             assert!(r[k][p].is_number(), "{k}.{p} missing");
@@ -38,11 +42,13 @@ fn lockstep_run_reproduces_sim_bit_for_bit() {
     }
 }
 
-/// A real-time run without deadline misses equals `rbfst sim --delay-samples 1` to the last
-/// bit. This VM's timer is sometimes late by milliseconds (and its neighbours sometimes take
-/// its CPUs for tens of ms): a run with misses is repeated, up to three runs; the first run
-/// without misses must equal the sim to the bit; if all three have misses, the one with the
-/// fewest is reported and its tracking must still be close.
+/// A real-time run equals `rbfst sim --delay-samples 1` to the last bit when it had no
+/// deadline miss, and `rbfst sim --replay RUN.json` (the sim under the run's own timing: the
+/// states its controller skipped, the answers its plant got too late) to the last bit when it
+/// had some. This VM's neighbours sometimes take its CPUs for milliseconds, so misses happen;
+/// what is not replayable is a run whose stall reached the plant's safe state (10 consecutive
+/// misses): such a run is repeated, up to three runs; if all three were, the one with the
+/// fewest misses must still track close to the sim.
 #[test]
 fn realtime_run_reproduces_sim_with_one_sample_delay() {
     let ss = tmp("rt_sim.json");
@@ -55,18 +61,33 @@ fn realtime_run_reproduces_sim_with_one_sample_delay() {
         let r = json(&rs);
         assert_eq!(r["cycles"], 10001);
         let misses = r["deadline_misses"].as_u64().unwrap();
+        let unanswered: u64 = r["unanswered_ticks"].as_array().unwrap().iter().map(|x| x[1].as_u64().unwrap() - x[0].as_u64().unwrap() + 1).sum();
         if misses == 0 {
+            assert_eq!(unanswered, 0, "no miss, so every answer reached the plant in time: {}", r["unanswered_ticks"]);
             assert_same_tracking(&r, &s, "real-time run (no misses) vs sim --delay-samples 1");
             fewest = None;
             break;
         }
+        // Each miss is the tick after an unanswered state (the last tick's state has no
+        // tick after it).
+        assert!(misses == unanswered || misses + 1 == unanswered, "{misses} misses, {unanswered} unanswered ticks");
         eprintln!("real-time run {attempt} had {misses} deadline misses on this machine (jitter max {} µs)", r["jitter_us"]["max"]);
+        match rbfst_shared::replay::RunSchedule::from_summary(&r) {
+            Ok(_) => {
+                let rp = sim(&["--replay", rs.to_str().unwrap()], &tmp(&format!("rt_replay_{attempt}.json")));
+                assert_same_tracking(&r, &rp, "real-time run with misses vs sim --replay of it");
+                eprintln!("... and sim --replay of it equals it to the bit");
+                fewest = None;
+                break;
+            }
+            Err(e) => eprintln!("... not replayable: {e}"),
+        }
         if fewest.as_ref().is_none_or(|(m, _)| misses < *m) {
             fewest = Some((misses, r));
         }
     }
     if let Some((misses, r)) = fewest {
-        eprintln!("every run had misses; the one with the fewest ({misses}) compared within tolerance");
+        eprintln!("no run was replayable; the one with the fewest misses ({misses}) compared within tolerance");
         for j in 0..6 {
             let (a, b) = (r["joints"]["rmse"][j].as_f64().unwrap(), s["joints"]["rmse"][j].as_f64().unwrap());
             assert!((a - b).abs() <= 0.5 * b + 1e-6, "joint {j} rmse {a} vs sim {b} ({misses} misses)");

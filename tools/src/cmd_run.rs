@@ -163,15 +163,16 @@ fn describe(s: ExitStatus) -> String {
 }
 
 /// A temporary file removed when dropped.
-struct CentresFile(PathBuf);
+struct TempFile(PathBuf);
 
-impl Drop for CentresFile {
+impl Drop for TempFile {
     fn drop(&mut self) {
         let _ = std::fs::remove_file(&self.0);
     }
 }
 
-/// Runs the two processes; returns the plant's summary JSON.
+/// Runs the two processes; returns the plant's summary JSON, with the controller's in it as
+/// `controller_process`.
 pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value> {
     let prefix = a.prefix.clone().unwrap_or_else(|| format!("rbfst_run_{}", std::process::id()));
     let plant_bin = sibling_binary("plant")?;
@@ -199,8 +200,12 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
     }
     // The first controller computes the RBF centres and leaves them here; a restarted one
     // reads them back (the same bits) and starts in milliseconds instead of seconds.
-    let centres = CentresFile(std::env::temp_dir().join(format!("rbfst-run-{}-{}-centres.json", std::process::id(), prefix.replace('/', "_"))));
+    let centres = TempFile(std::env::temp_dir().join(format!("rbfst-run-{}-{}-centres.json", std::process::id(), prefix.replace('/', "_"))));
     cc.arg("--centres-cache").arg(&centres.0);
+    // The controller's own summary, embedded in the run's as `controller_process` (its
+    // skipped states are half of what `rbfst sim --replay` needs).
+    let ctrl_summary = TempFile(std::env::temp_dir().join(format!("rbfst-run-{}-{}-controller.json", std::process::id(), prefix.replace('/', "_"))));
+    cc.arg("--summary").arg(&ctrl_summary.0);
     if a.lockstep {
         pc.arg("--lockstep");
     }
@@ -292,7 +297,19 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
     }
     drop(kids);
     let text = std::fs::read_to_string(summary_path).with_context(|| format!("reading the plant's summary {}", summary_path.display()))?;
-    Ok(serde_json::from_str(&text)?)
+    let mut v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("parsing the plant's summary {}", summary_path.display()))?;
+    // The (last) controller's summary, if it wrote one (a killed controller does not).
+    if let Ok(text) = std::fs::read_to_string(&ctrl_summary.0) {
+        match (serde_json::from_str::<serde_json::Value>(&text), v.as_object_mut()) {
+            (Ok(c), Some(m)) => {
+                m.insert("controller_process".into(), c);
+                std::fs::write(summary_path, serde_json::to_string_pretty(&v)? + "\n").with_context(|| format!("writing {}", summary_path.display()))?;
+            }
+            (Err(e), _) => eprintln!("rbfst run: the controller's summary {} is not JSON ({e}); left out of the run's", ctrl_summary.0.display()),
+            _ => {}
+        }
+    }
+    Ok(v)
 }
 
 pub fn run(mut a: Args, m: Option<&clap::ArgMatches>) -> Result<()> {

@@ -2,6 +2,8 @@
 
 use rbfst_tools::sim::{simulate, SimConfig};
 use anyhow::{bail, Context, Result};
+use rbfst_shared::replay::RunSchedule;
+use rbfst_controller::Trajectory as _;
 use rbfst_shared::scenario::{controller_kind, DesiredTrajectory};
 use std::path::PathBuf;
 
@@ -14,9 +16,17 @@ pub struct Args {
     /// quintic | sine | PATH.csv
     #[arg(long, default_value = "quintic")]
     pub trajectory: String,
-    /// 0: the paper's timing; 1: the two-process loop's one-sample delay.
-    #[arg(long, default_value_t = 0)]
-    pub delay_samples: u32,
+    /// 0: the paper's timing; 1: the two-process loop's one-sample delay [default: 0, or 1
+    /// with --replay].
+    #[arg(long)]
+    pub delay_samples: Option<u32>,
+    /// Replay the timing of a real-time run: RUN.json is its `rbfst run --summary`. The
+    /// controller answers only the states the run's controller answered, and the plant applies
+    /// an answer only where the run's plant got it in time (else holds the previous torque),
+    /// so the result equals the run's to the bit, deadline misses included. Refused, naming
+    /// the field, for a run with anything else in it (safe stop, injection, rejoin, ...).
+    #[arg(long, value_name = "RUN.json")]
+    pub replay: Option<PathBuf>,
     /// Write the JSON report here (`-` for stdout).
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -36,13 +46,39 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<()> {
-    if a.delay_samples > 1 {
-        bail!("--delay-samples {}: must be 0 or 1", a.delay_samples);
+    let delay = a.delay_samples.unwrap_or(if a.replay.is_some() { 1 } else { 0 });
+    if delay > 1 {
+        bail!("--delay-samples {delay}: must be 0 or 1");
+    }
+    if a.replay.is_some() && delay != 1 {
+        bail!("--delay-samples {delay} with --replay: a real-time run has one sample of delay (1)");
     }
     let kind = controller_kind(&a.controller)?;
     let traj = DesiredTrajectory::from_name(&a.trajectory)?;
     let mut cfg = SimConfig::paper(kind, traj);
-    cfg.delay_samples = a.delay_samples;
+    cfg.delay_samples = delay;
+    if let Some(p) = &a.replay {
+        let text = std::fs::read_to_string(p).with_context(|| format!("--replay {}: reading it", p.display()))?;
+        let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("--replay {}: not JSON", p.display()))?;
+        let s = RunSchedule::from_summary(&v).with_context(|| format!("--replay {}", p.display()))?;
+        if s.controller != kind.name() {
+            bail!("--replay {}: the run's controller is '{}', this sim's '{}' (give --controller {})", p.display(), s.controller, kind.name(), s.controller);
+        }
+        if s.period_ns != cfg.period_ns {
+            bail!("--replay {}: the run's period is {} ns, the sim's {} ns", p.display(), s.period_ns, cfg.period_ns);
+        }
+        if s.ticks != cfg.steps() + 1 {
+            bail!("--replay {}: the run has {} ticks, this sim's trajectory {} ({} s): give the run's --trajectory, and a run of its whole duration", p.display(), s.ticks, cfg.steps() + 1, cfg.trajectory.duration());
+        }
+        eprintln!(
+            "rbfst sim: replaying {}: controller from tick {}, {} state(s) skipped, {} answer(s) too late for the plant",
+            p.display(),
+            s.first_tick,
+            s.skipped.count(),
+            s.unanswered.count()
+        );
+        cfg.replay = Some(s);
+    }
     let Some(integrator) = rbfst_plant::Integrator::from_name(&a.integrator) else {
         bail!("--integrator {}: must be rk3 or rk4", a.integrator);
     };

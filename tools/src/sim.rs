@@ -9,6 +9,7 @@
 use rbfst_controller::{ControllerKind, Gains, JointController, JointVec, State, Trajectory, NJ};
 use rbfst_plant::{Plant, PlantConfig};
 use rbfst_shared::metrics::{TrackingMetrics, TrackingReport};
+use rbfst_shared::replay::RunSchedule;
 use rbfst_shared::scenario::{build_controller, tick_time_s, DesiredTrajectory, ScenarioError};
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -28,12 +29,17 @@ pub struct SimConfig {
     pub delay_samples: u32,
     /// Control period, ns.
     pub period_ns: u64,
+    /// Replay a real-time run's timing (one sample of delay, whatever `delay_samples` says):
+    /// the controller answers only the states it answered in the run, and the plant applies
+    /// an answer only if it reached the run's plant in time, else holds the previous torque
+    /// ([`RunSchedule`]).
+    pub replay: Option<RunSchedule>,
 }
 
 impl SimConfig {
     /// The paper's scenario for `kind` on `trajectory`.
     pub fn paper(kind: ControllerKind, trajectory: DesiredTrajectory) -> Self {
-        SimConfig { kind, trajectory, gains: Gains::default(), plant: PlantConfig::default(), delay_samples: 0, period_ns: 1_000_000 }
+        SimConfig { kind, trajectory, gains: Gains::default(), plant: PlantConfig::default(), delay_samples: 0, period_ns: 1_000_000, replay: None }
     }
     /// Number of control steps over the trajectory's duration.
     pub fn steps(&self) -> u64 {
@@ -127,14 +133,43 @@ pub fn simulate_with<C: JointController<f64>>(cfg: &SimConfig, ctrl: &mut C, rec
         let model = rbfst_controller::Model::ur10();
         let mut ws = rbfst_controller::Workspace::new();
         let mut plant = Plant::new(cfg.plant.clone(), cfg.trajectory.start());
-        ctrl.activate(0.0, &State { q: plant.q, qd: plant.qd });
+        // Without a replay: every state answered, in time, from tick 0.
+        let first_tick = cfg.replay.as_ref().map_or(0, |r| r.first_tick);
+        let mut skipped = cfg.replay.as_ref().map(|r| r.skipped.cursor());
+        let mut unanswered = cfg.replay.as_ref().map(|r| r.unanswered.cursor());
+        // The torque acting over the next period with one sample of delay: the last answer
+        // that reached the plant in time (zero before the first), N m.
         let mut pending = JointVec::zeros();
         let mut failures = 0;
         for k in 0..=n {
             let t = tick_time_s(k, cfg.period_ns);
             let state = State { q: plant.q, qd: plant.qd };
+            if k < first_tick || skipped.as_mut().is_some_and(|c| c.contains(k)) {
+                // Replay: the run's controller never answered this state.
+                if k == n {
+                    break;
+                }
+                if plant.step(&pending, t, dt).diverged {
+                    failures += 1;
+                }
+                continue;
+            }
+            if k == first_tick {
+                ctrl.activate(t, &state);
+            }
             let r = cfg.trajectory.sample(t);
             let out = ctrl.step(t, &state, &r);
+            if unanswered.as_mut().is_some_and(|c| c.contains(k)) {
+                // Replay: answered too late for the run's plant, which held `pending` (and
+                // has no metrics sample for this tick).
+                if k == n {
+                    break;
+                }
+                if plant.step(&pending, t, dt).diverged {
+                    failures += 1;
+                }
+                continue;
+            }
             let mut sample = MetricsSample { t, q: state.q, q_des: r.q, tau: out.tau, s: out.report.s, weight_norm: out.report.weight_norm.to_f64() };
             loop {
                 match tx.push(sample) {
@@ -165,7 +200,7 @@ pub fn simulate_with<C: JointController<f64>>(cfg: &SimConfig, ctrl: &mut C, rec
             if k == n {
                 break;
             }
-            let apply = if cfg.delay_samples == 0 { out.tau } else { pending };
+            let apply = if cfg.delay_samples == 0 && cfg.replay.is_none() { out.tau } else { pending };
             pending = out.tau;
             if plant.step(&apply, t, dt).diverged {
                 failures += 1;

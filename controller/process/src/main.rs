@@ -11,6 +11,7 @@ use rbfst_controller_process::{control_loop, CycleRecord, LoopCounters, LoopExit
 use rbfst_shared::config::RunConfig;
 use rbfst_shared::peer::PeerWatch;
 use rbfst_shared::rt::{self, ns_histogram, Percentiles, RtOptions};
+use rbfst_shared::replay::TickRanges;
 use rbfst_shared::scenario::{build_controller, build_controller_from_centres, controller_kind, rbf_centres_cached, DesiredTrajectory, RBF_NODES};
 use rbfst_shared::transport::{ControllerEndpoint, EndpointConfig, ServiceNames, WaitMode, DEFAULT_PREFIX};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -141,6 +142,9 @@ fn run() -> Result<()> {
         const LATE_EVENTS_KEPT: usize = 64;
         let window_ns = period_ns * 4 / 5;
         let (mut late_cycles, mut late_events, mut prev_tick) = (0u64, Vec::<serde_json::Value>::new(), None::<u64>);
+        // The first state answered and every later one not answered: with the plant's
+        // unanswered ticks, `rbfst sim --replay` reproduces the run from these.
+        let (mut first_tick, mut skipped_ticks) = (None::<u64>, TickRanges::new());
         loop {
             let mut got = false;
             while let Ok(r) = cons.pop() {
@@ -174,6 +178,13 @@ fn run() -> Result<()> {
                     Some(p) if r.tick > p + 1 && !r.gap_end && !r.new_plant => r.tick - p - 1,
                     _ => 0,
                 };
+                match prev_tick {
+                    Some(p) if r.tick > p + 1 => {
+                        skipped_ticks.push_range(p + 1, r.tick - 1);
+                    }
+                    None => first_tick = Some(r.tick),
+                    _ => {}
+                }
                 prev_tick = Some(r.tick);
                 if !r.activated && (r.wake_ns + r.compute_ns > window_ns || skipped > 0) {
                     late_cycles += 1;
@@ -256,7 +267,7 @@ fn run() -> Result<()> {
                 std::thread::sleep(Duration::from_millis(20));
             }
         }
-        (Percentiles::from_ns(&compute), Percentiles::from_ns(&wake), n, gaps, late_cycles, late_events)
+        (Percentiles::from_ns(&compute), Percentiles::from_ns(&wake), n, gaps, late_cycles, late_events, first_tick, skipped_ticks)
     })?;
     // The plant's liveness (pidfd): sleeps until the plant exits; SCHED_FIFO above the loop.
     let (watch, watch_thread) = PeerWatch::spawn("ctrl-watch", fifo.map(|p| (p + 1).min(99)))?;
@@ -280,7 +291,7 @@ fn run() -> Result<()> {
     finished.store(true, Ordering::Release);
     watch.stop();
     let _ = watch_thread.join();
-    let (compute, wake, n, gaps, late_cycles, late_events) = stats.join().map_err(|_| anyhow::anyhow!("statistics thread panicked"))?;
+    let (compute, wake, n, gaps, late_cycles, late_events, first_tick, skipped_ticks) = stats.join().map_err(|_| anyhow::anyhow!("statistics thread panicked"))?;
     let summary = serde_json::json!({
         "controller": kind.name(),
         "pid": std::process::id(),
@@ -302,6 +313,8 @@ fn run() -> Result<()> {
         "transport_errors": counters.transport_errors,
         "records_dropped": counters.records_dropped,
         "states_skipped": ep.states_skipped(),
+        "first_tick": first_tick,
+        "skipped_ticks": skipped_ticks,
         "rt": grant,
         "wait": if busy_poll { "busy" } else { "event" },
     });

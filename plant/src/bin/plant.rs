@@ -16,6 +16,7 @@ use rbfst_shared::config::RunConfig;
 use rbfst_shared::metrics::TrackingMetrics;
 use rbfst_shared::peer::PeerWatch;
 use rbfst_shared::rt::{self, ns_histogram, Percentiles, RtOptions};
+use rbfst_shared::replay::TickRanges;
 use rbfst_shared::scenario::DesiredTrajectory;
 use rbfst_shared::transport::{EndpointConfig, PlantEndpoint, ServiceNames, WaitMode, DEFAULT_PREFIX};
 use std::io::Write;
@@ -120,6 +121,9 @@ struct Events {
     /// The first [`MISS_EVENTS_KEPT`] deadline misses: which state went unanswered and how late
     /// the plant itself was on that tick and on the next (machine stalls show there).
     misses: Vec<serde_json::Value>,
+    /// Every published state whose answer did not reach the plant before the next tick
+    /// (`rbfst sim --replay` reproduces the run from these).
+    unanswered: TickRanges,
 }
 
 /// Deadline misses listed one by one in the summary (and on stderr); beyond this, only counted.
@@ -203,7 +207,7 @@ fn run() -> Result<()> {
             }
             None => None,
         };
-        let mut ev = Events { safe_stops: Vec::new(), controller_pids: Vec::new(), answered: 0, misses: Vec::new() };
+        let mut ev = Events { safe_stops: Vec::new(), controller_pids: Vec::new(), answered: 0, misses: Vec::new(), unanswered: TickRanges::new() };
         // Wake-up lateness of the previous tick, ns: a miss at tick k is the answer to tick
         // k - 1's state, published that late.
         let mut prev_lateness_ns = 0u64;
@@ -263,6 +267,12 @@ fn run() -> Result<()> {
                 }
                 if r.left_safe {
                     eprintln!("plant: torques resumed at tick {} (t = {:.3} s): leaving the safe state", r.tick, r.t);
+                }
+                if r.late_answer {
+                    // Its tick's record came just before, unanswered; the answer was applied.
+                    ev.unanswered.remove_last(r.tick);
+                } else if r.published && !r.answered {
+                    ev.unanswered.push(r.tick);
                 }
                 if r.answered {
                     ev.answered += 1;
@@ -364,6 +374,7 @@ fn run() -> Result<()> {
     m.insert("faults".into(), faults);
     m.insert("safe_stop_events".into(), ev.safe_stops.into());
     m.insert("miss_events".into(), ev.misses.into());
+    m.insert("unanswered_ticks".into(), serde_json::to_value(&ev.unanswered)?);
     // The whole distributions ([value_ns, count] per recorded bucket), for percentile plots
     // (`rbfst latency --plot`) beyond the five percentiles above.
     let hist = |h: &hdrhistogram::Histogram<u64>| -> serde_json::Value { h.iter_recorded().map(|v| serde_json::json!([v.value_iterated_to(), v.count_at_value()])).collect::<Vec<_>>().into() };
