@@ -78,14 +78,17 @@ fn controller_killed_plant_goes_safe_restart_is_bumpless_and_motion_completes() 
     assert_eq!(pids[0], killed);
     let new_pid = pids[1].as_u64().unwrap();
 
-    // Bumpless: the new controller's answers, from its first one.
+    // Bumpless: the new controller's answers, from its first one. The hold bound covers its
+    // first 20 ticks; the step bound, answers to adjacent ticks (the first 20 such pairs in its
+    // first 200 ticks): on a loaded VM the controller may skip states (it takes the newest),
+    // and two answers several ms apart differ by the rejoin's motion in between.
     let (h, rows) = read_trace(&trace);
     let answers: Vec<&Vec<String>> = rows.iter().filter(|r| r[h["answered"]] == "1" && r[h["answer_pid"]] == new_pid.to_string()).collect();
     assert!(answers.len() > 1000, "the new controller drives the rest of the run");
+    let tick = |r: &Vec<String>| -> u64 { r[h["tick"]].parse().unwrap() };
+    let t0 = tick(answers[0]);
     let mut worst_hold = 0.0f64;
-    let mut worst_step = 0.0f64;
-    let mut prev: Option<[f64; 6]> = None;
-    for (i, r) in answers.iter().take(20).enumerate() {
+    for (i, r) in answers.iter().take_while(|r| tick(r) < t0 + 20).enumerate() {
         let (q, qd, tau) = (joints(r, &h, "q"), joints(r, &h, "qd"), joints(r, &h, "tau"));
         let (nle, _g) = hold_torques(&q, &qd);
         let d = max_abs_diff(&tau, &nle);
@@ -93,15 +96,19 @@ fn controller_killed_plant_goes_safe_restart_is_bumpless_and_motion_completes() 
             assert!(d < 1e-6, "the first torque after the restart is the hold torque nle(q, qd): off by {d:e} N m\n tau {tau:?}\n nle {nle:?}");
         }
         worst_hold = worst_hold.max(d);
-        if let Some(p) = prev {
-            worst_step = worst_step.max(max_abs_diff(&tau, &p));
-        }
-        prev = Some(tau);
     }
-    eprintln!("restart: detect {detect} period(s); first 20 torques within {worst_hold:.3} N m of the hold torque, steps <= {worst_step:.3} N m");
+    let (mut worst_step, mut pairs) = (0.0f64, 0);
+    for w in answers.windows(2).take_while(|w| tick(w[1]) < t0 + 200) {
+        if tick(w[1]) == tick(w[0]) + 1 && pairs < 20 {
+            worst_step = worst_step.max(max_abs_diff(&joints(w[1], &h, "tau"), &joints(w[0], &h, "tau")));
+            pairs += 1;
+        }
+    }
+    assert!(pairs >= 10, "answers to adjacent ticks in the new controller's first 200 ticks: {pairs}");
+    eprintln!("restart: detect {detect} period(s); torques of the first 20 ticks within {worst_hold:.3} N m of the hold torque, steps over {pairs} adjacent ticks <= {worst_step:.3} N m");
     // The blend is sized for 2 rad/s^2 (controller.rejoin_acc_rad_s2): M0 (up to ~15 kg m^2 at
     // the shoulder) times that, plus the feedback on the plant's model error.
-    assert!(worst_hold <= 40.0, "first 20 torques within 40 N m of the hold torque: {worst_hold}");
+    assert!(worst_hold <= 40.0, "the first 20 ticks' torques within 40 N m of the hold torque: {worst_hold}");
     assert!(worst_step <= 6.0, "no bump: consecutive torques within 6 N m: {worst_step}");
     // The motion completes.
     for j in 0..6 {
@@ -134,8 +141,7 @@ fn plant_killed_controller_freezes_and_resumes_with_a_new_plant() {
     let _ = plant_a.finish();
     let gap = ctrl.wait_line(Duration::from_secs(10), |l| l.contains("no state for")).expect("the controller reports the silence");
     assert!(gap.contains("integrators and weights frozen"), "{gap}");
-    // ||W||_F as printed (shortest round-trip: the exact f64).
-    let w_printed: f64 = gap.split("||W||_F = ").nth(1).and_then(|r| r.split(',').next()).and_then(|x| x.parse().ok()).expect("||W||_F in the gap line");
+    assert!(gap.contains("||W||_F = "), "{gap}");
     std::thread::sleep(Duration::from_millis(500));
     let (bsum, btrace) = (tmp("plantkill_b.json"), tmp("plantkill_b.csv"));
     let mut pb = Command::new(bin("plant"));
@@ -165,7 +171,10 @@ fn plant_killed_controller_freezes_and_resumes_with_a_new_plant() {
     // The new plant's first torque report carries the frozen ||W||_F, bit for bit.
     let (h, rows) = read_trace(&btrace);
     let first = rows.iter().find(|r| r[h["answered"]] == "1").expect("plant B got answers");
-    assert_eq!(w_printed.to_bits(), f(first, &h, "weight_norm").to_bits(), "plant B's first torque report: ||W||_F = the frozen one, bit for bit");
+    assert_eq!(w.to_bits(), f(first, &h, "weight_norm").to_bits(), "plant B's first torque report: ||W||_F = the frozen one, bit for bit");
+    // ... and the controller said so on stderr (shortest round-trip: the exact f64). Not
+    // necessarily its first gap line: a loaded VM may stall plant A for 20 ms before the kill.
+    assert!(ec.contains(&format!("frozen at ||W||_F = {w},")), "the gap line before plant B names ||W||_F = {w}:\n{ec}");
     let s = json(&bsum);
     // The resumed controller answers and tracks (the safe stops plant B may have are this VM's
     // timer without SCHED_FIFO, not the gap's: see safe_stop_events; with the VM's neighbours
