@@ -360,8 +360,15 @@ fn a_stalled_controller_misses_are_listed_and_attributed() {
     let stop = stop.unwrap_or_else(|| panic!("no late answer covering the 60 ms stop: {late:?}"));
     let delay_us = (stop["states_skipped"].as_f64().unwrap() * 1000.0).max(stop["wake_us"].as_f64().unwrap());
     assert!(stop["compute_us"].as_f64().unwrap() * 10.0 < delay_us, "compute is a part of the delay: {stop}");
-    // The plant's misses fall inside the states that late answer skipped or waited for.
+    // The plant's summary has every state that late answer skipped (or, if it skipped none,
+    // the one it waited for) among its unanswered ones: the full list, not the first 64 misses
+    // of `miss_events` (without SCHED_FIFO a loaded VM's timer alone can cost that many).
     let t = stop["tick"].as_u64().unwrap();
     let first = t - stop["states_skipped"].as_u64().unwrap();
-    assert!(ev.iter().any(|e| (first..=t).contains(&e["state_tick"].as_u64().unwrap())), "a listed miss is one of ticks {first}..={t}: {ev:?}");
+    let un = s["unanswered_ticks"].as_array().unwrap();
+    let unanswered = |k: &u64| un.iter().any(|r| r[0].as_u64().unwrap() <= *k && *k <= r[1].as_u64().unwrap());
+    let expect: Vec<u64> = if first < t { (first..t).collect() } else { vec![t] };
+    assert!(expect.iter().all(unanswered), "ticks {expect:?} unanswered in the plant's summary: {un:?}");
+    let total: u64 = un.iter().map(|r| r[1].as_u64().unwrap() - r[0].as_u64().unwrap() + 1).sum();
+    assert!(total == misses || total == misses + 1, "one miss per unanswered state but the last tick's: {total} vs {misses}");
 }
