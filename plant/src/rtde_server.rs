@@ -50,6 +50,7 @@
 //! statistics, the metrics, the trace and the log go to a second thread through wait-free
 //! queues, as in the iceoryx2 plant.
 
+use rbfst_shared::eprintln_line as eprintln;
 use anyhow::{bail, Context, Result};
 use rbfst_controller::{dynamics, JointVec, Mat3, Model, Trajectory, Workspace, NJ, TORQUE_LIMITS_NM};
 use rbfst_plant::{Plant, PlantConfig};

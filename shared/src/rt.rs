@@ -85,7 +85,7 @@ pub fn setup_realtime(who: &str, opts: &RtOptions) -> RtGrant {
         }
     }
     for r in &g.refusals {
-        eprintln!("{r}");
+        crate::eprintln_line!("{r}");
     }
     g
 }

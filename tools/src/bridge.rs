@@ -26,6 +26,7 @@
 //! sees stale state and freezes its integrators. Partial reads are reassembled by the
 //! protocol crate's `FrameReader`; frames of unknown type are skipped and counted.
 
+use rbfst_shared::eprintln_line as eprintln;
 use anyhow::{bail, Context, Result};
 use rbfst_controller::{dynamics, JointVec, Model, Workspace, NJ, TORQUE_LIMITS_NM};
 use rbfst_rtde::{ClientConfig, ControllerVersion, RtdeClient, RtdeError, Value, RTDE_PORT};

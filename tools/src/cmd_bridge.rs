@@ -1,6 +1,7 @@
 //! `rbfst rtde-bridge --robot HOST[:PORT]`: the controller process drives a UR controller over
 //! RTDE (see `bridge.rs` and `ur/README.md`).
 
+use rbfst_shared::eprintln_line as eprintln;
 use crate::bridge::{self, Gravity};
 use anyhow::{Context, Result};
 use rbfst_shared::rt::RtOptions;

@@ -15,6 +15,7 @@
 //! checks the targets of docs/latency.md, writes the JSON (`--json`) and the percentile plot
 //! (`--plot`, SVG + PNG).
 
+use rbfst_shared::eprintln_line as eprintln;
 use crate::cmd_run;
 use crate::latency::{self, ListenerWait, PlotLine, RtChoice};
 use anyhow::{bail, Context, Result};

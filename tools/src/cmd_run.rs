@@ -5,6 +5,7 @@
 //! controller when it dies; `--inject` passes fault injections to the plant; `--config`
 //! passes one TOML file with every parameter to both.
 
+use rbfst_shared::eprintln_line as eprintln;
 use anyhow::{bail, Context, Result};
 use rbfst_shared::metrics::TrackingReport;
 use std::path::{Path, PathBuf};

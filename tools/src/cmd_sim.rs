@@ -1,5 +1,6 @@
 //! `rbfst sim`: the experiment in one process (SPEC §6).
 
+use rbfst_shared::eprintln_line as eprintln;
 use rbfst_tools::sim::{simulate, SimConfig};
 use anyhow::{bail, Context, Result};
 use rbfst_shared::replay::RunSchedule;

@@ -15,6 +15,7 @@
 //! - histograms passed between processes as JSON, percentile curves and the percentile plot
 //!   (HdrHistogram style: x = percentile on a 1/(1-q) log axis), SVG and PNG.
 
+use rbfst_shared::eprintln_line as eprintln;
 use anyhow::{anyhow, bail, Context, Result};
 use hdrhistogram::Histogram;
 use iceoryx2::port::listener::Listener;

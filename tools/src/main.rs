@@ -1,6 +1,7 @@
 //! `rbfst`: run both processes, simulate in one process, reproduce the paper, inspect the
 //! dynamics, benchmark the loop. See SPEC §6 for the contract scripts rely on.
 
+use rbfst_shared::eprintln_line as eprintln;
 use anyhow::{Context, Result};
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use std::path::PathBuf;

@@ -5,6 +5,7 @@
 //! trajectory), a status line each second and the summary at the end. `--config FILE` takes
 //! every parameter from a TOML file (flags override it).
 
+use rbfst_shared::eprintln_line as eprintln;
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use rbfst_controller_process::{control_loop, CycleRecord, LoopCounters, LoopExit, LoopOptions, LoopState, RecordKind};

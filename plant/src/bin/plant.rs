@@ -7,6 +7,7 @@
 //! thread turns the loop's records into statistics, the fault messages, the tracking metrics,
 //! a status line each second, an optional CSV trace and the summary JSON (with its `faults`).
 
+use rbfst_shared::eprintln_line as eprintln;
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use rbfst_controller::{JointVec, Trajectory};
