@@ -498,7 +498,6 @@ fn aba_pass1<T: Real, R: AbaRot<T>, const M: u8>(
     w_p: &mut Vec3<T>,
     qd: T,
 ) {
-    let z = T::zero();
     let w = x.rot_t(w_p) + x.s(qd);
     let v = x.rot_t(&(*v_p + p.rcross(w_p)));
     // c = v x (S qd) with S = (0, axis): (v x axis qd, w x axis qd).
@@ -512,23 +511,35 @@ fn aba_pass1<T: Real, R: AbaRot<T>, const M: u8>(
     // p = v x* h = (w x h_lin, w x h_ang + v x h_lin).
     ws.pa_lin[i] = w.cross(&h_lin);
     ws.pa_ang[i] = w.cross(&h_ang) + v.cross(&h_lin);
-    // I = [[m E, -[mc]x], [[mc]x, I_o]].
-    ws.ia_a[i] = Sym3 {
-        xx: m,
-        yy: m,
-        zz: m,
-        xy: z,
-        xz: z,
-        yz: z,
-    };
-    ws.ia_b[i] = Mat3::new(z, mc[2], -mc[1], -mc[2], z, mc[0], mc[1], -mc[0], z);
-    ws.ia_c[i] = Sym3::from_mat(&j.inertia_origin);
+    // The rigid-body inertia I is not stored here: pass 2 adds it where it needs it
+    // ([`rigid_inertia`]), saving 21 stores per joint.
     *v_p = v;
     *w_p = w;
 }
 
+/// The body's rigid-body inertia about its joint origin, `I = [[m E, -[mc]x], [[mc]x, I_o]]`,
+/// as the blocks `(a, b, c)` of an articulated inertia.
+#[inline(always)]
+fn rigid_inertia<T: Real>(j: &AbaJoint<T>) -> (Sym3<T>, Mat3<T>, Sym3<T>) {
+    let (z, m, mc) = (T::zero(), j.mass, j.mass_com);
+    (
+        Sym3 {
+            xx: m,
+            yy: m,
+            zz: m,
+            xy: z,
+            xz: z,
+            yz: z,
+        },
+        Mat3::new(z, mc[2], -mc[1], -mc[2], z, mc[0], mc[1], -mc[0], z),
+        Sym3::from_mat(&j.inertia_origin),
+    )
+}
+
 /// Pass 2 at joint `i`: `U`, `D`, `u`, and the articulated inertia and bias force added to the
-/// parent's (Table 7.1, second loop).
+/// parent's (Table 7.1, second loop). The workspace's `ia_*[i]` hold `I^A_i` once joint `i + 1`
+/// has passed (the rigid-body inertia plus the child's share); the last body's is its
+/// rigid-body inertia.
 #[inline(always)]
 fn aba_pass2<T: Real, R: AbaRot<T>, const M: u8>(
     x: &R,
@@ -538,7 +549,7 @@ fn aba_pass2<T: Real, R: AbaRot<T>, const M: u8>(
     i: usize,
     tau: T,
 ) {
-    let (a, b, cc) = (ws.ia_a[i], ws.ia_b[i], ws.ia_c[i]);
+    let (a, b, cc) = if i + 1 == NJ { rigid_inertia(&model.joints[i]) } else { (ws.ia_a[i], ws.ia_b[i], ws.ia_c[i]) };
     // U = I^A S, D = S^T U + armature, u = tau - S^T p^A.
     let u_lin = x.mat_s(&b);
     let u_ang = x.sym_s(&cc);
@@ -583,9 +594,13 @@ fn aba_pass2<T: Real, R: AbaRot<T>, const M: u8>(
         xz: cr.xz + l[(0, 2)] + l[(2, 0)] + m2[0],
         yz: cr.yz + l[(1, 2)] + l[(2, 1)] + m2[1],
     };
-    ws.ia_a[i - 1].add(&ar);
-    ws.ia_b[i - 1] += br + k.transpose();
-    ws.ia_c[i - 1].add(&c_new);
+    // I^A of the parent: its rigid-body inertia plus this share (a serial chain: one child).
+    let (mut pa, pb, mut pc) = rigid_inertia(&model.joints[i - 1]);
+    pa.add(&ar);
+    pc.add(&c_new);
+    ws.ia_a[i - 1] = pa;
+    ws.ia_b[i - 1] = pb + (br + k.transpose());
+    ws.ia_c[i - 1] = pc;
     let fl = x.rot(&pl);
     ws.pa_lin[i - 1] += fl;
     ws.pa_ang[i - 1] += x.rot(&pn) + p.cross(&fl);
