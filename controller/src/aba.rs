@@ -422,7 +422,7 @@ pub fn aba<T: Real>(
 /// `(sin q_i, cos q_i)` of every joint, as [`aba_sin_cos`] takes them. Real-time safe.
 #[inline]
 pub fn joint_sin_cos<T: Real>(q: &JointVec<T>) -> [(T, T); NJ] {
-    core::array::from_fn(|i| q[i].sin_cos_())
+    T::sin_cos_joints(&(*q).into())
 }
 
 /// [`aba`] at the configuration whose joint angles have the sines and cosines `sc`

@@ -257,15 +257,8 @@ macro_rules! joint_rot {
     };
 }
 
-/// `(sin, cos)` of `theta0 + q` from `(c0, s0)` and `sin_cos(q)`: the entries of
+/// `(sin, cos)` of `theta0 + q` from `(c0, s0)` and `q`'s `(s, c)`: the entries of
 /// `R_k(theta0) R_k(q)`, formed exactly as the dense product forms them.
-#[inline(always)]
-pub(crate) fn compose<T: Real>(c0: T, s0: T, q: T) -> (T, T) {
-    let (s, c) = q.sin_cos_();
-    compose_sc(c0, s0, s, c)
-}
-
-/// [`compose`] from `q`'s `(sin, cos)`.
 #[inline(always)]
 pub(crate) fn compose_sc<T: Real>(c0: T, s0: T, s: T, c: T) -> (T, T) {
     (s0 * c + c0 * s, c0 * c - s0 * s)
@@ -275,10 +268,12 @@ pub(crate) fn compose_sc<T: Real>(c0: T, s0: T, s: T, c: T) -> (T, T) {
 /// of General ones. Real-time safe.
 #[inline]
 fn joint_rotations<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>) {
+    // All six at once: [`Real::sin_cos_joints`] (libm's bits, four per AVX2 register on x86-64).
+    let sc = T::sin_cos_joints(&(*q).into());
     for i in 0..NJ {
         match model.frames()[i] {
             JointFrame::X { c0, s0 } | JointFrame::Y { c0, s0 } | JointFrame::Z { c0, s0 } => {
-                ws.sc[i] = compose(c0, s0, q[i])
+                ws.sc[i] = compose_sc(c0, s0, sc[i].0, sc[i].1)
             }
             JointFrame::General => {
                 let j = &model.joints[i];

@@ -3,9 +3,10 @@
 //! Cost). The same kernels as libm, without its call and its branches on the argument's size,
 //! so that the six joints' `exp` are straight-line code the compiler interleaves.
 //!
-//! The joint angles keep `libm::sincos` ([`crate::Real::sin_cos_`]): [`sin_cos`] inlined
-//! into the ABA, RNEA and FK saved 3 % of their instructions but made the plant 2 % slower
-//! in wall time (the longer inlined joint loops), so it is not used there.
+//! The joint angles keep libm's bits ([`crate::Real::sin_cos_joints`]: libm's `sincos`, or
+//! its short paths four joints per AVX2 register): [`sin_cos`] inlined into the ABA, RNEA and
+//! FK saved 3 % of their instructions but made the plant 2 % slower in wall time (the longer
+//! inlined joint loops), and is not libm's bits, so it is not used there.
 //!
 //! - [`sin_cos`]: libm's own reduction by pi/2 for medium arguments (`rem_pio2`, its first two
 //!   Cody-Waite steps, always both: `pi/2` in three parts of 33, 33 and 53 bits, every product
@@ -32,26 +33,34 @@
 const TO_INT: f64 = 6_755_399_441_055_744.0;
 const INV_PIO2: f64 = core::f64::consts::FRAC_2_PI; // libm's 0x3FE45F30_6DC9C883
 /// pi/2 = PIO2_1 + PIO2_2 + PIO2_2T (33 + 33 + 53 bits), libm's `rem_pio2` constants.
-const PIO2_1: f64 = 1.57079632673412561417e+00;
+pub(crate) const PIO2_1: f64 = 1.57079632673412561417e+00;
 const PIO2_2: f64 = 6.07710050630396597660e-11;
 const PIO2_2T: f64 = 2.02226624879595063154e-21;
 /// Largest |x| reduced here: 2^20 pi/2 (libm's `rem_pio2` medium range; `n * PIO2_1` and
 /// `n * PIO2_2` exact).
 const MEDIUM: f64 = 1_647_099.344_812_180_4;
 
-const S1: f64 = -1.66666666666666324348e-01;
-const S2: f64 = 8.33333333332248946124e-03;
-const S3: f64 = -1.98412698298579493134e-04;
-const S4: f64 = 2.75573137070700676789e-06;
-const S5: f64 = -2.50507602534068634195e-08;
-const S6: f64 = 1.58969099521155010221e-10;
+/// libm's constants for the AVX2 `sincos` ([`crate::real`]'s `x86::sin_cos_x4`).
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+pub(crate) mod libm_kernels {
+    pub(crate) use super::{C1, C2, C3, C4, C5, C6, PIO2_1, S1, S2, S3, S4, S5, S6};
+    /// libm's `rem_pio2` PIO2_1T: pi/2 - PIO2_1 to 53 bits.
+    pub(crate) const PIO2_1T: f64 = 6.07710050650619224932e-11;
+}
 
-const C1: f64 = 4.16666666666666019037e-02;
-const C2: f64 = -1.38888888888741095749e-03;
-const C3: f64 = 2.48015872894767294178e-05;
-const C4: f64 = -2.75573143513906633035e-07;
-const C5: f64 = 2.08757232129817482790e-09;
-const C6: f64 = -1.13596475577881948265e-11;
+pub(crate) const S1: f64 = -1.66666666666666324348e-01;
+pub(crate) const S2: f64 = 8.33333333332248946124e-03;
+pub(crate) const S3: f64 = -1.98412698298579493134e-04;
+pub(crate) const S4: f64 = 2.75573137070700676789e-06;
+pub(crate) const S5: f64 = -2.50507602534068634195e-08;
+pub(crate) const S6: f64 = 1.58969099521155010221e-10;
+
+pub(crate) const C1: f64 = 4.16666666666666019037e-02;
+pub(crate) const C2: f64 = -1.38888888888741095749e-03;
+pub(crate) const C3: f64 = 2.48015872894767294178e-05;
+pub(crate) const C4: f64 = -2.75573143513906633035e-07;
+pub(crate) const C5: f64 = 2.08757232129817482790e-09;
+pub(crate) const C6: f64 = -1.13596475577881948265e-11;
 
 /// libm's `k_sin(x, y, 1)`: sin(x + y) on |x| <= pi/4, |y| <= ulp(x)/2.
 #[inline(always)]

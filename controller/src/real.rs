@@ -70,6 +70,29 @@ pub trait Real: RealField + Copy + core::fmt::Debug + Default {
     fn exp_nonpositive_in_place<const N: usize>(phi: &mut [Self; N]) -> Self {
         exp_nonpositive_in_place_loop(phi)
     }
+
+    /// `(sin q_i, cos q_i)` of every joint: [`Real::sin_cos_`] of each, to the bit. The f64
+    /// build on x86-64 with `std` runs libm's short paths four joints per AVX2 register when
+    /// the CPU has it (`x86::sin_cos_x4`; a lane off those paths sends its four to libm).
+    /// Real-time safe.
+    #[inline(always)]
+    fn sin_cos_joints(q: &[Self; NJ]) -> [(Self, Self); NJ] {
+        core::array::from_fn(|i| q[i].sin_cos_())
+    }
+}
+
+/// The AVX2 `sincos` of four lanes (`x86::sin_cos_x4`, libm's bits) as [`Real::sin_cos_joints`]
+/// runs it: `None` when this build or CPU has no AVX2 or a lane is off libm's short paths
+/// (then the caller takes libm). For tests and benches. Real-time safe.
+pub fn f64_sin_cos_x4(x: &[f64; 4]) -> Option<([f64; 4], [f64; 4])> {
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    if x86::avx2() {
+        let (mut s, mut c) = ([0.0; 4], [0.0; 4]);
+        // SAFETY: the CPU has AVX2.
+        return unsafe { x86::sin_cos_x4(x, &mut s, &mut c) }.then_some((s, c));
+    }
+    let _ = x;
+    None
 }
 
 /// Which f64 RBF kernels this build runs on this CPU: `"avx2"` (x86-64 with `std`, the CPU
@@ -185,6 +208,108 @@ pub(crate) mod x86 {
         (lanes[0] + lanes[2]) + (lanes[1] + lanes[3])
     }
 
+    /// libm's `sincos` (0.2) of four lanes, to the bit, when every lane is on one of its short
+    /// paths: `|x| < 2^-27 sqrt 2` gives `(x, 1)`; `|x| <= pi/4`, `k_sin(x, 0, 0)` and
+    /// `k_cos(x, 0)`; `|x| <= 9 pi/4`, `rem_pio2`'s one-step reduction `x - n pi/2`
+    /// (`n = ±1..±4` by its thresholds on the high word, `n pi/2` in two parts) then
+    /// `k_sin(y0, y1, 1)`, `k_cos(y0, y1)` and the quadrant. The same operations in the same
+    /// order as libm on each lane, both branches computed and blended. `false` (nothing
+    /// written) if a lane needs another path: libm's medium reduction (the doubles next to
+    /// pi/2, pi, 3 pi/2, 2 pi), a larger argument, NaN or an infinity.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 ([`avx2`]).
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn sin_cos_x4(x: &[f64; 4], sin: &mut [f64; 4], cos: &mut [f64; 4]) -> bool {
+        use crate::fastmath::libm_kernels::{C1, C2, C3, C4, C5, C6, PIO2_1, PIO2_1T, S1, S2, S3, S4, S5, S6};
+        use core::arch::x86_64::*;
+        let v = |c: f64| _mm256_set1_pd(c);
+        let iv = |c: i64| _mm256_set1_epi64x(c);
+        // SAFETY: 4 f64.
+        let xv = unsafe { _mm256_loadu_pd(x.as_ptr()) };
+        let bits = _mm256_castpd_si256(xv);
+        // libm's ix: the high word without the sign.
+        let hi = _mm256_and_si256(_mm256_srli_epi64::<32>(bits), iv(0x7fff_ffff));
+        let le = |c: i64| _mm256_cmpgt_epi64(iv(c + 1), hi); // ix <= c
+        let eq = |c: i64| _mm256_cmpeq_epi64(hi, iv(c));
+        let (tiny, small) = (_mm256_cmpgt_epi64(iv(0x3e46_a09e), hi), le(0x3fe9_21fb));
+        let (r1, r2, r3, r4) = (le(0x4002_d97c), le(0x400f_6a7a), le(0x4015_fdbc), le(0x401c_463b));
+        // rem_pio2's cases for its medium reduction, and what lies beyond 9 pi/4 (NaN, inf).
+        let near_pio2 = _mm256_and_si256(r2, _mm256_cmpeq_epi64(_mm256_and_si256(hi, iv(0xfffff)), iv(0x921fb)));
+        let medium = _mm256_or_si256(_mm256_or_si256(near_pio2, eq(0x4012_d97c)), _mm256_or_si256(eq(0x4019_21fb), _mm256_xor_si256(r4, iv(-1))));
+        if _mm256_testz_si256(_mm256_andnot_si256(small, medium), iv(-1)) == 0 {
+            return false;
+        }
+        // m = |n|: 1 up to 3 pi/4, 2 up to 5 pi/4, 3 up to 7 pi/4, else 4.
+        let pick = |a: __m256d, b: f64, m: __m256i| _mm256_blendv_pd(a, v(b), _mm256_castsi256_pd(m));
+        let mf = pick(pick(pick(v(4.0), 3.0, r3), 2.0, r2), 1.0, r1);
+        let sign = _mm256_and_pd(xv, v(-0.0));
+        // z = x -+ m PIO2_1, y0 = z -+ m PIO2_1T, y1 = (z - y0) -+ m PIO2_1T (x - (-c) is x + c).
+        let c1 = _mm256_or_pd(_mm256_mul_pd(mf, v(PIO2_1)), sign);
+        let c1t = _mm256_or_pd(_mm256_mul_pd(mf, v(PIO2_1T)), sign);
+        let z = _mm256_sub_pd(xv, c1);
+        let y0r = _mm256_sub_pd(z, c1t);
+        let y1r = _mm256_sub_pd(_mm256_sub_pd(z, y0r), c1t);
+        let smallf = _mm256_castsi256_pd(small);
+        let y0 = _mm256_blendv_pd(y0r, xv, smallf);
+        let y1 = _mm256_blendv_pd(y1r, _mm256_setzero_pd(), smallf);
+        // k_sin: z = x^2, w = z^2, r = (S2 + z (S3 + z S4)) + (z w) (S5 + z S6), v = z x.
+        let (mul, add, sub) = (|a, b| _mm256_mul_pd(a, b), |a, b| _mm256_add_pd(a, b), |a, b| _mm256_sub_pd(a, b));
+        let zz = mul(y0, y0);
+        let ww = mul(zz, zz);
+        let r = add(add(v(S2), mul(zz, add(v(S3), mul(zz, v(S4))))), mul(mul(zz, ww), add(v(S5), mul(zz, v(S6)))));
+        let vv = mul(zz, y0);
+        // iy = 0: x + v (S1 + z r); iy = 1: x - ((z (0.5 y - v r) - y) - v S1).
+        let s0 = add(y0, mul(vv, add(v(S1), mul(zz, r))));
+        let s1 = sub(y0, sub(sub(mul(zz, sub(mul(v(0.5), y1), mul(vv, r))), y1), mul(vv, v(S1))));
+        let sk = _mm256_blendv_pd(s1, s0, smallf);
+        // k_cos: r = z (C1 + z (C2 + z C3)) + (w w) (C4 + z (C5 + z C6)), hz = z / 2,
+        // w = 1 - hz, w + (((1 - w) - hz) + (z r - x y)).
+        let rc = add(mul(zz, add(v(C1), mul(zz, add(v(C2), mul(zz, v(C3)))))), mul(mul(ww, ww), add(v(C4), mul(zz, add(v(C5), mul(zz, v(C6)))))));
+        let hz = mul(v(0.5), zz);
+        let wc = sub(v(1.0), hz);
+        let ck = add(wc, add(sub(sub(v(1.0), wc), hz), sub(mul(zz, rc), mul(y0, y1))));
+        // The quadrant n & 3 (n = 0 on the short paths, -m below zero).
+        // The masks are -1 where true: m = 4 + r1 + r2 + r3.
+        let m = _mm256_andnot_si256(small, _mm256_add_epi64(_mm256_add_epi64(_mm256_add_epi64(iv(4), r1), r2), r3));
+        let neg = _mm256_cmpgt_epi64(_mm256_setzero_si256(), bits);
+        let q = _mm256_and_si256(_mm256_blendv_epi8(m, _mm256_sub_epi64(_mm256_setzero_si256(), m), neg), iv(3));
+        let swap = _mm256_castsi256_pd(_mm256_cmpeq_epi64(_mm256_and_si256(q, iv(1)), iv(1)));
+        let sin_neg = _mm256_slli_epi64::<63>(_mm256_srli_epi64::<1>(q));
+        let cos_neg = _mm256_slli_epi64::<63>(_mm256_srli_epi64::<1>(_mm256_add_epi64(q, iv(1))));
+        let sv = _mm256_blendv_pd(sk, ck, swap);
+        let cv = _mm256_blendv_pd(ck, sk, swap);
+        let sv = _mm256_xor_pd(sv, _mm256_castsi256_pd(sin_neg));
+        let cv = _mm256_xor_pd(cv, _mm256_castsi256_pd(cos_neg));
+        // Tiny: (x, 1).
+        let tinyf = _mm256_castsi256_pd(tiny);
+        // SAFETY: 4 f64 each.
+        unsafe {
+            _mm256_storeu_pd(sin.as_mut_ptr(), _mm256_blendv_pd(sv, xv, tinyf));
+            _mm256_storeu_pd(cos.as_mut_ptr(), _mm256_blendv_pd(cv, v(1.0), tinyf));
+        }
+        true
+    }
+
+    /// [`Real::sin_cos_joints`] for AVX2: joints 0-3 in one [`sin_cos_x4`], 4-5 in another
+    /// (lanes repeated); a call that refuses sends its joints to libm.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 ([`avx2`]).
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn sin_cos_joints_avx2(q: &[f64; NJ]) -> [(f64, f64); NJ] {
+        let mut out = [(0.0, 0.0); NJ];
+        for (lo, x) in [(0, [q[0], q[1], q[2], q[3]]), (4, [q[4], q[5], q[4], q[5]])] {
+            let (mut s, mut c) = ([0.0; 4], [0.0; 4]);
+            // SAFETY: the CPU has AVX2 (this function's contract).
+            let ok = unsafe { sin_cos_x4(&x, &mut s, &mut c) };
+            for l in 0..(NJ - lo).min(4) {
+                out[lo + l] = if ok { (s[l], c[l]) } else { libm::sincos(x[l]) };
+            }
+        }
+        out
+    }
+
     /// [`adapt_rows_and_output_loop`] for AVX2.
     ///
     /// # Safety
@@ -261,6 +386,16 @@ impl Real for f64 {
             unsafe { x86::adapt_rows_and_output_avx2(rows, a, phi, c) }
         } else {
             adapt_rows_and_output_loop(rows, a, phi, c)
+        }
+    }
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[inline(always)]
+    fn sin_cos_joints(q: &[f64; NJ]) -> [(f64, f64); NJ] {
+        if x86::avx2() {
+            // SAFETY: the CPU has AVX2.
+            unsafe { x86::sin_cos_joints_avx2(q) }
+        } else {
+            core::array::from_fn(|i| libm::sincos(q[i]))
         }
     }
     #[inline(always)]

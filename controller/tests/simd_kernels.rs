@@ -63,3 +63,73 @@ fn weight_sweep_kernel_equals_the_portable_loop_to_the_bit() {
         assert_eq!(rows.map(|r| r.map(f64::to_bits)), rows_b.map(|r| r.map(f64::to_bits)), "weights, round {round}");
     }
 }
+
+/// Angles for the sincos kernel: every branch of libm's short paths and the edges between
+/// them (each threshold's double and its neighbours), the medium-reduction cases it must
+/// refuse, and random angles over [-9 pi/4, 9 pi/4] and beyond.
+fn angles(seed: u64, n: usize) -> Vec<f64> {
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
+    let mut out = vec![0.0, -0.0, 1e-300, -1e-300, f64::MIN_POSITIVE, 5e-324, 1e-9, -1e-9, 1.0536712127723509e-8, FRAC_PI_4, -FRAC_PI_4, FRAC_PI_2, -FRAC_PI_2, PI, -PI, 1.5 * PI, -1.5 * PI, 2.0 * PI, -2.0 * PI, 2.25 * PI, -2.25 * PI, 2.3 * PI, 10.0, -1e6, f64::NAN, f64::INFINITY, -f64::INFINITY];
+    // Doubles around libm's thresholds on the high word (both signs).
+    for hi in [0x3e46_a09eu64, 0x3fe9_21fb, 0x4002_d97c, 0x400f_6a7a, 0x4015_fdbc, 0x401c_463b, 0x3ff9_21fb, 0x4009_21fb, 0x4012_d97c, 0x4019_21fb] {
+        for d in [-1i64, 0, 1] {
+            for lo in [0u64, 1, 0x8000_0000, 0xffff_ffff] {
+                let b = ((hi as i64 + d) as u64) << 32 | lo;
+                out.push(f64::from_bits(b));
+                out.push(-f64::from_bits(b));
+            }
+        }
+    }
+    let mut x = seed;
+    while out.len() < n {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        let u = (x >> 11) as f64 / (1u64 << 53) as f64;
+        out.push(match x % 5 {
+            0 => (2.0 * u - 1.0) * 0.8, // |x| <= pi/4 mostly
+            4 => (2.0 * u - 1.0) * 9.0,
+            _ => (2.0 * u - 1.0) * 2.25 * PI,
+        });
+    }
+    out
+}
+
+/// The AVX2 sincos gives libm's bits on every lane it accepts, accepts every lane of libm's
+/// short paths (all joint angles within 9 pi/4 but the doubles next to pi/2's multiples), and
+/// `Real::sin_cos_joints` equals libm on every joint whatever path it takes.
+#[test]
+fn sincos_kernel_equals_libm_to_the_bit() {
+    let v = angles(7, 40_000);
+    let (mut accepted, mut refused) = (0, 0);
+    for (i, w) in v.windows(4).enumerate() {
+        let x = [w[0], w[1], w[2], w[3]];
+        let want = x.map(libm::sincos);
+        match rbfst_controller::real::f64_sin_cos_x4(&x) {
+            Some((s, c)) => {
+                accepted += 1;
+                for l in 0..4 {
+                    assert_eq!((s[l].to_bits(), c[l].to_bits()), (want[l].0.to_bits(), want[l].1.to_bits()), "x = {:e} ({:#x}): got ({:e}, {:e}), libm ({:e}, {:e})", x[l], x[l].to_bits(), s[l], c[l], want[l].0, want[l].1);
+                }
+            }
+            None => refused += 1,
+        }
+        let q = [w[0], w[1], w[2], w[3], v[(i + 7) % v.len()], v[(i + 11) % v.len()]];
+        let got = <f64 as Real>::sin_cos_joints(&q);
+        for j in 0..NJ {
+            let l = libm::sincos(q[j]);
+            assert_eq!((got[j].0.to_bits(), got[j].1.to_bits()), (l.0.to_bits(), l.1.to_bits()), "joint {j}: q = {:e}", q[j]);
+        }
+    }
+    println!("sincos x4: {accepted} accepted, {refused} refused");
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        assert!(accepted > refused, "the kernel runs: {accepted} accepted, {refused} refused");
+        // Typical joint angles: all accepted.
+        let q = [0.0, -std::f64::consts::FRAC_PI_2 + 0.1, 0.506, -1.2, 2.0, 1.255];
+        assert!(rbfst_controller::real::f64_sin_cos_x4(&[q[0], q[1], q[2], q[3]]).is_some());
+        assert!(rbfst_controller::real::f64_sin_cos_x4(&[q[4], q[5], q[4], q[5]]).is_some());
+        // A double next to pi/2 takes libm's medium reduction: refused.
+        assert!(rbfst_controller::real::f64_sin_cos_x4(&[0.1, std::f64::consts::FRAC_PI_2, 0.2, 0.3]).is_none());
+    }
+}
