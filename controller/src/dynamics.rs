@@ -268,12 +268,19 @@ pub(crate) fn compose_sc<T: Real>(c0: T, s0: T, s: T, c: T) -> (T, T) {
 /// of General ones. Real-time safe.
 #[inline]
 fn joint_rotations<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>) {
-    // All six at once: [`Real::sin_cos_joints`] (libm's bits, four per AVX2 register on x86-64).
+    // On x86-64 all six at once: [`Real::sin_cos_joints`] (libm's bits, four per AVX2
+    // register). Elsewhere joint by joint, interleaved with the composition: the same bits,
+    // 73 Cortex-M4 cycles per step fewer than forming all six first (tools/mcu/run-qemu).
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
     let sc = T::sin_cos_joints(&(*q).into());
     for i in 0..NJ {
         match model.frames()[i] {
             JointFrame::X { c0, s0 } | JointFrame::Y { c0, s0 } | JointFrame::Z { c0, s0 } => {
-                ws.sc[i] = compose_sc(c0, s0, sc[i].0, sc[i].1)
+                #[cfg(all(feature = "std", target_arch = "x86_64"))]
+                let (s, c) = sc[i];
+                #[cfg(not(all(feature = "std", target_arch = "x86_64")))]
+                let (s, c) = q[i].sin_cos_();
+                ws.sc[i] = compose_sc(c0, s0, s, c)
             }
             JointFrame::General => {
                 let j = &model.joints[i];
