@@ -45,10 +45,12 @@ fn lockstep_run_reproduces_sim_bit_for_bit() {
 /// A real-time run equals `rbfst sim --delay-samples 1` to the last bit when it had no
 /// deadline miss, and `rbfst sim --replay RUN.json` (the sim under the run's own timing: the
 /// states its controller skipped, the answers its plant got too late) to the last bit when it
-/// had some. This VM's neighbours sometimes take its CPUs for milliseconds, so misses happen;
-/// what is not replayable is a run whose stall reached the plant's safe state (10 consecutive
-/// misses): such a run is repeated, up to three runs; if all three were, the one with the
-/// fewest misses must still track close to the sim.
+/// had some. This VM's neighbours sometimes take its CPUs for milliseconds, so misses happen.
+/// The runs use `--miss-limit 1000`: a stall of the VM (CI saw 16 ms) is then held torques,
+/// which the replay reproduces, not the safe state (10 misses by default; the faults tests
+/// cover it), which it does not. A run that is still not replayable (a rejoin after a long
+/// stall) is repeated, up to three runs; if none was, the one with the fewest misses must
+/// still track close to the sim.
 #[test]
 fn realtime_run_reproduces_sim_with_one_sample_delay() {
     let ss = tmp("rt_sim.json");
@@ -56,7 +58,7 @@ fn realtime_run_reproduces_sim_with_one_sample_delay() {
     let mut fewest: Option<(u64, serde_json::Value)> = None;
     for attempt in 0..3 {
         let rs = tmp(&format!("rt_run_{attempt}.json"));
-        let o = run(Command::new(bin("rbfst")).args(["run", "--prefix", &prefix(&format!("realtime{attempt}")), "--summary"]).arg(&rs));
+        let o = run(Command::new(bin("rbfst")).args(["run", "--miss-limit", "1000", "--prefix", &prefix(&format!("realtime{attempt}")), "--summary"]).arg(&rs));
         assert!(o.status.success());
         let r = json(&rs);
         assert_eq!(r["cycles"], 10001);
