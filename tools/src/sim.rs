@@ -144,8 +144,19 @@ pub fn simulate_with<C: JointController<f64>>(cfg: &SimConfig, ctrl: &mut C, rec
         for k in 0..=n {
             let t = tick_time_s(k, cfg.period_ns);
             let state = State { q: plant.q, qd: plant.qd };
-            if k < first_tick || skipped.as_mut().is_some_and(|c| c.contains(k)) {
-                // Replay: the run's controller never answered this state.
+            // Replay: a state the run's controller never answered, or answered too late for
+            // the run's plant (which held `pending` and has no metrics sample for the tick).
+            let answered = if k < first_tick || skipped.as_mut().is_some_and(|c| c.contains(k)) {
+                None
+            } else {
+                if k == first_tick {
+                    ctrl.activate(t, &state);
+                }
+                let r = cfg.trajectory.sample(t);
+                let out = ctrl.step(t, &state, &r);
+                (!unanswered.as_mut().is_some_and(|c| c.contains(k))).then_some((r, out))
+            };
+            let Some((r, out)) = answered else {
                 if k == n {
                     break;
                 }
@@ -153,23 +164,7 @@ pub fn simulate_with<C: JointController<f64>>(cfg: &SimConfig, ctrl: &mut C, rec
                     failures += 1;
                 }
                 continue;
-            }
-            if k == first_tick {
-                ctrl.activate(t, &state);
-            }
-            let r = cfg.trajectory.sample(t);
-            let out = ctrl.step(t, &state, &r);
-            if unanswered.as_mut().is_some_and(|c| c.contains(k)) {
-                // Replay: answered too late for the run's plant, which held `pending` (and
-                // has no metrics sample for this tick).
-                if k == n {
-                    break;
-                }
-                if plant.step(&pending, t, dt).diverged {
-                    failures += 1;
-                }
-                continue;
-            }
+            };
             let mut sample = MetricsSample { t, q: state.q, q_des: r.q, tau: out.tau, s: out.report.s, weight_norm: out.report.weight_norm.to_f64() };
             loop {
                 match tx.push(sample) {
