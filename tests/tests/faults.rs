@@ -144,8 +144,12 @@ fn plant_killed_controller_freezes_and_resumes_with_a_new_plant() {
     assert!(gap.contains("||W||_F = "), "{gap}");
     std::thread::sleep(Duration::from_millis(500));
     let (bsum, btrace) = (tmp("plantkill_b.json"), tmp("plantkill_b.csv"));
+    // Plant B in lockstep: it waits for the answer to each state, so the answer to the
+    // controller's first state after the gap is applied and in the trace however loaded the VM
+    // is (a real-time plant B drops a late first answer from its trace: a CI run then compared
+    // the frozen ||W||_F with the second step's). The controller does not know the difference.
     let mut pb = Command::new(bin("plant"));
-    pb.args(["--prefix", &p, "--no-rt", "--no-pin", "--quiet", "--duration", "2", "--summary"]).arg(&bsum).arg("--trace").arg(&btrace);
+    pb.args(["--prefix", &p, "--no-rt", "--no-pin", "--quiet", "--lockstep", "--duration", "2", "--summary"]).arg(&bsum).arg("--trace").arg(&btrace);
     let plant_b = Logged::spawn(&mut pb);
     let pid_b = plant_b.child.id();
     let (sb, eb) = plant_b.finish();
@@ -168,19 +172,21 @@ fn plant_killed_controller_freezes_and_resumes_with_a_new_plant() {
     assert_eq!(g["v_frozen"], g["v_resumed"], "v unchanged across the gap");
     assert!(g["v_frozen"].as_array().unwrap().iter().any(|x| x.as_f64().unwrap() != 0.0));
     assert_eq!(c["plant_restarts"], 1);
-    // The new plant's first torque report carries the frozen ||W||_F, bit for bit.
+    // The answer to the controller's first state from plant B carries the frozen ||W||_F, bit
+    // for bit (that step does not integrate: plant B's clock starts again at 0).
     let (h, rows) = read_trace(&btrace);
-    let first = rows.iter().find(|r| r[h["answered"]] == "1").expect("plant B got answers");
-    assert_eq!(w.to_bits(), f(first, &h, "weight_norm").to_bits(), "plant B's first torque report: ||W||_F = the frozen one, bit for bit");
+    let resume = g["resume_tick"].as_u64().unwrap().to_string();
+    let first = rows.iter().find(|r| r[h["tick"]] == resume).unwrap_or_else(|| panic!("plant B's trace has the resume tick {resume}"));
+    assert_eq!(first[h["answered"]], "1", "plant B (lockstep) applied the answer to tick {resume}");
+    assert_eq!(w.to_bits(), f(first, &h, "weight_norm").to_bits(), "plant B's torque report for the resume tick: ||W||_F = the frozen one, bit for bit");
     // ... and the controller said so on stderr (shortest round-trip: the exact f64). Not
     // necessarily its first gap line: a loaded VM may stall plant A for 20 ms before the kill.
     assert!(ec.contains(&format!("frozen at ||W||_F = {w},")), "the gap line before plant B names ||W||_F = {w}:\n{ec}");
     let s = json(&bsum);
-    // The resumed controller answers and tracks (the safe stops plant B may have are this VM's
-    // timer without SCHED_FIFO, not the gap's: see safe_stop_events; with the VM's neighbours
-    // busy a CI run saw 1651 of 2000 answered, so the bar is most, not nearly all: a controller
-    // that did not resume answers none).
-    assert!(s["answered"].as_u64().unwrap() >= 1000, "plant B answered: {}", s["answered"]);
+    // The resumed controller answers every state (lockstep: no deadline to miss) and tracks.
+    let published = rows.iter().filter(|r| r[h["published"]] == "1").count() as u64;
+    assert!(published >= 2000, "plant B published {published} states");
+    assert_eq!(s["answered"].as_u64().unwrap(), published, "plant B: every published state answered");
     assert!(s["joints"]["rmse"].as_array().unwrap().iter().all(|x| x.as_f64().unwrap() < 1e-3));
     let _ = pid_a;
 }
