@@ -336,20 +336,22 @@ fn mul_rot<T: Real>(model: &Model<T>, ws: &Workspace<T>, i: usize, r: &Mat3<T>) 
 }
 
 /// tool0's origin in the world frame, m, without filling the workspace's placements (what
-/// the tracking metrics need). Equal to [`tool0_pose`]'s position. Real-time safe.
+/// the tracking metrics need, twice per step). Evaluated from the tool inwards, Horner-like:
+/// `p = t_1 + R_1 (t_2 + R_2 (... (t_6 + R_6 t_tool)))`, a joint rotation applied to a
+/// vector (4 multiplications for an X/Y/Z joint) instead of composed into the world
+/// rotation (12, plus a dense product with each translation). Equal to [`tool0_pose`]'s
+/// position to rounding (the operations differ: a few 1e-16 m; tested). Real-time safe.
 pub fn tool0_position<T: Real>(
     model: &Model<T>,
     ws: &mut Workspace<T>,
     q: &JointVec<T>,
 ) -> Vec3<T> {
     joint_rotations(model, ws, q);
-    let mut r_world = Mat3::identity();
-    let mut p_world = Vec3::zeros();
-    for i in 0..NJ {
-        p_world += r_world * model.joints[i].placement_translation;
-        r_world = mul_rot(model, ws, i, &r_world);
+    let mut p = model.tool0_translation;
+    for i in (0..NJ).rev() {
+        p = model.joints[i].placement_translation + joint_rot!(model, ws, i, |x| x.rot(&p));
     }
-    p_world + r_world * model.tool0_translation
+    p
 }
 
 /// Joint placements at configuration `q`, relative and in the world: fills `ws.rot`,

@@ -128,7 +128,10 @@ fn specialised_joints_equal_the_dense_path() {
         for i in 0..NJ {
             worst = worst.max((ws.world_pos[i] - wd.world_pos[i]).abs().max()).max((ws.world_rot[i] - wd.world_rot[i]).abs().max());
         }
-        assert_eq!(dynamics::tool0_position(&model, &mut ws, &q), pa);
+        // Inwards (Horner-like) against the outward composition: rounding only.
+        let pi = dynamics::tool0_position(&model, &mut ws, &q);
+        assert!((pi - pa).abs().max() <= 1e-15, "tool0_position {pi:?} vs tool0_pose {pa:?}");
+        worst = worst.max((pi - pb).abs().max());
     }
     assert!(worst < 1e-14, "specialised vs dense: {worst:e}");
 }
