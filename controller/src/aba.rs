@@ -449,6 +449,9 @@ pub fn aba_sin_cos<T: Real>(
             }
         }
     }
+    if has_ur10_joint_kinds(model) {
+        return aba_ur10_kinds(model, ws, qd, tau);
+    }
     // Pass 1, outwards.
     let mut v_p = Vec3::zeros();
     let mut w_p = Vec3::zeros();
@@ -466,7 +469,7 @@ pub fn aba_sin_cos<T: Real>(
     }
     // Pass 2, inwards.
     for i in (0..NJ).rev() {
-        aba_rot!(model, ws, i, |x, p| aba_pass2(&x, &p, model, ws, i, tau[i]));
+        aba_rot!(model, ws, i, |x, p| aba_pass2::<T, _, _, 3>(&x, &p, model, ws, i, tau[i]));
     }
     // Pass 3, outwards: accelerations.
     let mut a_p = -model.gravity;
@@ -482,6 +485,74 @@ pub fn aba_sin_cos<T: Real>(
             &mut alpha_p
         ));
     }
+    qdd
+}
+
+/// The UR10's joint kinds: axis index (`e_x`, `e_y`, `e_z` of the joint frame: 0, 1, 2) and
+/// translation sparsity ([`AbaJoint::trans_mask`]), joint by joint.
+const UR10_AXES: [usize; NJ] = [2, 1, 1, 1, 2, 1];
+const UR10_TRANS_MASKS: [u8; NJ] = [0b100, 0b010, 0b110, 0b100, 0b010, 0b100];
+
+/// Whether every joint of `model` is of the UR10's kind at its place (checked on each call:
+/// twelve comparisons instead of eighteen dispatches on the joint kinds).
+#[inline(always)]
+fn has_ur10_joint_kinds<T: Real>(model: &AbaModel<T>) -> bool {
+    (0..NJ).all(|i| {
+        let j = &model.joints[i];
+        let k = match j.frame {
+            JointFrame::X { .. } => 0,
+            JointFrame::Y { .. } => 1,
+            JointFrame::Z { .. } => 2,
+            JointFrame::General => 3,
+        };
+        k == UR10_AXES[i] && j.trans_mask == UR10_TRANS_MASKS[i]
+    })
+}
+
+/// Passes 1-3 of [`aba_sin_cos`] for a model with the UR10's joint kinds
+/// ([`has_ur10_joint_kinds`]), unrolled with each joint's kind known at compile time: the
+/// same functions with the same arguments as the loops' (so the same bits), without the
+/// per-joint dispatch. `ws.sc` must hold the joint rotations.
+#[inline(always)]
+fn aba_ur10_kinds<T: Real>(model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, qd: &JointVec<T>, tau: &JointVec<T>) -> JointVec<T> {
+    #[inline(always)]
+    fn p1<T: Real, const K: usize, const M: u8>(model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, i: usize, v_p: &mut Vec3<T>, w_p: &mut Vec3<T>, qd: T) {
+        debug_assert!(UR10_AXES[i] == K && UR10_TRANS_MASKS[i] == M);
+        let (x, p) = (AxisRot::<T, K>::new(ws.sc[i]), Trans::<T, M>(model.joints[i].trans));
+        aba_pass1(&x, &p, &model.joints[i], ws, i, v_p, w_p, qd)
+    }
+    #[inline(always)]
+    fn p2<T: Real, const K: usize, const M: u8, const PARENT_K: usize>(model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, i: usize, tau: T) {
+        let (x, p) = (AxisRot::<T, K>::new(ws.sc[i]), Trans::<T, M>(model.joints[i].trans));
+        aba_pass2::<T, _, M, PARENT_K>(&x, &p, model, ws, i, tau)
+    }
+    #[inline(always)]
+    fn p3<T: Real, const K: usize, const M: u8>(model: &AbaModel<T>, ws: &AbaWorkspace<T>, i: usize, a_p: &mut Vec3<T>, alpha_p: &mut Vec3<T>) -> T {
+        let (x, p) = (AxisRot::<T, K>::new(ws.sc[i]), Trans::<T, M>(model.joints[i].trans));
+        aba_pass3(&x, &p, ws, i, a_p, alpha_p)
+    }
+    let (mut v_p, mut w_p) = (Vec3::zeros(), Vec3::zeros());
+    p1::<T, 2, 0b100>(model, ws, 0, &mut v_p, &mut w_p, qd[0]);
+    p1::<T, 1, 0b010>(model, ws, 1, &mut v_p, &mut w_p, qd[1]);
+    p1::<T, 1, 0b110>(model, ws, 2, &mut v_p, &mut w_p, qd[2]);
+    p1::<T, 1, 0b100>(model, ws, 3, &mut v_p, &mut w_p, qd[3]);
+    p1::<T, 2, 0b010>(model, ws, 4, &mut v_p, &mut w_p, qd[4]);
+    p1::<T, 1, 0b100>(model, ws, 5, &mut v_p, &mut w_p, qd[5]);
+    // (PARENT_K 3: the parent's whole articulated inertia; joint 1's parent is the root.)
+    p2::<T, 1, 0b100, 3>(model, ws, 5, tau[5]);
+    p2::<T, 2, 0b010, 3>(model, ws, 4, tau[4]);
+    p2::<T, 1, 0b100, 3>(model, ws, 3, tau[3]);
+    p2::<T, 1, 0b110, 3>(model, ws, 2, tau[2]);
+    p2::<T, 1, 0b010, { UR10_AXES[0] }>(model, ws, 1, tau[1]);
+    p2::<T, 2, 0b100, 3>(model, ws, 0, tau[0]);
+    let (mut a_p, mut alpha_p) = (-model.gravity, Vec3::zeros());
+    let mut qdd = JointVec::zeros();
+    qdd[0] = p3::<T, 2, 0b100>(model, ws, 0, &mut a_p, &mut alpha_p);
+    qdd[1] = p3::<T, 1, 0b010>(model, ws, 1, &mut a_p, &mut alpha_p);
+    qdd[2] = p3::<T, 1, 0b110>(model, ws, 2, &mut a_p, &mut alpha_p);
+    qdd[3] = p3::<T, 1, 0b100>(model, ws, 3, &mut a_p, &mut alpha_p);
+    qdd[4] = p3::<T, 2, 0b010>(model, ws, 4, &mut a_p, &mut alpha_p);
+    qdd[5] = p3::<T, 1, 0b100>(model, ws, 5, &mut a_p, &mut alpha_p);
     qdd
 }
 
@@ -541,7 +612,7 @@ fn rigid_inertia<T: Real>(j: &AbaJoint<T>) -> (Sym3<T>, Mat3<T>, Sym3<T>) {
 /// has passed (the rigid-body inertia plus the child's share); the last body's is its
 /// rigid-body inertia.
 #[inline(always)]
-fn aba_pass2<T: Real, R: AbaRot<T>, const M: u8>(
+fn aba_pass2<T: Real, R: AbaRot<T>, const M: u8, const PARENT_K: usize>(
     x: &R,
     p: &Trans<T, M>,
     model: &AbaModel<T>,
@@ -596,12 +667,27 @@ fn aba_pass2<T: Real, R: AbaRot<T>, const M: u8>(
     };
     // I^A of the parent: its rigid-body inertia plus this share (a serial chain: one child).
     let (mut pa, pb, mut pc) = rigid_inertia(&model.joints[i - 1]);
+    let fl = x.rot(&pl);
+    if PARENT_K < 3 {
+        // The parent is the root, its axis e_PARENT_K: its pass 2 reads only column PARENT_K
+        // of the blocks b and c and component PARENT_K of the angular bias force, and pass 3
+        // none of them (`U`, `D`, `u` carry it). Only those entries are formed and stored,
+        // each by the same operations as below (so the same bits); the compiler drops the
+        // rest (the block a, two thirds of b and c, the linear bias force).
+        debug_assert!(i == 1);
+        let kp = PARENT_K;
+        ws.ia_b[0].set_column(kp, &(pb + (br + k.transpose())).column(kp));
+        for r in 0..3 {
+            ws.ia_c[0].set(r, kp, pc.at(r, kp) + c_new.at(r, kp));
+        }
+        ws.pa_ang[0][kp] += (x.rot(&pn) + p.cross(&fl))[kp];
+        return;
+    }
     pa.add(&ar);
     pc.add(&c_new);
     ws.ia_a[i - 1] = pa;
     ws.ia_b[i - 1] = pb + (br + k.transpose());
     ws.ia_c[i - 1] = pc;
-    let fl = x.rot(&pl);
     ws.pa_lin[i - 1] += fl;
     ws.pa_ang[i - 1] += x.rot(&pn) + p.cross(&fl);
 }

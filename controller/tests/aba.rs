@@ -124,7 +124,10 @@ fn aba_non_finite_input_gives_non_finite_output() {
 }
 
 /// The cross products with the joint translations leave out the zero components (the UR10's
-/// translations have one or two); the result equals the dense formula's to the bit.
+/// translations have one or two); the result equals the dense formula's to the bit. The
+/// sparse UR10 model also takes the unrolled path for the UR10's joint kinds (with the
+/// root's trimmed articulated inertia), the dense one (`trans_mask` 0b111) the joint loop:
+/// so this also shows the unrolled path equal to the loop to the bit.
 #[test]
 fn aba_sparse_translations_equal_dense_to_the_bit() {
     for model in [Model::<f64>::ur10(), Model::ur10().with_dense_frames()] {
