@@ -19,7 +19,7 @@
 //! Real-time safe: no allocation, no locks, no syscalls, no panics, constant work whatever
 //! the input (non-finite inputs give non-finite outputs).
 
-use crate::dynamics::{axis_angle_sc, compose_sc, with_rot, AxisRot, DenseRot, JointRot};
+use crate::dynamics::{axis_angle_sc, axis_index, compose_sc, with_rot, AxisRot, DenseRot, JointRot, UR10_AXES};
 use crate::model::JointFrame;
 use crate::{JointVec, Mat3, Model, Real, Vec3, NJ};
 
@@ -488,9 +488,8 @@ pub fn aba_sin_cos<T: Real>(
     qdd
 }
 
-/// The UR10's joint kinds: axis index (`e_x`, `e_y`, `e_z` of the joint frame: 0, 1, 2) and
-/// translation sparsity ([`AbaJoint::trans_mask`]), joint by joint.
-const UR10_AXES: [usize; NJ] = [2, 1, 1, 1, 2, 1];
+/// The UR10's joint kinds: axis index ([`crate::dynamics::UR10_AXES`]) and translation
+/// sparsity ([`AbaJoint::trans_mask`]), joint by joint.
 const UR10_TRANS_MASKS: [u8; NJ] = [0b100, 0b010, 0b110, 0b100, 0b010, 0b100];
 
 /// Whether every joint of `model` is of the UR10's kind at its place (checked on each call:
@@ -499,13 +498,7 @@ const UR10_TRANS_MASKS: [u8; NJ] = [0b100, 0b010, 0b110, 0b100, 0b010, 0b100];
 fn has_ur10_joint_kinds<T: Real>(model: &AbaModel<T>) -> bool {
     (0..NJ).all(|i| {
         let j = &model.joints[i];
-        let k = match j.frame {
-            JointFrame::X { .. } => 0,
-            JointFrame::Y { .. } => 1,
-            JointFrame::Z { .. } => 2,
-            JointFrame::General => 3,
-        };
-        k == UR10_AXES[i] && j.trans_mask == UR10_TRANS_MASKS[i]
+        axis_index(&j.frame) == UR10_AXES[i] && j.trans_mask == UR10_TRANS_MASKS[i]
     })
 }
 

@@ -431,12 +431,21 @@ fn rnea_from_kinematics<T: Real>(
 ) -> JointVec<T> {
     let z = Vec3::zeros();
     // Gravity as a fictitious base acceleration -g (Featherstone / Pinocchio).
-    let mut p = Motion {
+    let p = Motion {
         v: z,
         w: z,
         a: if with_gravity { -model.gravity } else { z },
         alpha: z,
     };
+    if has_ur10_axes(model) {
+        return rnea_ur10_axes(model, ws, p, qd, qdd);
+    }
+    rnea_loop(model, ws, p, qd, qdd)
+}
+
+/// The RNEA's two passes as joint loops, each joint dispatched on its kind.
+#[inline(always)]
+fn rnea_loop<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, mut p: Motion<T>, qd: &JointVec<T>, qdd: &JointVec<T>) -> JointVec<T> {
     for i in 0..NJ {
         let j = &model.joints[i];
         let (m, f, n) = joint_rot!(model, ws, i, |x| rnea_forward_joint(
@@ -448,18 +457,84 @@ fn rnea_from_kinematics<T: Real>(
     }
     let mut tau = JointVec::zeros();
     for i in (0..NJ).rev() {
-        let j = &model.joints[i];
-        let (f, n) = (ws.f[i], ws.n[i]);
-        joint_rot!(model, ws, i, |x| {
-            tau[i] = x.s_dot(&n) + j.armature * qdd[i];
-            if i > 0 {
-                let fp = x.rot(&f);
-                let np = x.rot(&n) + j.placement_translation.cross(&fp);
-                ws.f[i - 1] += fp;
-                ws.n[i - 1] += np;
-            }
-        });
+        tau[i] = joint_rot!(model, ws, i, |x| rnea_backward_joint::<T, _, 3>(&x, model, ws, i, qdd[i]));
     }
+    tau
+}
+
+/// The backward pass of the RNEA at joint `i`: its torque `S^T n_i + a_i qdd_i`, and its
+/// force moved into the parent's frame and added to the parent's. `PARENT_K < 3`: the
+/// parent is the root, of axis `e_PARENT_K`, whose torque reads only that component of its
+/// moment; only it is formed (by the same operations: the same bits).
+#[inline(always)]
+fn rnea_backward_joint<T: Real, R: JointRot<T>, const PARENT_K: usize>(x: &R, model: &Model<T>, ws: &mut Workspace<T>, i: usize, qdd: T) -> T {
+    let j = &model.joints[i];
+    let (f, n) = (ws.f[i], ws.n[i]);
+    if i > 0 {
+        let fp = x.rot(&f);
+        let np = x.rot(&n) + j.placement_translation.cross(&fp);
+        if PARENT_K < 3 {
+            debug_assert!(i == 1);
+            ws.n[0][PARENT_K] += np[PARENT_K];
+        } else {
+            ws.f[i - 1] += fp;
+            ws.n[i - 1] += np;
+        }
+    }
+    x.s_dot(&n) + j.armature * qdd
+}
+
+/// The UR10's joint axes (`e_x`, `e_y`, `e_z` of each joint frame: 0, 1, 2).
+pub(crate) const UR10_AXES: [usize; NJ] = [2, 1, 1, 1, 2, 1];
+
+/// Whether every joint of `model` is an X/Y/Z joint with the UR10's axis at its place.
+#[inline(always)]
+fn has_ur10_axes<T: Real>(model: &Model<T>) -> bool {
+    (0..NJ).all(|i| axis_index(&model.frames()[i]) == UR10_AXES[i])
+}
+
+/// 0, 1, 2 for an X, Y, Z joint, 3 for a General one.
+#[inline(always)]
+pub(crate) fn axis_index<T: Real>(f: &JointFrame<T>) -> usize {
+    match f {
+        JointFrame::X { .. } => 0,
+        JointFrame::Y { .. } => 1,
+        JointFrame::Z { .. } => 2,
+        JointFrame::General => 3,
+    }
+}
+
+/// [`rnea_from_kinematics`] for a model with the UR10's axes ([`has_ur10_axes`]), unrolled
+/// with each joint's axis known at compile time: the same functions with the same
+/// arguments as the loops' (the same bits), without the per-joint dispatch, and the root's
+/// moment formed only along its axis.
+#[inline(always)]
+fn rnea_ur10_axes<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, mut p: Motion<T>, qd: &JointVec<T>, qdd: &JointVec<T>) -> JointVec<T> {
+    #[inline(always)]
+    fn fwd<T: Real, const K: usize>(model: &Model<T>, ws: &mut Workspace<T>, i: usize, p: &mut Motion<T>, qd: T, qdd: T) {
+        debug_assert!(UR10_AXES[i] == K);
+        let (m, f, n) = rnea_forward_joint(&AxisRot::<T, K>::new(ws.sc[i]), &model.joints[i], p, qd, qdd);
+        ws.f[i] = f;
+        ws.n[i] = n;
+        *p = m;
+    }
+    #[inline(always)]
+    fn bwd<T: Real, const K: usize, const PARENT_K: usize>(model: &Model<T>, ws: &mut Workspace<T>, i: usize, qdd: T) -> T {
+        rnea_backward_joint::<T, _, PARENT_K>(&AxisRot::<T, K>::new(ws.sc[i]), model, ws, i, qdd)
+    }
+    fwd::<T, 2>(model, ws, 0, &mut p, qd[0], qdd[0]);
+    fwd::<T, 1>(model, ws, 1, &mut p, qd[1], qdd[1]);
+    fwd::<T, 1>(model, ws, 2, &mut p, qd[2], qdd[2]);
+    fwd::<T, 1>(model, ws, 3, &mut p, qd[3], qdd[3]);
+    fwd::<T, 2>(model, ws, 4, &mut p, qd[4], qdd[4]);
+    fwd::<T, 1>(model, ws, 5, &mut p, qd[5], qdd[5]);
+    let mut tau = JointVec::zeros();
+    tau[5] = bwd::<T, 1, 3>(model, ws, 5, qdd[5]);
+    tau[4] = bwd::<T, 2, 3>(model, ws, 4, qdd[4]);
+    tau[3] = bwd::<T, 1, 3>(model, ws, 3, qdd[3]);
+    tau[2] = bwd::<T, 1, 3>(model, ws, 2, qdd[2]);
+    tau[1] = bwd::<T, 1, { UR10_AXES[0] }>(model, ws, 1, qdd[1]);
+    tau[0] = bwd::<T, 2, 3>(model, ws, 0, qdd[0]);
     tau
 }
 
@@ -613,4 +688,35 @@ pub fn total_energy<T: Real>(
         pe -= j.mass * model.gravity.dot(&com_world);
     }
     ke + pe
+}
+
+#[cfg(test)]
+mod unrolled_tests {
+    use super::*;
+
+    /// The RNEA unrolled for the UR10's axes equals the joint loop to the bit (f64 and f32),
+    /// with and without gravity, over states across the joint range.
+    #[test]
+    fn rnea_unrolled_equals_the_loop_to_the_bit() {
+        fn check<T: Real + core::fmt::Debug>() {
+            let model = Model::<T>::ur10();
+            assert!(has_ur10_axes(&model));
+            let (mut wa, mut wb) = (Workspace::new(), Workspace::new());
+            for k in 0..500 {
+                let x = k as f64 * 0.37;
+                let q = JointVec::from_fn(|i, _| T::c((x + i as f64).sin() * 6.0));
+                let qd = JointVec::from_fn(|i, _| T::c((x * 1.3 + i as f64).cos() * 3.0));
+                let qdd = JointVec::from_fn(|i, _| T::c((x * 0.7 - i as f64).sin() * 50.0));
+                let z = Vec3::zeros();
+                let p = Motion { v: z, w: z, a: if k % 2 == 0 { -model.gravity } else { z }, alpha: z };
+                joint_rotations(&model, &mut wa, &q);
+                joint_rotations(&model, &mut wb, &q);
+                let a = rnea_ur10_axes(&model, &mut wa, p, &qd, &qdd);
+                let b = rnea_loop(&model, &mut wb, p, &qd, &qdd);
+                assert!(a.iter().zip(b.iter()).all(|(a, b)| a.to_f64().to_bits() == b.to_f64().to_bits()), "state {k}: {a:?} vs {b:?}");
+            }
+        }
+        check::<f64>();
+        check::<f32>();
+    }
 }
