@@ -436,6 +436,19 @@ pub fn aba_sin_cos<T: Real>(
     qd: &JointVec<T>,
     tau: &JointVec<T>,
 ) -> JointVec<T> {
+    T::aba_kernel(model, ws, sc, qd, tau)
+}
+
+/// The body of [`aba_sin_cos`], inlined into each build of it ([`Real::aba_kernel`]: the f64
+/// build on x86-64 compiles it for AVX2 too). Real-time safe.
+#[inline(always)]
+pub fn aba_sin_cos_body<T: Real>(
+    model: &AbaModel<T>,
+    ws: &mut AbaWorkspace<T>,
+    sc: &[(T, T); NJ],
+    qd: &JointVec<T>,
+    tau: &JointVec<T>,
+) -> JointVec<T> {
     for i in 0..NJ {
         let j = &model.joints[i];
         let (s, c) = sc[i];

@@ -266,7 +266,7 @@ pub(crate) fn compose_sc<T: Real>(c0: T, s0: T, s: T, c: T) -> (T, T) {
 
 /// What RNEA and CRBA need of the joint rotations at `q`: `ws.sc` of X/Y/Z joints, `ws.rot`
 /// of General ones. Real-time safe.
-#[inline]
+#[inline(always)]
 fn joint_rotations<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>) {
     // On x86-64 all six at once: [`Real::sin_cos_joints`] (libm's bits, four per AVX2
     // register). Elsewhere joint by joint, interleaved with the composition: the same bits,
@@ -346,6 +346,13 @@ pub fn tool0_position<T: Real>(
     ws: &mut Workspace<T>,
     q: &JointVec<T>,
 ) -> Vec3<T> {
+    T::tool0_position_kernel(model, ws, q)
+}
+
+/// The body of [`tool0_position`], inlined into each build of it
+/// ([`Real::tool0_position_kernel`]). Real-time safe.
+#[inline(always)]
+pub fn tool0_position_body<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>) -> Vec3<T> {
     joint_rotations(model, ws, q);
     let mut p = model.tool0_translation;
     for i in (0..NJ).rev() {
@@ -423,6 +430,17 @@ fn rnea_forward_joint<T: Real, R: JointRot<T>>(
 
 /// RNEA on rotations already computed by [`joint_rotations`].
 fn rnea_from_kinematics<T: Real>(
+    model: &Model<T>,
+    ws: &mut Workspace<T>,
+    qd: &JointVec<T>,
+    qdd: &JointVec<T>,
+    with_gravity: bool,
+) -> JointVec<T> {
+    rnea_from_kinematics_body(model, ws, qd, qdd, with_gravity)
+}
+
+#[inline(always)]
+fn rnea_from_kinematics_body<T: Real>(
     model: &Model<T>,
     ws: &mut Workspace<T>,
     qd: &JointVec<T>,
@@ -549,8 +567,15 @@ pub fn rnea<T: Real>(
     qd: &JointVec<T>,
     qdd: &JointVec<T>,
 ) -> JointVec<T> {
+    T::rnea_kernel(model, ws, q, qd, qdd)
+}
+
+/// The body of [`rnea`], inlined into each build of it ([`Real::rnea_kernel`]: the f64 build
+/// on x86-64 compiles it for AVX2 too). Real-time safe.
+#[inline(always)]
+pub fn rnea_body<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>, qd: &JointVec<T>, qdd: &JointVec<T>) -> JointVec<T> {
     joint_rotations(model, ws, q);
-    rnea_from_kinematics(model, ws, qd, qdd, true)
+    rnea_from_kinematics_body(model, ws, qd, qdd, true)
 }
 
 /// Nonlinear effects `C(q, qd) qd + g(q)`, N m. Real-time safe.

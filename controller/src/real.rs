@@ -71,6 +71,35 @@ pub trait Real: RealField + Copy + core::fmt::Debug + Default {
         exp_nonpositive_in_place_loop(phi)
     }
 
+    /// The articulated-body algorithm, [`crate::aba::aba_sin_cos`]: its body
+    /// ([`crate::aba::aba_sin_cos_body`]). The f64 build on x86-64 with `std` runs the same
+    /// body compiled for AVX2 when the CPU has it: its three-operand VEX encoding needs no
+    /// register copy before each destructive SSE2 operation (a third of the SSE2 build's
+    /// instructions), 11 % fewer instructions per 10 s experiment; no FMA is enabled and
+    /// Rust does not contract or reorder floating-point operations, so the same bits.
+    /// Real-time safe.
+    #[inline(always)]
+    fn aba_kernel(model: &crate::aba::AbaModel<Self>, ws: &mut crate::aba::AbaWorkspace<Self>, sc: &[(Self, Self); NJ], qd: &crate::JointVec<Self>, tau: &crate::JointVec<Self>) -> crate::JointVec<Self> {
+        crate::aba::aba_sin_cos_body(model, ws, sc, qd, tau)
+    }
+
+    /// Inverse dynamics, [`crate::dynamics::rnea`]: its body ([`crate::dynamics::rnea_body`]);
+    /// on x86-64 with `std` the f64 build runs it compiled for AVX2 when the CPU has it, as
+    /// [`Real::aba_kernel`] (the same bits). Real-time safe.
+    #[inline(always)]
+    fn rnea_kernel(model: &crate::Model<Self>, ws: &mut crate::Workspace<Self>, q: &crate::JointVec<Self>, qd: &crate::JointVec<Self>, qdd: &crate::JointVec<Self>) -> crate::JointVec<Self> {
+        crate::dynamics::rnea_body(model, ws, q, qd, qdd)
+    }
+
+    /// tool0's position, [`crate::dynamics::tool0_position`] (the tracking metrics' forward
+    /// kinematics, twice per step): its body ([`crate::dynamics::tool0_position_body`]); on
+    /// x86-64 with `std` the f64 build runs it compiled for AVX2 when the CPU has it, as
+    /// [`Real::aba_kernel`] (the same bits). Real-time safe.
+    #[inline(always)]
+    fn tool0_position_kernel(model: &crate::Model<Self>, ws: &mut crate::Workspace<Self>, q: &crate::JointVec<Self>) -> crate::Vec3<Self> {
+        crate::dynamics::tool0_position_body(model, ws, q)
+    }
+
     /// `(sin q_i, cos q_i)` of every joint: [`Real::sin_cos_`] of each, to the bit. The f64
     /// build on x86-64 with `std` runs libm's short paths four joints per AVX2 register when
     /// the CPU has it (`x86::sin_cos_x4`; a lane off those paths sends its four to libm).
@@ -291,6 +320,33 @@ pub(crate) mod x86 {
         true
     }
 
+    /// [`crate::aba::aba_sin_cos_body`] compiled for AVX2 ([`Real::aba_kernel`]).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 ([`avx2`]).
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn aba_avx2(model: &crate::aba::AbaModel<f64>, ws: &mut crate::aba::AbaWorkspace<f64>, sc: &[(f64, f64); NJ], qd: &crate::JointVec<f64>, tau: &crate::JointVec<f64>) -> crate::JointVec<f64> {
+        crate::aba::aba_sin_cos_body(model, ws, sc, qd, tau)
+    }
+
+    /// [`crate::dynamics::rnea_body`] compiled for AVX2 ([`Real::rnea_kernel`]).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 ([`avx2`]).
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn rnea_avx2(model: &crate::Model<f64>, ws: &mut crate::Workspace<f64>, q: &crate::JointVec<f64>, qd: &crate::JointVec<f64>, qdd: &crate::JointVec<f64>) -> crate::JointVec<f64> {
+        crate::dynamics::rnea_body(model, ws, q, qd, qdd)
+    }
+
+    /// [`crate::dynamics::tool0_position_body`] compiled for AVX2 ([`Real::tool0_position_kernel`]).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 ([`avx2`]).
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn tool0_position_avx2(model: &crate::Model<f64>, ws: &mut crate::Workspace<f64>, q: &crate::JointVec<f64>) -> crate::Vec3<f64> {
+        crate::dynamics::tool0_position_body(model, ws, q)
+    }
+
     /// [`Real::sin_cos_joints`] for AVX2: joints 0-3 in one [`sin_cos_x4`], 4-5 in another
     /// (lanes repeated); a call that refuses sends its joints to libm.
     ///
@@ -386,6 +442,36 @@ impl Real for f64 {
             unsafe { x86::adapt_rows_and_output_avx2(rows, a, phi, c) }
         } else {
             adapt_rows_and_output_loop(rows, a, phi, c)
+        }
+    }
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[inline(always)]
+    fn aba_kernel(model: &crate::aba::AbaModel<f64>, ws: &mut crate::aba::AbaWorkspace<f64>, sc: &[(f64, f64); NJ], qd: &crate::JointVec<f64>, tau: &crate::JointVec<f64>) -> crate::JointVec<f64> {
+        if x86::avx2() {
+            // SAFETY: the CPU has AVX2.
+            unsafe { x86::aba_avx2(model, ws, sc, qd, tau) }
+        } else {
+            crate::aba::aba_sin_cos_body(model, ws, sc, qd, tau)
+        }
+    }
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[inline(always)]
+    fn rnea_kernel(model: &crate::Model<f64>, ws: &mut crate::Workspace<f64>, q: &crate::JointVec<f64>, qd: &crate::JointVec<f64>, qdd: &crate::JointVec<f64>) -> crate::JointVec<f64> {
+        if x86::avx2() {
+            // SAFETY: the CPU has AVX2.
+            unsafe { x86::rnea_avx2(model, ws, q, qd, qdd) }
+        } else {
+            crate::dynamics::rnea_body(model, ws, q, qd, qdd)
+        }
+    }
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[inline(always)]
+    fn tool0_position_kernel(model: &crate::Model<f64>, ws: &mut crate::Workspace<f64>, q: &crate::JointVec<f64>) -> crate::Vec3<f64> {
+        if x86::avx2() {
+            // SAFETY: the CPU has AVX2.
+            unsafe { x86::tool0_position_avx2(model, ws, q) }
+        } else {
+            crate::dynamics::tool0_position_body(model, ws, q)
         }
     }
     #[cfg(all(feature = "std", target_arch = "x86_64"))]

@@ -133,3 +133,43 @@ fn sincos_kernel_equals_libm_to_the_bit() {
         assert!(rbfst_controller::real::f64_sin_cos_x4(&[0.1, std::f64::consts::FRAC_PI_2, 0.2, 0.3]).is_none());
     }
 }
+
+/// The dynamics the host runs compiled for AVX2 (`Real::aba_kernel`, `rnea_kernel`,
+/// `tool0_position_kernel`: the same bodies in the VEX encoding) give the bits of the same
+/// bodies in this test's own (SSE2) build, on states across and beyond the joint range.
+#[test]
+fn avx2_builds_of_the_dynamics_equal_the_portable_build_to_the_bit() {
+    use rbfst_controller::aba::{aba_sin_cos, aba_sin_cos_body, joint_sin_cos, AbaModel, AbaWorkspace};
+    use rbfst_controller::dynamics::{rnea, rnea_body, tool0_position, tool0_position_body};
+    use rbfst_controller::{JointVec, Model, Workspace};
+    #[cfg(target_arch = "x86_64")]
+    if !std::arch::is_x86_feature_detected!("avx2") {
+        println!("no AVX2 on this CPU: both calls run the portable build");
+    }
+    let model = Model::<f64>::ur10();
+    let (abam, dense) = (AbaModel::new(&model), AbaModel::new(&model.with_dense_frames()));
+    let (mut wa, mut wb) = (AbaWorkspace::new(), AbaWorkspace::new());
+    let (mut ra, mut rb) = (Workspace::new(), Workspace::new());
+    // Bits, with every NaN as one value: x86 propagates the NaN of an operation's first
+    // source, and the VEX form may order a commutative operation's sources differently, so a
+    // non-finite input's NaN may differ in sign or payload (never in being NaN).
+    let canon = |x: f64| if x.is_nan() { u64::MAX } else { x.to_bits() };
+    let bits = |v: &JointVec<f64>| v.map(canon);
+    let a = angles(11, 6 * 3000);
+    let v = values(5, 6 * 3000);
+    for k in 0..3000 {
+        let q = JointVec::from_fn(|i, _| a[6 * k + i]);
+        // Velocities, accelerations and torques of either sign from the value set.
+        let qd = JointVec::from_fn(|i, _| (v[6 * k + i] * 0.1).clamp(-5.0, 5.0) * if i % 2 == 0 { 1.0 } else { -1.0 });
+        let tau = JointVec::from_fn(|i, _| qd[i] * 40.0 - 3.0 * i as f64);
+        let sc = joint_sin_cos(&q);
+        for m in [&abam, &dense] {
+            let (x, y) = (aba_sin_cos(m, &mut wa, &sc, &qd, &tau), aba_sin_cos_body(m, &mut wb, &sc, &qd, &tau));
+            assert_eq!(bits(&x), bits(&y), "ABA at state {k}: {x} vs {y}");
+        }
+        let (x, y) = (rnea(&model, &mut ra, &q, &qd, &tau), rnea_body(&model, &mut rb, &q, &qd, &tau));
+        assert_eq!(bits(&x), bits(&y), "RNEA at state {k}: {x} vs {y}");
+        let (x, y) = (tool0_position(&model, &mut ra, &q), tool0_position_body(&model, &mut rb, &q));
+        assert_eq!(x.map(canon), y.map(canon), "tool0 at state {k}: {x} vs {y}");
+    }
+}
