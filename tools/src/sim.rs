@@ -3,15 +3,14 @@
 //! as the reference; docs/integration.md), the controller at 1 kHz with zero-order hold,
 //! optionally one sample of delay (the two-process loop's), metrics and an optional full trace.
 //! Of a 10 s run's cost (tools/benches/experiment.rs) the plant and the controller take nearly
-//! all; this loop itself (state copies, reference sampling, the delay) is below 0.5 %; the
-//! metrics run on a second thread ([`simulate_with`]).
+//! all; this loop itself (state copies, reference sampling, the delay) is below 0.5 %, the
+//! metrics about 1 % ([`simulate_with`]).
 
 use rbfst_controller::{ControllerKind, Gains, JointController, JointVec, State, Trajectory, NJ};
 use rbfst_plant::{Plant, PlantConfig};
 use rbfst_shared::metrics::{TrackingMetrics, TrackingReport};
 use rbfst_shared::replay::RunSchedule;
 use rbfst_shared::scenario::{build_controller, tick_time_s, DesiredTrajectory, ScenarioError};
-use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Everything that defines one simulated experiment.
 #[derive(Clone, Debug)]
@@ -85,127 +84,77 @@ pub fn simulate(cfg: &SimConfig, record: bool) -> Result<SimResult, ScenarioErro
     Ok(simulate_with(cfg, &mut ctrl, record))
 }
 
-/// One sample for the metrics thread.
-#[derive(Clone, Copy)]
-struct MetricsSample {
-    t: f64,
-    q: JointVec<f64>,
-    q_des: JointVec<f64>,
-    tau: JointVec<f64>,
-    s: JointVec<f64>,
-    weight_norm: f64,
-}
-
-/// Samples in flight to the metrics thread; the loop wakes it every [`METRICS_BATCH`] samples.
-const METRICS_RING: usize = 4096;
-const METRICS_BATCH: usize = 512;
-
 /// Runs with a given controller (any [`JointController`]).
 ///
-/// The tracking metrics (two tool0 forward kinematics per step, ~7 % of a run's instructions)
-/// are computed on a second thread, off the loop's critical path: the loop hands each sample
-/// over an SPSC ring and wakes the thread every [`METRICS_BATCH`] samples; the thread pushes
-/// them into [`TrackingMetrics`] in order, so the report is the same, to the bit, as computing
-/// it in the loop (and as the two-process loop's, which does the same in its stats thread).
+/// The tracking metrics are pushed in the loop, sample by sample, as the two-process loop's
+/// statistics thread pushes them ([`TrackingMetrics`], so the same report to the bit). They
+/// cost ~0.24 k instructions per step: the end-effector error's two forward kinematics are
+/// left out of every sample whose error bound shows it cannot raise the max (nearly all after
+/// the first transient; `TrackingMetrics::push`). Before that bound they ran on a second
+/// thread fed by a ring, which cost more wall time than it saved once they were cheap.
 pub fn simulate_with<C: JointController<f64>>(cfg: &SimConfig, ctrl: &mut C, record: bool) -> SimResult {
     let dt = cfg.period_ns as f64 / 1e9;
     let n = cfg.steps();
-    let (mut tx, mut rx) = rtrb::RingBuffer::<MetricsSample>::new(METRICS_RING);
-    let done = AtomicBool::new(false);
-    std::thread::scope(|scope| {
-        let done = &done;
-        let worker = scope.spawn(move || {
-            let mut metrics = TrackingMetrics::new(n as f64 * dt, dt);
-            loop {
-                // `done` first: once it is seen, every sample is in the ring.
-                let finished = done.load(Ordering::Acquire);
-                while let Ok(x) = rx.pop() {
-                    metrics.push(x.t, &x.q, &x.q_des, &x.tau, &x.s, x.weight_norm);
-                }
-                if finished {
-                    return metrics;
-                }
-                std::thread::park();
+    let mut metrics = TrackingMetrics::new(n as f64 * dt, dt);
+    let mut trace = record.then(Trace::default);
+    let model = rbfst_controller::Model::ur10();
+    let mut ws = rbfst_controller::Workspace::new();
+    let mut plant = Plant::new(cfg.plant.clone(), cfg.trajectory.start());
+    // Without a replay: every state answered, in time, from tick 0.
+    let first_tick = cfg.replay.as_ref().map_or(0, |r| r.first_tick);
+    let mut skipped = cfg.replay.as_ref().map(|r| r.skipped.cursor());
+    let mut unanswered = cfg.replay.as_ref().map(|r| r.unanswered.cursor());
+    // The torque acting over the next period with one sample of delay: the last answer
+    // that reached the plant in time (zero before the first), N m.
+    let mut pending = JointVec::zeros();
+    let mut failures = 0;
+    for k in 0..=n {
+        let t = tick_time_s(k, cfg.period_ns);
+        let state = State { q: plant.q, qd: plant.qd };
+        // Replay: a state the run's controller never answered, or answered too late for
+        // the run's plant (which held `pending` and has no metrics sample for the tick).
+        let answered = if k < first_tick || skipped.as_mut().is_some_and(|c| c.contains(k)) {
+            None
+        } else {
+            if k == first_tick {
+                ctrl.activate(t, &state);
             }
-        });
-        let wake = || worker.thread().unpark();
-        let mut trace = record.then(Trace::default);
-        let model = rbfst_controller::Model::ur10();
-        let mut ws = rbfst_controller::Workspace::new();
-        let mut plant = Plant::new(cfg.plant.clone(), cfg.trajectory.start());
-        // Without a replay: every state answered, in time, from tick 0.
-        let first_tick = cfg.replay.as_ref().map_or(0, |r| r.first_tick);
-        let mut skipped = cfg.replay.as_ref().map(|r| r.skipped.cursor());
-        let mut unanswered = cfg.replay.as_ref().map(|r| r.unanswered.cursor());
-        // The torque acting over the next period with one sample of delay: the last answer
-        // that reached the plant in time (zero before the first), N m.
-        let mut pending = JointVec::zeros();
-        let mut failures = 0;
-        for k in 0..=n {
-            let t = tick_time_s(k, cfg.period_ns);
-            let state = State { q: plant.q, qd: plant.qd };
-            // Replay: a state the run's controller never answered, or answered too late for
-            // the run's plant (which held `pending` and has no metrics sample for the tick).
-            let answered = if k < first_tick || skipped.as_mut().is_some_and(|c| c.contains(k)) {
-                None
-            } else {
-                if k == first_tick {
-                    ctrl.activate(t, &state);
-                }
-                let r = cfg.trajectory.sample(t);
-                let out = ctrl.step(t, &state, &r);
-                (!unanswered.as_mut().is_some_and(|c| c.contains(k))).then_some((r, out))
-            };
-            let Some((r, out)) = answered else {
-                if k == n {
-                    break;
-                }
-                if plant.step(&pending, t, dt).diverged {
-                    failures += 1;
-                }
-                continue;
-            };
-            let mut sample = MetricsSample { t, q: state.q, q_des: r.q, tau: out.tau, s: out.report.s, weight_norm: out.report.weight_norm.to_f64() };
-            loop {
-                match tx.push(sample) {
-                    Ok(()) => break,
-                    // Full: the thread is behind (a busy machine); wake it and wait.
-                    Err(rtrb::PushError::Full(x)) => {
-                        sample = x;
-                        wake();
-                        std::thread::yield_now();
-                    }
-                }
-            }
-            if (k + 1).is_multiple_of(METRICS_BATCH as u64) {
-                wake();
-            }
-            if let Some(tr) = trace.as_mut() {
-                tr.t.push(t);
-                tr.q.push(state.q.into());
-                tr.q_des.push(r.q.into());
-                tr.tau.push(out.tau.into());
-                tr.s.push(out.report.s.into());
-                tr.weight_norm.push(out.report.weight_norm);
-                let p = rbfst_controller::dynamics::tool0_position(&model, &mut ws, &state.q);
-                let pd = rbfst_controller::dynamics::tool0_position(&model, &mut ws, &r.q);
-                tr.ee.push(p.into());
-                tr.ee_des.push(pd.into());
-            }
+            let r = cfg.trajectory.sample(t);
+            let out = ctrl.step(t, &state, &r);
+            (!unanswered.as_mut().is_some_and(|c| c.contains(k))).then_some((r, out))
+        };
+        let Some((r, out)) = answered else {
             if k == n {
                 break;
             }
-            let apply = if cfg.delay_samples == 0 && cfg.replay.is_none() { out.tau } else { pending };
-            pending = out.tau;
-            if plant.step(&apply, t, dt).diverged {
+            if plant.step(&pending, t, dt).diverged {
                 failures += 1;
             }
+            continue;
+        };
+        metrics.push(t, &state.q, &r.q, &out.tau, &out.report.s, out.report.weight_norm.to_f64());
+        if let Some(tr) = trace.as_mut() {
+            tr.t.push(t);
+            tr.q.push(state.q.into());
+            tr.q_des.push(r.q.into());
+            tr.tau.push(out.tau.into());
+            tr.s.push(out.report.s.into());
+            tr.weight_norm.push(out.report.weight_norm);
+            let p = rbfst_controller::dynamics::tool0_position(&model, &mut ws, &state.q);
+            let pd = rbfst_controller::dynamics::tool0_position(&model, &mut ws, &r.q);
+            tr.ee.push(p.into());
+            tr.ee_des.push(pd.into());
         }
-        done.store(true, Ordering::Release);
-        wake();
-        let metrics = worker.join().expect("the metrics thread panicked");
-        SimResult { report: metrics.finish(cfg.kind.name()), trace, plant_failures: failures }
-    })
+        if k == n {
+            break;
+        }
+        let apply = if cfg.delay_samples == 0 && cfg.replay.is_none() { out.tau } else { pending };
+        pending = out.tau;
+        if plant.step(&apply, t, dt).diverged {
+            failures += 1;
+        }
+    }
+    SimResult { report: metrics.finish(cfg.kind.name()), trace, plant_failures: failures }
 }
 
 use rbfst_controller::Real as _;
