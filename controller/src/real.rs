@@ -74,8 +74,9 @@ pub trait Real: RealField + Copy + core::fmt::Debug + Default {
     /// The articulated-body algorithm, [`crate::aba::aba_sin_cos`]: its body
     /// ([`crate::aba::aba_sin_cos_body`]). The f64 build on x86-64 with `std` runs the same
     /// body compiled for AVX2 when the CPU has it: its three-operand VEX encoding needs no
-    /// register copy before each destructive SSE2 operation (a third of the SSE2 build's
-    /// instructions), 11 % fewer instructions per 10 s experiment; no FMA is enabled and
+    /// register copy before each destructive SSE2 operation (in the ABA's machine code 3,656
+    /// of 19,752 SSE2 instructions, 309 of 16,099 with AVX2), 11 % fewer instructions
+    /// executed per 10 s experiment; no FMA is enabled and
     /// Rust does not contract or reorder floating-point operations, so the same bits.
     /// Real-time safe.
     #[inline(always)]
