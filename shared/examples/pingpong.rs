@@ -137,6 +137,7 @@ where
     Rx: ZeroCopySend + core::fmt::Debug + 'static,
 {
     let node = NodeBuilder::new()
+        .config(rbfst_shared::transport::ipc_config()?)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<S>()?;
     let name = |s: &str| ServiceName::new(&format!("{prefix}/{s}"));

@@ -46,7 +46,7 @@ fn main() {
     let prefix = format!("rbfst_wait_timeout_{}", std::process::id());
 
     // Stock iceoryx2: a listener nobody notifies.
-    let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<RtIpc>().expect("node");
+    let node = NodeBuilder::new().config(rbfst_shared::transport::ipc_config().expect("iceoryx2 home")).signal_handling_mode(SignalHandlingMode::Disabled).create::<RtIpc>().expect("node");
     let event = node.service_builder(&ServiceName::new(&format!("{prefix}/raw/event")).unwrap()).event().open_or_create().expect("event service");
     let listener = event.listener_builder().create().expect("listener");
     let mut raw = ns_histogram();

@@ -2,6 +2,7 @@
 //! names, configuration, scenario building (trajectories, RBF centres) and tracking metrics.
 pub mod samples;
 pub mod transport;
+pub mod ipc_files;
 pub mod plant_config;
 pub mod scenario;
 pub mod metrics;

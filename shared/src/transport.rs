@@ -49,21 +49,32 @@
 //! ([`SignalHandlingMode::Disabled`]): the binaries handle SIGINT/SIGTERM themselves; a wait
 //! interrupted by a signal returns [`TransportError::Interrupted`].
 
+pub use crate::ipc_files::{
+    cleanup_dead_nodes, close_global_counter, ipc_config, ipc_home, list_nodes, private_tmp_dir,
+    remove_hung_service, CleanupReport, IpcFilesError, IpcHome, NodeInfo, NodeLiveness,
+};
+use crate::ipc_files::{check_home, UmaskGuard};
+
+/// The directories iceoryx2 keeps this user's files in (the root, its `nodes` and `services`);
+/// empty when the home cannot be set up. Not RT-safe.
+pub fn ipc_directories() -> Vec<std::path::PathBuf> {
+    ipc_home().map(IpcHome::directories).unwrap_or_default()
+}
+
 use core::mem::MaybeUninit;
 use core::ptr::addr_of_mut;
 use core::time::Duration;
 use std::sync::Once;
 use std::time::Instant;
 
-use iceoryx2::config::Config;
-use iceoryx2::node::{Node, NodeBuilder, NodeState};
+use iceoryx2::node::{Node, NodeBuilder};
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::{Notifier, NotifierNotifyError};
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::{LoanError, ReceiveError, SendError};
 use iceoryx2::prelude::{
-    BackpressureStrategy, CallbackProgression, FileDescriptorBased, LogLevel, NodeName,
+    BackpressureStrategy, FileDescriptorBased, LogLevel, NodeName,
     PortFactory, ServiceName, SignalHandlingMode, ZeroCopySend,
 };
 use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
@@ -425,7 +436,6 @@ const EVENT_ID_MAX: usize = 1;
 /// Poll interval of the handshake.
 const HANDSHAKE_POLL: Duration = Duration::from_micros(500);
 /// How long one dead node's cleanup may wait for another process already cleaning it.
-const CLEANUP_TIMEOUT: Duration = Duration::from_millis(500);
 
 /// `CLOCK_MONOTONIC` now, ns. The time base of every `t_ns` in the samples. **RT-safe**
 /// (a vDSO call, no allocation).
@@ -525,12 +535,6 @@ pub enum TransportError {
         /// Which of the peer's ports were not seen.
         missing: String,
     },
-    /// Listing or cleaning up dead nodes failed.
-    #[error("dead-node cleanup failed: {detail}")]
-    Cleanup {
-        /// iceoryx2's error.
-        detail: String,
-    },
     /// No shared-memory sample could be loaned (hot path).
     #[error("loan of a {sample} failed: {error:?}")]
     Loan {
@@ -580,19 +584,10 @@ pub enum TransportError {
     /// A received sample failed validation (hot path).
     #[error("received an invalid sample: {0}")]
     InvalidSample(#[from] SampleError),
-    /// An iceoryx2 directory that other users could write into (they could replace the
-    /// shared-memory files and so write torques): refused before anything is created.
-    #[error(
-        "iceoryx2 directory {path} is unsafe: {detail}; another user could replace the shared \
-         memory of the services and write torques (remove the directory or fix its owner and \
-         mode; see docs/faults.md)"
-    )]
-    InsecureIpcDirectory {
-        /// The directory.
-        path: String,
-        /// Owner or mode found.
-        detail: String,
-    },
+    /// This user's iceoryx2 home is unusable (a foreign or open directory, a foreign file
+    /// under its prefix): refused before anything is created.
+    #[error(transparent)]
+    Files(#[from] IpcFilesError),
 }
 
 /// The names of the four services of one plant/controller pair.
@@ -700,16 +695,6 @@ impl Default for EndpointConfig {
     }
 }
 
-/// What the dead-node cleanup did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct CleanupReport {
-    /// Dead nodes whose stale resources were removed.
-    pub removed: u64,
-    /// Dead nodes that could not be cleaned (permissions, another process was at it), or 1
-    /// when the node list itself could not be read.
-    pub failed: u64,
-}
-
 /// Identity of a published state: what the plant needs to match the answer and to compute the
 /// cycle latency.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -728,186 +713,17 @@ pub fn init_iceoryx_logging(level: LogLevel) {
     LOG_LEVEL_ONCE.call_once(|| iceoryx2::prelude::set_log_level_from_env_or(level));
 }
 
-/// Removes the stale resources (shared memory, sockets, port registrations) of every dead
-/// iceoryx2 node on this machine: `Node::list` + `NodeState::Dead` → remove stale resources.
-/// Not RT-safe (file-system work).
-pub fn cleanup_dead_nodes() -> Result<CleanupReport, TransportError> {
-    let mut report = CleanupReport::default();
-    Node::<Ipc>::list(Config::global_config(), |state| {
-        if let NodeState::Dead(dead) = state {
-            match dead.blocking_remove_stale_resources(CLEANUP_TIMEOUT) {
-                Ok(()) => report.removed += 1,
-                Err(_) => report.failed += 1,
-            }
-        }
-        CallbackProgression::Continue
-    })
-    .map_err(|e| TransportError::Cleanup {
-        detail: format!("Node::list failed: {e:?}"),
-    })?;
-    Ok(report)
-}
-
-/// Restricts the process's file-mode creation mask to `0o077` while alive (iceoryx2 creates
-/// its files 0600/0400 already; with this its directories, when this process is the one that
-/// creates them, are 0700 too) and restores the previous mask when dropped.
-struct UmaskGuard(libc::mode_t);
-
-impl UmaskGuard {
-    fn restrict() -> Self {
-        // SAFETY: umask(2) cannot fail.
-        Self(unsafe { libc::umask(0o077) })
-    }
-}
-
-impl Drop for UmaskGuard {
-    fn drop(&mut self) {
-        // SAFETY: umask(2) cannot fail.
-        unsafe { libc::umask(self.0) };
-    }
-}
-
-/// The directories iceoryx2 keeps its files in (`/tmp/iceoryx2`, its `nodes` and `services`),
-/// as configured.
-pub fn ipc_directories() -> Vec<std::path::PathBuf> {
-    init_iceoryx_logging(LogLevel::Error);
-    let g = &Config::global_config().global;
-    [g.root_path().to_string(), g.node_dir().to_string(), g.service_dir().to_string()]
-        .into_iter()
-        .map(std::path::PathBuf::from)
-        .collect()
-}
-
-/// Refuses iceoryx2 directories that another user could write into: each existing one must be
-/// a real directory (no symbolic link), owned by this user or root, and not writable by
-/// others unless sticky. Not RT-safe (file-system work); the endpoints call it before they
-/// create anything.
-pub fn check_ipc_directories() -> Result<(), TransportError> {
-    ipc_directories()
-        .iter()
-        .try_for_each(|d| check_ipc_directory(d))
-}
-
-/// [`check_ipc_directories`] for one directory (a missing one is fine: iceoryx2 creates it,
-/// 0700 under the endpoints' umask).
-pub fn check_ipc_directory(dir: &std::path::Path) -> Result<(), TransportError> {
-    use std::os::unix::fs::MetadataExt;
-    // SAFETY: geteuid(2) cannot fail.
-    let euid = unsafe { libc::geteuid() };
-    let bad = |detail: String| TransportError::InsecureIpcDirectory {
-        path: dir.display().to_string(),
-        detail,
-    };
-    let m = match std::fs::symlink_metadata(dir) {
-        Ok(m) => m,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
-        // Not even visible to us: iceoryx2 cannot use it either and says so itself.
-        Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => return Ok(()),
-        Err(e) => return Err(bad(format!("cannot be inspected ({e})"))),
-    };
-    if m.file_type().is_symlink() {
-        return Err(bad("it is a symbolic link".into()));
-    }
-    if !m.is_dir() {
-        return Err(bad("it is not a directory".into()));
-    }
-    if m.uid() != euid && m.uid() != 0 {
-        return Err(bad(format!(
-            "it is owned by uid {} (this process runs as uid {euid})",
-            m.uid()
-        )));
-    }
-    let mode = m.mode() & 0o7777;
-    if mode & 0o002 != 0 && mode & 0o1000 == 0 {
-        return Err(bad(format!("mode {mode:04o} lets every user write into it")));
-    }
-    Ok(())
-}
-
-/// Why this process may not use iceoryx2's directories, if it may not: iceoryx2 reports a
-/// permission problem as an internal error, this says which directory and why.
-pub fn ipc_access_problem() -> Option<String> {
-    use std::os::unix::fs::MetadataExt;
-    // SAFETY: geteuid(2) cannot fail.
-    let euid = unsafe { libc::geteuid() };
-    for dir in ipc_directories() {
-        match std::fs::metadata(&dir) {
-            Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => {
-                return Some(format!("uid {euid} cannot reach {} (permission denied)", dir.display()))
-            }
-            Err(_) => continue,
-            Ok(m) => {
-                let c = std::ffi::CString::new(dir.as_os_str().as_encoded_bytes()).ok()?;
-                // SAFETY: a valid C string.
-                if unsafe { libc::access(c.as_ptr(), libc::W_OK | libc::X_OK) } != 0 {
-                    return Some(format!(
-                        "uid {euid} has no write permission on {} (owner uid {}, mode {:04o})",
-                        dir.display(),
-                        m.uid(),
-                        m.mode() & 0o7777
-                    ));
-                }
-            }
-        }
-    }
-    None
-}
-
-fn access_hint() -> String {
-    match ipc_access_problem() {
-        Some(p) => format!(" — {p}: iceoryx2's files are private to the user who created them; run plant and controller as the same user"),
-        None => String::new(),
-    }
-}
-
-/// Liveness of an iceoryx2 node as [`list_nodes`] sees it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum NodeLiveness {
-    /// Its process runs.
-    Alive,
-    /// Its process died without cleaning up: stale resources left.
-    Dead,
-    /// Not readable by this user, or inconsistent.
-    Unknown,
-}
-
-/// One iceoryx2 node on this machine.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct NodeInfo {
-    /// Process id of the node's creator, if known.
-    pub pid: Option<u32>,
-    /// Alive, dead or unknown.
-    pub liveness: NodeLiveness,
-    /// The node's name (`rbfst-plant`, `rbfst-controller`, ...), if readable.
-    pub name: Option<String>,
-}
-
-/// Every iceoryx2 node on this machine (for tests and diagnostics). Not RT-safe.
-pub fn list_nodes() -> Result<Vec<NodeInfo>, TransportError> {
-    use iceoryx2::node::NodeView;
-    init_iceoryx_logging(LogLevel::Error);
-    let mut out = Vec::new();
-    Node::<Ipc>::list(Config::global_config(), |state| {
-        let pid = state.node_id().pid::<Ipc>().ok().map(|p| p.value() as u32);
-        let (liveness, name) = match &state {
-            NodeState::Alive(v) => (NodeLiveness::Alive, v.details().as_ref().map(|d| d.name().to_string())),
-            NodeState::Dead(v) => (NodeLiveness::Dead, v.details().as_ref().map(|d| d.name().to_string())),
-            _ => (NodeLiveness::Unknown, None),
-        };
-        out.push(NodeInfo { pid, liveness, name });
-        CallbackProgression::Continue
-    })
-    .map_err(|e| TransportError::Cleanup {
-        detail: format!("Node::list failed: {e:?}"),
-    })?;
-    Ok(out)
-}
-
+/// Creates this process's node in this user's iceoryx2 home ([`ipc_home`]): the home checked
+/// (no foreign or open directory, no foreign file under the prefix), dead nodes cleaned up,
+/// the node created under umask 077, the global node counter closed to other users.
 fn create_node(
     name: &'static str,
     config: &EndpointConfig,
 ) -> Result<(Node<Ipc>, CleanupReport), TransportError> {
     init_iceoryx_logging(config.log_level);
+    let home = ipc_home()?;
+    check_home(home)?;
+    let _umask = UmaskGuard::restrict();
     let report = if config.cleanup_dead_nodes {
         // Listing races with other processes creating and removing nodes; a failed listing is
         // not fatal (iceoryx2's node creation runs its own dead-node cleanup as well).
@@ -926,13 +742,25 @@ fn create_node(
     })?;
     let node = NodeBuilder::new()
         .name(&node_name)
+        .config(home.config())
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Ipc>()
         .map_err(|e| TransportError::Node {
             name,
-            detail: format!("{e:?}{}", access_hint()),
+            detail: format!(
+                "{e:?} (iceoryx2 files of uid {} in {} and /dev/shm/{}*)",
+                unsafe_euid(),
+                home.root().display(),
+                home.prefix()
+            ),
         })?;
+    close_global_counter(home);
     Ok((node, report))
+}
+
+fn unsafe_euid() -> u32 {
+    // SAFETY: geteuid(2) cannot fail.
+    unsafe { libc::geteuid() }
 }
 
 fn service_name(name: &str) -> Result<ServiceName, TransportError> {
@@ -940,36 +768,6 @@ fn service_name(name: &str) -> Result<ServiceName, TransportError> {
         service: name.to_owned(),
         detail: format!("invalid service name: {e:?}"),
     })
-}
-
-/// Removes the static configuration of service `name` if a process died while creating it:
-/// iceoryx2 writes `{root}/services/iox2_<hash>.service` owner-writable and makes it read-only
-/// when the service is complete; a creator killed in between leaves it writable for ever, and
-/// every later open fails with `HangsInCreation` (the dead-node cleanup does not remove it).
-/// Only a file that names this very service and is older than iceoryx2's creation timeout
-/// (1 s: a live creator finishes in milliseconds) is removed. Returns how many were.
-/// Not RT-safe (file-system work).
-pub fn remove_hung_service(name: &str) -> u64 {
-    use std::os::unix::fs::PermissionsExt;
-    let g = &Config::global_config().global;
-    let dir = std::path::PathBuf::from(g.service_dir().to_string());
-    let min_age = g.creation_timeout;
-    let Ok(rd) = std::fs::read_dir(&dir) else { return 0 };
-    let want = format!("service_name = {name:?}");
-    let mut removed = 0;
-    for e in rd.flatten() {
-        let Ok(m) = e.metadata() else { continue };
-        let unfinalized = m.permissions().mode() & 0o200 != 0;
-        let old = m.modified().ok().and_then(|t| t.elapsed().ok()).is_some_and(|a| a >= min_age);
-        if !(m.is_file() && unfinalized && old) {
-            continue;
-        }
-        let Ok(text) = std::fs::read_to_string(e.path()) else { continue };
-        if text.lines().any(|l| l.trim() == want) && std::fs::remove_file(e.path()).is_ok() {
-            removed += 1;
-        }
-    }
-    removed
 }
 
 /// Opens or creates a publish-subscribe service. Both endpoints call this with the same
@@ -1312,8 +1110,6 @@ impl PlantEndpoint {
     /// Not RT-safe.
     pub fn create(names: &ServiceNames, config: &EndpointConfig) -> Result<Self, TransportError> {
         init_iceoryx_logging(config.log_level);
-        check_ipc_directories()?;
-        let _umask = UmaskGuard::restrict();
         let (node, cleanup) = create_node("rbfst-plant", config)?;
         let state_service = open_pubsub::<StateSample>(&node, names.state(), "StateSample")?;
         // The publisher first: a second plant is refused before it touches anything else.
@@ -1487,8 +1283,6 @@ impl ControllerEndpoint {
     /// Not RT-safe.
     pub fn create(names: &ServiceNames, config: &EndpointConfig) -> Result<Self, TransportError> {
         init_iceoryx_logging(config.log_level);
-        check_ipc_directories()?;
-        let _umask = UmaskGuard::restrict();
         let (node, cleanup) = create_node("rbfst-controller", config)?;
         let torque_service = open_pubsub::<TorqueSample>(&node, names.torque(), "TorqueSample")?;
         let publisher = publisher_for(&torque_service, names, names.torque(), "controller")?;
@@ -1697,40 +1491,6 @@ mod tests {
         }
         assert!(ServiceNames::new(&"a".repeat(MAX_PREFIX_LEN)).is_ok());
         assert!(ServiceNames::new(&"a".repeat(MAX_PREFIX_LEN + 1)).is_err());
-    }
-
-    #[test]
-    fn unsafe_ipc_directories_are_refused() {
-        use std::os::unix::fs::PermissionsExt;
-        let base = std::env::temp_dir().join(format!("rbfst-ipcdir-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&base);
-        std::fs::create_dir_all(&base).unwrap();
-        let set = |p: &std::path::Path, m: u32| std::fs::set_permissions(p, std::fs::Permissions::from_mode(m)).unwrap();
-        let d = base.join("ok");
-        std::fs::create_dir(&d).unwrap();
-        set(&d, 0o700);
-        assert!(check_ipc_directory(&d).is_ok());
-        set(&d, 0o750);
-        assert!(check_ipc_directory(&d).is_ok());
-        set(&d, 0o1777);
-        assert!(check_ipc_directory(&d).is_ok(), "sticky: others cannot remove our files");
-        set(&d, 0o777);
-        let e = check_ipc_directory(&d).unwrap_err().to_string();
-        assert!(e.contains("mode 0777 lets every user write into it"), "{e}");
-        assert!(check_ipc_directory(&base.join("missing")).is_ok());
-        let l = base.join("link");
-        std::os::unix::fs::symlink(&d, &l).unwrap();
-        assert!(check_ipc_directory(&l).unwrap_err().to_string().contains("symbolic link"));
-        // SAFETY: geteuid cannot fail.
-        if unsafe { libc::geteuid() } == 0 {
-            set(&d, 0o755);
-            // SAFETY: chown of our own temporary directory to nobody.
-            let r = unsafe { libc::chown(std::ffi::CString::new(d.to_str().unwrap()).unwrap().as_ptr(), 65534, 65534) };
-            assert_eq!(r, 0);
-            let e = check_ipc_directory(&d).unwrap_err().to_string();
-            assert!(e.contains("owned by uid 65534"), "{e}");
-        }
-        std::fs::remove_dir_all(&base).unwrap();
     }
 
     #[test]

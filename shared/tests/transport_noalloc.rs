@@ -291,6 +291,7 @@ where
     rbfst_shared::transport::init_iceoryx_logging(LogLevel::Error);
     let names = unique_names(tag);
     let node = NodeBuilder::new()
+        .config(rbfst_shared::transport::ipc_config().unwrap())
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<S>()
         .unwrap();

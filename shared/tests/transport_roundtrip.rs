@@ -455,7 +455,7 @@ fn a_killed_plant_leaves_nothing_that_blocks_the_next_one() {
     let mut plant = PlantEndpoint::create(&names, &config(WaitMode::Event)).unwrap();
     let mut dead_left = 0;
     iceoryx2::node::Node::<rbfst_shared::transport::Ipc>::list(
-        iceoryx2::config::Config::global_config(),
+        rbfst_shared::transport::ipc_config().unwrap(),
         |state| {
             if let iceoryx2::node::NodeState::Dead(view) = &state {
                 use iceoryx2::node::NodeView;
@@ -495,7 +495,9 @@ fn a_stock_ipc_subscriber_can_watch_the_state_service() {
     use iceoryx2::prelude::*;
     let names = unique_names("stock-monitor");
     let mut plant = PlantEndpoint::create(&names, &config(WaitMode::Event)).unwrap();
+    // A tool of its own meets rbfst's services in this user's iceoryx2 home.
     let node = NodeBuilder::new()
+        .config(rbfst_shared::transport::ipc_config().unwrap())
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .unwrap();

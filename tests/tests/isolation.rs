@@ -103,10 +103,11 @@ fn a_service_left_half_created_is_repaired() {
     assert!(!String::from_utf8_lossy(&o.stderr).contains("HangsInCreation"));
 }
 
-/// iceoryx2 (without its `dev_permissions` feature) creates every file 0600/0400 and the
-/// endpoints add umask 077: nothing of a run is writable by group or others (but the global
-/// node counter, by design); a controller started by another user (nobody) cannot open the
-/// services, so it cannot write torques; the plant goes on with the real controller.
+/// iceoryx2 (without its `dev_permissions` feature) creates every file 0600/0400, the
+/// endpoints add umask 077 and close the global node counter: nothing of a run is writable by
+/// group or others. A controller started by another user (nobody) lives in its own iceoryx2
+/// home: it never sees the plant's services, so it cannot write torques, and times out on its
+/// handshake; the plant goes on with the real controller.
 #[test]
 fn other_users_cannot_open_the_services() {
     // SAFETY: geteuid cannot fail.
@@ -122,12 +123,10 @@ fn other_users_cannot_open_the_services() {
     pa.args(["--prefix", &p, "--no-rt", "--no-pin", "--lockstep", "--duration", "0.3", "--handshake-timeout", "300", "--summary"]).arg(&sa);
     let plant = Logged::spawn(&mut pa);
     wait_node(plant.child.id());
+    let home = rbfst_shared::transport::ipc_home().unwrap();
     // Every file and directory iceoryx2 keeps: no write bit for group or others.
     let mut offenders = Vec::new();
-    let mut scan = vec![];
-    for d in rbfst_shared::transport::ipc_directories() {
-        scan.push(d);
-    }
+    let mut scan = rbfst_shared::transport::ipc_directories();
     while let Some(d) = scan.pop() {
         let Ok(rd) = std::fs::read_dir(&d) else { continue };
         for e in rd.flatten() {
@@ -141,16 +140,21 @@ fn other_users_cannot_open_the_services() {
             }
         }
     }
+    let mut shm_files = 0;
     for e in std::fs::read_dir("/dev/shm").unwrap().flatten() {
         let name = e.file_name().to_string_lossy().to_string();
         use std::os::unix::fs::PermissionsExt;
         let mode = e.metadata().map(|m| m.permissions().mode()).unwrap_or(0);
-        if name.starts_with("iox2_") && !name.ends_with(".global_mgmt") && mode & 0o022 != 0 {
-            offenders.push(format!("/dev/shm/{name} {mode:o}"));
+        if name.starts_with(home.prefix()) {
+            shm_files += 1;
+            if mode & 0o077 != 0 {
+                offenders.push(format!("/dev/shm/{name} {mode:o}"));
+            }
         }
     }
-    assert!(offenders.is_empty(), "writable by group or others: {offenders:?}");
-    // A controller of another user: refused by the OS, the plant untouched.
+    assert!(shm_files >= 2, "the run's shared memory carries this user's prefix {}", home.prefix());
+    assert!(offenders.is_empty(), "open to group or others: {offenders:?}");
+    // A controller of another user: its own home, so it never meets the plant.
     let dir = tmp("perm_bin");
     std::fs::create_dir_all(&dir).unwrap();
     let exe = dir.join("controller");
@@ -160,11 +164,10 @@ fn other_users_cannot_open_the_services() {
         std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode)).unwrap();
     }
     use std::os::unix::process::CommandExt;
-    let o = Command::new(&exe).args(["--prefix", &p, "--no-rt", "--no-pin", "--handshake-timeout", "5"]).uid(65534).gid(65534).current_dir("/").output().unwrap();
+    let o = Command::new(&exe).args(["--prefix", &p, "--no-rt", "--no-pin", "--handshake-timeout", "3"]).uid(65534).gid(65534).env_remove("XDG_RUNTIME_DIR").env_remove("RBFST_IPC_DIR").current_dir("/").output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "nobody's controller must fail:\n{err}");
-    assert!(err.contains("Permission") || err.contains("permission"), "the reason is permissions:\n{err}");
-    assert!(!err.contains("handshake"), "it never got as far as the handshake:\n{err}");
+    assert!(err.contains("handshake") && err.contains("no plant connected"), "it never met the plant:\n{err}");
     // The real controller connects and the run completes with its torques only.
     let o = run(Command::new(bin("controller")).args(["--prefix", &p, "--no-rt", "--no-pin", "--quiet"]));
     assert!(o.status.success());

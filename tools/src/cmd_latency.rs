@@ -360,7 +360,7 @@ pub fn run(a: Args) -> Result<()> {
             }
         }
     };
-    let tmp = std::env::temp_dir().join(format!("rbfst-latency-{}", std::process::id()));
+    let tmp = rbfst_shared::transport::private_tmp_dir()?.join(format!("rbfst-latency-{}", std::process::id()));
     std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
     let load_start = loadavg();
     let pid = std::process::id();

@@ -201,11 +201,12 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
     }
     // The first controller computes the RBF centres and leaves them here; a restarted one
     // reads them back (the same bits) and starts in milliseconds instead of seconds.
-    let centres = TempFile(std::env::temp_dir().join(format!("rbfst-run-{}-{}-centres.json", std::process::id(), prefix.replace('/', "_"))));
+    let private = rbfst_shared::transport::private_tmp_dir()?;
+    let centres = TempFile(private.join(format!("rbfst-run-{}-{}-centres.json", std::process::id(), prefix.replace('/', "_"))));
     cc.arg("--centres-cache").arg(&centres.0);
     // The controller's own summary, embedded in the run's as `controller_process` (its
     // skipped states are half of what `rbfst sim --replay` needs).
-    let ctrl_summary = TempFile(std::env::temp_dir().join(format!("rbfst-run-{}-{}-controller.json", std::process::id(), prefix.replace('/', "_"))));
+    let ctrl_summary = TempFile(private.join(format!("rbfst-run-{}-{}-controller.json", std::process::id(), prefix.replace('/', "_"))));
     cc.arg("--summary").arg(&ctrl_summary.0);
     if a.lockstep {
         pc.arg("--lockstep");
@@ -318,7 +319,7 @@ pub fn run(mut a: Args, m: Option<&clap::ArgMatches>) -> Result<()> {
     if a.via_rtde {
         return crate::cmd_bridge::run_via_rtde(&a);
     }
-    let tmp = std::env::temp_dir().join(format!("rbfst-run-{}.json", std::process::id()));
+    let tmp = rbfst_shared::transport::private_tmp_dir()?.join(format!("rbfst-run-{}.json", std::process::id()));
     let summary_path = a.summary.clone().unwrap_or(tmp.clone());
     let v = run_processes(&a, &summary_path)?;
     let report: TrackingReport = serde_json::from_value(v.clone()).context("plant summary")?;

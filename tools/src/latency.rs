@@ -162,7 +162,9 @@ where
 {
     rbfst_shared::transport::init_iceoryx_logging(LogLevel::Error);
     let _ = rbfst_shared::transport::cleanup_dead_nodes();
-    let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<S>().map_err(|e| anyhow!("iceoryx2 node: {e:?}"))?;
+    let config = rbfst_shared::transport::ipc_config().map_err(|e| anyhow!("{e}"))?;
+    let node = NodeBuilder::new().config(config).signal_handling_mode(SignalHandlingMode::Disabled).create::<S>().map_err(|e| anyhow!("iceoryx2 node: {e:?}"))?;
+    rbfst_shared::transport::ipc_home().map(rbfst_shared::transport::close_global_counter).ok();
     let tx_service = pubsub::<Tx>(&node, &format!("{prefix}/{tx}"))?;
     let rx_service = pubsub::<Rx>(&node, &format!("{prefix}/{rx}"))?;
     let event = |s: &str| -> Result<_> {
