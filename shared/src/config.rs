@@ -19,6 +19,21 @@ use rbfst_controller::{ControllerKind, Gains, ParamError, NJ};
 use serde::Deserialize;
 use std::path::Path;
 
+/// Longest run, s (one day).
+pub const MAX_DURATION_S: f64 = 86_400.0;
+/// Shortest tick period, ns (100 kHz).
+pub const MIN_PERIOD_NS: u64 = 10_000;
+/// Longest tick period, ns (1 s; `controller.dt_max_s` bounds it further).
+pub const MAX_PERIOD_NS: u64 = 1_000_000_000;
+/// Most ticks in one run (a day at 1 kHz is 8.64e7).
+pub const MAX_TICKS: u64 = 100_000_000;
+/// Longest handshake wait, s.
+pub const MAX_HANDSHAKE_S: f64 = 3_600.0;
+/// Longest rejoin blend, s.
+pub const MAX_REJOIN_S: f64 = 60.0;
+/// Longest brake delay of the safe state, s.
+pub const MAX_BRAKE_DELAY_S: f64 = 60.0;
+
 /// A configuration that cannot be used: the file, and the key and value at fault.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -247,9 +262,37 @@ struct RawRt {
     controller_priority: Option<i64>,
 }
 
-/// Builds the typed configuration, checking every value; errors name the key and value.
+/// Sets `a.b.c` in a TOML table, creating the tables on the way.
+fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) {
+    let mut t = table;
+    let mut parts = key.split('.').peekable();
+    while let Some(part) = parts.next() {
+        if parts.peek().is_none() {
+            t.insert(part.to_owned(), value);
+            return;
+        }
+        let entry = t.entry(part.to_owned()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        if !entry.is_table() {
+            *entry = toml::Value::Table(toml::Table::new());
+        }
+        t = entry.as_table_mut().expect("a table was just put there");
+    }
+}
+
+/// Builds the typed configuration, checking every value; errors name the key and value, or
+/// the flag that gave it.
 struct Checker<'a> {
     path: &'a str,
+    flags: Option<&'a Overrides>,
+}
+
+/// A number as a person would write it: `1e300`, not three hundred digits.
+fn num(x: f64) -> String {
+    if x.is_finite() && x != 0.0 && !(1e-6..1e16).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        x.to_string()
+    }
 }
 
 fn list(v: &[f64]) -> String {
@@ -259,7 +302,20 @@ fn list(v: &[f64]) -> String {
 
 impl Checker<'_> {
     fn bad(&self, key: impl Into<String>, value: impl ToString, reason: impl Into<String>) -> ConfigError {
-        ConfigError::Invalid { path: self.path.to_owned(), key: key.into(), value: value.to_string(), reason: reason.into() }
+        let key = key.into();
+        match self.flags.and_then(|f| f.flag_of(&key)) {
+            Some(flag) => ConfigError::Invalid { path: "command line".to_owned(), key: format!("{flag} ({key})"), value: value.to_string(), reason: reason.into() },
+            None => ConfigError::Invalid { path: self.path.to_owned(), key, value: value.to_string(), reason: reason.into() },
+        }
+    }
+
+    /// A positive, finite number of seconds no larger than `max_s`.
+    fn seconds(&self, key: &str, x: f64, max_s: f64) -> Result<f64, ConfigError> {
+        if x.is_finite() && x > 0.0 && x <= max_s {
+            Ok(x)
+        } else {
+            Err(self.bad(key, num(x), format!("must be a number of seconds in (0, {max_s}]")))
+        }
     }
 
     fn arr<const L: usize>(&self, key: &str, v: &[f64]) -> Result<[f64; L], ConfigError> {
@@ -269,7 +325,7 @@ impl Checker<'_> {
     fn each(&self, key: &str, v: &[f64], ok: impl Fn(f64) -> bool, what: &str) -> Result<(), ConfigError> {
         for (i, &x) in v.iter().enumerate() {
             if !ok(x) {
-                return Err(self.bad(format!("{key}[{i}]"), x, what));
+                return Err(self.bad(format!("{key}[{i}]"), num(x), what));
             }
         }
         Ok(())
@@ -279,7 +335,7 @@ impl Checker<'_> {
         if x.is_finite() && x > 0.0 {
             Ok(x)
         } else {
-            Err(self.bad(key, x, "must be positive and finite"))
+            Err(self.bad(key, num(x), "must be positive and finite"))
         }
     }
 
@@ -287,7 +343,7 @@ impl Checker<'_> {
         if x.is_finite() && x >= 0.0 {
             Ok(x)
         } else {
-            Err(self.bad(key, x, "must be finite and >= 0"))
+            Err(self.bad(key, num(x), "must be finite and >= 0"))
         }
     }
 
@@ -333,14 +389,14 @@ impl Checker<'_> {
         let trajectory = raw.scenario.trajectory.clone().unwrap_or(d.scenario.trajectory.clone());
         DesiredTrajectory::from_name(&trajectory).map_err(|e| self.bad("scenario.trajectory", format!("{trajectory:?}"), e.to_string()))?;
         let duration_s = match raw.scenario.duration_s {
-            Some(x) => Some(self.positive("scenario.duration_s", x)?),
+            Some(x) => Some(self.seconds("scenario.duration_s", x, MAX_DURATION_S)?),
             None => None,
         };
         // loop
         let r = &raw.timing;
         let period_ns = match r.period_ns {
-            Some(p) if p <= 0 => return Err(self.bad("loop.period_ns", p, "the period must be positive")),
-            Some(p) => self.int("loop.period_ns", p, 1, 1_000_000_000)? as u64,
+            Some(p) if p <= 0 => return Err(self.bad("loop.period_ns", p, format!("the period must be positive (accepted: {MIN_PERIOD_NS} to {MAX_PERIOD_NS} ns)"))),
+            Some(p) => self.int("loop.period_ns", p, MIN_PERIOD_NS as i64, MAX_PERIOD_NS as i64)? as u64,
             None => d.timing.period_ns,
         };
         let miss_limit = match r.miss_limit {
@@ -348,7 +404,7 @@ impl Checker<'_> {
             None => d.timing.miss_limit,
         };
         let handshake_timeout_s = match r.handshake_timeout_s {
-            Some(x) => self.positive("loop.handshake_timeout_s", x)?,
+            Some(x) => self.seconds("loop.handshake_timeout_s", x, MAX_HANDSHAKE_S)?,
             None => d.timing.handshake_timeout_s,
         };
         let timing = LoopConfig { period_ns, miss_limit, lockstep: r.lockstep.unwrap_or(d.timing.lockstep), busy_poll: r.busy_poll.unwrap_or(d.timing.busy_poll), handshake_timeout_s };
@@ -386,7 +442,7 @@ impl Checker<'_> {
             _ => RBF_NODES,
         };
         let rejoin_s = match c.rejoin_s {
-            Some(x) => self.positive("controller.rejoin_s", x)?,
+            Some(x) => self.seconds("controller.rejoin_s", x, MAX_REJOIN_S)?,
             None => d.controller.rejoin_s,
         };
         let rejoin_above_s = match c.rejoin_above_s {
@@ -398,6 +454,11 @@ impl Checker<'_> {
             None => d.controller.rejoin_acc_rad_s2,
         };
         let period_s = period_ns as f64 / 1e9;
+        if let Some(d) = duration_s {
+            if d / period_s > MAX_TICKS as f64 {
+                return Err(self.bad("scenario.duration_s", num(d), format!("{d} s at a period of {period_ns} ns is {:.3e} ticks, more than the {MAX_TICKS:.0e} a run may have", d / period_s)));
+            }
+        }
         if period_s > gains.dt_max_s {
             return Err(self.bad("loop.period_ns", period_ns, format!("{period_s} s exceeds controller.dt_max_s = {} s: the controller would never integrate", gains.dt_max_s)));
         }
@@ -468,14 +529,25 @@ impl Checker<'_> {
             substeps,
             safe_damping_nms,
             brake_delay_s: match p.brake_delay_s {
-                Some(x) => self.non_negative("plant.brake_delay_s", x)?,
+                Some(x) if x == 0.0 => 0.0,
+                Some(x) => self.seconds("plant.brake_delay_s", x, MAX_BRAKE_DELAY_S)?,
                 None => dp.brake_delay_s,
             },
             armature_kgm2,
         };
         // rt
         let r = &raw.rt;
-        let cpu = |key: &str, v: Option<i64>| -> Result<Option<usize>, ConfigError> { v.map(|c| self.int(key, c, 0, 4095).map(|c| c as usize)).transpose() };
+        let ncpu = core_affinity::get_core_ids().map_or(1, |v| v.len()).max(1) as i64;
+        let cpu = |key: &str, v: Option<i64>| -> Result<Option<usize>, ConfigError> {
+            v.map(|c| {
+                if (0..ncpu).contains(&c) {
+                    Ok(c as usize)
+                } else {
+                    Err(self.bad(key, c, format!("this machine has CPUs 0 to {}", ncpu - 1)))
+                }
+            })
+            .transpose()
+        };
         let prio = |key: &str, v: Option<i64>, dflt: i32| -> Result<i32, ConfigError> { v.map(|p| self.int(key, p, 1, 99).map(|p| p as i32)).unwrap_or(Ok(dflt)) };
         let rt = RtConfig {
             enabled: r.enabled.unwrap_or(d.rt.enabled),
@@ -509,11 +581,70 @@ impl Checker<'_> {
     }
 }
 
+/// Values given on a command line, each under the configuration key it sets and the flag that
+/// gave it. [`RunConfig::resolve`] lays them over the file's values and then checks every value
+/// once, the same way whether it came from the file or from a flag; a refusal of a flag's value
+/// names the flag (`command line: --handshake-timeout (loop.handshake_timeout_s) = -1: ...`).
+#[derive(Debug, Default, Clone)]
+pub struct Overrides {
+    entries: Vec<(&'static str, &'static str, toml::Value)>,
+}
+
+impl Overrides {
+    /// No overrides.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Sets dotted `key` (e.g. `loop.handshake_timeout_s`) from `flag` when `value` is given.
+    pub fn opt<T: Into<toml::Value>>(&mut self, key: &'static str, flag: &'static str, value: Option<T>) -> &mut Self {
+        if let Some(v) = value {
+            self.entries.push((key, flag, v.into()));
+        }
+        self
+    }
+
+    /// [`Overrides::opt`] for an unsigned count or size: beyond `i64::MAX` it is given as
+    /// `i64::MAX`, which every range check refuses (TOML integers are i64).
+    pub fn opt_u64(&mut self, key: &'static str, flag: &'static str, value: Option<u64>) -> &mut Self {
+        self.opt(key, flag, value.map(|v| i64::try_from(v).unwrap_or(i64::MAX)))
+    }
+
+    /// Sets a switch: only `true` overrides (a flag that is absent leaves the file's value).
+    pub fn flag(&mut self, key: &'static str, flag: &'static str, on: bool) -> &mut Self {
+        self.opt(key, flag, on.then_some(true))
+    }
+
+    fn flag_of(&self, key: &str) -> Option<&'static str> {
+        let base = key.split('[').next().unwrap_or(key);
+        self.entries.iter().rev().find(|(k, _, _)| *k == base).map(|(_, f, _)| *f)
+    }
+}
+
 impl RunConfig {
+    /// The configuration of a run: the file (if any), then the command line's `overrides` over
+    /// it, every value checked once ([`ConfigError`] names the file's key or the flag).
+    pub fn resolve(path: Option<&Path>, overrides: &Overrides) -> Result<Self, ConfigError> {
+        let (name, text) = match path {
+            Some(p) => {
+                let name = p.display().to_string();
+                let text = std::fs::read_to_string(p).map_err(|source| ConfigError::Io { path: name.clone(), source })?;
+                (name, text)
+            }
+            None => ("command line".to_owned(), String::new()),
+        };
+        let mut table: toml::Table = toml::from_str(&text).map_err(|e| ConfigError::Parse { path: name.clone(), message: e.to_string().trim_end().to_owned() })?;
+        for (key, _, value) in &overrides.entries {
+            set_dotted(&mut table, key, value.clone());
+        }
+        let raw: RawFile = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| ConfigError::Parse { path: name.clone(), message: e.to_string().trim_end().to_owned() })?;
+        Checker { path: &name, flags: Some(overrides) }.build(raw)
+    }
+
     /// Parses and checks TOML text; `path` names it in the messages.
     pub fn from_toml(path: &str, text: &str) -> Result<Self, ConfigError> {
         let raw: RawFile = toml::from_str(text).map_err(|e| ConfigError::Parse { path: path.to_owned(), message: e.to_string().trim_end().to_owned() })?;
-        Checker { path }.build(raw)
+        Checker { path, flags: None }.build(raw)
     }
 
     /// Reads, parses and checks a TOML file.
@@ -592,7 +723,7 @@ mod tests {
     #[test]
     fn zero_period_is_refused() {
         let e = err("[loop]\nperiod_ns = 0\n");
-        assert_eq!(e.to_string(), "t.toml: loop.period_ns = 0: the period must be positive");
+        assert_eq!(e.to_string(), "t.toml: loop.period_ns = 0: the period must be positive (accepted: 10000 to 1000000000 ns)");
     }
 
     #[test]
@@ -627,5 +758,115 @@ mod tests {
         assert_eq!(c.timing.period_ns, 2_000_000);
         assert_eq!(c.controller.gains.w_max, 50.0);
         assert_eq!(c.plant.disturbance_amplitude_nm, 2.0);
+    }
+
+    /// Every key of the file with its bad values, each refused the same way from the file and
+    /// from a command-line flag: the message names the key (file) or the flag and key (command
+    /// line), the value, and the range.
+    #[test]
+    fn every_field_is_checked_once_for_file_and_command_line() {
+        use toml::Value as V;
+        let f = |x: f64| V::Float(x);
+        let i = |x: i64| V::Integer(x);
+        let six = |x: f64| V::Array(vec![V::Float(x); 6]);
+        let rows = |c: usize, x: f64| V::Array(vec![V::Array(vec![V::Float(x); c]); 6]);
+        let seconds = [f(-1.0), f(0.0), f(f64::NAN), f(f64::INFINITY), f(1e300)];
+        let table: Vec<(&str, Vec<V>)> = vec![
+            ("prefix", vec![V::String("a b".into()), V::String(String::new()), V::String("/x".into())]),
+            ("scenario.controller", vec![V::String("pid".into())]),
+            ("scenario.trajectory", vec![V::String("/nonexistent.csv".into()), V::String("circle".into())]),
+            ("scenario.duration_s", seconds.to_vec()),
+            ("loop.period_ns", vec![i(0), i(-5), i(1), i(9_999), i(50_000_000), i(i64::MAX)]),
+            ("loop.miss_limit", vec![i(0), i(-1), i(10_000_000)]),
+            ("loop.handshake_timeout_s", seconds.to_vec()),
+            ("controller.lambda", vec![six(-1.0), six(f64::NAN), V::Array(vec![f(1.0); 2])]),
+            ("controller.alpha", vec![six(0.0), six(f64::INFINITY)]),
+            ("controller.beta", vec![six(-2.0)]),
+            ("controller.smc_gain", vec![six(f64::NAN)]),
+            ("controller.gamma", vec![f(-0.5), f(f64::NAN)]),
+            ("controller.w_max", vec![f(0.0), f(f64::INFINITY)]),
+            ("controller.v_clamp", vec![f(-1.0)]),
+            ("controller.dt_max_s", vec![f(0.0), f(f64::NAN)]),
+            ("controller.torque_limits_nm", vec![six(-1.0), six(1e9)]),
+            ("controller.q_max_rad", vec![six(0.0)]),
+            ("controller.qd_max_rad_s", vec![six(f64::NAN)]),
+            ("controller.rbf_nodes", vec![i(64), i(0)]),
+            ("controller.rejoin_s", seconds.to_vec()),
+            ("controller.rejoin_above_s", vec![f(0.0), f(f64::NAN)]),
+            ("controller.rejoin_acc_rad_s2", vec![f(-1.0)]),
+            ("plant.disturbance_amplitude_nm", vec![f(-1.0), f(f64::NAN)]),
+            ("plant.disturbance_frequency_hz", vec![f(-1.0), f(f64::INFINITY)]),
+            ("plant.torque_limits_nm", vec![six(0.0), six(100.0)]),
+            ("plant.integrator", vec![V::String("euler".into())]),
+            ("plant.substeps", vec![i(0), i(1_000_000)]),
+            ("plant.safe_damping_nms", vec![six(-1.0)]),
+            ("plant.brake_delay_s", vec![f(-1.0), f(f64::NAN), f(1e300)]),
+            ("plant.armature_kgm2", vec![six(-0.1)]),
+            ("plant.perturbation.mass_scale", vec![six(0.0)]),
+            ("plant.perturbation.com_shift_m", vec![rows(3, f64::NAN), rows(2, 0.0)]),
+            ("plant.perturbation.inertia_scale", vec![six(-1.0)]),
+            ("plant.friction.coefficients", vec![rows(5, f64::INFINITY), rows(4, 0.0)]),
+            ("rt.plant_cpu", vec![i(-1), i(99_999)]),
+            ("rt.controller_cpu", vec![i(4096)]),
+            ("rt.plant_priority", vec![i(0), i(100)]),
+            ("rt.controller_priority", vec![i(-3)]),
+        ];
+        let mut tried = 0;
+        for (key, bads) in &table {
+            for bad in bads {
+                let mut t = toml::Table::new();
+                set_dotted(&mut t, key, bad.clone());
+                // NaN and inf have TOML spellings; toml writes them.
+                let text = toml::to_string(&t).unwrap();
+                let from_file = RunConfig::from_toml("t.toml", &text).expect_err(&format!("file: {key} = {bad}"));
+                let mut o = Overrides::new();
+                o.opt(key, "--the-flag", Some(bad.clone()));
+                let from_flag = RunConfig::resolve(None, &o).expect_err(&format!("flag: {key} = {bad}"));
+                let (ef, eo) = (from_file.to_string(), from_flag.to_string());
+                let leaf = key.rsplit('.').next().unwrap();
+                assert!(ef.starts_with("t.toml: ") && ef.contains(leaf), "file {key} = {bad}: {ef}");
+                assert!(eo.starts_with("command line: "), "flag {key} = {bad}: {eo}");
+                if let (Some(kf), Some(ko)) = (from_file.key(), from_flag.key()) {
+                    if !kf.starts_with(key) {
+                        // A cross-check refuses the other key and names this one in its reason.
+                        assert!(ef.contains(key) && eo.contains(key), "{key} = {bad}: {ef} / {eo}");
+                        continue;
+                    }
+                    assert_eq!(ko, format!("--the-flag ({kf})"), "flag {key}: {eo}");
+                    // The same refusal, the same reason, from both paths.
+                    assert_eq!(ef.split_once(": ").unwrap().1.split_once(" = ").unwrap().1, eo.split_once(" = ").unwrap().1, "{key}");
+                }
+                tried += 1;
+            }
+        }
+        assert!(tried >= 70, "{tried} bad values tried");
+    }
+
+    #[test]
+    fn large_and_tiny_values_are_written_as_a_person_would() {
+        let mut o = Overrides::new();
+        o.opt("loop.handshake_timeout_s", "--handshake-timeout", Some(1e300));
+        let e = RunConfig::resolve(None, &o).unwrap_err().to_string();
+        assert_eq!(e, "command line: --handshake-timeout (loop.handshake_timeout_s) = 1e300: must be a number of seconds in (0, 3600]");
+        let mut o = Overrides::new();
+        o.opt("scenario.duration_s", "--duration", Some(86_400.0)).opt_u64("loop.period_ns", "--period-ns", Some(10_000));
+        let e = RunConfig::resolve(None, &o).unwrap_err().to_string();
+        assert!(e.contains("--duration (scenario.duration_s) = 86400") && e.contains("8.640e9 ticks"), "{e}");
+    }
+
+    #[test]
+    fn flags_override_the_file_and_a_switch_leaves_it_alone() {
+        let dir = std::env::temp_dir().join(format!("rbfst-cfg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("c.toml");
+        std::fs::write(&p, "[loop]\nlockstep = true\nmiss_limit = 7\n").unwrap();
+        let mut o = Overrides::new();
+        o.opt_u64("loop.miss_limit", "--miss-limit", Some(3)).flag("loop.lockstep", "--lockstep", false);
+        let c = RunConfig::resolve(Some(&p), &o).unwrap();
+        assert_eq!(c.timing.miss_limit, 3);
+        assert!(c.timing.lockstep, "an absent switch keeps the file's true");
+        let e = RunConfig::resolve(Some(&dir.join("missing.toml")), &o).unwrap_err().to_string();
+        assert!(e.contains("missing.toml"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -70,3 +70,60 @@ fn a_config_file_reaches_both_processes() {
     assert!(o.status.success());
     assert_eq!(json(&rs)["controller"], "smc");
 }
+
+/// Hostile values on the command line (issue 23, classes 1, 2 and 9): each binary refuses them
+/// before anything starts, with exit code 2 and a message naming the flag, the value and the
+/// accepted range; none panics. The same values in a file are refused by the same check
+/// (`shared/src/config.rs`, `every_field_is_checked_once_for_file_and_command_line`).
+#[test]
+fn hostile_flags_are_refused_by_name_by_every_binary() {
+    let cases: [(&str, &str, &str); 8] = [
+        ("--handshake-timeout", "-1", "must be a number of seconds in (0, 3600]"),
+        ("--handshake-timeout", "nan", "must be a number of seconds in (0, 3600]"),
+        ("--handshake-timeout", "1e300", "= 1e300: must be a number of seconds in (0, 3600]"),
+        ("--period-ns", "50000000", "exceeds controller.dt_max_s"),
+        ("--period-ns", "1", "must be between 10000 and 1000000000"),
+        ("--cpu", "99", "this machine has CPUs 0 to"),
+        ("--priority", "0", "must be between 1 and 99"),
+        ("--trajectory", "/nonexistent/x.csv", "/nonexistent/x.csv"),
+    ];
+    let mut tried = 0;
+    for (flag, value, needle) in cases {
+        for binary in ["plant", "controller"] {
+            let o = Command::new(bin(binary)).args(["--no-rt", "--prefix", &prefix("hostile"), flag, value]).output().unwrap();
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "{binary} {flag} {value}: {err}");
+            assert!(err.contains(needle) && err.contains(flag) || flag == "--trajectory" && err.contains(needle), "{binary} {flag} {value}: {err}");
+            assert!(!err.contains("panicked"), "{binary} {flag} {value}: {err}");
+            tried += 1;
+        }
+    }
+    let plant_only: [(&str, &str, &str); 4] = [
+        ("--duration", "-1", "--duration (scenario.duration_s) = -1: must be a number of seconds in (0, 86400]"),
+        ("--duration", "inf", "must be a number of seconds"),
+        ("--miss-limit", "0", "--miss-limit (loop.miss_limit) = 0: must be between 1 and 1000000"),
+        ("--disturbance", "nan", "--disturbance (plant.disturbance_amplitude_nm) = NaN"),
+    ];
+    for (flag, value, needle) in plant_only {
+        let o = Command::new(bin("plant")).args(["--no-rt", flag, value]).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "plant {flag} {value}: {err}");
+        assert!(err.contains(needle), "plant {flag} {value}: {err}");
+        tried += 1;
+    }
+    // `rbfst run` checks its own flags once, before it starts either process.
+    for (flag, value, needle) in [
+        ("--duration", "-1", "--duration (scenario.duration_s) = -1"),
+        ("--period-ns", "50000000", "--period-ns (loop.period_ns) = 50000000"),
+        ("--plant-cpu", "99", "--plant-cpu (rt.plant_cpu) = 99: this machine has CPUs 0 to"),
+        ("--miss-limit", "0", "--miss-limit (loop.miss_limit) = 0"),
+    ] {
+        let o = Command::new(bin("rbfst")).args(["run", "--no-rt", flag, value]).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "run {flag} {value}: {err}");
+        assert!(err.contains(needle), "run {flag} {value}: {err}");
+        assert!(!err.contains("rbfst run: prefix"), "refused before starting any process: {err}");
+        tried += 1;
+    }
+    eprintln!("{tried} hostile command lines refused");
+}

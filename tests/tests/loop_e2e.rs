@@ -122,7 +122,7 @@ fn two_prefixes_side_by_side_do_not_interfere() {
 fn exit_codes_are_clean() {
     let o = run(Command::new(bin("plant")).args(["--period-ns", "0"]));
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--period-ns 0"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--period-ns (loop.period_ns) = 0"));
     let o = run(Command::new(bin("controller")).args(["--controller", "pid"]));
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("unknown controller 'pid'"));

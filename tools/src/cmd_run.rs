@@ -82,33 +82,43 @@ pub struct Args {
 pub const MAX_RESTARTS: u32 = 10;
 
 impl Args {
-    /// Takes from the `--config` file every value not given on the command line (`m`: this
-    /// subcommand's matches, to tell a flag given from a default). Refuses a bad file.
+    /// The command line's values as overrides of the configuration (`m`: this subcommand's
+    /// matches, to tell a flag given from a default; without them every value counts as
+    /// given).
+    pub fn overrides(&self, m: Option<&clap::ArgMatches>) -> rbfst_shared::config::Overrides {
+        let given = |id: &str| m.is_none_or(|m| m.value_source(id) == Some(clap::parser::ValueSource::CommandLine));
+        let mut o = rbfst_shared::config::Overrides::new();
+        o.opt("prefix", "--prefix", self.prefix.clone())
+            .opt("scenario.controller", "--controller", given("controller").then(|| self.controller.clone()))
+            .opt("scenario.trajectory", "--trajectory", given("trajectory").then(|| self.trajectory.clone()))
+            .opt("scenario.duration_s", "--duration", self.duration)
+            .opt_u64("loop.period_ns", "--period-ns", given("period_ns").then_some(self.period_ns))
+            .opt_u64("loop.miss_limit", "--miss-limit", given("miss_limit").then_some(u64::from(self.miss_limit)))
+            .flag("loop.lockstep", "--lockstep", self.lockstep)
+            .flag("loop.busy_poll", "--busy-poll", self.busy_poll)
+            .opt_u64("rt.plant_cpu", "--plant-cpu", self.plant_cpu.map(|c| c as u64))
+            .opt_u64("rt.controller_cpu", "--controller-cpu", self.controller_cpu.map(|c| c as u64))
+            .opt("rt.enabled", "--no-rt", self.no_rt.then_some(false))
+            .opt("rt.pin", "--no-pin", (self.no_rt || self.no_pin).then_some(false));
+        o
+    }
+
+    /// Checks the command line and the `--config` file together, once (the same checks for a
+    /// flag and for a key), and takes from the file every value not given on the command line.
     pub fn resolve_config(&mut self, m: Option<&clap::ArgMatches>) -> Result<()> {
-        let Some(path) = self.config.clone() else { return Ok(()) };
-        let c = rbfst_shared::config::RunConfig::load(&path)?;
-        let given = |id: &str| m.is_some_and(|m| m.value_source(id) == Some(clap::parser::ValueSource::CommandLine));
-        if !given("controller") {
-            self.controller = c.scenario.controller.name().to_string();
-        }
-        if !given("trajectory") {
-            self.trajectory = c.scenario.trajectory.clone();
-        }
-        if !given("duration") {
-            self.duration = self.duration.or(c.scenario.duration_s);
-        }
-        if !given("period_ns") {
-            self.period_ns = c.timing.period_ns;
-        }
-        if !given("miss_limit") {
-            self.miss_limit = c.timing.miss_limit;
-        }
-        self.lockstep |= c.timing.lockstep;
-        self.busy_poll |= c.timing.busy_poll;
-        self.no_rt |= !c.rt.enabled;
-        if self.prefix.is_none() {
-            self.prefix = c.prefix.clone();
-        }
+        let c = rbfst_shared::config::RunConfig::resolve(self.config.as_deref(), &self.overrides(m))?;
+        self.controller = c.scenario.controller.name().to_string();
+        self.trajectory = c.scenario.trajectory.clone();
+        self.duration = c.scenario.duration_s;
+        self.period_ns = c.timing.period_ns;
+        self.miss_limit = c.timing.miss_limit;
+        self.lockstep = c.timing.lockstep;
+        self.busy_poll = c.timing.busy_poll;
+        self.no_rt = !c.rt.enabled;
+        self.no_pin |= !c.rt.pin;
+        self.plant_cpu = c.rt.plant_cpu;
+        self.controller_cpu = c.rt.controller_cpu;
+        self.prefix = c.prefix.clone();
         Ok(())
     }
 }

@@ -38,16 +38,22 @@ enum Cmd {
         tip: String,
     },
     /// Print M, nle, g, tau and the tool0 pose at one state, as JSON.
+    #[command(allow_negative_numbers = true)]
     Dynamics(cmd_dynamics::Args),
     /// The main job: plant and controller as two processes over iceoryx2.
+    #[command(allow_negative_numbers = true)]
     Run(cmd_run::Args),
     /// The experiment in one process, as fast as the machine allows.
+    #[command(allow_negative_numbers = true)]
     Sim(cmd_sim::Args),
     /// Drive a UR controller over RTDE: robot state -> iceoryx2 -> controller -> torque registers.
+    #[command(allow_negative_numbers = true)]
     RtdeBridge(cmd_bridge::Args),
     /// Every experiment of the paper: tables 1-2, the sweeps of figs. 3-4, figs. 3-10, REPORT.md.
+    #[command(allow_negative_numbers = true)]
     Reproduce(cmd_reproduce::Args),
     /// Loop latency against its floor: the bare iceoryx2 ping-pong, the bare timer, cyclictest.
+    #[command(allow_negative_numbers = true)]
     Latency(cmd_latency::Args),
     /// A process of `rbfst latency` (the floor's two sides, the bare timer).
     #[command(hide = true)]

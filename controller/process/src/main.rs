@@ -6,21 +6,21 @@
 //! every parameter from a TOML file (flags override it).
 
 use rbfst_shared::eprintln_line as eprintln;
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::Parser;
 use rbfst_controller_process::{control_loop, CycleRecord, LoopCounters, LoopExit, LoopOptions, LoopState, RecordKind};
-use rbfst_shared::config::RunConfig;
+use rbfst_shared::config::{Overrides, RunConfig};
 use rbfst_shared::peer::PeerWatch;
 use rbfst_shared::rt::{self, ns_histogram, Percentiles, RtOptions};
 use rbfst_shared::replay::TickRanges;
-use rbfst_shared::scenario::{build_controller, build_controller_from_centres, controller_kind, rbf_centres_cached, DesiredTrajectory, RBF_NODES};
+use rbfst_shared::scenario::{build_controller, build_controller_from_centres, rbf_centres_cached, DesiredTrajectory, RBF_NODES};
 use rbfst_shared::transport::{ControllerEndpoint, EndpointConfig, ServiceNames, WaitMode, DEFAULT_PREFIX};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 #[derive(Parser)]
-#[command(name = "controller", version, about = "rbfst real-time controller process (iceoryx2)")]
+#[command(name = "controller", version, about = "rbfst real-time controller process (iceoryx2)", allow_negative_numbers = true)]
 struct Args {
     /// TOML file with every parameter (config/default.toml documents them); flags override it.
     #[arg(long, value_name = "FILE")]
@@ -82,23 +82,33 @@ fn fmt_v(v: &[f64; 6]) -> String {
     format!("[{}]", items.join(", "))
 }
 
+/// The command line's values as overrides of the configuration: one check for both.
+fn overrides(a: &Args) -> Overrides {
+    let mut o = Overrides::new();
+    o.opt("prefix", "--prefix", a.prefix.clone())
+        .opt("scenario.controller", "--controller", a.controller.clone())
+        .opt("scenario.trajectory", "--trajectory", a.trajectory.clone())
+        .opt_u64("loop.period_ns", "--period-ns", a.period_ns)
+        .flag("loop.busy_poll", "--busy-poll", a.busy_poll)
+        .opt("loop.handshake_timeout_s", "--handshake-timeout", a.handshake_timeout)
+        .opt_u64("rt.controller_cpu", "--cpu", a.cpu.map(|c| c as u64))
+        .opt("rt.controller_priority", "--priority", a.priority.map(i64::from))
+        .opt("rt.enabled", "--no-rt", a.no_rt.then_some(false))
+        .opt("rt.pin", "--no-pin", a.no_pin.then_some(false));
+    o
+}
+
 fn run() -> Result<()> {
     let a = Args::parse();
     rt::install_stop_handler();
-    let cfg = RunConfig::load_or_default(a.config.as_deref())?;
-    let kind = match &a.controller {
-        Some(n) => controller_kind(n)?,
-        None => cfg.scenario.controller,
-    };
-    let trajectory = a.trajectory.clone().unwrap_or(cfg.scenario.trajectory.clone());
+    let cfg = RunConfig::resolve(a.config.as_deref(), &overrides(&a))?;
+    let kind = cfg.scenario.controller;
+    let trajectory = cfg.scenario.trajectory.clone();
     let traj = DesiredTrajectory::from_name(&trajectory)?;
-    let period_ns = a.period_ns.unwrap_or(cfg.timing.period_ns);
-    if period_ns == 0 {
-        bail!("--period-ns 0: the period must be positive");
-    }
-    let busy_poll = a.busy_poll || cfg.timing.busy_poll;
-    let no_rt = a.no_rt || !cfg.rt.enabled;
-    let no_pin = a.no_pin || !cfg.rt.pin;
+    let period_ns = cfg.timing.period_ns;
+    let busy_poll = cfg.timing.busy_poll;
+    let no_rt = !cfg.rt.enabled;
+    let no_pin = !cfg.rt.pin;
     let gains = cfg.controller.gains.clone();
     // configure (may allocate): k-means centres, model, gains.
     let dt = period_ns as f64 / 1e9;
@@ -112,9 +122,9 @@ fn run() -> Result<()> {
     .context("building the controller")?;
 
     let ncpu = core_affinity::get_core_ids().map(|v| v.len()).unwrap_or(1);
-    let cpu = if no_pin { None } else { Some(a.cpu.or(cfg.rt.controller_cpu).unwrap_or(ncpu.saturating_sub(1))) };
+    let cpu = if no_pin { None } else { Some(cfg.rt.controller_cpu.unwrap_or(ncpu.saturating_sub(1))) };
     // Busy polling under SCHED_FIFO trips the kernel's RT throttling (SPEC §5): spin as SCHED_OTHER.
-    let fifo = if no_rt || busy_poll { None } else { Some(a.priority.unwrap_or(cfg.rt.controller_priority)) };
+    let fifo = if no_rt || busy_poll { None } else { Some(cfg.rt.controller_priority) };
     if busy_poll && !no_rt {
         eprintln!("controller: --busy-poll: staying SCHED_OTHER (a spinning SCHED_FIFO thread trips RT throttling)");
     }
@@ -276,7 +286,7 @@ fn run() -> Result<()> {
     let grant = rt::setup_realtime("controller", &RtOptions { cpu, fifo_priority: fifo, mlockall: !no_rt, cpu_dma_latency: !no_rt });
     // The endpoint only now, ready to answer: the plant starts ticking as soon as our ports
     // exist, and a controller still locking its memory would miss the first states.
-    let prefix = a.prefix.clone().or(cfg.prefix.clone()).unwrap_or_else(|| DEFAULT_PREFIX.to_string());
+    let prefix = cfg.prefix.clone().unwrap_or_else(|| DEFAULT_PREFIX.to_string());
     let names = ServiceNames::new(&prefix)?;
     let ecfg = EndpointConfig { wait_mode: if busy_poll { WaitMode::BusyPoll } else { WaitMode::Event }, ..EndpointConfig::default() };
     let mut ep = ControllerEndpoint::create(&names, &ecfg).with_context(|| format!("creating the controller endpoint under prefix '{prefix}'"))?;
@@ -284,7 +294,7 @@ fn run() -> Result<()> {
     if cleanup.removed > 0 {
         eprintln!("controller: removed the stale iceoryx2 resources of {} dead node(s)", cleanup.removed);
     }
-    ep.wait_for_plant(Duration::from_secs_f64(a.handshake_timeout.unwrap_or(cfg.timing.handshake_timeout_s))).context("waiting for the plant")?;
+    ep.wait_for_plant(Duration::from_secs_f64(cfg.timing.handshake_timeout_s)).context("waiting for the plant")?;
     let mut counters = LoopCounters::default();
     let mut ls = LoopState::default();
     let opt = LoopOptions { gap_ns: (gains.dt_max_s * 1e9) as u64, rejoin_s, rejoin_acc: cfg.controller.rejoin_acc_rad_s2, rejoin_above_s: cfg.controller.rejoin_above_s, lambda: gains.lambda, watch: Some(&watch) };

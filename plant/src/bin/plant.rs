@@ -13,7 +13,7 @@ use clap::Parser;
 use rbfst_controller::{JointVec, Trajectory};
 use rbfst_plant::rt::{plant_loop, FaultKind, Injection, LoopSettings, TickRecord};
 use rbfst_plant::Plant;
-use rbfst_shared::config::RunConfig;
+use rbfst_shared::config::{Overrides, RunConfig};
 use rbfst_shared::metrics::TrackingMetrics;
 use rbfst_shared::peer::PeerWatch;
 use rbfst_shared::rt::{self, ns_histogram, Percentiles, RtOptions};
@@ -26,7 +26,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 #[derive(Parser)]
-#[command(name = "plant", version, about = "rbfst simulated UR10 plant process (iceoryx2)")]
+#[command(name = "plant", version, about = "rbfst simulated UR10 plant process (iceoryx2)", allow_negative_numbers = true)]
 struct Args {
     /// TOML file with every parameter (config/default.toml documents them); flags override it.
     #[arg(long, value_name = "FILE")]
@@ -134,52 +134,60 @@ fn kinds(mask: u8) -> String {
     FaultKind::ALL.into_iter().filter(|k| mask & k.bit() != 0).map(|k| k.name()).collect::<Vec<_>>().join("+")
 }
 
+/// The command line's values as overrides of the configuration: one check for both.
+fn overrides(a: &Args) -> Overrides {
+    let mut o = Overrides::new();
+    o.opt("prefix", "--prefix", a.prefix.clone())
+        .opt("scenario.trajectory", "--trajectory", a.trajectory.clone())
+        .opt("scenario.controller", "--controller", a.controller.clone())
+        .opt("scenario.duration_s", "--duration", a.duration)
+        .opt_u64("loop.period_ns", "--period-ns", a.period_ns)
+        .opt_u64("loop.miss_limit", "--miss-limit", a.miss_limit.map(u64::from))
+        .flag("loop.lockstep", "--lockstep", a.lockstep)
+        .flag("loop.busy_poll", "--busy-poll", a.busy_poll)
+        .opt("loop.handshake_timeout_s", "--handshake-timeout", a.handshake_timeout)
+        .opt("plant.disturbance_amplitude_nm", "--disturbance", a.disturbance)
+        .opt_u64("rt.plant_cpu", "--cpu", a.cpu.map(|c| c as u64))
+        .opt("rt.plant_priority", "--priority", a.priority.map(i64::from))
+        .opt("rt.enabled", "--no-rt", a.no_rt.then_some(false))
+        .opt("rt.pin", "--no-pin", a.no_pin.then_some(false));
+    o
+}
+
 fn run() -> Result<()> {
     let a = Args::parse();
     rt::install_stop_handler();
-    let cfg = RunConfig::load_or_default(a.config.as_deref())?;
-    let miss_limit = a.miss_limit.unwrap_or(cfg.timing.miss_limit);
-    let no_rt = a.no_rt || !cfg.rt.enabled;
-    let no_pin = a.no_pin || !cfg.rt.pin;
-    let cpu_arg = a.cpu.or(cfg.rt.plant_cpu);
-    let priority = a.priority.unwrap_or(cfg.rt.plant_priority);
-    let handshake_timeout = a.handshake_timeout.unwrap_or(cfg.timing.handshake_timeout_s);
-    let trajectory = a.trajectory.clone().unwrap_or(cfg.scenario.trajectory.clone());
-    let controller_name = a.controller.clone().unwrap_or(cfg.scenario.controller.name().to_string());
-    let duration_arg = a.duration.or(cfg.scenario.duration_s);
+    let cfg = RunConfig::resolve(a.config.as_deref(), &overrides(&a))?;
+    let miss_limit = cfg.timing.miss_limit;
+    let no_rt = !cfg.rt.enabled;
+    let no_pin = !cfg.rt.pin;
+    let cpu_arg = cfg.rt.plant_cpu;
+    let priority = cfg.rt.plant_priority;
+    let handshake_timeout = cfg.timing.handshake_timeout_s;
+    let trajectory = cfg.scenario.trajectory.clone();
+    let controller_name = cfg.scenario.controller.name().to_string();
+    let duration_arg = cfg.scenario.duration_s;
     if let Some(addr) = a.rtde.clone() {
         return rtde_server::run(rtde_server::Options {
-            addr, model: a.rtde_model, trajectory, controller: controller_name, duration: duration_arg, miss_limit, disturbance: a.disturbance.or(Some(cfg.plant.disturbance_amplitude_nm)),
+            addr, model: a.rtde_model, trajectory, controller: controller_name, duration: duration_arg, miss_limit, disturbance: Some(cfg.plant.disturbance_amplitude_nm),
             handshake_timeout, summary: a.summary, trace: a.trace, quiet: a.quiet, cpu: cpu_arg, no_pin, no_rt, priority,
         });
     }
-    let period_ns = a.period_ns.unwrap_or(cfg.timing.period_ns);
-    if period_ns == 0 {
-        bail!("--period-ns 0: the period must be positive");
-    }
-    if miss_limit == 0 {
-        bail!("--miss-limit 0: must be at least 1");
-    }
-    let lockstep = a.lockstep || cfg.timing.lockstep;
-    let busy_poll = a.busy_poll || cfg.timing.busy_poll;
+    let period_ns = cfg.timing.period_ns;
+    let lockstep = cfg.timing.lockstep;
+    let busy_poll = cfg.timing.busy_poll;
     let injections = a.inject.iter().map(|s| Injection::parse(s)).collect::<Result<Vec<_>, _>>()?;
     let traj = DesiredTrajectory::from_name(&trajectory)?;
     let duration = duration_arg.unwrap_or_else(|| traj.duration());
     if !(duration.is_finite() && duration > 0.0) {
         bail!("--duration {duration}: must be a positive number of seconds");
     }
-    let mut pcfg = cfg.plant.clone();
-    if let Some(d) = a.disturbance {
-        if !d.is_finite() || d < 0.0 {
-            bail!("--disturbance {d}: must be a finite amplitude >= 0 N m");
-        }
-        pcfg.disturbance_amplitude_nm = d;
-    }
+    let pcfg = cfg.plant.clone();
     let dt = period_ns as f64 / 1e9;
     let last_tick = (duration / dt).round() as u64;
     let brake_ms = pcfg.brake_delay_s * 1e3;
     let mut plant = Plant::new(pcfg, traj.start());
-    let prefix = a.prefix.clone().or(cfg.prefix.clone()).unwrap_or_else(|| DEFAULT_PREFIX.to_string());
+    let prefix = cfg.prefix.clone().unwrap_or_else(|| DEFAULT_PREFIX.to_string());
     let names = ServiceNames::new(&prefix)?;
     let ecfg = EndpointConfig { wait_mode: if busy_poll { WaitMode::BusyPoll } else { WaitMode::Event }, ..EndpointConfig::default() };
     let mut ep = PlantEndpoint::create(&names, &ecfg).with_context(|| format!("creating the plant endpoint under prefix '{prefix}'"))?;
