@@ -218,8 +218,11 @@ pub struct TickRecord {
     pub new_controller: bool,
     /// Process id of the controller whose torque was applied (0: none yet).
     pub controller_pid: u32,
-    /// The plant's integration failed (state kept).
+    /// The plant's integration failed (state kept; the plant halts: brakes until the end).
     pub diverged: bool,
+    /// The answer filled in here is one the plant refuses (non-finite or beyond the torque
+    /// limits): its torque is never applied, and the statistics leave it out.
+    pub refused_answer: bool,
     /// Not a tick: the late answer to tick `tick`, which arrived after that tick's wait ended
     /// but before the next deadline (so it was applied, and is no miss). Carries the answer's
     /// data for the metrics and latency only.
@@ -256,6 +259,11 @@ pub struct LoopOutcome {
     pub lockstep_timeout: bool,
     /// ... because the controller's process had exited.
     pub lockstep_controller_died: bool,
+    /// The integration diverged (a non-finite state): the plant halted, brakes engaged and the
+    /// state held to the end. The run failed.
+    pub diverged: bool,
+    /// The tick at which it diverged.
+    pub diverged_tick: u64,
 }
 
 /// A torque the plant applies: every entry finite and within the limits.
@@ -369,7 +377,7 @@ pub fn plant_loop(ep: &mut PlantEndpoint, plant: &mut Plant, set: &LoopSettings,
                     }
                     match got {
                         Some(t) => {
-                            fill_answer(&mut rec, &t, st.t_ns, &mut res);
+                            fill_answer(&mut rec, &t, st.t_ns, &mut res, &limits);
                             candidate = Some(t);
                         }
                         None => {
@@ -392,7 +400,7 @@ pub fn plant_loop(ep: &mut PlantEndpoint, plant: &mut Plant, set: &LoopSettings,
                 if let Ok(Some(t)) = ep.try_recv_latest_torque() {
                     if t.header.seq == pseq {
                         let mut late = TickRecord { tick: k - 1, t: tick_time_s(k - 1, set.period_ns), q: prev_q, late_answer: true, ..TickRecord::default() };
-                        fill_answer(&mut late, &t, pstamp, &mut res);
+                        fill_answer(&mut late, &t, pstamp, &mut res, &limits);
                         if out.push(late).is_err() {
                             res.records_dropped += 1;
                         }
@@ -430,7 +438,7 @@ pub fn plant_loop(ep: &mut PlantEndpoint, plant: &mut Plant, set: &LoopSettings,
                         }
                     }
                     rec.controller_pid = controller_pid;
-                    if safe {
+                    if safe && !res.diverged {
                         safe = false;
                         rec.left_safe = true;
                     }
@@ -462,7 +470,8 @@ pub fn plant_loop(ep: &mut PlantEndpoint, plant: &mut Plant, set: &LoopSettings,
             }
         }
         rec.safe = safe;
-        let braked = safe && k - safe_since >= brake_ticks;
+        // A diverged plant halts: brakes at once, and it never leaves the safe state.
+        let braked = safe && (res.diverged || k - safe_since >= brake_ticks);
         rec.braked = braked;
         let tau = if safe { plant.safe_torque() } else { held };
         if let (false, Some(st)) = (set.lockstep, stamp) {
@@ -475,7 +484,7 @@ pub fn plant_loop(ep: &mut PlantEndpoint, plant: &mut Plant, set: &LoopSettings,
             if now < until {
                 if let Ok(Some(t)) = ep.wait_torque(st.seq, Duration::from_nanos(until - now)) {
                     if t.header.seq == st.seq {
-                        fill_answer(&mut rec, &t, st.t_ns, &mut res);
+                        fill_answer(&mut rec, &t, st.t_ns, &mut res, &limits);
                         prev_answer = Some(t);
                     }
                 }
@@ -488,6 +497,16 @@ pub fn plant_loop(ep: &mut PlantEndpoint, plant: &mut Plant, set: &LoopSettings,
             } else {
                 // The torque that answered the previous state acts over [t_k, t_k+1).
                 rec.diverged = plant.step(&tau, rec.t, dt).diverged;
+                if rec.diverged && !res.diverged {
+                    res.diverged = true;
+                    res.diverged_tick = k;
+                    if !safe {
+                        safe = true;
+                        safe_since = k;
+                        rec.entered_safe = true;
+                        res.safe_stops += 1;
+                    }
+                }
             }
         }
         res.ticks += 1;
@@ -504,8 +523,9 @@ pub fn plant_loop(ep: &mut PlantEndpoint, plant: &mut Plant, set: &LoopSettings,
     res
 }
 
-fn fill_answer(rec: &mut TickRecord, t: &TorqueSample, state_t_ns: u64, res: &mut LoopOutcome) {
+fn fill_answer(rec: &mut TickRecord, t: &TorqueSample, state_t_ns: u64, res: &mut LoopOutcome, limits: &[f64; NJ]) {
     rec.answered = true;
+    rec.refused_answer = !acceptable(t, limits);
     rec.tau = t.tau;
     rec.s = t.s;
     rec.weight_norm = t.weight_norm;

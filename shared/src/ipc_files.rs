@@ -404,20 +404,41 @@ pub fn close_global_counter(home: &IpcHome) {
     }
 }
 
-/// Every file of this user's iceoryx2 home: the entries of its directories (the prefix file
-/// aside) and the `/dev/shm` files under its prefix. For leftover counts. Not RT-safe.
-pub fn home_files(home: &IpcHome) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    for dir in home.directories() {
-        let Ok(rd) = std::fs::read_dir(&dir) else { continue };
-        out.extend(rd.flatten().map(|e| e.path()).filter(|p| !p.is_dir() && !p.ends_with(PREFIX_FILE)));
+/// Removes this user's global node counter from /dev/shm. Call only when no node of this user
+/// is alive (a node that starts later creates it anew). Not RT-safe.
+pub fn remove_global_counter(home: &IpcHome) {
+    let Ok(rd) = std::fs::read_dir("/dev/shm") else { return };
+    for e in rd.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        if name.starts_with(home.prefix()) && name.ends_with(".global_mgmt") {
+            let _ = std::fs::remove_file(e.path());
+        }
     }
-    if let Ok(rd) = std::fs::read_dir("/dev/shm") {
-        out.extend(
-            rd.flatten()
-                .filter(|e| e.file_name().to_string_lossy().starts_with(home.prefix()))
-                .map(|e| e.path()),
-        );
+}
+
+/// Every file of the iceoryx2 home at `root` that a run may leave behind: everything under
+/// the root but the prefix file and the `nodes`, `services` and `tmp` directories themselves,
+/// and the `/dev/shm` files under the home's prefix. For leftover counts. Not RT-safe.
+pub fn home_files_at(root: &Path) -> Vec<PathBuf> {
+    let structure = [PREFIX_FILE, "nodes", "services", "tmp"].map(|n| root.join(n));
+    let mut out = Vec::new();
+    let mut dirs = vec![root.to_path_buf()];
+    while let Some(d) = dirs.pop() {
+        let Ok(rd) = std::fs::read_dir(&d) else { continue };
+        for e in rd.flatten() {
+            let p = e.path();
+            if e.file_type().is_ok_and(|t| t.is_dir()) {
+                dirs.push(p.clone());
+            }
+            if !structure.contains(&p) {
+                out.push(p);
+            }
+        }
+    }
+    let prefix = std::fs::read_to_string(root.join(PREFIX_FILE)).unwrap_or_default();
+    let prefix = prefix.trim_end();
+    if let (false, Ok(rd)) = (prefix.is_empty(), std::fs::read_dir("/dev/shm")) {
+        out.extend(rd.flatten().filter(|e| e.file_name().to_string_lossy().starts_with(prefix)).map(|e| e.path()));
     }
     out.sort();
     out

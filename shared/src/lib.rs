@@ -3,6 +3,7 @@
 pub mod samples;
 pub mod transport;
 pub mod ipc_files;
+pub mod outputs;
 pub mod plant_config;
 pub mod scenario;
 pub mod metrics;

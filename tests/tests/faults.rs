@@ -8,7 +8,7 @@ use std::process::Command;
 use std::time::Duration;
 
 const LIMITS: [f64; 6] = [330.0, 330.0, 150.0, 56.0, 56.0, 56.0];
-const FAULT_KEYS: [&str; 8] = ["deadline_misses", "safe_stops", "detect_periods_max", "controller_restarts", "nonfinite_states", "out_of_range_states", "stale_periods", "rejected_torques"];
+const FAULT_KEYS: [&str; 9] = ["deadline_misses", "safe_stops", "detect_periods_max", "controller_restarts", "nonfinite_states", "out_of_range_states", "stale_periods", "rejected_torques", "plant_diverged"];
 
 fn f(r: &[String], h: &HashMap<String, usize>, k: &str) -> f64 {
     r[h[k]].parse().unwrap_or_else(|_| panic!("column {k} = '{}'", r[h[k]]))
@@ -295,13 +295,17 @@ fn plant_refuses_nonfinite_and_over_limit_torques() {
         if s.flags & rbfst_shared::samples::state_flags::END_OF_RUN != 0 {
             break;
         }
-        // Ticks 100..120: NaN, 200..220: 1000 N m on the shoulder; otherwise a plausible torque.
+        // Ticks 100..120: NaN, 200..210: 1000 N m, 210..220: 1e300 N m on the shoulder;
+        // otherwise a plausible torque.
         let mut tau = [0.0, -60.0, -20.0, 0.0, 0.0, 0.0];
         if (100..120).contains(&s.tick) {
             tau[1] = f64::NAN;
             bad += 1;
-        } else if (200..220).contains(&s.tick) {
+        } else if (200..210).contains(&s.tick) {
             tau[1] = 1000.0;
+            bad += 1;
+        } else if (210..220).contains(&s.tick) {
+            tau[1] = 1e300;
             bad += 1;
         }
         ep.publish_torque(&s.header, &tau, 0, 0).unwrap();
@@ -314,6 +318,46 @@ fn plant_refuses_nonfinite_and_over_limit_torques() {
     assert_eq!(s["faults"]["rejected_torques"], bad);
     assert_eq!(s["faults"]["safe_stops"], 2, "each burst of 20 exceeds the miss limit of 5");
     assert!(err.contains("torque(s) refused"), "{err}");
+    // The statistics count applied torques only: the refused ones never were.
+    let peak = s["joints"]["peak_torque"].as_array().unwrap();
+    assert!(peak.iter().all(|x| x.as_f64().is_some_and(|x| x.is_finite())), "{peak:?}");
+    assert_eq!(peak[1].as_f64().unwrap(), 60.0, "the held torque, not 1000 or 1e300 N m: {peak:?}");
+    assert_eq!(s["faults"]["plant_diverged"], 0);
+}
+
+/// A plant whose numbers blow up (a disturbance of 1e12 N m) is a failed run (issue 23, class
+/// 3): the divergence is counted in `faults`, said on stderr, the plant halts (brakes, state
+/// held, every published state finite) and both the plant and `rbfst run` exit non-zero.
+#[test]
+fn a_diverging_plant_fails_the_run_and_says_so() {
+    let cfg = tmp("diverge.toml");
+    std::fs::write(&cfg, "[plant]\ndisturbance_amplitude_nm = 1e12\n").unwrap();
+    let (sum, trace) = (tmp("diverge.json"), tmp("diverge.csv"));
+    let o = Command::new(bin("rbfst"))
+        .args(["run", "--lockstep", "--no-rt", "--duration", "0.5", "--prefix", &prefix("diverge"), "--config"])
+        .arg(&cfg)
+        .arg("--summary")
+        .arg(&sum)
+        .arg("--trace")
+        .arg(&trace)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_ne!(o.status.code(), Some(0), "a diverged run must not report success:\n{err}");
+    assert!(err.contains("the integration diverged at tick") && err.contains("the run failed"), "{err}");
+    let s = json(&sum);
+    assert_eq!(s["faults"]["plant_diverged"], 1);
+    assert!(s["faults"]["safe_stops"].as_u64().unwrap() >= 1);
+    let k = s["diverged_at_tick"].as_u64().unwrap();
+    assert!(k < 500, "diverged at {k}");
+    let (h, rows) = rbfst_tests::read_trace(&trace);
+    for r in &rows {
+        let q = joints(r, &h, "q");
+        assert!(q.iter().all(|x| x.is_finite()), "a published state is finite: {r:?}");
+        if f(r, &h, "tick") as u64 > k {
+            assert_eq!(f(r, &h, "braked"), 1.0, "halted after the divergence: {r:?}");
+        }
+    }
 }
 
 /// Point 4, what a miss was: a controller stopped for 60 ms (SIGSTOP, then SIGCONT) costs the

@@ -335,10 +335,20 @@ fn loadavg() -> f64 {
 /// `rbfst latency`.
 pub fn run(a: Args) -> Result<()> {
     if !(a.rate.is_finite() && a.rate > 0.0 && a.rate <= 100_000.0) {
-        bail!("--rate {}: must be between 0 and 100000 Hz", a.rate);
+        bail!("--rate {}: must be a rate in (0, 100000] Hz", a.rate);
     }
-    if !(a.duration.is_finite() && a.duration > 0.0) {
-        bail!("--duration {}: must be a positive number of seconds", a.duration);
+    // The same checks as a run's, once: the period the rate gives, the duration, the CPUs.
+    let mut o = rbfst_shared::config::Overrides::new();
+    o.opt_u64("loop.period_ns", "--rate", Some((1e9 / a.rate).round() as u64))
+        .opt("scenario.duration_s", "--duration", Some(a.duration))
+        .opt("scenario.controller", "--controller", Some(a.controller.clone()))
+        .opt_u64("rt.plant_cpu", "--plant-cpu", a.plant_cpu.map(|c| c as u64))
+        .opt_u64("rt.controller_cpu", "--controller-cpu", a.controller_cpu.map(|c| c as u64));
+    rbfst_shared::config::RunConfig::resolve(None, &o)?;
+    for (flag, path) in [("--json", &a.json), ("--plot", &a.plot)] {
+        if let Some(p) = path {
+            rbfst_shared::outputs::check_output_file(flag, p)?;
+        }
     }
     rbfst_shared::rt::install_stop_handler();
     let period_ns = (1e9 / a.rate).round() as u64;

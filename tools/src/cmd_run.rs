@@ -173,6 +173,23 @@ fn describe(s: ExitStatus) -> String {
     }
 }
 
+/// Removes, when dropped, the iceoryx2 resources that dead processes of this user left behind
+/// (a killed plant or controller), and this user's global node counter when no node of the
+/// user is alive: `rbfst run` leaves nothing in /dev/shm or its home on any exit path it
+/// controls, signals included.
+struct LeftoverCleanup;
+
+impl Drop for LeftoverCleanup {
+    fn drop(&mut self) {
+        use rbfst_shared::transport::{cleanup_dead_nodes, ipc_home, list_nodes, NodeLiveness};
+        let _ = cleanup_dead_nodes();
+        let alive = list_nodes().map(|n| n.iter().any(|n| n.liveness == NodeLiveness::Alive)).unwrap_or(true);
+        if let (false, Ok(home)) = (alive, ipc_home()) {
+            rbfst_shared::ipc_files::remove_global_counter(home);
+        }
+    }
+}
+
 /// A temporary file removed when dropped.
 struct TempFile(PathBuf);
 
@@ -241,6 +258,9 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
         }
         c.stdin(Stdio::null());
     }
+    // Dropped after `kids` (declared before it): once both processes are gone, on every way
+    // out of this function, the resources of any of them that died are removed.
+    let _leftovers = LeftoverCleanup;
     let mut kids = Kids { plant: None, controller: None };
     kids.controller = Some(cc.spawn().with_context(|| format!("starting {}", ctrl_bin.display()))?);
     kids.plant = Some(pc.spawn().with_context(|| format!("starting {}", plant_bin.display()))?);
@@ -315,7 +335,7 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
         match (serde_json::from_str::<serde_json::Value>(&text), v.as_object_mut()) {
             (Ok(c), Some(m)) => {
                 m.insert("controller_process".into(), c);
-                std::fs::write(summary_path, serde_json::to_string_pretty(&v)? + "\n").with_context(|| format!("writing {}", summary_path.display()))?;
+                rbfst_shared::outputs::write_or_fallback("--summary", summary_path, &(serde_json::to_string_pretty(&v)? + "\n"))?;
             }
             (Err(e), _) => eprintln!("rbfst run: the controller's summary {} is not JSON ({e}); left out of the run's", ctrl_summary.0.display()),
             _ => {}
@@ -326,11 +346,18 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
 
 pub fn run(mut a: Args, m: Option<&clap::ArgMatches>) -> Result<()> {
     a.resolve_config(m)?;
+    for (flag, path) in [("--summary", &a.summary), ("--trace", &a.trace)] {
+        if let Some(p) = path {
+            rbfst_shared::outputs::check_output_file(flag, p)?;
+        }
+    }
     if a.via_rtde {
         return crate::cmd_bridge::run_via_rtde(&a);
     }
     let tmp = rbfst_shared::transport::private_tmp_dir()?.join(format!("rbfst-run-{}.json", std::process::id()));
     let summary_path = a.summary.clone().unwrap_or(tmp.clone());
+    // Removed on every way out (an interrupted or failed run too) when no --summary was asked.
+    let _tmp = a.summary.is_none().then(|| TempFile(tmp.clone()));
     let v = run_processes(&a, &summary_path)?;
     let report: TrackingReport = serde_json::from_value(v.clone()).context("plant summary")?;
     rbfst_tools::table::print_tracking(&report);
@@ -345,9 +372,6 @@ pub fn run(mut a: Args, m: Option<&clap::ArgMatches>) -> Result<()> {
     if let Some(f) = v["faults"].as_object() {
         let items: Vec<String> = f.iter().map(|(k, x)| format!("{k} {x}")).collect();
         println!("faults: {}", items.join(", "));
-    }
-    if a.summary.is_none() {
-        let _ = std::fs::remove_file(&tmp);
     }
     Ok(())
 }

@@ -102,6 +102,9 @@ fn run() -> Result<()> {
     let a = Args::parse();
     rt::install_stop_handler();
     let cfg = RunConfig::resolve(a.config.as_deref(), &overrides(&a))?;
+    if let Some(p) = &a.summary {
+        rbfst_shared::outputs::check_output_file("--summary", p)?;
+    }
     let kind = cfg.scenario.controller;
     let trajectory = cfg.scenario.trajectory.clone();
     let traj = DesiredTrajectory::from_name(&trajectory)?;
@@ -330,7 +333,7 @@ fn run() -> Result<()> {
         "wait": if busy_poll { "busy" } else { "event" },
     });
     if let Some(p) = &a.summary {
-        std::fs::write(p, serde_json::to_string_pretty(&summary)? + "\n").with_context(|| format!("writing {}", p.display()))?;
+        rbfst_shared::outputs::write_or_fallback("--summary", p, &(serde_json::to_string_pretty(&summary)? + "\n"))?;
     }
     if !a.quiet {
         eprintln!("controller: {exit:?} after {} cycles; compute p50 {:.2} µs p99 {:.2} µs", counters.cycles, compute.p50, compute.p99);

@@ -14,6 +14,7 @@ use rbfst_controller::{JointVec, Trajectory};
 use rbfst_plant::rt::{plant_loop, FaultKind, Injection, LoopSettings, TickRecord};
 use rbfst_plant::Plant;
 use rbfst_shared::config::{Overrides, RunConfig};
+use rbfst_shared::outputs::{check_output_file, write_or_fallback};
 use rbfst_shared::metrics::TrackingMetrics;
 use rbfst_shared::peer::PeerWatch;
 use rbfst_shared::rt::{self, ns_histogram, Percentiles, RtOptions};
@@ -158,6 +159,13 @@ fn run() -> Result<()> {
     let a = Args::parse();
     rt::install_stop_handler();
     let cfg = RunConfig::resolve(a.config.as_deref(), &overrides(&a))?;
+    // Output paths are checked before anything runs: a finished run is never lost to them.
+    if let Some(p) = &a.summary {
+        check_output_file("--summary", p)?;
+    }
+    if let Some(p) = &a.trace {
+        check_output_file("--trace", p)?;
+    }
     let miss_limit = cfg.timing.miss_limit;
     let no_rt = !cfg.rt.enabled;
     let no_pin = !cfg.rt.pin;
@@ -221,6 +229,7 @@ fn run() -> Result<()> {
         // k - 1's state, published that late.
         let mut prev_lateness_ns = 0u64;
         let (mut misses, mut rejected_window, mut last_mask) = (0u64, 0u64, 0u8);
+        let mut last_ok = ([0.0f64; 6], [0.0f64; 6], 0.0f64);
         let mut last_print = Instant::now();
         let mut ticks = 0u64;
         loop {
@@ -289,7 +298,13 @@ fn run() -> Result<()> {
                     st.compute.as_mut().unwrap().saturating_record(r.compute_ns.max(1));
                     let q = JointVec::from(r.q);
                     let qdes = traj2.sample(r.t).q;
-                    metrics.push(r.t, &q, &qdes, &JointVec::from(r.tau), &JointVec::from(r.s), r.weight_norm);
+                    // A refused answer is never applied: the statistics take the torque the
+                    // plant holds instead (and the last trusted s and ||W||_F).
+                    if !r.refused_answer {
+                        last_ok = (r.tau, r.s, r.weight_norm);
+                    }
+                    let (tau, s, wn) = last_ok;
+                    metrics.push(r.t, &q, &qdes, &JointVec::from(tau), &JointVec::from(s), wn);
                 }
                 if let (Some(w), false) = (trace.as_mut(), r.late_answer) {
                     let f = |v: &[f64; 6]| v.iter().map(|x| format!("{x:.9e}")).collect::<Vec<_>>().join(",");
@@ -369,6 +384,7 @@ fn run() -> Result<()> {
         "out_of_range_states": outcome.out_of_range_states,
         "stale_periods": outcome.stale_periods,
         "rejected_torques": outcome.rejected_torques,
+        "plant_diverged": u64::from(outcome.diverged),
     });
     let report = metrics.finish(&controller_name);
     let mut summary = serde_json::to_value(&report)?;
@@ -402,14 +418,25 @@ fn run() -> Result<()> {
     m.insert("wait".into(), (if busy_poll { "busy" } else { "event" }).into());
     m.insert("rt".into(), serde_json::to_value(&grant)?);
     m.insert("records_dropped".into(), outcome.records_dropped.into());
+    if outcome.diverged {
+        m.insert("diverged_at_tick".into(), outcome.diverged_tick.into());
+    }
     if let Some(p) = &a.summary {
-        std::fs::write(p, serde_json::to_string_pretty(&summary)? + "\n").with_context(|| format!("writing {}", p.display()))?;
+        write_or_fallback("--summary", p, &(serde_json::to_string_pretty(&summary)? + "\n"))?;
     }
     if outcome.lockstep_timeout {
         if outcome.lockstep_controller_died {
             bail!("lockstep: the controller exited before answering a state; stopped");
         }
         bail!("lockstep: no torque answered a state within 10 s; stopped");
+    }
+    if outcome.diverged {
+        eprintln!(
+            "plant: error: the integration diverged at tick {} (t = {:.3} s): the state is not finite (a disturbance, friction or torque beyond what the arm model can integrate); brakes engaged and the state held to the end; the run failed",
+            outcome.diverged_tick,
+            outcome.diverged_tick as f64 * period_ns as f64 / 1e9
+        );
+        std::process::exit(3);
     }
     if outcome.stopped {
         eprintln!("plant: stopped by signal after {} ticks", outcome.ticks);
