@@ -37,6 +37,11 @@
 //! run (metrics, `--duration`) starts at the controller's t = 0 and the plant exits when it
 //! is over, closing every connection.
 //!
+//! `--trace` writes one CSV row per tick: the state, the applied torque `tau` (gravity
+//! included), the mode (0 waiting, 1 torque, 2 stopping, 3 holding), and, for the bridge's
+//! envelope tests, `dtq1..6` (the `direct_torque` argument: the registers as applied, 0 out
+//! of torque control), `echo_tick` (the state those registers answer) and `input_packages`.
+//!
 //! Options of the iceoryx2 plant that have no meaning here are ignored: `--prefix`,
 //! `--period-ns` (the period is the robot's: 2 ms, or 8 ms for `cb3`), `--lockstep` (a UR
 //! controller never waits for its client) and `--busy-poll`. `--miss-limit` is the script's
@@ -50,14 +55,13 @@
 //! statistics, the metrics, the trace and the log go to a second thread through wait-free
 //! queues, as in the iceoryx2 plant.
 
-use rbfst_shared::eprintln_line as eprintln;
 use anyhow::{bail, Context, Result};
 use rbfst_controller::{dynamics, JointVec, Mat3, Model, Trajectory, Workspace, NJ, TORQUE_LIMITS_NM};
 use rbfst_plant::{Plant, PlantConfig};
 use rbfst_rtde::{
-    encode_versioned, ControllerModel, Direction, FrameReader, InputRegistry, MessageLevel, Packet, RtdeError, ServerSession, SessionEvent, TextMessage, UrModel, Value, VariableStore,
-    PROTOCOL_V1,
+    encode_versioned, ControllerModel, Direction, FrameReader, InputRegistry, MessageLevel, Packet, RtdeError, ServerSession, SessionEvent, TextMessage, UrModel, Value, VariableStore, PROTOCOL_V1,
 };
+use rbfst_shared::eprintln_line as eprintln;
 use rbfst_shared::metrics::TrackingMetrics;
 use rbfst_shared::rt::{self, now_ns, ns_histogram, sleep_until_ns, Percentiles, RtOptions};
 use rbfst_shared::scenario::{tick_time_s, DesiredTrajectory};
@@ -145,6 +149,11 @@ struct Rec {
     qd: [f64; NJ],
     /// Torque applied over [t_k, t_k+1), N m.
     tau: [f64; NJ],
+    /// The `direct_torque` argument of this cycle (the registers, clamped; gravity excluded),
+    /// N m; 0 when the program is not in torque control.
+    direct: [f64; NJ],
+    /// Robot tick of the state the applied registers answer (-1: none).
+    echo_tick: i64,
     mode: Mode,
     lateness_ns: u64,
     work_ns: u64,
@@ -159,6 +168,8 @@ struct Rec {
     entered_torque: bool,
     entered_stop: bool,
     consecutive_misses: u64,
+    /// Input packages received so far (any client).
+    input_packages: u64,
 }
 
 /// Everything the I/O side reports to the statistics thread.
@@ -570,7 +581,10 @@ pub fn run(o: Options) -> Result<()> {
         let mut trace = match &trace_path {
             Some(p) => {
                 let mut w = std::io::BufWriter::new(std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?);
-                writeln!(w, "tick,timestamp,run_t,q1,q2,q3,q4,q5,q6,qd1,qd2,qd3,qd4,qd5,qd6,tau1,tau2,tau3,tau4,tau5,tau6,mode,missed,lateness_ns")?;
+                writeln!(
+                    w,
+                    "tick,timestamp,run_t,q1,q2,q3,q4,q5,q6,qd1,qd2,qd3,qd4,qd5,qd6,tau1,tau2,tau3,tau4,tau5,tau6,mode,missed,lateness_ns,dtq1,dtq2,dtq3,dtq4,dtq5,dtq6,echo_tick,input_packages"
+                )?;
                 Some(w)
             }
             None => None,
@@ -597,7 +611,11 @@ pub fn run(o: Options) -> Result<()> {
                         st.work.as_mut().unwrap().saturating_record(r.work_ns.max(1));
                         if r.entered_stop {
                             st.detect_max = st.detect_max.max(r.consecutive_misses);
-                            eprintln!("plant: watchdog stale at tick {} (t = {:.3} s): no new watchdog value for {miss_limit} cycles; stopping the arm (stopj)", r.tick, tick_time_s(r.tick, period_ns));
+                            eprintln!(
+                                "plant: watchdog stale at tick {} (t = {:.3} s): no new watchdog value for {miss_limit} cycles; stopping the arm (stopj)",
+                                r.tick,
+                                tick_time_s(r.tick, period_ns)
+                            );
                         }
                         if r.entered_torque {
                             eprintln!("plant: torque control (direct_torque) from tick {} (t = {:.3} s)", r.tick, tick_time_s(r.tick, period_ns));
@@ -621,7 +639,22 @@ pub fn run(o: Options) -> Result<()> {
                         if let Some(w) = trace.as_mut() {
                             let f = |v: &[f64; 6]| v.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(",");
                             let rt = r.run_t.map(|t| format!("{t:?}")).unwrap_or_default();
-                            writeln!(w, "{},{:?},{},{},{},{},{},{},{}", r.tick, tick_time_s(r.tick, period_ns), rt, f(&r.q), f(&r.qd), f(&r.tau), r.mode as u8, r.missed as u8, r.lateness_ns)?;
+                            writeln!(
+                                w,
+                                "{},{:?},{},{},{},{},{},{},{},{},{},{}",
+                                r.tick,
+                                tick_time_s(r.tick, period_ns),
+                                rt,
+                                f(&r.q),
+                                f(&r.qd),
+                                f(&r.tau),
+                                r.mode as u8,
+                                r.missed as u8,
+                                r.lateness_ns,
+                                f(&r.direct),
+                                r.echo_tick,
+                                r.input_packages
+                            )?;
                         }
                     }
                 }
@@ -696,7 +729,25 @@ pub fn run(o: Options) -> Result<()> {
         if fresh {
             last_change = k;
         }
-        let mut rec = Rec { tick: k, q: plant.q.into(), qd: plant.qd.into(), tau: [0.0; NJ], mode, lateness_ns: woke.saturating_sub(deadline), work_ns: 0, run_t: None, run_from: None, missed: false, rejected: false, entered_torque: false, entered_stop: false, consecutive_misses: 0 };
+        let mut rec = Rec {
+            tick: k,
+            q: plant.q.into(),
+            qd: plant.qd.into(),
+            tau: [0.0; NJ],
+            direct: [0.0; NJ],
+            echo_tick: -1,
+            mode,
+            lateness_ns: woke.saturating_sub(deadline),
+            work_ns: 0,
+            run_t: None,
+            run_from: None,
+            missed: false,
+            rejected: false,
+            entered_torque: false,
+            entered_stop: false,
+            consecutive_misses: 0,
+            input_packages: 0,
+        };
         match mode {
             Mode::Waiting | Mode::Holding => {
                 if regs.watchdog != hold_ref {
@@ -739,6 +790,10 @@ pub fn run(o: Options) -> Result<()> {
                     }
                     reg[j] = reg[j].clamp(-TORQUE_LIMITS_NM[j], TORQUE_LIMITS_NM[j]);
                 }
+                rec.direct = reg.into();
+                if regs.echo_ts.is_finite() && regs.echo_ts >= 0.0 {
+                    rec.echo_tick = (regs.echo_ts / dt).round() as i64;
+                }
                 if !rec.entered_torque {
                     // The registers should answer state k-1 (NaN echo: a miss too).
                     let answered = (regs.echo_ts / dt).round();
@@ -758,6 +813,7 @@ pub fn run(o: Options) -> Result<()> {
             Mode::Waiting | Mode::Holding => dynamics::gravity(&truth, &mut ws, &plant.q),
         };
         rec.consecutive_misses = consecutive;
+        rec.input_packages = server.net.input_packages;
         rec.tau = tau.into();
         rec.run_from = run_from;
         if let Some(k0) = run_from {

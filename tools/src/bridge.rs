@@ -12,7 +12,9 @@
 //!    (robot_mode 7) or not in NORMAL safety mode (safety_mode 1).
 //! 2. The torque answering that sample (waited for at most 80 % of a period) → minus the
 //!    nominal gravity (`direct_torque` compensates gravity itself; `--gravity none` to send
-//!    the controller's torque unchanged), clamped to the UR10's limits →
+//!    the controller's torque unchanged), through the safety envelope ([`envelope`]: clamp to
+//!    `--max-torque-fraction` of the rated limits, soft start and soft stop, speed and
+//!    workspace guards) →
 //!    `input_double_register_R..R+5`; the robot timestamp of the state answered →
 //!    `R+6`; the controller's time of it → `R+7`; a counter incremented with every write →
 //!    `input_int_register_W` (the watchdog of `ur/rbfst_direct_torque.script`).
@@ -20,19 +22,27 @@
 //! Torque mode needs `direct_torque`: e-Series with PolyScope >= 5.23, or PolyScope X >= 10.10.
 //! On a CB3 (3.x) or an older e-Series the bridge says so and only streams the state.
 //!
+//! Every way out (SIGINT/SIGTERM, `--duration`, a lost controller, the robot leaving
+//! RUNNING/NORMAL, a guard) ramps the written torque to zero over `--ramp-ms` while the
+//! watchdog keeps moving; then the bridge writes nothing more and ends. `--dry-run` does all
+//! of it without ever sending an input package.
+//!
 //! Robustness: a closed or reset socket, lost framing, no data for `--data-timeout`, or a run
 //! of undecodable packages end the session; the bridge reconnects with exponential back-off
 //! (100 ms doubling to 5 s). While it is disconnected nothing is published: the controller
 //! sees stale state and freezes its integrators. Partial reads are reassembled by the
 //! protocol crate's `FrameReader`; frames of unknown type are skipped and counted.
 
-use rbfst_shared::eprintln_line as eprintln;
 use anyhow::{bail, Context, Result};
-use rbfst_controller::{dynamics, JointVec, Model, Workspace, NJ, TORQUE_LIMITS_NM};
+use rbfst_controller::{dynamics, JointVec, Model, Workspace, NJ};
 use rbfst_rtde::{ClientConfig, ControllerVersion, RtdeClient, RtdeError, Value, RTDE_PORT};
+use rbfst_shared::eprintln_line as eprintln;
 use rbfst_shared::rt::{self, ns_histogram, Percentiles, RtOptions};
 use rbfst_shared::samples::state_flags;
 use rbfst_shared::transport::{monotonic_ns, EndpointConfig, PlantEndpoint, ServiceNames, WaitMode};
+use rbfst_tools::envelope::{self, Command, Envelope, Limits, Phase, Settings, StopReason};
+use std::io::Write as _;
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -79,6 +89,14 @@ pub struct Config {
     pub rt: RtOptions,
     /// Busy-poll the iceoryx2 wait.
     pub busy_poll: bool,
+    /// The safety envelope's settings (validated).
+    pub envelope: Settings,
+    /// Compute everything, write nothing to the registers.
+    pub dry_run: bool,
+    /// End the run (ramp out) at this controller time, s.
+    pub duration: Option<f64>,
+    /// CSV of every cycle's torque (written or, in a dry run, that would have been).
+    pub torque_log: Option<PathBuf>,
 }
 
 /// Whether this controller software has `direct_torque` (PolyScope 5.23+ / X 10.10+).
@@ -141,6 +159,38 @@ struct CycleRec {
     residence_ns: u64,
     written: bool,
     safe: bool,
+    /// Robot tick and timestamp of the state answered.
+    tick: u64,
+    ts: f64,
+    /// The envelope's output this cycle (written, or would have been in a dry run).
+    has_torque: bool,
+    tau: [f64; NJ],
+    /// The controller's torque, gravity removed, before the clamp (when it answered).
+    request: Option<[f64; NJ]>,
+    phase: Option<Phase>,
+    /// At most two envelope events happen in one cycle (a trip, and the stop it reaches).
+    events: [Option<Event>; 2],
+}
+
+impl CycleRec {
+    fn note(&mut self, e: Event) {
+        if let Some(slot) = self.events.iter_mut().find(|x| x.is_none()) {
+            *slot = Some(e);
+        }
+    }
+}
+
+/// Envelope events, told by the statistics thread (the loop does not log them).
+#[derive(Clone, Copy, Debug)]
+enum Event {
+    /// A stop began (`ramp`: with a ramp out; false: nothing had been written).
+    Tripped { reason: StopReason, ramp: bool },
+    /// The soft start ended: tracking.
+    Tracking { cycles: u64 },
+    /// Torque 0 reached: nothing is written any more.
+    Stopped { ramp_out_cycles: u64 },
+    /// Dry run: a guard would have fired (first time of its kind).
+    WouldTrip(StopReason),
 }
 
 #[derive(Clone, Debug, Default, serde::Serialize)]
@@ -163,6 +213,11 @@ struct Counters {
     frames_skipped: u64,
     text_messages: u64,
     records_dropped: u64,
+    /// Dry run: cycles in which a torque would have been written.
+    would_write: u64,
+    /// States on which a guard fired (in a dry run: would have fired), by guard.
+    speed_guard: u64,
+    workspace_guard: u64,
 }
 
 /// What the robot turned out to be.
@@ -186,8 +241,24 @@ struct Timebase {
 
 struct Session {
     client: RtdeClient,
+    /// The input recipe (torque mode, or a dry run's check that the registers are free).
     input_id: Option<u8>,
+    /// Input packages are sent (torque mode and not a dry run).
+    writes: bool,
     period_ns: u64,
+}
+
+/// What the loop works on, besides the session.
+struct Loop<'a> {
+    ep: &'a mut PlantEndpoint,
+    tb: &'a mut Timebase,
+    c: &'a mut Counters,
+    stats: &'a mut rtrb::Producer<CycleRec>,
+    watchdog: &'a mut i32,
+    model: &'a Model<f64>,
+    ws: &'a mut Workspace<f64>,
+    env: &'a mut Envelope,
+    lim: &'a Limits,
 }
 
 enum SessionEnd {
@@ -222,9 +293,24 @@ pub fn run(cfg: &Config) -> Result<serde_json::Value> {
             bail!("--frequency {f}: must be a positive number of Hz");
         }
     }
+    if let Some(d) = cfg.duration {
+        if !(d.is_finite() && d > 0.0) {
+            bail!("--duration {d}: must be a positive number of seconds");
+        }
+    }
+    // Output paths are checked before anything connects.
+    let mut torque_log = match &cfg.torque_log {
+        Some(p) => {
+            let mut w = std::io::BufWriter::new(std::fs::File::create(p).with_context(|| format!("--torque-log {}: cannot create", p.display()))?);
+            writeln!(w, "tick,timestamp,phase,written,tau1,tau2,tau3,tau4,tau5,tau6,request1,request2,request3,request4,request5,request6")?;
+            Some(w)
+        }
+        None => None,
+    };
     let names = ServiceNames::new(&cfg.prefix)?;
     let ecfg = EndpointConfig { wait_mode: if cfg.busy_poll { WaitMode::BusyPoll } else { WaitMode::Event }, ..EndpointConfig::default() };
-    let mut ep = PlantEndpoint::create(&names, &ecfg).with_context(|| format!("creating the bridge's plant-side endpoint under prefix '{}' (is a plant or another bridge running under it?)", cfg.prefix))?;
+    let mut ep =
+        PlantEndpoint::create(&names, &ecfg).with_context(|| format!("creating the bridge's plant-side endpoint under prefix '{}' (is a plant or another bridge running under it?)", cfg.prefix))?;
     let stop: &AtomicBool = &rt::STOP;
     if cfg.handshake_timeout > 0.0 {
         // In slices, so that a signal is not held up by the handshake.
@@ -232,9 +318,16 @@ pub fn run(cfg: &Config) -> Result<serde_json::Value> {
         loop {
             match ep.wait_for_controller(Duration::from_millis(200)) {
                 Ok(()) => break,
-                Err(_) if stop.load(Ordering::Relaxed) => bail!("stopped by signal while waiting for the controller"),
+                Err(_) if stop.load(Ordering::Relaxed) => {
+                    bail!("stopped by signal while waiting for the controller")
+                }
                 Err(_) if t0.elapsed().as_secs_f64() >= cfg.handshake_timeout => {
-                    bail!("no controller appeared on prefix '{}' within {} s: start `controller --prefix {}` (or pass --handshake-timeout 0 to connect without it)", cfg.prefix, cfg.handshake_timeout, cfg.prefix)
+                    bail!(
+                        "no controller appeared on prefix '{}' within {} s: start `controller --prefix {}` (or pass --handshake-timeout 0 to connect without it)",
+                        cfg.prefix,
+                        cfg.handshake_timeout,
+                        cfg.prefix
+                    )
                 }
                 Err(_) => {}
             }
@@ -245,6 +338,8 @@ pub fn run(cfg: &Config) -> Result<serde_json::Value> {
     let finished = Arc::new(AtomicBool::new(false));
     let fin2 = finished.clone();
     let quiet = cfg.quiet;
+    let dry_run = cfg.dry_run;
+    let ramp_ms = cfg.envelope.ramp_ms;
     let stats = std::thread::Builder::new().name("bridge-stats".into()).spawn(move || {
         let (mut answer, mut compute, mut residence, mut interval) = (ns_histogram(), ns_histogram(), ns_histogram(), ns_histogram());
         let (mut n, mut written, mut win, mut safe) = (0u64, 0u64, 0u64, 0u64);
@@ -269,10 +364,20 @@ pub fn run(cfg: &Config) -> Result<serde_json::Value> {
                 if r.safe {
                     safe += 1;
                 }
+                for e in r.events.into_iter().flatten() {
+                    tell(e, dry_run, ramp_ms);
+                }
+                if let (Some(w), Some(phase)) = (torque_log.as_mut(), r.phase) {
+                    let f = |v: &[f64; NJ]| v.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(",");
+                    let req = r.request.map(|v| f(&v)).unwrap_or_else(|| ",,,,,".into());
+                    let tau = if r.has_torque { f(&r.tau) } else { ",,,,,".into() };
+                    let _ = writeln!(w, "{},{:?},{},{},{tau},{req}", r.tick, r.ts, phase_name(phase), r.written as u8);
+                }
             }
             if !quiet && last_print.elapsed() >= Duration::from_secs(1) {
                 eprintln!(
-                    "rtde-bridge: {n} states ({win}/s), {written} torques written, answer p50 {:.1} µs p99 {:.1} µs, package interval p50 {:.0} µs max {:.0} µs{}",
+                    "rtde-bridge: {n} states ({win}/s), {written} torques written{}, answer p50 {:.1} µs p99 {:.1} µs, package interval p50 {:.0} µs max {:.0} µs{}",
+                    if dry_run { " (DRY RUN: nothing is sent)" } else { "" },
                     answer.value_at_quantile(0.5) as f64 / 1e3,
                     answer.value_at_quantile(0.99) as f64 / 1e3,
                     interval.value_at_quantile(0.5) as f64 / 1e3,
@@ -289,6 +394,9 @@ pub fn run(cfg: &Config) -> Result<serde_json::Value> {
                 std::thread::sleep(Duration::from_millis(2));
             }
         }
+        if let Some(mut w) = torque_log {
+            let _ = w.flush();
+        }
         (Percentiles::from_ns(&answer), Percentiles::from_ns(&compute), Percentiles::from_ns(&residence), Percentiles::from_ns(&interval))
     })?;
 
@@ -300,6 +408,8 @@ pub fn run(cfg: &Config) -> Result<serde_json::Value> {
     let mut watchdog = (monotonic_ns() as i32) | 1;
     let model = Model::ur10();
     let mut ws = Workspace::new();
+    let mut env = Envelope::new();
+    let mut limits: Option<Limits> = None;
     let mut backoff = Duration::from_millis(100);
     let mut told_refusal = false;
     let mut last_error = String::new();
@@ -315,7 +425,11 @@ pub fn run(cfg: &Config) -> Result<serde_json::Value> {
                 }
                 last_error.clear();
                 let before = c.packages_received;
-                let end = run_session(cfg, &mut s, &mut ep, &mut tb, &mut c, &mut prod, &mut watchdog, &model, &mut ws, stop);
+                let lim = Limits::new(&cfg.envelope, s.period_ns as f64 / 1e9);
+                limits = Some(lim);
+                env.restart();
+                let mut lp = Loop { ep: &mut ep, tb: &mut tb, c: &mut c, stats: &mut prod, watchdog: &mut watchdog, model: &model, ws: &mut ws, env: &mut env, lim: &lim };
+                let end = run_session(cfg, &mut s, &mut lp, stop);
                 let st = s.client.stats();
                 c.packages_received += st.packages_received;
                 c.packages_skipped += st.packages_skipped;
@@ -330,6 +444,10 @@ pub fn run(cfg: &Config) -> Result<serde_json::Value> {
                         c.sessions_lost += 1;
                         if c.packages_received > before {
                             backoff = Duration::from_millis(100);
+                        }
+                        if let Some(r) = env.reason() {
+                            eprintln!("rtde-bridge: robot connection lost during the stop ({}): {why}; not reconnecting", r.describe());
+                            break;
                         }
                         eprintln!("rtde-bridge: robot connection lost: {why}; reconnecting in {} ms (the controller sees stale state meanwhile)", backoff.as_millis());
                     }
@@ -376,12 +494,70 @@ pub fn run(cfg: &Config) -> Result<serde_json::Value> {
         "residence_us": residence,
         "interval_us": interval,
         "rt": grant,
+        "dry_run": cfg.dry_run,
+        "envelope": envelope_summary(cfg, &env, limits.as_ref(), &c),
         "notes": {
             "answer_us": "state sample published -> its torque received (iceoryx2 both ways + the controller)",
             "residence_us": "robot package decoded -> torque registers written to the socket",
             "interval_us": "between robot packages, as received",
         },
     }))
+}
+
+/// The summary's `envelope` object (what was written, or in a dry run would have been).
+fn envelope_summary(cfg: &Config, env: &Envelope, lim: Option<&Limits>, c: &Counters) -> serde_json::Value {
+    let k = env.counters();
+    let reason = env.reason();
+    serde_json::json!({
+        "settings": cfg.envelope,
+        "limits": lim,
+        "dry_run": cfg.dry_run,
+        "phase": env.phase(),
+        "stop_reason": reason.map(|r| r.key()),
+        "stop_message": reason.map(|r| r.describe()),
+        "failed": reason.is_some_and(|r| !r.is_requested()),
+        "clamps": k.clamps,
+        "peak_torque_nm": k.peak_torque_nm,
+        "peak_request_nm": k.peak_request_nm,
+        "max_ramp_step_nm": k.max_ramp_step_nm,
+        "ramp_ins": k.ramp_ins,
+        "ramp_outs": k.ramp_outs,
+        "ramp_in_cycles": k.ramp_in_cycles,
+        "ramp_out_cycles": k.ramp_out_cycles,
+        "track_cycles": k.track_cycles,
+        "guard_fired": { "joint_speed": c.speed_guard, "workspace": c.workspace_guard },
+        "would_write": c.would_write,
+        "notes": {
+            "limits.step_nm": "the ramps' slope: the largest change between two written torques of a ramp, N m",
+            "peak_torque_nm": "largest |torque| written (dry run: that would have been written), gravity excluded",
+            "peak_request_nm": "largest |controller torque - G(q)| before the clamp",
+            "guard_fired": "states on which the guard fired (dry run: would have fired; a live run stops at the first)",
+        },
+    })
+}
+
+fn phase_name(p: Phase) -> &'static str {
+    match p {
+        Phase::RampIn => "ramp_in",
+        Phase::Track => "track",
+        Phase::RampOut => "ramp_out",
+        Phase::Stopped => "stopped",
+    }
+}
+
+/// Prints an envelope event (statistics thread).
+fn tell(e: Event, dry_run: bool, ramp_ms: f64) {
+    let dry = if dry_run { "DRY RUN: " } else { "" };
+    match e {
+        Event::Tripped { reason, ramp: true } => eprintln!("rtde-bridge: {dry}STOP: {}: ramping the torque to zero over {ramp_ms} ms, then no more torques are sent", reason.describe()),
+        Event::Tripped { reason, ramp: false } => eprintln!("rtde-bridge: {dry}STOP: {}: no torque had been written; none will be", reason.describe()),
+        Event::Tracking { cycles } => eprintln!("rtde-bridge: {dry}soft start done after {cycles} cycles: tracking the controller's torque"),
+        Event::Stopped { ramp_out_cycles: 0 } => {}
+        Event::Stopped { ramp_out_cycles } => {
+            eprintln!("rtde-bridge: {dry}torque at zero after the ramp out ({ramp_out_cycles} cycles): no more torques are sent; the script's watchdog stops the arm")
+        }
+        Event::WouldTrip(r) => eprintln!("rtde-bridge: DRY RUN: a guard would have fired: {} (counted, the dry run goes on)", r.describe()),
+    }
 }
 
 fn connect(cfg: &Config, info: &mut RobotInfo, told_refusal: &mut bool) -> Result<Session> {
@@ -391,19 +567,25 @@ fn connect(cfg: &Config, info: &mut RobotInfo, told_refusal: &mut bool) -> Resul
     let v = client.controller_version().context("controller version")?;
     let rate = if v.major >= 5 { 500.0 } else { 125.0 };
     let f = cfg.frequency.unwrap_or(rate).min(rate);
-    let torque = supports_direct_torque(v) && !cfg.state_only;
+    let torque = supports_direct_torque(v) && !cfg.state_only && !cfg.dry_run;
+    // A dry run sets the input recipe up too (the registers exist and are free), never sends.
+    let inputs = torque || (cfg.dry_run && !cfg.state_only);
     if !supports_direct_torque(v) && !*told_refusal {
         eprintln!("rtde-bridge: {}", torque_refusal(v));
         *told_refusal = true;
     }
     client.setup_outputs(f, &OUTPUTS).context("output recipe")?;
-    let input_id = if torque {
+    let input_id = if inputs {
         let mut names: Vec<String> = (0..NJ + 2).map(|i| format!("input_double_register_{}", cfg.registers as usize + i)).collect();
         names.push(format!("input_int_register_{}", cfg.watchdog_register));
         match client.setup_inputs(&names) {
             Ok(r) => Some(r.id()),
             Err(RtdeError::InputsRefused { in_use, not_found }) => {
-                bail!("input registers refused: IN_USE (another RTDE client owns them) [{}], NOT_FOUND [{}]; pick others with --registers / --watchdog-register", in_use.join(", "), not_found.join(", "))
+                bail!(
+                    "input registers refused: IN_USE (another RTDE client owns them) [{}], NOT_FOUND [{}]; pick others with --registers / --watchdog-register",
+                    in_use.join(", "),
+                    not_found.join(", ")
+                )
             }
             Err(e) => return Err(e).context("input recipe"),
         }
@@ -423,27 +605,36 @@ fn connect(cfg: &Config, info: &mut RobotInfo, told_refusal: &mut bool) -> Resul
             "rtde-bridge: connected to {}:{} (controller {v}, RTDE v{protocol}), {f} Hz, {}",
             cfg.host,
             cfg.port,
-            if torque { format!("torque mode: registers {}..{} (+ echo, time), watchdog input_int_register_{}", cfg.registers, cfg.registers as usize + NJ - 1, cfg.watchdog_register) } else { "state only".into() }
+            if torque {
+                format!(
+                    "torque mode: registers {}..{} (+ echo, time), watchdog input_int_register_{}; envelope: torques within {} x rated, {} ms ramps",
+                    cfg.registers,
+                    cfg.registers as usize + NJ - 1,
+                    cfg.watchdog_register,
+                    cfg.envelope.max_torque_fraction,
+                    cfg.envelope.ramp_ms
+                )
+            } else if cfg.dry_run {
+                format!(
+                    "DRY RUN: registers {}..{} and input_int_register_{} checked free, nothing will be written; the torques that would be are computed and counted",
+                    cfg.registers,
+                    cfg.registers as usize + NJ - 1,
+                    cfg.watchdog_register
+                )
+            } else {
+                "state only".into()
+            }
         );
     } else if !cfg.quiet {
         eprintln!("rtde-bridge: reconnected to {}:{}", cfg.host, cfg.port);
     }
-    Ok(Session { client, input_id, period_ns })
+    Ok(Session { client, input_id, writes: torque, period_ns })
 }
 
-#[allow(clippy::too_many_arguments)]
-fn run_session(
-    cfg: &Config,
-    s: &mut Session,
-    ep: &mut PlantEndpoint,
-    tb: &mut Timebase,
-    c: &mut Counters,
-    stats: &mut rtrb::Producer<CycleRec>,
-    watchdog: &mut i32,
-    model: &Model<f64>,
-    ws: &mut Workspace<f64>,
-    stop: &AtomicBool,
-) -> SessionEnd {
+/// One robot session: read a package, publish the state, check the guards, take the
+/// controller's answer through the envelope, write the registers. Real-time safe per package
+/// (no allocation, no lock; log lines only on rare connection events).
+fn run_session(cfg: &Config, s: &mut Session, lp: &mut Loop, stop: &AtomicBool) -> SessionEnd {
     let period_ns = s.period_ns;
     let period_s = period_ns as f64 / 1e9;
     let answer_wait = Duration::from_nanos(period_ns * 8 / 10);
@@ -453,9 +644,18 @@ fn run_session(
     let mut last_arrival = 0u64;
     let mut values = [Value::Double(0.0); NJ + 3];
     let mut was_safe = false;
+    let mut unanswered = 0u32;
+    let (mut told_speed, mut told_box) = (false, false);
+    let mut pending = None;
     loop {
         if stop.load(Ordering::Relaxed) {
-            return SessionEnd::Stop;
+            if s.input_id.is_none() || !lp.env.engaged() {
+                return SessionEnd::Stop;
+            }
+            // Soft stop: the loop goes on until the envelope reaches zero.
+            if lp.env.trip(StopReason::Signal) {
+                pending = Some(Event::Tripped { reason: StopReason::Signal, ramp: true });
+            }
         }
         let pkg = match s.client.receive_data(poll) {
             Ok(p) => p,
@@ -468,7 +668,7 @@ fn run_session(
             }
             Err(e) if e.is_fatal() => return SessionEnd::Lost(e.to_string()),
             Err(_) => {
-                c.bad_packages += 1;
+                lp.c.bad_packages += 1;
                 bad_run += 1;
                 if bad_run >= 100 {
                     return SessionEnd::Lost("100 undecodable data packages in a row".into());
@@ -480,7 +680,7 @@ fn run_session(
         silent = Duration::ZERO;
         let v = &pkg.values;
         let (Some(ts), Some(q), Some(qd)) = (v.first().and_then(Value::as_f64), v.get(1).and_then(Value::as_vector6d), v.get(2).and_then(Value::as_vector6d)) else {
-            c.bad_packages += 1;
+            lp.c.bad_packages += 1;
             bad_run += 1;
             continue;
         };
@@ -488,13 +688,14 @@ fn run_session(
         let robot_mode = v.get(3).and_then(Value::as_i64).unwrap_or(-1);
         let safety_mode = v.get(4).and_then(Value::as_i64).unwrap_or(-1);
         if !ts.is_finite() {
-            c.bad_packages += 1;
+            lp.c.bad_packages += 1;
             continue;
         }
+        let tb = &mut *lp.tb;
         // The robot's clock: a step back means the controller restarted.
         if tb.t0.is_none() || ts < tb.last_ts - 0.5 * period_s {
             if tb.t0.is_some() {
-                c.time_rebases += 1;
+                lp.c.time_rebases += 1;
                 eprintln!("rtde-bridge: robot timestamp went back ({:.3} s -> {ts:.3} s): controller restarted; new time origin", tb.last_ts);
             }
             tb.t0 = Some(ts);
@@ -503,7 +704,7 @@ fn run_session(
         tb.last_ts = ts;
         let tick = ((ts - tb.t0.unwrap()) / period_s).round().max(0.0) as u64;
         if tb.last_tick.is_some_and(|t| tick <= t) {
-            c.duplicates += 1;
+            lp.c.duplicates += 1;
             continue;
         }
         tb.last_tick = Some(tick);
@@ -511,63 +712,132 @@ fn run_session(
         tb.qd = qd;
         let safe = robot_mode != 7 || safety_mode != 1;
         if safe != was_safe {
-            eprintln!("rtde-bridge: robot_mode {robot_mode}, safety_mode {safety_mode}: {}", if safe { "robot not running normally (SAFE_STATE set on the samples)" } else { "running normally again" });
+            eprintln!(
+                "rtde-bridge: robot_mode {robot_mode}, safety_mode {safety_mode}: {}",
+                if safe { "robot not running normally (SAFE_STATE set on the samples)" } else { "running normally again" }
+            );
             was_safe = safe;
         }
         if safe {
-            c.safe_state_samples += 1;
+            lp.c.safe_state_samples += 1;
         }
         let flags = if safe { state_flags::SAFE_STATE } else { 0 };
         let interval_ns = if last_arrival == 0 { 0 } else { arrived.saturating_sub(last_arrival) };
         last_arrival = arrived;
-        let stamp = match ep.publish_state(tick, period_ns, &q, &qd, flags) {
+        let stamp = match lp.ep.publish_state(tick, period_ns, &q, &qd, flags) {
             Ok(st) => st,
             Err(_) => {
-                c.transport_errors += 1;
+                lp.c.transport_errors += 1;
                 continue;
             }
         };
-        c.states_published += 1;
-        let mut rec = CycleRec { interval_ns, safe, ..CycleRec::default() };
+        lp.c.states_published += 1;
+        let mut rec = CycleRec { interval_ns, safe, tick, ts, events: [pending.take(), None], ..CycleRec::default() };
         if let Some(id) = s.input_id {
-            let answer = if ep.controller_connected() { ep.wait_torque(stamp.seq, answer_wait) } else { Ok(None) };
+            rec.phase = Some(lp.env.phase());
+            // -- the envelope's reasons to stop, before the answer is used
+            let mut why = None;
+            let p = lp.lim.workspace_box_m.map(|_| envelope::tool0_in_base(lp.model, lp.ws, &q));
+            if let Some(g) = envelope::check_guards(lp.lim, &qd, p) {
+                let first = match g {
+                    StopReason::Speed { .. } => {
+                        lp.c.speed_guard += 1;
+                        !std::mem::replace(&mut told_speed, true)
+                    }
+                    _ => {
+                        lp.c.workspace_guard += 1;
+                        !std::mem::replace(&mut told_box, true)
+                    }
+                };
+                if !cfg.dry_run {
+                    why = Some(g);
+                } else if first {
+                    rec.note(Event::WouldTrip(g));
+                }
+            }
+            if safe && lp.env.engaged() {
+                why = why.or(Some(StopReason::RobotStopped { robot_mode, safety_mode }));
+            }
+            if cfg.duration.is_some_and(|d| tick as f64 * period_s >= d) {
+                why = why.or(Some(StopReason::EndOfRun));
+            }
+            // -- the controller's answer, gravity removed
+            let answer = if lp.ep.controller_connected() { lp.ep.wait_torque(stamp.seq, answer_wait) } else { Ok(None) };
+            let mut request = None;
             match answer {
                 Ok(Some(t)) if t.header.seq == stamp.seq => {
                     rec.answer_ns = monotonic_ns().saturating_sub(stamp.t_ns).max(1);
                     rec.compute_ns = t.compute_ns;
                     if t.tau.iter().all(|x| x.is_finite()) {
                         let g = match cfg.gravity {
-                            Gravity::Robot => dynamics::gravity(model, ws, &JointVec::from(q)),
+                            Gravity::Robot => dynamics::gravity(lp.model, lp.ws, &JointVec::from(q)),
                             Gravity::None => JointVec::zeros(),
                         };
-                        for j in 0..NJ {
-                            values[j] = Value::Double((t.tau[j] - g[j]).clamp(-TORQUE_LIMITS_NM[j], TORQUE_LIMITS_NM[j]));
-                        }
-                        *watchdog = watchdog.wrapping_add(1);
-                        values[NJ] = Value::Double(ts);
-                        values[NJ + 1] = Value::Double(tick as f64 * period_s);
-                        values[NJ + 2] = Value::Int32(*watchdog);
-                        if let Err(e) = s.client.send_inputs(id, &values) {
-                            if e.is_fatal() {
-                                return SessionEnd::Lost(format!("writing the registers: {e}"));
-                            }
-                            c.transport_errors += 1;
-                        } else {
-                            c.torques_written += 1;
-                            rec.written = true;
-                            rec.residence_ns = monotonic_ns().saturating_sub(arrived);
-                        }
+                        request = Some(std::array::from_fn::<f64, NJ, _>(|j| t.tau[j] - g[j]));
                     } else {
                         // Not written: the program keeps the last torque, its watchdog ages.
-                        c.nonfinite_torques += 1;
+                        lp.c.nonfinite_torques += 1;
                     }
                 }
-                Ok(_) => c.no_answer += 1,
-                Err(_) => c.transport_errors += 1,
+                Ok(_) => lp.c.no_answer += 1,
+                Err(_) => lp.c.transport_errors += 1,
+            }
+            unanswered = if request.is_some() { 0 } else { unanswered + 1 };
+            if lp.env.engaged() && (unanswered >= envelope::LOST_AFTER_CYCLES || !lp.ep.controller_connected()) {
+                why = why.or(Some(StopReason::ControllerLost { cycles_unanswered: unanswered }));
+            }
+            let before = lp.env.phase();
+            if let Some(w) = why {
+                if lp.env.trip(w) {
+                    rec.note(Event::Tripped { reason: w, ramp: lp.env.phase() == Phase::RampOut });
+                }
+            }
+            // The robot's hold: no soft start while it is not running normally.
+            let use_answer = if safe && !lp.env.engaged() { None } else { request.as_ref() };
+            let cmd = lp.env.step(lp.lim, use_answer);
+            rec.request = request;
+            rec.phase = Some(lp.env.phase());
+            match (before, lp.env.phase()) {
+                (Phase::RampIn, Phase::Track) => rec.note(Event::Tracking { cycles: lp.env.counters().ramp_in_cycles }),
+                (_, Phase::Stopped) if before != Phase::Stopped => rec.note(Event::Stopped { ramp_out_cycles: lp.env.counters().ramp_out_cycles }),
+                _ => {}
+            }
+            if let Command::Write(tau) = cmd {
+                rec.has_torque = true;
+                rec.tau = tau;
+                if !s.writes {
+                    lp.c.would_write += 1;
+                } else {
+                    for j in 0..NJ {
+                        values[j] = Value::Double(tau[j]);
+                    }
+                    *lp.watchdog = lp.watchdog.wrapping_add(1);
+                    values[NJ] = Value::Double(ts);
+                    values[NJ + 1] = Value::Double(tick as f64 * period_s);
+                    values[NJ + 2] = Value::Int32(*lp.watchdog);
+                    if let Err(e) = s.client.send_inputs(id, &values) {
+                        if e.is_fatal() {
+                            return SessionEnd::Lost(format!("writing the registers: {e}"));
+                        }
+                        lp.c.transport_errors += 1;
+                    } else {
+                        lp.c.torques_written += 1;
+                        rec.written = true;
+                        rec.residence_ns = monotonic_ns().saturating_sub(arrived);
+                    }
+                }
             }
         }
-        if stats.push(rec).is_err() {
-            c.records_dropped += 1;
+        let done = lp.env.phase() == Phase::Stopped && lp.env.reason().is_some();
+        push(lp, rec);
+        if done {
+            return SessionEnd::Stop;
         }
+    }
+}
+
+fn push(lp: &mut Loop, rec: CycleRec) {
+    if lp.stats.push(rec).is_err() {
+        lp.c.records_dropped += 1;
     }
 }

@@ -1,10 +1,11 @@
 //! `rbfst rtde-bridge --robot HOST[:PORT]`: the controller process drives a UR controller over
 //! RTDE (see `bridge.rs` and `ur/README.md`).
 
-use rbfst_shared::eprintln_line as eprintln;
 use crate::bridge::{self, Gravity};
 use anyhow::{Context, Result};
+use rbfst_shared::eprintln_line as eprintln;
 use rbfst_shared::rt::RtOptions;
+use rbfst_tools::envelope;
 use std::path::PathBuf;
 
 /// Arguments of `rbfst rtde-bridge`.
@@ -55,11 +56,46 @@ pub struct Args {
     /// No status line each second.
     #[arg(long)]
     pub quiet: bool,
+    /// Clamp every written torque to F x the arm's rated joint torque (330, 330, 150, 56, 56,
+    /// 56 N m), 0 < F <= 1; clamps are counted per joint. Use 0.3 for a first run.
+    #[arg(long, default_value_t = 1.0, value_name = "F")]
+    pub max_torque_fraction: f64,
+    /// Soft start and soft stop: the written torque ramps from 0 (the robot's own hold) to the
+    /// controller's, and on every way out back to 0, over this long, ms (0 < MS <= 10000).
+    #[arg(long, default_value_t = 200.0, value_name = "MS")]
+    pub ramp_ms: f64,
+    /// Joint speed guard, rad/s: one value for every joint or six comma-separated; above it
+    /// the bridge ramps to zero and stops sending. Default: 80 % of the arm's limits
+    /// (1.676, 1.676, 2.513, 2.513, 2.513, 2.513).
+    #[arg(long, value_name = "V|V1,..,V6")]
+    pub max_joint_speed: Option<String>,
+    /// Workspace guard: tool0 (from the controller's FK, UR Base frame, m) must stay inside
+    /// this axis-aligned box, else the bridge ramps to zero and stops sending.
+    #[arg(long, value_name = "XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX", allow_hyphen_values = true)]
+    pub workspace_box: Option<String>,
+    /// Connect, stream the state to the controller, compute the torques that would be sent
+    /// (envelope, guards, --torque-log) and write nothing to the registers; the summary says
+    /// what would have been sent.
+    #[arg(long, conflicts_with = "state_only")]
+    pub dry_run: bool,
+    /// End the run at this controller time, s: ramp to zero, stop sending, exit.
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// CSV of every cycle: the torque written (dry run: that would be) and the controller's.
+    #[arg(long, value_name = "PATH")]
+    pub torque_log: Option<PathBuf>,
 }
 
 pub fn run(a: Args) -> Result<()> {
     rbfst_shared::rt::install_stop_handler();
     let (host, port) = bridge::parse_robot(&a.robot)?;
+    let speeds = envelope::parse_joint_speeds(a.max_joint_speed.as_deref())?;
+    let boxed = a.workspace_box.as_deref().map(envelope::parse_workspace_box).transpose()?;
+    let env = envelope::Settings::new(a.max_torque_fraction, a.ramp_ms, speeds, boxed)?;
+    if let Some(p) = &a.summary {
+        // Checked before the run: a summary that cannot be written is found out now.
+        std::fs::OpenOptions::new().create(true).append(true).open(p).with_context(|| format!("--summary {}: cannot write", p.display()))?;
+    }
     let fifo = if a.no_rt || a.busy_poll { None } else { Some(a.priority) };
     let cfg = bridge::Config {
         host,
@@ -75,17 +111,36 @@ pub fn run(a: Args) -> Result<()> {
         quiet: a.quiet,
         rt: RtOptions { cpu: a.cpu, fifo_priority: fifo, mlockall: !a.no_rt, cpu_dma_latency: !a.no_rt },
         busy_poll: a.busy_poll,
+        envelope: env,
+        dry_run: a.dry_run,
+        duration: a.duration,
+        torque_log: a.torque_log.clone(),
     };
     let summary = bridge::run(&cfg)?;
     if let Some(p) = &a.summary {
         std::fs::write(p, serde_json::to_string_pretty(&summary)? + "\n").with_context(|| format!("writing {}", p.display()))?;
     }
+    let e = &summary["envelope"];
     if !a.quiet {
         let c = &summary["counters"];
         eprintln!(
             "rtde-bridge: stopped: {} states published, {} torques written, {} reconnects, answer p50 {:.1} µs p99 {:.1} µs",
-            c["states_published"], c["torques_written"], c["reconnects"], summary["answer_us"]["p50"].as_f64().unwrap_or(0.0), summary["answer_us"]["p99"].as_f64().unwrap_or(0.0)
+            c["states_published"],
+            c["torques_written"],
+            c["reconnects"],
+            summary["answer_us"]["p50"].as_f64().unwrap_or(0.0),
+            summary["answer_us"]["p99"].as_f64().unwrap_or(0.0)
         );
+        eprintln!(
+            "rtde-bridge: {}envelope: peak torque {} N m, clamps {} per joint, guard fired {}",
+            if a.dry_run { "DRY RUN, would have sent: " } else { "" },
+            e["peak_torque_nm"],
+            e["clamps"],
+            e["guard_fired"]
+        );
+    }
+    if e["failed"] == true {
+        anyhow::bail!("the bridge stopped the torques: {}", e["stop_message"].as_str().unwrap_or("?"));
     }
     Ok(())
 }
@@ -287,7 +342,14 @@ pub fn run_via_rtde(a: &crate::cmd_run::Args) -> Result<()> {
     let report: rbfst_shared::metrics::TrackingReport = serde_json::from_value(v.clone()).context("plant summary")?;
     rbfst_tools::table::print_tracking(&report);
     let p = |o: &serde_json::Value| -> String {
-        format!("p50 {:>8.2}  p90 {:>8.2}  p99 {:>8.2}  p99.9 {:>8.2}  max {:>8.2}", o["p50"].as_f64().unwrap_or(0.0), o["p90"].as_f64().unwrap_or(0.0), o["p99"].as_f64().unwrap_or(0.0), o["p999"].as_f64().unwrap_or(0.0), o["max"].as_f64().unwrap_or(0.0))
+        format!(
+            "p50 {:>8.2}  p90 {:>8.2}  p99 {:>8.2}  p99.9 {:>8.2}  max {:>8.2}",
+            o["p50"].as_f64().unwrap_or(0.0),
+            o["p90"].as_f64().unwrap_or(0.0),
+            o["p99"].as_f64().unwrap_or(0.0),
+            o["p999"].as_f64().unwrap_or(0.0),
+            o["max"].as_f64().unwrap_or(0.0)
+        )
     };
     println!("loop (RTDE over TCP, {} Hz): {} cycles, {} deadline misses, {} watchdog stops", 1e9 / period_ns as f64, v["cycles"], v["deadline_misses"], v["faults"]["safe_stops"]);
     println!("  latency incl. TCP [µs]  {}", p(&v["latency_us"]));
