@@ -172,7 +172,9 @@ struct Rec {
     input_packages: u64,
 }
 
-/// Everything the I/O side reports to the statistics thread.
+/// Everything the I/O side reports to the statistics thread. Not boxed: a box per tick would
+/// allocate on the real-time thread; the queue's slots are preallocated.
+#[allow(clippy::large_enum_variant)]
 enum Note {
     Tick(Rec),
     /// Loop latency of one answer: state package written → its answer read, ns.

@@ -162,7 +162,8 @@ struct CycleRec {
     /// Robot tick and timestamp of the state answered.
     tick: u64,
     ts: f64,
-    /// The envelope's output this cycle (written, or would have been in a dry run).
+    /// The envelope's output this cycle (written, or would have been in a dry run), and the
+    /// phase that computed it.
     has_torque: bool,
     tau: [f64; NJ],
     /// The controller's torque, gravity removed, before the clamp (when it answered).
@@ -734,7 +735,6 @@ fn run_session(cfg: &Config, s: &mut Session, lp: &mut Loop, stop: &AtomicBool) 
         lp.c.states_published += 1;
         let mut rec = CycleRec { interval_ns, safe, tick, ts, events: [pending.take(), None], ..CycleRec::default() };
         if let Some(id) = s.input_id {
-            rec.phase = Some(lp.env.phase());
             // -- the envelope's reasons to stop, before the answer is used
             let mut why = None;
             let p = lp.lim.workspace_box_m.map(|_| envelope::tool0_in_base(lp.model, lp.ws, &q));
@@ -783,10 +783,9 @@ fn run_session(cfg: &Config, s: &mut Session, lp: &mut Loop, stop: &AtomicBool) 
                 Err(_) => lp.c.transport_errors += 1,
             }
             unanswered = if request.is_some() { 0 } else { unanswered + 1 };
-            if lp.env.engaged() && (unanswered >= envelope::LOST_AFTER_CYCLES || !lp.ep.controller_connected()) {
+            if lp.env.engaged() && (unanswered >= lp.lim.controller_timeout_cycles || !lp.ep.controller_connected()) {
                 why = why.or(Some(StopReason::ControllerLost { cycles_unanswered: unanswered }));
             }
-            let before = lp.env.phase();
             if let Some(w) = why {
                 if lp.env.trip(w) {
                     rec.note(Event::Tripped { reason: w, ramp: lp.env.phase() == Phase::RampOut });
@@ -794,12 +793,14 @@ fn run_session(cfg: &Config, s: &mut Session, lp: &mut Loop, stop: &AtomicBool) 
             }
             // The robot's hold: no soft start while it is not running normally.
             let use_answer = if safe && !lp.env.engaged() { None } else { request.as_ref() };
+            // The phase that computes this cycle's torque (after any trip).
+            let before = lp.env.phase();
             let cmd = lp.env.step(lp.lim, use_answer);
             rec.request = request;
-            rec.phase = Some(lp.env.phase());
+            rec.phase = Some(before);
             match (before, lp.env.phase()) {
                 (Phase::RampIn, Phase::Track) => rec.note(Event::Tracking { cycles: lp.env.counters().ramp_in_cycles }),
-                (_, Phase::Stopped) if before != Phase::Stopped => rec.note(Event::Stopped { ramp_out_cycles: lp.env.counters().ramp_out_cycles }),
+                (Phase::RampOut, Phase::Stopped) => rec.note(Event::Stopped { ramp_out_cycles: lp.env.counters().ramp_out_cycles }),
                 _ => {}
             }
             if let Command::Write(tau) = cmd {

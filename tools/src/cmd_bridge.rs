@@ -81,6 +81,10 @@ pub struct Args {
     /// End the run at this controller time, s: ramp to zero, stop sending, exit.
     #[arg(long, value_name = "S")]
     pub duration: Option<f64>,
+    /// Cycles without an answer after which the controller counts as lost (ramp out, stop);
+    /// keep it below the script's STALE_CYCLES (10).
+    #[arg(long, default_value_t = envelope::LOST_AFTER_CYCLES, value_name = "CYCLES")]
+    pub controller_timeout: u32,
     /// CSV of every cycle: the torque written (dry run: that would be) and the controller's.
     #[arg(long, value_name = "PATH")]
     pub torque_log: Option<PathBuf>,
@@ -91,7 +95,7 @@ pub fn run(a: Args) -> Result<()> {
     let (host, port) = bridge::parse_robot(&a.robot)?;
     let speeds = envelope::parse_joint_speeds(a.max_joint_speed.as_deref())?;
     let boxed = a.workspace_box.as_deref().map(envelope::parse_workspace_box).transpose()?;
-    let env = envelope::Settings::new(a.max_torque_fraction, a.ramp_ms, speeds, boxed)?;
+    let env = envelope::Settings::new(a.max_torque_fraction, a.ramp_ms, speeds, boxed)?.with_controller_timeout(a.controller_timeout)?;
     if let Some(p) = &a.summary {
         // Checked before the run: a summary that cannot be written is found out now.
         std::fs::OpenOptions::new().create(true).append(true).open(p).with_context(|| format!("--summary {}: cannot write", p.display()))?;

@@ -21,9 +21,13 @@ pub const DEFAULT_SPEED_SHARE: f64 = 0.8;
 /// Longest accepted `--ramp-ms`.
 pub const MAX_RAMP_MS: f64 = 10_000.0;
 
-/// Consecutive cycles without an answer after which the controller counts as lost (below the
-/// script's 10-cycle watchdog, so that the ramp out starts before the script's `stopj`).
+/// Default `--controller-timeout`: consecutive cycles without an answer after which the
+/// controller counts as lost (below the script's 10-cycle watchdog, so that the ramp out
+/// starts before the script's `stopj`).
 pub const LOST_AFTER_CYCLES: u32 = 8;
+
+/// Largest accepted `--controller-timeout`, cycles.
+pub const MAX_LOST_AFTER_CYCLES: u32 = 5000;
 
 /// Joint names, for messages.
 pub const JOINT_NAMES: [&str; NJ] = ["J1 (base)", "J2 (shoulder)", "J3 (elbow)", "J4 (wrist 1)", "J5 (wrist 2)", "J6 (wrist 3)"];
@@ -47,6 +51,8 @@ pub struct Settings {
     pub max_joint_speed_rad_s: [f64; NJ],
     /// `--workspace-box`.
     pub workspace_box_m: Option<WorkspaceBox>,
+    /// `--controller-timeout`: cycles without an answer that make a lost controller.
+    pub controller_timeout_cycles: u32,
 }
 
 /// A setting outside its range: the flag, the value and what is accepted.
@@ -108,7 +114,16 @@ impl Settings {
         if !(ramp_ms.is_finite() && ramp_ms > 0.0 && ramp_ms <= MAX_RAMP_MS) {
             return Err(setting_error("--ramp-ms", ramp_ms, format!("accepted range (0, {MAX_RAMP_MS}] ms")));
         }
-        Ok(Settings { max_torque_fraction, ramp_ms, max_joint_speed_rad_s, workspace_box_m })
+        Ok(Settings { max_torque_fraction, ramp_ms, max_joint_speed_rad_s, workspace_box_m, controller_timeout_cycles: LOST_AFTER_CYCLES })
+    }
+
+    /// With `--controller-timeout` (1 ..= 5000 cycles).
+    pub fn with_controller_timeout(mut self, cycles: u32) -> Result<Settings, SettingError> {
+        if !(1..=MAX_LOST_AFTER_CYCLES).contains(&cycles) {
+            return Err(setting_error("--controller-timeout", cycles, format!("accepted range 1 ..= {MAX_LOST_AFTER_CYCLES} cycles (keep it below the script's STALE_CYCLES, 10)")));
+        }
+        self.controller_timeout_cycles = cycles;
+        Ok(self)
     }
 }
 
@@ -123,13 +138,21 @@ pub struct Limits {
     pub step_nm: [f64; NJ],
     pub max_joint_speed_rad_s: [f64; NJ],
     pub workspace_box_m: Option<WorkspaceBox>,
+    pub controller_timeout_cycles: u32,
 }
 
 impl Limits {
     pub fn new(s: &Settings, period_s: f64) -> Limits {
         let n = (s.ramp_ms / 1e3 / period_s - 1e-9).ceil().max(1.0) as u32;
         let torque_nm = TORQUE_LIMITS_NM.map(|l| s.max_torque_fraction * l);
-        Limits { torque_nm, ramp_cycles: n, step_nm: torque_nm.map(|l| l / n as f64), max_joint_speed_rad_s: s.max_joint_speed_rad_s, workspace_box_m: s.workspace_box_m }
+        Limits {
+            torque_nm,
+            ramp_cycles: n,
+            step_nm: torque_nm.map(|l| l / n as f64),
+            max_joint_speed_rad_s: s.max_joint_speed_rad_s,
+            workspace_box_m: s.workspace_box_m,
+            controller_timeout_cycles: s.controller_timeout_cycles,
+        }
     }
 }
 
@@ -190,13 +213,15 @@ impl StopReason {
 pub fn check_guards(lim: &Limits, qd: &[f64; NJ], p_base: Option<[f64; 3]>) -> Option<StopReason> {
     for j in 0..NJ {
         // A non-finite speed fails the guard too.
-        if !(qd[j].abs() <= lim.max_joint_speed_rad_s[j]) {
+        let within = qd[j].abs() <= lim.max_joint_speed_rad_s[j];
+        if !within {
             return Some(StopReason::Speed { joint: j, value: qd[j], limit: lim.max_joint_speed_rad_s[j] });
         }
     }
     if let (Some(b), Some(p)) = (lim.workspace_box_m, p_base) {
         for i in 0..3 {
-            if !(p[i] >= b.min[i] && p[i] <= b.max[i]) {
+            let inside = p[i] >= b.min[i] && p[i] <= b.max[i];
+            if !inside {
                 return Some(StopReason::Workspace { axis: i, value: p[i], min: b.min[i], max: b.max[i] });
             }
         }
@@ -442,6 +467,10 @@ mod tests {
         }
         assert!(Settings::new(1.0, 200.0, [1.0; NJ], None).is_ok());
         assert!(Settings::new(1e-3, 0.5, [1.0; NJ], None).is_ok());
+        let s = Settings::new(1.0, 200.0, [1.0; NJ], None).unwrap();
+        assert_eq!(s.controller_timeout_cycles, LOST_AFTER_CYCLES);
+        assert_eq!(s.with_controller_timeout(0).unwrap_err().flag, "--controller-timeout");
+        assert_eq!(s.with_controller_timeout(50).unwrap().controller_timeout_cycles, 50);
     }
 
     #[test]
