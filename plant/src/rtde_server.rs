@@ -126,6 +126,8 @@ pub struct Options {
     pub no_rt: bool,
     /// SCHED_FIFO priority.
     pub priority: i32,
+    /// A protective stop at this run time, s (`--rtde-protective-stop-at`).
+    pub protective_stop_at: Option<f64>,
 }
 
 /// The program's state (the emulated URScript thread).
@@ -542,6 +544,11 @@ pub fn run(o: Options) -> Result<()> {
     if o.miss_limit == 0 {
         bail!("--miss-limit 0: must be at least 1");
     }
+    if let Some(at) = o.protective_stop_at {
+        if !(at.is_finite() && at >= 0.0) {
+            bail!("--rtde-protective-stop-at {at}: must be a run time >= 0 s");
+        }
+    }
     let traj = DesiredTrajectory::from_name(&o.trajectory)?;
     let duration = o.duration.unwrap_or_else(|| traj.duration());
     if !(duration.is_finite() && duration > 0.0) {
@@ -710,6 +717,7 @@ pub fn run(o: Options) -> Result<()> {
     let handshake_ticks = (o.handshake_timeout.max(0.0) / dt).ceil() as u64;
     let mut stopped = false;
     let mut timed_out = false;
+    let mut protective = false;
     let start = now_ns() + 2 * period_ns;
     let mut k = 0u64;
     let mut rec_dropped = 0u64;
@@ -725,6 +733,14 @@ pub fn run(o: Options) -> Result<()> {
         server.service(&mut regs, &mut store, &mut notes);
         let t = tick_time_s(k, period_ns);
 
+        // -- a protective stop (safety_mode 3): the arm stops and holds, the program with it
+        if let (Some(at), Some(k0), false) = (o.protective_stop_at, run_from, protective) {
+            if k >= k0 && tick_time_s(k - k0, period_ns) >= at {
+                protective = true;
+                store.set("safety_mode", Value::Int32(3));
+                let _ = notes.push(Note::Log(format!("plant: protective stop at tick {k} (run time {at} s): safety_mode 3, the registers are ignored from now on")));
+            }
+        }
         // -- the URScript program, one cycle
         let fresh = regs.watchdog != wd_prev;
         wd_prev = regs.watchdog;
@@ -752,7 +768,7 @@ pub fn run(o: Options) -> Result<()> {
         };
         match mode {
             Mode::Waiting | Mode::Holding => {
-                if regs.watchdog != hold_ref {
+                if regs.watchdog != hold_ref && !protective {
                     mode = Mode::Torque;
                     last_change = k;
                     rec.entered_torque = true;
@@ -764,7 +780,11 @@ pub fn run(o: Options) -> Result<()> {
                 }
             }
             Mode::Torque => {
-                if k - last_change >= miss_limit as u64 {
+                if protective {
+                    // The robot's own stop, not the script's watchdog.
+                    mode = Mode::Stopping;
+                    stop_from = k;
+                } else if k - last_change >= miss_limit as u64 {
                     mode = Mode::Stopping;
                     stop_from = k;
                     rec.entered_stop = true;

@@ -242,6 +242,10 @@ fn sigterm_ramps_the_torque_to_zero_before_the_watchdog_stops() {
     eprintln!("{c:?}");
     assert!(c.steps_checked >= 75, "{c:?}");
     assert!(c.worst_ratio <= 1.0 + 1e-9, "{c:?}");
+    // Negative control: measured against a ramp twice as long, the same trace breaks the
+    // bound (the ramps ride their slope: the controller's torque moves faster than they do).
+    let steeper = check_ramps(&rig.dir, 0.5, 100.0);
+    assert!(steeper.worst_ratio > 1.5, "the check cannot tell a 100 ms ramp from a 200 ms one: {steeper:?}");
     assert_eq!(c.last_torque, Some([0.0; 6]), "{c:?}");
     assert!(c.stopped_after >= 1, "{c:?}");
 }
@@ -368,4 +372,41 @@ fn envelope_flags_are_validated_at_the_edge() {
     for flag in ["--max-torque-fraction", "--ramp-ms", "--max-joint-speed", "--workspace-box", "--dry-run", "--duration", "--torque-log", "--controller-timeout"] {
         assert!(h.contains(flag), "--help lacks {flag}");
     }
+}
+
+/// A protective stop (the emulator's safety_mode 3 mid-run): the bridge ramps its torque to
+/// zero (slope-bounded, in its own torque log: the stopped robot ignores the registers), stops
+/// sending and exits non-zero naming robot_mode and safety_mode.
+#[test]
+fn a_protective_stop_ramps_to_zero_and_ends_the_run() {
+    let mut rig = rig("pstop", "127.0.0.16", &["--duration", "4", "--handshake-timeout", "60", "--rtde-protective-stop-at", "1"]);
+    let mut bridge = rig.bridge(&["--max-torque-fraction", "0.5"]);
+    let bs = bridge.wait_for(Duration::from_secs(120)).expect("the bridge did not stop after the protective stop");
+    assert!(!bs.success(), "{}", bridge.log_text());
+    let _ = rig.plant.wait_for(Duration::from_secs(120));
+    let log = bridge.log_text();
+    assert!(log.contains("STOP: robot not running normally: robot_mode 7 (7 = RUNNING), safety_mode 3"), "{log}");
+    assert!(log.contains("torque at zero after the ramp out"), "{log}");
+    let e = &json(&rig.dir.join("bridge.json"))["envelope"];
+    assert_eq!((e["stop_reason"].as_str(), e["failed"].as_bool()), (Some("robot_stopped"), Some(true)), "{e}");
+    assert!(e["ramp_out_cycles"].as_u64().unwrap() >= 100, "{e}");
+    // The bridge's own record of the ramp out: every written step within the slope, ending at 0.
+    let slope: [f64; 6] = std::array::from_fn(|j| 0.5 * RATED_NM[j] / 100.0);
+    let tl: Vec<_> = csv(&rig.dir.join("torques.csv")).into_iter().filter(|r| r["written"] == "1").collect();
+    let mut prev: [f64; 6] = {
+        let i = tl.iter().position(|r| r["phase"] == "ramp_out").expect("no ramp out in the torque log");
+        std::array::from_fn(|j| f(&tl[i - 1], &format!("tau{}", j + 1)))
+    };
+    let mut n = 0;
+    for r in tl.iter().skip_while(|r| r["phase"] != "ramp_out") {
+        let w: [f64; 6] = std::array::from_fn(|j| f(r, &format!("tau{}", j + 1)));
+        for j in 0..6 {
+            assert!((w[j] - prev[j]).abs() <= slope[j] * (1.0 + 1e-9), "{r:?}");
+        }
+        prev = w;
+        n += 1;
+    }
+    assert!(n >= 100 && prev == [0.0; 6], "{n} ramp-out writes, last {prev:?}");
+    let trace = csv(&rig.dir.join("trace.csv"));
+    assert!(trace.iter().any(|r| r["mode"] == "3"), "the emulated arm stopped and held");
 }

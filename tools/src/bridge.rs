@@ -829,7 +829,9 @@ fn run_session(cfg: &Config, s: &mut Session, lp: &mut Loop, stop: &AtomicBool) 
                 }
             }
         }
-        let done = lp.env.phase() == Phase::Stopped && lp.env.reason().is_some();
+        // State only: `--duration` simply ends the run.
+        let over = s.input_id.is_none() && cfg.duration.is_some_and(|d| tick as f64 * period_s >= d);
+        let done = over || (lp.env.phase() == Phase::Stopped && lp.env.reason().is_some());
         push(lp, rec);
         if done {
             return SessionEnd::Stop;

@@ -94,6 +94,10 @@ struct Args {
     /// The UR controller to emulate with --rtde: e-series (5.23, 500 Hz) | cb3 (3.15, 125 Hz).
     #[arg(long, default_value = "e-series", requires = "rtde")]
     rtde_model: String,
+    /// With --rtde: a protective stop at this run time, s (safety_mode 3 from then on, the arm
+    /// stops and holds, the registers are ignored): to test what a client does about it.
+    #[arg(long, value_name = "S", requires = "rtde")]
+    rtde_protective_stop_at: Option<f64>,
 }
 
 #[path = "../rtde_server.rs"]
@@ -151,6 +155,7 @@ fn run() -> Result<()> {
         return rtde_server::run(rtde_server::Options {
             addr, model: a.rtde_model, trajectory, controller: controller_name, duration: duration_arg, miss_limit, disturbance: a.disturbance.or(Some(cfg.plant.disturbance_amplitude_nm)),
             handshake_timeout, summary: a.summary, trace: a.trace, quiet: a.quiet, cpu: cpu_arg, no_pin, no_rt, priority,
+            protective_stop_at: a.rtde_protective_stop_at,
         });
     }
     let period_ns = a.period_ns.unwrap_or(cfg.timing.period_ns);

@@ -1,0 +1,87 @@
+//! The bridge's envelope is real-time safe: a counting global allocator sees no allocation in
+//! thousands of cycles of guards, FK, ramp in, tracking, trip and ramp out, with a negative
+//! control proving the counter catches one.
+
+use rbfst_tools::envelope::{check_guards, parse_joint_speeds, tool0_in_base, Command, Envelope, Limits, Settings, StopReason, WorkspaceBox};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+struct CountingAlloc;
+
+thread_local! {
+    static MEASURING: Cell<bool> = const { Cell::new(false) };
+    static ALLOCS: Cell<u64> = const { Cell::new(0) };
+}
+
+fn note() {
+    let _ = MEASURING.try_with(|m| {
+        if m.get() {
+            let _ = ALLOCS.try_with(|a| a.set(a.get() + 1));
+        }
+    });
+}
+
+unsafe impl GlobalAlloc for CountingAlloc {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn alloc_zeroed(&self, l: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc_zeroed(l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        note();
+        unsafe { System.realloc(p, l, n) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: CountingAlloc = CountingAlloc;
+
+fn measure<R>(f: impl FnOnce() -> R) -> (R, u64) {
+    ALLOCS.with(|a| a.set(0));
+    MEASURING.with(|m| m.set(true));
+    let r = f();
+    MEASURING.with(|m| m.set(false));
+    (r, ALLOCS.with(|a| a.get()))
+}
+
+#[test]
+fn the_envelope_cycle_does_not_allocate() {
+    let boxed = Some(WorkspaceBox { min: [-2.0, -2.0, -1.0], max: [2.0, 2.0, 2.0] });
+    let s = Settings::new(0.3, 200.0, parse_joint_speeds(None).unwrap(), boxed).unwrap();
+    let lim = Limits::new(&s, 0.002);
+    let model = rbfst_controller::Model::ur10();
+    let mut ws = rbfst_controller::Workspace::new();
+    let mut env = Envelope::new();
+    let q0 = [0.0, -std::f64::consts::FRAC_PI_2, 0.0, -std::f64::consts::FRAC_PI_2, 0.0, 0.0];
+    let ((writes, stopped), n) = measure(|| {
+        let (mut writes, mut stopped) = (0u32, false);
+        for k in 0..3000u32 {
+            let x = k as f64 * 1e-3;
+            let q = q0.map(|v| v + 0.1 * x.sin());
+            let qd = [0.1 * x.cos(); 6];
+            let p = tool0_in_base(&model, &mut ws, &q);
+            if check_guards(&lim, &qd, Some(p)).is_some() || k == 2000 {
+                env.trip(StopReason::Signal);
+            }
+            let tau = [200.0 * x.sin(), -50.0, 20.0 * x.cos(), 5.0, -5.0, 1.0];
+            match env.step(&lim, if k % 7 == 3 { None } else { Some(&tau) }) {
+                Command::Write(_) => writes += 1,
+                Command::Stopped => stopped = true,
+                Command::Skip => {}
+            }
+        }
+        (writes, stopped)
+    });
+    assert!(stopped && writes > 1500, "the cycle ran through every phase: {writes} writes");
+    assert_eq!(n, 0, "{n} allocations in the envelope's cycle");
+    // Negative control: the counter sees an allocation.
+    let (v, n) = measure(|| vec![1u8; 16]);
+    assert_eq!(v.len(), 16);
+    assert!(n >= 1);
+}
