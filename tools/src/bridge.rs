@@ -39,7 +39,7 @@ use rbfst_rtde::{ClientConfig, ControllerVersion, RtdeClient, RtdeError, Value, 
 use rbfst_shared::eprintln_line as eprintln;
 use rbfst_shared::rt::{self, ns_histogram, Percentiles, RtOptions};
 use rbfst_shared::samples::state_flags;
-use rbfst_shared::transport::{monotonic_ns, EndpointConfig, PlantEndpoint, ServiceNames, WaitMode};
+use rbfst_shared::transport::{monotonic_ns, EndpointConfig, PlantEndpoint, ServiceNames, StateStamp, WaitMode};
 use rbfst_tools::envelope::{self, Command, Envelope, Limits, Phase, Settings, StopReason};
 use std::io::Write as _;
 use std::path::PathBuf;
@@ -638,15 +638,12 @@ fn connect(cfg: &Config, info: &mut RobotInfo, told_refusal: &mut bool) -> Resul
 fn run_session(cfg: &Config, s: &mut Session, lp: &mut Loop, stop: &AtomicBool) -> SessionEnd {
     let period_ns = s.period_ns;
     let period_s = period_ns as f64 / 1e9;
-    let answer_wait = Duration::from_nanos(period_ns * 8 / 10);
     let poll = Duration::from_millis(100);
     let mut silent = Duration::ZERO;
     let mut bad_run = 0u32;
     let mut last_arrival = 0u64;
-    let mut values = [Value::Double(0.0); NJ + 3];
     let mut was_safe = false;
-    let mut unanswered = 0u32;
-    let (mut told_speed, mut told_box) = (false, false);
+    let mut tc = TorqueCycle { period_s, answer_wait: Duration::from_nanos(period_ns * 8 / 10), values: [Value::Double(0.0); NJ + 3], unanswered: 0, told_speed: false, told_box: false };
     let mut pending = None;
     loop {
         if stop.load(Ordering::Relaxed) {
@@ -735,98 +732,9 @@ fn run_session(cfg: &Config, s: &mut Session, lp: &mut Loop, stop: &AtomicBool) 
         lp.c.states_published += 1;
         let mut rec = CycleRec { interval_ns, safe, tick, ts, events: [pending.take(), None], ..CycleRec::default() };
         if let Some(id) = s.input_id {
-            // -- the envelope's reasons to stop, before the answer is used
-            let mut why = None;
-            let p = lp.lim.workspace_box_m.map(|_| envelope::tool0_in_base(lp.model, lp.ws, &q));
-            if let Some(g) = envelope::check_guards(lp.lim, &qd, p) {
-                let first = match g {
-                    StopReason::Speed { .. } => {
-                        lp.c.speed_guard += 1;
-                        !std::mem::replace(&mut told_speed, true)
-                    }
-                    _ => {
-                        lp.c.workspace_guard += 1;
-                        !std::mem::replace(&mut told_box, true)
-                    }
-                };
-                if !cfg.dry_run {
-                    why = Some(g);
-                } else if first {
-                    rec.note(Event::WouldTrip(g));
-                }
-            }
-            if safe && lp.env.engaged() {
-                why = why.or(Some(StopReason::RobotStopped { robot_mode, safety_mode }));
-            }
-            if cfg.duration.is_some_and(|d| tick as f64 * period_s >= d) {
-                why = why.or(Some(StopReason::EndOfRun));
-            }
-            // -- the controller's answer, gravity removed
-            let answer = if lp.ep.controller_connected() { lp.ep.wait_torque(stamp.seq, answer_wait) } else { Ok(None) };
-            let mut request = None;
-            match answer {
-                Ok(Some(t)) if t.header.seq == stamp.seq => {
-                    rec.answer_ns = monotonic_ns().saturating_sub(stamp.t_ns).max(1);
-                    rec.compute_ns = t.compute_ns;
-                    if t.tau.iter().all(|x| x.is_finite()) {
-                        let g = match cfg.gravity {
-                            Gravity::Robot => dynamics::gravity(lp.model, lp.ws, &JointVec::from(q)),
-                            Gravity::None => JointVec::zeros(),
-                        };
-                        request = Some(std::array::from_fn::<f64, NJ, _>(|j| t.tau[j] - g[j]));
-                    } else {
-                        // Not written: the program keeps the last torque, its watchdog ages.
-                        lp.c.nonfinite_torques += 1;
-                    }
-                }
-                Ok(_) => lp.c.no_answer += 1,
-                Err(_) => lp.c.transport_errors += 1,
-            }
-            unanswered = if request.is_some() { 0 } else { unanswered + 1 };
-            if lp.env.engaged() && (unanswered >= lp.lim.controller_timeout_cycles || !lp.ep.controller_connected()) {
-                why = why.or(Some(StopReason::ControllerLost { cycles_unanswered: unanswered }));
-            }
-            if let Some(w) = why {
-                if lp.env.trip(w) {
-                    rec.note(Event::Tripped { reason: w, ramp: lp.env.phase() == Phase::RampOut });
-                }
-            }
-            // The robot's hold: no soft start while it is not running normally.
-            let use_answer = if safe && !lp.env.engaged() { None } else { request.as_ref() };
-            // The phase that computes this cycle's torque (after any trip).
-            let before = lp.env.phase();
-            let cmd = lp.env.step(lp.lim, use_answer);
-            rec.request = request;
-            rec.phase = Some(before);
-            match (before, lp.env.phase()) {
-                (Phase::RampIn, Phase::Track) => rec.note(Event::Tracking { cycles: lp.env.counters().ramp_in_cycles }),
-                (Phase::RampOut, Phase::Stopped) => rec.note(Event::Stopped { ramp_out_cycles: lp.env.counters().ramp_out_cycles }),
-                _ => {}
-            }
-            if let Command::Write(tau) = cmd {
-                rec.has_torque = true;
-                rec.tau = tau;
-                if !s.writes {
-                    lp.c.would_write += 1;
-                } else {
-                    for j in 0..NJ {
-                        values[j] = Value::Double(tau[j]);
-                    }
-                    *lp.watchdog = lp.watchdog.wrapping_add(1);
-                    values[NJ] = Value::Double(ts);
-                    values[NJ + 1] = Value::Double(tick as f64 * period_s);
-                    values[NJ + 2] = Value::Int32(*lp.watchdog);
-                    if let Err(e) = s.client.send_inputs(id, &values) {
-                        if e.is_fatal() {
-                            return SessionEnd::Lost(format!("writing the registers: {e}"));
-                        }
-                        lp.c.transport_errors += 1;
-                    } else {
-                        lp.c.torques_written += 1;
-                        rec.written = true;
-                        rec.residence_ns = monotonic_ns().saturating_sub(arrived);
-                    }
-                }
+            let st = Sample { ts, tick, q, qd, safe, robot_mode, safety_mode, arrived };
+            if let Err(end) = torque_cycle(cfg, s.writes, &mut s.client, id, lp, &mut tc, &st, &stamp, &mut rec) {
+                return end;
             }
         }
         // State only: `--duration` simply ends the run.
@@ -837,6 +745,131 @@ fn run_session(cfg: &Config, s: &mut Session, lp: &mut Loop, stop: &AtomicBool) 
             return SessionEnd::Stop;
         }
     }
+}
+
+/// One robot state, as the torque half of the cycle needs it.
+struct Sample {
+    ts: f64,
+    tick: u64,
+    q: [f64; NJ],
+    qd: [f64; NJ],
+    safe: bool,
+    robot_mode: i64,
+    safety_mode: i64,
+    /// Package decoded, monotonic ns.
+    arrived: u64,
+}
+
+/// What the torque half of the cycle keeps through a session.
+struct TorqueCycle {
+    period_s: f64,
+    answer_wait: Duration,
+    values: [Value; NJ + 3],
+    /// Consecutive cycles without a usable answer.
+    unanswered: u32,
+    told_speed: bool,
+    told_box: bool,
+}
+
+/// The torque half of one cycle: the envelope's reasons to stop (guards, robot mode,
+/// `--duration`, a lost controller), the controller's answer minus gravity through the
+/// envelope, the registers written (not in a dry run). Real-time safe (no allocation: the
+/// error strings are built only when the session ends).
+fn torque_cycle(cfg: &Config, writes: bool, client: &mut RtdeClient, id: u8, lp: &mut Loop, tc: &mut TorqueCycle, x: &Sample, stamp: &StateStamp, rec: &mut CycleRec) -> Result<(), SessionEnd> {
+    // -- the envelope's reasons to stop, before the answer is used
+    let mut why = None;
+    let p = lp.lim.workspace_box_m.map(|_| envelope::tool0_in_base(lp.model, lp.ws, &x.q));
+    if let Some(g) = envelope::check_guards(lp.lim, &x.qd, p) {
+        let first = match g {
+            StopReason::Speed { .. } => {
+                lp.c.speed_guard += 1;
+                !std::mem::replace(&mut tc.told_speed, true)
+            }
+            _ => {
+                lp.c.workspace_guard += 1;
+                !std::mem::replace(&mut tc.told_box, true)
+            }
+        };
+        if !cfg.dry_run {
+            why = Some(g);
+        } else if first {
+            rec.note(Event::WouldTrip(g));
+        }
+    }
+    if x.safe && lp.env.engaged() {
+        why = why.or(Some(StopReason::RobotStopped { robot_mode: x.robot_mode, safety_mode: x.safety_mode }));
+    }
+    if cfg.duration.is_some_and(|d| x.tick as f64 * tc.period_s >= d) {
+        why = why.or(Some(StopReason::EndOfRun));
+    }
+    // -- the controller's answer, gravity removed
+    let answer = if lp.ep.controller_connected() { lp.ep.wait_torque(stamp.seq, tc.answer_wait) } else { Ok(None) };
+    let mut request = None;
+    match answer {
+        Ok(Some(t)) if t.header.seq == stamp.seq => {
+            rec.answer_ns = monotonic_ns().saturating_sub(stamp.t_ns).max(1);
+            rec.compute_ns = t.compute_ns;
+            if t.tau.iter().all(|x| x.is_finite()) {
+                let g = match cfg.gravity {
+                    Gravity::Robot => dynamics::gravity(lp.model, lp.ws, &JointVec::from(x.q)),
+                    Gravity::None => JointVec::zeros(),
+                };
+                request = Some(std::array::from_fn::<f64, NJ, _>(|j| t.tau[j] - g[j]));
+            } else {
+                // Not written: the program keeps the last torque, its watchdog ages.
+                lp.c.nonfinite_torques += 1;
+            }
+        }
+        Ok(_) => lp.c.no_answer += 1,
+        Err(_) => lp.c.transport_errors += 1,
+    }
+    tc.unanswered = if request.is_some() { 0 } else { tc.unanswered + 1 };
+    if lp.env.engaged() && (tc.unanswered >= lp.lim.controller_timeout_cycles || !lp.ep.controller_connected()) {
+        why = why.or(Some(StopReason::ControllerLost { cycles_unanswered: tc.unanswered }));
+    }
+    if let Some(w) = why {
+        if lp.env.trip(w) {
+            rec.note(Event::Tripped { reason: w, ramp: lp.env.phase() == Phase::RampOut });
+        }
+    }
+    // The robot's hold: no soft start while it is not running normally.
+    let use_answer = if x.safe && !lp.env.engaged() { None } else { request.as_ref() };
+    // The phase that computes this cycle's torque (after any trip).
+    let before = lp.env.phase();
+    let cmd = lp.env.step(lp.lim, use_answer);
+    rec.request = request;
+    rec.phase = Some(before);
+    match (before, lp.env.phase()) {
+        (Phase::RampIn, Phase::Track) => rec.note(Event::Tracking { cycles: lp.env.counters().ramp_in_cycles }),
+        (Phase::RampOut, Phase::Stopped) => rec.note(Event::Stopped { ramp_out_cycles: lp.env.counters().ramp_out_cycles }),
+        _ => {}
+    }
+    if let Command::Write(tau) = cmd {
+        rec.has_torque = true;
+        rec.tau = tau;
+        if !writes {
+            lp.c.would_write += 1;
+        } else {
+            for j in 0..NJ {
+                tc.values[j] = Value::Double(tau[j]);
+            }
+            *lp.watchdog = lp.watchdog.wrapping_add(1);
+            tc.values[NJ] = Value::Double(x.ts);
+            tc.values[NJ + 1] = Value::Double(x.tick as f64 * tc.period_s);
+            tc.values[NJ + 2] = Value::Int32(*lp.watchdog);
+            if let Err(e) = client.send_inputs(id, &tc.values) {
+                if e.is_fatal() {
+                    return Err(SessionEnd::Lost(format!("writing the registers: {e}")));
+                }
+                lp.c.transport_errors += 1;
+            } else {
+                lp.c.torques_written += 1;
+                rec.written = true;
+                rec.residence_ns = monotonic_ns().saturating_sub(x.arrived);
+            }
+        }
+    }
+    Ok(())
 }
 
 fn push(lp: &mut Loop, rec: CycleRec) {
