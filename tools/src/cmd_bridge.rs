@@ -98,7 +98,11 @@ pub fn run(a: Args) -> Result<()> {
     let env = envelope::Settings::new(a.max_torque_fraction, a.ramp_ms, speeds, boxed)?.with_controller_timeout(a.controller_timeout)?;
     if let Some(p) = &a.summary {
         // Checked before the run: a summary that cannot be written is found out now.
+        let existed = p.exists();
         std::fs::OpenOptions::new().create(true).append(true).open(p).with_context(|| format!("--summary {}: cannot write", p.display()))?;
+        if !existed {
+            let _ = std::fs::remove_file(p);
+        }
     }
     let fifo = if a.no_rt || a.busy_poll { None } else { Some(a.priority) };
     let cfg = bridge::Config {
