@@ -89,7 +89,8 @@ impl Rig {
         Proc::spawn(
             "bridge",
             Command::new(bin("rbfst"))
-                .args(["rtde-bridge", "--robot", &self.addr, "--prefix", &self.pre, "--no-rt", "--controller-timeout", CONTROLLER_TIMEOUT])
+                .args(["rtde-bridge", "--robot", &self.addr, "--prefix", &self.pre, "--no-rt"])
+                .args(if extra.contains(&"--controller-timeout") { &[][..] } else { &["--controller-timeout", CONTROLLER_TIMEOUT][..] })
                 .args(extra)
                 .arg("--summary")
                 .arg(self.dir.join("bridge.json"))
@@ -409,4 +410,31 @@ fn a_protective_stop_ramps_to_zero_and_ends_the_run() {
     assert!(n >= 100 && prev == [0.0; 6], "{n} ramp-out writes, last {prev:?}");
     let trace = csv(&rig.dir.join("trace.csv"));
     assert!(trace.iter().any(|r| r["mode"] == "3"), "the emulated arm stopped and held");
+}
+
+/// The controller killed (SIGKILL) mid-motion: after `--controller-timeout` cycles without an
+/// answer the bridge fades the last torque to zero, slope-bounded, before the script's
+/// watchdog stops the arm, and exits non-zero.
+#[test]
+fn a_lost_controller_ramps_the_last_torque_to_zero() {
+    let mut rig = rig("lost", "127.0.0.17", &["--duration", "4", "--handshake-timeout", "60"]);
+    // 25 cycles (50 ms) here: the script holds the last torque meanwhile, and held much
+    // longer it spins the light wrist up until the speed guard fires first.
+    let mut bridge = rig.bridge(&["--max-torque-fraction", "0.5", "--controller-timeout", "25"]);
+    wait_log(&bridge, "soft start done", Duration::from_secs(60));
+    std::thread::sleep(Duration::from_millis(800));
+    rig.ctrl.child.kill().unwrap();
+    let bs = bridge.wait_for(Duration::from_secs(120)).expect("the bridge did not stop after losing the controller");
+    assert!(!bs.success(), "{}", bridge.log_text());
+    let _ = rig.plant.wait_for(Duration::from_secs(120));
+    let log = bridge.log_text();
+    assert!(log.contains("STOP: controller lost: no torque for"), "{log}");
+    let e = &json(&rig.dir.join("bridge.json"))["envelope"];
+    assert_eq!(e["stop_reason"], "controller_lost", "{e}");
+    assert!(e["ramp_out_cycles"].as_u64().unwrap() >= 100, "{e}");
+    let c = check_ramps(&rig.dir, 0.5, 100.0);
+    eprintln!("{c:?}");
+    assert!(c.worst_ratio <= 1.0 + 1e-9, "{c:?}");
+    assert_eq!(c.last_torque, Some([0.0; 6]), "{c:?}");
+    assert!(c.stopped_after >= 1, "{c:?}");
 }
