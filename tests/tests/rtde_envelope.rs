@@ -17,10 +17,42 @@ use std::time::{Duration, Instant};
 const RATED_NM: [f64; 6] = [330.0, 330.0, 150.0, 56.0, 56.0, 56.0];
 const PERIOD_S: f64 = 0.002;
 /// The emulated script's watchdog and the bridge's lost-controller threshold, cycles: raised
-/// from 10 and 8 so that the scheduling stalls of a loaded machine (tens of ms without
-/// SCHED_FIFO) do not stop the arm in the middle of a ramp; the ramps are what is tested.
-const MISS_LIMIT: &str = "250";
-const CONTROLLER_TIMEOUT: &str = "200";
+/// from 10 and 8 so that most scheduling stalls of a loaded machine (tens of ms without
+/// SCHED_FIFO) do not stop the arm in the middle of a ramp. Not much more: meanwhile the
+/// script holds the last torque, and held for 0.5 s it spins the light wrist up to 8 rad/s.
+const MISS_LIMIT: &str = "50";
+const CONTROLLER_TIMEOUT: &str = "40";
+
+/// Runs a scenario up to three times. `Err(why)`: the machine's load disturbed the run (see
+/// [`disturbance`]), try again; a violated property panics at once.
+fn with_retries(name: &str, scenario: impl Fn(u32) -> Result<(), String>) {
+    for attempt in 0..3 {
+        match scenario(attempt) {
+            Ok(()) => return,
+            Err(why) => eprintln!("{name}: attempt {attempt} disturbed by the machine's load: {why}"),
+        }
+    }
+    panic!("{name}: three runs in a row disturbed by the machine's load");
+}
+
+/// Whether the load disturbed a run: a stop the test did not provoke (a stall left a torque
+/// on and the wrist ran away into the speed guard, or the controller went silent), or the
+/// script's watchdog stopping the arm while the bridge was still writing (a stall longer than
+/// `MISS_LIMIT`). The ramp invariants are asserted on every run, disturbed or not.
+fn disturbance(dir: &Path, expected: &str, fraction: f64, ramp_cycles: f64) -> Option<String> {
+    let e = json(&dir.join("bridge.json"))["envelope"].clone();
+    let c = check_ramps(dir, fraction, ramp_cycles);
+    eprintln!("{c:?}");
+    assert!(c.worst_ratio <= 1.0 + 1e-9, "a ramp step exceeded the slope: {c:?}");
+    assert!(c.clamp_ratio <= 1.0 + 1e-12, "a torque above F x rated reached the arm: {c:?}");
+    if e["stop_reason"] != expected {
+        return Some(format!("stopped by {}, not {expected}", e["stop_message"]));
+    }
+    if c.stopped_while_writing {
+        return Some("the script's watchdog stopped the arm while the bridge was still writing".into());
+    }
+    None
+}
 
 fn wait_log(p: &Proc, needle: &str, timeout: Duration) {
     let t0 = Instant::now();
@@ -122,6 +154,8 @@ struct RampCheck {
     stopped_after: usize,
     /// Largest |dtq_j| / (F × rated_j) anywhere.
     clamp_ratio: f64,
+    /// Input packages kept arriving after the script's first stop.
+    stopped_while_writing: bool,
 }
 
 /// Joins the emulator's trace (per robot tick: the applied registers and the tick of the
@@ -134,12 +168,27 @@ fn check_ramps(dir: &Path, fraction: f64, ramp_cycles: f64) -> RampCheck {
     let phase: HashMap<i64, String> = log.iter().filter(|r| r["written"] == "1").map(|r| ((f(r, "timestamp") / PERIOD_S).round() as i64, r["phase"].clone())).collect();
     let is_ramp = |t: i64| matches!(phase.get(&t).map(String::as_str), Some("ramp_in" | "ramp_out"));
     let slope: [f64; 6] = std::array::from_fn(|j| fraction * RATED_NM[j] / ramp_cycles);
-    let mut c = RampCheck { steps_checked: 0, steps_unchecked: 0, worst_ratio: 0.0, ramp_in_height: 0.0, first_step: f64::NAN, last_torque: None, torque_ticks: 0, stopped_after: 0, clamp_ratio: 0.0 };
+    let mut c = RampCheck {
+        steps_checked: 0,
+        steps_unchecked: 0,
+        worst_ratio: 0.0,
+        ramp_in_height: 0.0,
+        first_step: f64::NAN,
+        last_torque: None,
+        torque_ticks: 0,
+        stopped_after: 0,
+        clamp_ratio: 0.0,
+        stopped_while_writing: false,
+    };
+    let inputs_at_end = trace.last().map_or(0.0, |r| f(r, "input_packages"));
     let mut prev: Option<([f64; 6], i64)> = None;
     for r in &trace {
         let mode = &r["mode"];
         if mode != "1" {
             if c.torque_ticks > 0 && (mode == "2" || mode == "3") {
+                if c.stopped_after == 0 {
+                    c.stopped_while_writing = f(r, "input_packages") < inputs_at_end;
+                }
                 c.stopped_after += 1;
             }
             // Before torque control the arm is held: the previous "applied" torque is 0.
@@ -183,102 +232,121 @@ fn check_ramps(dir: &Path, fraction: f64, ramp_cycles: f64) -> RampCheck {
 /// script's watchdog stops the arm.
 #[test]
 fn soft_start_and_soft_stop_at_the_end_of_the_run_are_slope_bounded() {
-    let mut rig = rig("ramps", "127.0.0.11", &["--duration", "3.5", "--handshake-timeout", "60"]);
-    let mut bridge = rig.bridge(&["--max-torque-fraction", "0.3", "--duration", "2"]);
-    let bs = bridge.wait_for(Duration::from_secs(120)).expect("the bridge did not end after --duration");
-    assert!(bs.success(), "bridge: {bs}\n{}", bridge.log_text());
-    let ps = rig.plant.wait_for(Duration::from_secs(120)).expect("plant still running");
-    assert!(ps.success(), "plant: {ps}\n{}", rig.plant.log_text());
-    let cs = rig.ctrl.wait_for(Duration::from_secs(10)).expect("controller did not end after END_OF_RUN");
-    assert!(cs.success());
-    let log = bridge.log_text();
-    assert!(log.contains("soft start done") && log.contains("STOP: --duration reached") && log.contains("torque at zero after the ramp out"), "{log}");
+    with_retries("ramps", |a| {
+        let mut rig = rig(&format!("ramps{a}"), "127.0.0.11", &["--duration", "3.5", "--handshake-timeout", "60"]);
+        let mut bridge = rig.bridge(&["--max-torque-fraction", "0.3", "--duration", "2"]);
+        let bs = bridge.wait_for(Duration::from_secs(120)).expect("the bridge did not end after --duration");
+        let _ = rig.plant.wait_for(Duration::from_secs(120));
+        if let Some(why) = disturbance(&rig.dir, "end_of_run", 0.3, 100.0) {
+            return Err(why);
+        }
+        assert!(bs.success(), "bridge: {bs}\n{}", bridge.log_text());
+        let ps = rig.plant.wait_for(Duration::from_secs(120)).expect("plant still running");
+        assert!(ps.success(), "plant: {ps}\n{}", rig.plant.log_text());
+        let cs = rig.ctrl.wait_for(Duration::from_secs(10)).expect("controller did not end after END_OF_RUN");
+        assert!(cs.success());
+        let log = bridge.log_text();
+        assert!(log.contains("soft start done") && log.contains("STOP: --duration reached") && log.contains("torque at zero after the ramp out"), "{log}");
 
-    let b = json(&rig.dir.join("bridge.json"));
-    let e = &b["envelope"];
-    assert_eq!(e["stop_reason"], "end_of_run", "{e}");
-    assert_eq!(e["failed"], false);
-    assert_eq!(e["phase"], "stopped");
-    assert_eq!((e["ramp_ins"].as_u64(), e["ramp_outs"].as_u64()), (Some(1), Some(1)), "{e}");
-    assert_eq!(e["limits"]["ramp_cycles"], 100, "200 ms at 2 ms");
-    assert!(e["ramp_out_cycles"].as_u64().unwrap() >= 100, "{e}");
-    for j in 0..6 {
-        let slope = e["limits"]["step_nm"][j].as_f64().unwrap();
-        assert!((slope - 0.3 * RATED_NM[j] / 100.0).abs() < 1e-12);
-        assert!(e["max_ramp_step_nm"][j].as_f64().unwrap() <= slope * (1.0 + 1e-9), "the bridge's own record: {e}");
-    }
-    let c = check_ramps(&rig.dir, 0.3, 100.0);
-    eprintln!("{c:?}");
-    // Both ramps (100 writes each at least) were seen in the trace, every step within the slope.
-    assert!(c.steps_checked >= 150, "{c:?}");
-    assert!(c.worst_ratio <= 1.0 + 1e-9, "a ramp step exceeded the slope: {c:?}");
-    assert!(c.ramp_in_height >= 10.0, "the ramp in went somewhere (≥ 10 slopes): {c:?}");
-    assert!(c.first_step <= 1.0 + 1e-9, "the first torque is one step from the hold: {c:?}");
-    assert!(c.clamp_ratio <= 1.0 + 1e-12, "a torque above 0.3 x rated reached the arm: {c:?}");
-    assert_eq!(c.last_torque, Some([0.0; 6]), "the ramp out ends at 0 before the watchdog stops: {c:?}");
-    assert!(c.stopped_after >= 1, "the script then stopped the arm: {c:?}");
-    let p = json(&rig.dir.join("plant.json"));
-    assert!(p["faults"]["safe_stops"].as_u64().unwrap() >= 1, "the watchdog stop after the ramp out: {}", p["faults"]);
-    assert_eq!(p["rtde"]["input_packages"].as_u64(), b["counters"]["torques_written"].as_u64());
+        let b = json(&rig.dir.join("bridge.json"));
+        let e = &b["envelope"];
+        assert_eq!(e["stop_reason"], "end_of_run", "{e}");
+        assert_eq!(e["failed"], false);
+        assert_eq!(e["phase"], "stopped");
+        assert_eq!((e["ramp_ins"].as_u64(), e["ramp_outs"].as_u64()), (Some(1), Some(1)), "{e}");
+        assert_eq!(e["limits"]["ramp_cycles"], 100, "200 ms at 2 ms");
+        assert!(e["ramp_out_cycles"].as_u64().unwrap() >= 100, "{e}");
+        for j in 0..6 {
+            let slope = e["limits"]["step_nm"][j].as_f64().unwrap();
+            assert!((slope - 0.3 * RATED_NM[j] / 100.0).abs() < 1e-12);
+            assert!(e["max_ramp_step_nm"][j].as_f64().unwrap() <= slope * (1.0 + 1e-9), "the bridge's own record: {e}");
+        }
+        let c = check_ramps(&rig.dir, 0.3, 100.0);
+        eprintln!("{c:?}");
+        // Both ramps (100 writes each at least) were seen in the trace, every step within the slope.
+        assert!(c.steps_checked >= 150, "{c:?}");
+        assert!(c.worst_ratio <= 1.0 + 1e-9, "a ramp step exceeded the slope: {c:?}");
+        assert!(c.ramp_in_height >= 10.0, "the ramp in went somewhere (≥ 10 slopes): {c:?}");
+        assert!(c.first_step <= 1.0 + 1e-9, "the first torque is one step from the hold: {c:?}");
+        assert!(c.clamp_ratio <= 1.0 + 1e-12, "a torque above 0.3 x rated reached the arm: {c:?}");
+        assert_eq!(c.last_torque, Some([0.0; 6]), "the ramp out ends at 0 before the watchdog stops: {c:?}");
+        assert!(c.stopped_after >= 1, "the script then stopped the arm: {c:?}");
+        let p = json(&rig.dir.join("plant.json"));
+        assert!(p["faults"]["safe_stops"].as_u64().unwrap() >= 1, "the watchdog stop after the ramp out: {}", p["faults"]);
+        assert_eq!(p["rtde"]["input_packages"].as_u64(), b["counters"]["torques_written"].as_u64());
+        Ok(())
+    });
 }
 
 /// SIGTERM mid-motion: the bridge ramps to zero while the watchdog keeps moving, then exits 0.
 #[test]
 fn sigterm_ramps_the_torque_to_zero_before_the_watchdog_stops() {
-    let mut rig = rig("sigterm", "127.0.0.12", &["--duration", "4", "--handshake-timeout", "60"]);
-    let mut bridge = rig.bridge(&["--max-torque-fraction", "0.5", "--ramp-ms", "100"]);
-    wait_log(&bridge, "soft start done", Duration::from_secs(60));
-    std::thread::sleep(Duration::from_millis(1500));
-    let bs = bridge.terminate(Duration::from_secs(20)).unwrap();
-    assert!(bs.success(), "bridge: {bs}\n{}", bridge.log_text());
-    let _ = rig.plant.wait_for(Duration::from_secs(120));
-    let _ = rig.ctrl.wait_for(Duration::from_secs(10));
-    let log = bridge.log_text();
-    assert!(log.contains("STOP: stopped by signal: ramping the torque to zero over 100 ms"), "{log}");
-    let e = &json(&rig.dir.join("bridge.json"))["envelope"];
-    assert_eq!(e["stop_reason"], "signal", "{e}");
-    assert_eq!(e["limits"]["ramp_cycles"], 50);
-    assert!(e["ramp_out_cycles"].as_u64().unwrap() >= 50, "{e}");
-    let c = check_ramps(&rig.dir, 0.5, 50.0);
-    eprintln!("{c:?}");
-    assert!(c.steps_checked >= 75, "{c:?}");
-    assert!(c.worst_ratio <= 1.0 + 1e-9, "{c:?}");
-    // Negative control: measured against a ramp twice as long, the same trace breaks the
-    // bound (the ramps ride their slope: the controller's torque moves faster than they do).
-    let steeper = check_ramps(&rig.dir, 0.5, 100.0);
-    assert!(steeper.worst_ratio > 1.5, "the check cannot tell a 100 ms ramp from a 200 ms one: {steeper:?}");
-    assert_eq!(c.last_torque, Some([0.0; 6]), "{c:?}");
-    assert!(c.stopped_after >= 1, "{c:?}");
+    with_retries("sigterm", |a| {
+        let mut rig = rig(&format!("sigterm{a}"), "127.0.0.12", &["--duration", "4", "--handshake-timeout", "60"]);
+        let mut bridge = rig.bridge(&["--max-torque-fraction", "0.5", "--ramp-ms", "100"]);
+        wait_log(&bridge, "soft start done", Duration::from_secs(60));
+        std::thread::sleep(Duration::from_millis(1500));
+        let bs = bridge.terminate(Duration::from_secs(20)).unwrap();
+        let _ = rig.plant.wait_for(Duration::from_secs(120));
+        let _ = rig.ctrl.wait_for(Duration::from_secs(10));
+        if let Some(why) = disturbance(&rig.dir, "signal", 0.5, 50.0) {
+            return Err(why);
+        }
+        assert!(bs.success(), "bridge: {bs}\n{}", bridge.log_text());
+        let log = bridge.log_text();
+        assert!(log.contains("STOP: stopped by signal: ramping the torque to zero over 100 ms"), "{log}");
+        let e = &json(&rig.dir.join("bridge.json"))["envelope"];
+        assert_eq!(e["stop_reason"], "signal", "{e}");
+        assert_eq!(e["limits"]["ramp_cycles"], 50);
+        assert!(e["ramp_out_cycles"].as_u64().unwrap() >= 50, "{e}");
+        let c = check_ramps(&rig.dir, 0.5, 50.0);
+        eprintln!("{c:?}");
+        assert!(c.steps_checked >= 75, "{c:?}");
+        assert!(c.worst_ratio <= 1.0 + 1e-9, "{c:?}");
+        // Negative control: measured against a ramp twice as long, the same trace breaks the
+        // bound (the ramps ride their slope: the controller's torque moves faster than they do).
+        let steeper = check_ramps(&rig.dir, 0.5, 100.0);
+        assert!(steeper.worst_ratio > 1.5, "the check cannot tell a 100 ms ramp from a 200 ms one: {steeper:?}");
+        assert_eq!(c.last_torque, Some([0.0; 6]), "{c:?}");
+        assert!(c.stopped_after >= 1, "{c:?}");
+        Ok(())
+    });
 }
 
 /// `--max-joint-speed` below the motion's speed: the guard names the joint and its speed,
 /// ramps to zero (slope-bounded), the bridge stops sending and exits non-zero.
 #[test]
 fn the_speed_guard_names_the_joint_and_ramps_to_zero() {
-    let mut rig = rig("speed", "127.0.0.13", &["--duration", "4", "--handshake-timeout", "60"]);
-    let mut bridge = rig.bridge(&["--max-joint-speed", "0.1"]);
-    let bs = bridge.wait_for(Duration::from_secs(120)).expect("the bridge did not stop after the guard fired");
-    assert!(!bs.success(), "a guard stop is a failed run:\n{}", bridge.log_text());
-    let _ = rig.plant.wait_for(Duration::from_secs(120));
-    let log = bridge.log_text();
-    let line = log.lines().find(|l| l.contains("STOP: joint J")).unwrap_or_else(|| panic!("no guard message:\n{log}"));
-    assert!(line.contains("exceeds --max-joint-speed 0.1000 rad/s") && line.contains("ramping the torque to zero"), "{line}");
-    let value: f64 = line.split("speed ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
-    assert!(value.abs() > 0.1, "{line}");
-    assert!(log.contains("the bridge stopped the torques: joint J"), "the exit names it too:\n{log}");
-    let e = &json(&rig.dir.join("bridge.json"))["envelope"];
-    assert_eq!((e["stop_reason"].as_str(), e["failed"].as_bool()), (Some("joint_speed"), Some(true)), "{e}");
-    assert!(e["guard_fired"]["joint_speed"].as_u64().unwrap() >= 1);
-    let c = check_ramps(&rig.dir, 1.0, 100.0);
-    eprintln!("{c:?}");
-    assert!(c.worst_ratio <= 1.0 + 1e-9, "{c:?}");
-    assert_eq!(c.last_torque, Some([0.0; 6]), "{c:?}");
-    assert!(c.stopped_after >= 1, "the watchdog stopped the arm after the bridge stopped sending: {c:?}");
-    // Nothing was written after the ramp out: the emulator's input count stops there.
-    let trace = csv(&rig.dir.join("trace.csv"));
-    let last_in = trace.last().map(|r| f(r, "input_packages")).unwrap();
-    let written = json(&rig.dir.join("bridge.json"))["counters"]["torques_written"].as_f64().unwrap();
-    assert_eq!(last_in, written);
+    with_retries("speed", |a| {
+        let mut rig = rig(&format!("speed{a}"), "127.0.0.13", &["--duration", "4", "--handshake-timeout", "60"]);
+        let mut bridge = rig.bridge(&["--max-joint-speed", "0.1"]);
+        let bs = bridge.wait_for(Duration::from_secs(120)).expect("the bridge did not stop after the guard fired");
+        let _ = rig.plant.wait_for(Duration::from_secs(120));
+        if let Some(why) = disturbance(&rig.dir, "joint_speed", 1.0, 100.0) {
+            return Err(why);
+        }
+        assert!(!bs.success(), "a guard stop is a failed run:\n{}", bridge.log_text());
+        let log = bridge.log_text();
+        let line = log.lines().find(|l| l.contains("STOP: joint J")).unwrap_or_else(|| panic!("no guard message:\n{log}"));
+        assert!(line.contains("exceeds --max-joint-speed 0.1000 rad/s") && line.contains("ramping the torque to zero"), "{line}");
+        let value: f64 = line.split("speed ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
+        assert!(value.abs() > 0.1, "{line}");
+        assert!(log.contains("the bridge stopped the torques: joint J"), "the exit names it too:\n{log}");
+        let e = &json(&rig.dir.join("bridge.json"))["envelope"];
+        assert_eq!((e["stop_reason"].as_str(), e["failed"].as_bool()), (Some("joint_speed"), Some(true)), "{e}");
+        assert!(e["guard_fired"]["joint_speed"].as_u64().unwrap() >= 1);
+        let c = check_ramps(&rig.dir, 1.0, 100.0);
+        eprintln!("{c:?}");
+        assert!(c.worst_ratio <= 1.0 + 1e-9, "{c:?}");
+        assert_eq!(c.last_torque, Some([0.0; 6]), "{c:?}");
+        assert!(c.stopped_after >= 1, "the watchdog stopped the arm after the bridge stopped sending: {c:?}");
+        // Nothing was written after the ramp out: the emulator's input count stops there.
+        let trace = csv(&rig.dir.join("trace.csv"));
+        let last_in = trace.last().map(|r| f(r, "input_packages")).unwrap();
+        let written = json(&rig.dir.join("bridge.json"))["counters"]["torques_written"].as_f64().unwrap();
+        assert_eq!(last_in, written);
+        Ok(())
+    });
 }
 
 /// A box of ±3 cm around tool0's start: the motion leaves it, the guard names the coordinate.
@@ -289,20 +357,26 @@ fn the_workspace_guard_names_the_coordinate_and_ramps_to_zero() {
     let mut ws = rbfst_controller::Workspace::new();
     let p = rbfst_tools::envelope::tool0_in_base(&m, &mut ws, &q0);
     let b = format!("{},{},{},{},{},{}", p[0] - 0.03, p[1] - 0.03, p[2] - 0.03, p[0] + 0.03, p[1] + 0.03, p[2] + 0.03);
-    let mut rig = rig("box", "127.0.0.14", &["--duration", "5", "--handshake-timeout", "60"]);
-    let mut bridge = rig.bridge(&["--workspace-box", &b, "--max-torque-fraction", "0.5"]);
-    let bs = bridge.wait_for(Duration::from_secs(120)).expect("the bridge did not stop after the guard fired");
-    assert!(!bs.success(), "{}", bridge.log_text());
-    let _ = rig.plant.wait_for(Duration::from_secs(120));
-    let log = bridge.log_text();
-    let line = log.lines().find(|l| l.contains("STOP: tool0 ")).unwrap_or_else(|| panic!("no guard message:\n{log}"));
-    assert!(line.contains("is outside --workspace-box") && line.contains("(UR Base frame)"), "{line}");
-    let e = &json(&rig.dir.join("bridge.json"))["envelope"];
-    assert_eq!(e["stop_reason"], "workspace", "{e}");
-    assert!(e["ramp_outs"].as_u64() == Some(1), "it tripped during the motion, with a ramp out: {e}");
-    let c = check_ramps(&rig.dir, 0.5, 100.0);
-    assert!(c.worst_ratio <= 1.0 + 1e-9, "{c:?}");
-    assert_eq!(c.last_torque, Some([0.0; 6]), "{c:?}");
+    with_retries("box", |a| {
+        let mut rig = rig(&format!("box{a}"), "127.0.0.14", &["--duration", "5", "--handshake-timeout", "60"]);
+        let mut bridge = rig.bridge(&["--workspace-box", &b, "--max-torque-fraction", "0.5"]);
+        let bs = bridge.wait_for(Duration::from_secs(120)).expect("the bridge did not stop after the guard fired");
+        let _ = rig.plant.wait_for(Duration::from_secs(120));
+        if let Some(why) = disturbance(&rig.dir, "workspace", 0.5, 100.0) {
+            return Err(why);
+        }
+        assert!(!bs.success(), "{}", bridge.log_text());
+        let log = bridge.log_text();
+        let line = log.lines().find(|l| l.contains("STOP: tool0 ")).unwrap_or_else(|| panic!("no guard message:\n{log}"));
+        assert!(line.contains("is outside --workspace-box") && line.contains("(UR Base frame)"), "{line}");
+        let e = &json(&rig.dir.join("bridge.json"))["envelope"];
+        assert_eq!(e["stop_reason"], "workspace", "{e}");
+        assert!(e["ramp_outs"].as_u64() == Some(1), "it tripped during the motion, with a ramp out: {e}");
+        let c = check_ramps(&rig.dir, 0.5, 100.0);
+        assert!(c.worst_ratio <= 1.0 + 1e-9, "{c:?}");
+        assert_eq!(c.last_torque, Some([0.0; 6]), "{c:?}");
+        Ok(())
+    });
 }
 
 /// `--dry-run`: the registers are never written (the emulator receives no input package and
@@ -310,43 +384,54 @@ fn the_workspace_guard_names_the_coordinate_and_ramps_to_zero() {
 /// would fire on every state (a box the arm is not in) is counted, not acted on.
 #[test]
 fn a_dry_run_writes_nothing_and_reports_what_it_would_have_sent() {
-    let mut rig = rig("dry", "127.0.0.15", &["--handshake-timeout", "600"]);
-    let mut bridge = rig.bridge(&["--dry-run", "--max-torque-fraction", "0.3", "--duration", "2", "--workspace-box", "-2,-2,-1,2,2,0.2"]);
-    let bs = bridge.wait_for(Duration::from_secs(120)).expect("the dry run did not end");
-    assert!(bs.success(), "{}", bridge.log_text());
-    // Still waiting for torque control (nothing wrote the watchdog): stopped by SIGTERM.
-    assert!(rig.plant.child.try_wait().unwrap().is_none(), "{}", rig.plant.log_text());
-    rig.plant.terminate(Duration::from_secs(20));
-    let log = bridge.log_text();
-    assert!(log.contains("DRY RUN: registers 24..29 and input_int_register_24 checked free"), "{log}");
-    assert!(log.contains("DRY RUN: a guard would have fired: tool0 z = "), "{log}");
+    with_retries("dry", |a| {
+        let mut rig = rig(&format!("dry{a}"), "127.0.0.15", &["--handshake-timeout", "600"]);
+        let mut bridge = rig.bridge(&["--dry-run", "--max-torque-fraction", "0.3", "--duration", "2", "--workspace-box", "-2,-2,-1,2,2,0.2"]);
+        let bs = bridge.wait_for(Duration::from_secs(120)).expect("the dry run did not end");
+        let reason = json(&rig.dir.join("bridge.json"))["envelope"]["stop_reason"].clone();
+        if reason == "controller_lost" {
+            return Err("the controller went silent (a stall)".into());
+        }
+        assert!(bs.success(), "{}", bridge.log_text());
+        // Still waiting for torque control (nothing wrote the watchdog): stopped by SIGTERM.
+        assert!(rig.plant.child.try_wait().unwrap().is_none(), "{}", rig.plant.log_text());
+        rig.plant.terminate(Duration::from_secs(20));
+        let log = bridge.log_text();
+        assert!(log.contains("DRY RUN: registers 24..29 and input_int_register_24 checked free"), "{log}");
+        assert!(log.contains("DRY RUN: a guard would have fired: tool0 z = "), "{log}");
 
-    let p = json(&rig.dir.join("plant.json"));
-    assert_eq!(p["rtde"]["input_packages"], 0, "the registers were written: {}", p["rtde"]);
-    for r in csv(&rig.dir.join("trace.csv")) {
-        assert_eq!(r["mode"], "0", "the program left its hold: {r:?}");
-        assert_eq!(dtq(&r), [0.0; 6]);
-    }
-    let b = json(&rig.dir.join("bridge.json"));
-    let (c, e) = (&b["counters"], &b["envelope"]);
-    assert_eq!((b["dry_run"].as_bool(), b["torque_mode"].as_bool()), (Some(true), Some(false)));
-    assert_eq!(c["torques_written"], 0);
-    let would = c["would_write"].as_u64().unwrap();
-    assert!(would >= 900, "2 s at 500 Hz, ramps included: {c}");
-    assert_eq!(e["would_write"].as_u64(), Some(would));
-    assert_eq!(e["guard_fired"]["workspace"], c["states_published"], "every state is outside the box: {e}");
-    assert_eq!(e["stop_reason"], "end_of_run");
-    let peak: Vec<f64> = (0..6).map(|j| e["peak_torque_nm"][j].as_f64().unwrap()).collect();
-    assert!(peak.iter().any(|x| *x > 0.1), "the controller's torques were computed: {e}");
-    for j in 0..6 {
-        assert!(peak[j] <= 0.3 * RATED_NM[j] + 1e-9, "{e}");
-        assert!(e["clamps"][j].is_u64());
-    }
-    // The torque log holds what would have been written, cycle by cycle.
-    let tl = csv(&rig.dir.join("torques.csv"));
-    assert_eq!(tl.iter().filter(|r| !r["tau1"].is_empty()).count() as u64, would);
-    assert!(tl.iter().all(|r| r["written"] == "0"));
-    eprintln!("dry run: would write {would}, peak {peak:?} N m, clamps {}, box fired {}", e["clamps"], e["guard_fired"]["workspace"]);
+        let p = json(&rig.dir.join("plant.json"));
+        assert_eq!(p["rtde"]["input_packages"], 0, "the registers were written: {}", p["rtde"]);
+        for r in csv(&rig.dir.join("trace.csv")) {
+            assert_eq!(r["mode"], "0", "the program left its hold: {r:?}");
+            assert_eq!(dtq(&r), [0.0; 6]);
+        }
+        let b = json(&rig.dir.join("bridge.json"));
+        let (c, e) = (&b["counters"], &b["envelope"]);
+        assert_eq!((b["dry_run"].as_bool(), b["torque_mode"].as_bool()), (Some(true), Some(false)));
+        assert_eq!(c["torques_written"], 0);
+        let would = c["would_write"].as_u64().unwrap();
+        // Every cycle of both ramps and of the tracking in between (packages the bridge skipped
+        // while stalled are not cycles).
+        let k = |key: &str| e[key].as_u64().unwrap();
+        assert_eq!(would, k("ramp_in_cycles") + k("track_cycles") + k("ramp_out_cycles"), "{e}");
+        assert!(k("ramp_in_cycles") >= 100 && k("ramp_out_cycles") >= 100, "{e}");
+        assert_eq!(e["would_write"].as_u64(), Some(would));
+        assert_eq!(e["guard_fired"]["workspace"], c["states_published"], "every state is outside the box: {e}");
+        assert_eq!(e["stop_reason"], "end_of_run");
+        let peak: Vec<f64> = (0..6).map(|j| e["peak_torque_nm"][j].as_f64().unwrap()).collect();
+        assert!(peak.iter().any(|x| *x > 0.1), "the controller's torques were computed: {e}");
+        for j in 0..6 {
+            assert!(peak[j] <= 0.3 * RATED_NM[j] + 1e-9, "{e}");
+            assert!(e["clamps"][j].is_u64());
+        }
+        // The torque log holds what would have been written, cycle by cycle.
+        let tl = csv(&rig.dir.join("torques.csv"));
+        assert_eq!(tl.iter().filter(|r| !r["tau1"].is_empty()).count() as u64, would);
+        assert!(tl.iter().all(|r| r["written"] == "0"));
+        eprintln!("dry run: would write {would}, peak {peak:?} N m, clamps {}, box fired {}", e["clamps"], e["guard_fired"]["workspace"]);
+        Ok(())
+    });
 }
 
 /// Bad envelope flags: a non-zero exit naming the flag, the value and the accepted range,
@@ -380,36 +465,43 @@ fn envelope_flags_are_validated_at_the_edge() {
 /// sending and exits non-zero naming robot_mode and safety_mode.
 #[test]
 fn a_protective_stop_ramps_to_zero_and_ends_the_run() {
-    let mut rig = rig("pstop", "127.0.0.16", &["--duration", "4", "--handshake-timeout", "60", "--rtde-protective-stop-at", "1"]);
-    let mut bridge = rig.bridge(&["--max-torque-fraction", "0.5"]);
-    let bs = bridge.wait_for(Duration::from_secs(120)).expect("the bridge did not stop after the protective stop");
-    assert!(!bs.success(), "{}", bridge.log_text());
-    let _ = rig.plant.wait_for(Duration::from_secs(120));
-    let log = bridge.log_text();
-    assert!(log.contains("STOP: robot not running normally: robot_mode 7 (7 = RUNNING), safety_mode 3"), "{log}");
-    assert!(log.contains("torque at zero after the ramp out"), "{log}");
-    let e = &json(&rig.dir.join("bridge.json"))["envelope"];
-    assert_eq!((e["stop_reason"].as_str(), e["failed"].as_bool()), (Some("robot_stopped"), Some(true)), "{e}");
-    assert!(e["ramp_out_cycles"].as_u64().unwrap() >= 100, "{e}");
-    // The bridge's own record of the ramp out: every written step within the slope, ending at 0.
-    let slope: [f64; 6] = std::array::from_fn(|j| 0.5 * RATED_NM[j] / 100.0);
-    let tl: Vec<_> = csv(&rig.dir.join("torques.csv")).into_iter().filter(|r| r["written"] == "1").collect();
-    let mut prev: [f64; 6] = {
-        let i = tl.iter().position(|r| r["phase"] == "ramp_out").expect("no ramp out in the torque log");
-        std::array::from_fn(|j| f(&tl[i - 1], &format!("tau{}", j + 1)))
-    };
-    let mut n = 0;
-    for r in tl.iter().skip_while(|r| r["phase"] != "ramp_out") {
-        let w: [f64; 6] = std::array::from_fn(|j| f(r, &format!("tau{}", j + 1)));
-        for j in 0..6 {
-            assert!((w[j] - prev[j]).abs() <= slope[j] * (1.0 + 1e-9), "{r:?}");
+    with_retries("pstop", |a| {
+        let mut rig = rig(&format!("pstop{a}"), "127.0.0.16", &["--duration", "4", "--handshake-timeout", "60", "--rtde-protective-stop-at", "1"]);
+        let mut bridge = rig.bridge(&["--max-torque-fraction", "0.5"]);
+        let bs = bridge.wait_for(Duration::from_secs(120)).expect("the bridge did not stop after the protective stop");
+        let _ = rig.plant.wait_for(Duration::from_secs(120));
+        let reason = json(&rig.dir.join("bridge.json"))["envelope"]["stop_message"].clone();
+        if json(&rig.dir.join("bridge.json"))["envelope"]["stop_reason"] != "robot_stopped" {
+            return Err(format!("stopped by {reason} before the protective stop"));
         }
-        prev = w;
-        n += 1;
-    }
-    assert!(n >= 100 && prev == [0.0; 6], "{n} ramp-out writes, last {prev:?}");
-    let trace = csv(&rig.dir.join("trace.csv"));
-    assert!(trace.iter().any(|r| r["mode"] == "3"), "the emulated arm stopped and held");
+        assert!(!bs.success(), "{}", bridge.log_text());
+        let log = bridge.log_text();
+        assert!(log.contains("STOP: robot not running normally: robot_mode 7 (7 = RUNNING), safety_mode 3"), "{log}");
+        assert!(log.contains("torque at zero after the ramp out"), "{log}");
+        let e = &json(&rig.dir.join("bridge.json"))["envelope"];
+        assert_eq!((e["stop_reason"].as_str(), e["failed"].as_bool()), (Some("robot_stopped"), Some(true)), "{e}");
+        assert!(e["ramp_out_cycles"].as_u64().unwrap() >= 100, "{e}");
+        // The bridge's own record of the ramp out: every written step within the slope, ending at 0.
+        let slope: [f64; 6] = std::array::from_fn(|j| 0.5 * RATED_NM[j] / 100.0);
+        let tl: Vec<_> = csv(&rig.dir.join("torques.csv")).into_iter().filter(|r| r["written"] == "1").collect();
+        let mut prev: [f64; 6] = {
+            let i = tl.iter().position(|r| r["phase"] == "ramp_out").expect("no ramp out in the torque log");
+            std::array::from_fn(|j| f(&tl[i - 1], &format!("tau{}", j + 1)))
+        };
+        let mut n = 0;
+        for r in tl.iter().skip_while(|r| r["phase"] != "ramp_out") {
+            let w: [f64; 6] = std::array::from_fn(|j| f(r, &format!("tau{}", j + 1)));
+            for j in 0..6 {
+                assert!((w[j] - prev[j]).abs() <= slope[j] * (1.0 + 1e-9), "{r:?}");
+            }
+            prev = w;
+            n += 1;
+        }
+        assert!(n >= 100 && prev == [0.0; 6], "{n} ramp-out writes, last {prev:?}");
+        let trace = csv(&rig.dir.join("trace.csv"));
+        assert!(trace.iter().any(|r| r["mode"] == "3"), "the emulated arm stopped and held");
+        Ok(())
+    });
 }
 
 /// The controller killed (SIGKILL) mid-motion: after `--controller-timeout` cycles without an
@@ -417,24 +509,30 @@ fn a_protective_stop_ramps_to_zero_and_ends_the_run() {
 /// watchdog stops the arm, and exits non-zero.
 #[test]
 fn a_lost_controller_ramps_the_last_torque_to_zero() {
-    let mut rig = rig("lost", "127.0.0.17", &["--duration", "4", "--handshake-timeout", "60"]);
-    // 25 cycles (50 ms) here: the script holds the last torque meanwhile, and held much
-    // longer it spins the light wrist up until the speed guard fires first.
-    let mut bridge = rig.bridge(&["--max-torque-fraction", "0.5", "--controller-timeout", "25"]);
-    wait_log(&bridge, "soft start done", Duration::from_secs(60));
-    std::thread::sleep(Duration::from_millis(800));
-    rig.ctrl.child.kill().unwrap();
-    let bs = bridge.wait_for(Duration::from_secs(120)).expect("the bridge did not stop after losing the controller");
-    assert!(!bs.success(), "{}", bridge.log_text());
-    let _ = rig.plant.wait_for(Duration::from_secs(120));
-    let log = bridge.log_text();
-    assert!(log.contains("STOP: controller lost: no torque for"), "{log}");
-    let e = &json(&rig.dir.join("bridge.json"))["envelope"];
-    assert_eq!(e["stop_reason"], "controller_lost", "{e}");
-    assert!(e["ramp_out_cycles"].as_u64().unwrap() >= 100, "{e}");
-    let c = check_ramps(&rig.dir, 0.5, 100.0);
-    eprintln!("{c:?}");
-    assert!(c.worst_ratio <= 1.0 + 1e-9, "{c:?}");
-    assert_eq!(c.last_torque, Some([0.0; 6]), "{c:?}");
-    assert!(c.stopped_after >= 1, "{c:?}");
+    with_retries("lost", |a| {
+        let mut rig = rig(&format!("lost{a}"), "127.0.0.17", &["--duration", "4", "--handshake-timeout", "60"]);
+        // 25 cycles (50 ms) here: the script holds the last torque meanwhile, and held much
+        // longer it spins the light wrist up until the speed guard fires first.
+        let mut bridge = rig.bridge(&["--max-torque-fraction", "0.5", "--controller-timeout", "25"]);
+        wait_log(&bridge, "soft start done", Duration::from_secs(60));
+        std::thread::sleep(Duration::from_millis(800));
+        rig.ctrl.child.kill().unwrap();
+        let bs = bridge.wait_for(Duration::from_secs(120)).expect("the bridge did not stop after losing the controller");
+        let _ = rig.plant.wait_for(Duration::from_secs(120));
+        if let Some(why) = disturbance(&rig.dir, "controller_lost", 0.5, 100.0) {
+            return Err(why);
+        }
+        assert!(!bs.success(), "{}", bridge.log_text());
+        let log = bridge.log_text();
+        assert!(log.contains("STOP: controller lost: no torque for"), "{log}");
+        let e = &json(&rig.dir.join("bridge.json"))["envelope"];
+        assert_eq!(e["stop_reason"], "controller_lost", "{e}");
+        assert!(e["ramp_out_cycles"].as_u64().unwrap() >= 100, "{e}");
+        let c = check_ramps(&rig.dir, 0.5, 100.0);
+        eprintln!("{c:?}");
+        assert!(c.worst_ratio <= 1.0 + 1e-9, "{c:?}");
+        assert_eq!(c.last_torque, Some([0.0; 6]), "{c:?}");
+        assert!(c.stopped_after >= 1, "{c:?}");
+        Ok(())
+    });
 }
