@@ -84,6 +84,11 @@ pub const WATCHDOG_REGISTER: usize = 24;
 
 /// Most connections served at once (a UR controller accepts a handful).
 const MAX_CONNECTIONS: usize = 16;
+/// A client that has not started its RTDE output stream this long after connecting is
+/// dropped, as a UR controller drops a silent client: an idle connection cannot hold a slot.
+const START_TIMEOUT_NS: u64 = 5_000_000_000;
+/// A client that leaves a packet half sent this long is dropped (slowloris, a truncated packet).
+const PARTIAL_TIMEOUT_NS: u64 = 2_000_000_000;
 /// A client that leaves this much output unread is dropped (slow reader).
 const MAX_BACKLOG: usize = 1 << 20;
 /// Ring of send times, by tick, for the latency of late answers.
@@ -199,6 +204,24 @@ struct Conn {
     reader: FrameReader,
     out: Vec<u8>,
     close: Option<String>,
+    /// When it connected, `CLOCK_MONOTONIC` ns.
+    opened_ns: u64,
+    /// When its last byte arrived, ns.
+    last_rx_ns: u64,
+}
+
+impl Conn {
+    /// Why this connection must go now, if it must: no RTDE start within
+    /// [`START_TIMEOUT_NS`], or a packet left half sent for [`PARTIAL_TIMEOUT_NS`].
+    fn stale(&self, now_ns: u64) -> Option<String> {
+        if !self.session.is_started() && now_ns.saturating_sub(self.opened_ns) > START_TIMEOUT_NS {
+            return Some(format!("no RTDE start within {} s of connecting: dropped (idle client)", START_TIMEOUT_NS / 1_000_000_000));
+        }
+        if self.reader.buffered() > 0 && now_ns.saturating_sub(self.last_rx_ns) > PARTIAL_TIMEOUT_NS {
+            return Some(format!("a packet left half sent for {} s: dropped (truncated packet or slow sender)", PARTIAL_TIMEOUT_NS / 1_000_000_000));
+        }
+        None
+    }
 }
 
 /// The client's bytes → the session's answers (appended to `out`) and events: what
@@ -248,6 +271,7 @@ struct NetCounters {
     closed_by_client: u64,
     slow_dropped: u64,
     framing_lost: u64,
+    idle_dropped: u64,
     io_errors: u64,
     bad_packets: u64,
     input_packages: u64,
@@ -320,9 +344,26 @@ impl Server {
 
     /// Non-blocking: accepts, reads and answers, flushes pending output.
     fn service(&mut self, regs: &mut Registers, store: &mut VariableStore, notes: &mut rtrb::Producer<Note>) {
+        let now = now_ns();
+        for c in self.conns.iter_mut().filter(|c| c.close.is_none()) {
+            if let Some(why) = c.stale(now) {
+                self.net.idle_dropped += 1;
+                c.close = Some(why);
+            }
+        }
+        self.reap(notes);
         loop {
             match self.listener.accept() {
                 Ok((stream, peer)) => {
+                    if self.conns.len() >= MAX_CONNECTIONS {
+                        // Full: the oldest client that never started makes room, as it would
+                        // be dropped soon anyway; streaming clients keep their slots.
+                        if let Some(old) = self.conns.iter_mut().filter(|c| !c.session.is_started()).min_by_key(|c| c.opened_ns) {
+                            self.net.idle_dropped += 1;
+                            old.close = Some(format!("evicted for {peer}: every slot was taken and it had not started"));
+                        }
+                        self.reap(notes);
+                    }
                     if self.conns.len() >= MAX_CONNECTIONS {
                         self.net.refused_full += 1;
                         let _ = notes.push(Note::Log(format!("plant: RTDE: refusing {peer}: already {MAX_CONNECTIONS} clients")));
@@ -338,7 +379,8 @@ impl Server {
                     let session = ServerSession::new(self.model.clone(), self.registry.clone());
                     let mut reader = FrameReader::new(Direction::ClientToServer);
                     reader.set_protocol_version(PROTOCOL_V1); // until the client negotiates
-                    self.conns.push(Conn { stream, peer, session, reader, out: Vec::with_capacity(16 * 1024), close: None });
+                    let now = now_ns();
+                    self.conns.push(Conn { stream, peer, session, reader, out: Vec::with_capacity(16 * 1024), close: None, opened_ns: now, last_rx_ns: now });
                 }
                 Err(e) if is_would_block(&e) => break,
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
@@ -379,6 +421,7 @@ impl Server {
             };
             self.net.bytes_in += n as u64;
             let arrived = now_ns();
+            c.last_rx_ns = arrived;
             let events = match handle_client_bytes(&mut c.session, &mut c.reader, &self.buf[..n], &mut c.out) {
                 Ok(ev) => ev,
                 Err(e) => {
@@ -944,6 +987,7 @@ pub fn run(o: Options) -> Result<()> {
             "clients_closed": net.closed_by_client,
             "clients_too_slow": net.slow_dropped,
             "framing_lost": net.framing_lost,
+            "idle_dropped": net.idle_dropped,
             "io_errors": net.io_errors,
             "bad_packets": net.bad_packets,
             "input_packages": net.input_packages,

@@ -222,3 +222,61 @@ fn bridge_survives_a_slow_garbage_sending_and_vanishing_robot() {
     assert!(c["states_published"].as_u64().unwrap() >= 300, "{c}");
     assert_eq!(c["time_rebases"], 0, "the fake robot's clock never went back: {c}");
 }
+
+/// The UR emulator cannot be locked out (issue 23, class 7): 16 idle connections (every slot)
+/// and two slowloris clients that leave a packet half sent do not keep a real client out. An
+/// idle client is dropped when it has not started within 5 s, or evicted when a new client needs
+/// its slot; a half-sent packet is dropped after 2 s. The real client streams all the while.
+#[test]
+fn idle_and_slowloris_clients_cannot_lock_out_a_real_client() {
+    use rbfst_rtde::client::{ClientConfig, RtdeClient};
+    let dir = tmpdir("lockout");
+    let ip = "127.0.0.6";
+    let addr = format!("{ip}:{}", free_port(ip));
+    let summary = dir.join("plant.json");
+    let mut plant = Proc::spawn(
+        "plant",
+        Command::new(bin("plant")).args(["--rtde", &addr, "--handshake-timeout", "30", "--no-rt", "--no-pin", "--quiet", "--summary"]).arg(&summary),
+        &dir,
+        false,
+    );
+    wait_listening(&addr, Duration::from_secs(20));
+    // Every slot taken by a client that connects and says nothing.
+    let idle: Vec<TcpStream> = (0..16).map(|_| TcpStream::connect(&addr).unwrap()).collect();
+    // Two that send the first byte of a packet header and then dribble nothing more.
+    let mut slow: Vec<TcpStream> = (0..2).map(|_| TcpStream::connect(&addr).unwrap()).collect();
+    for s in &mut slow {
+        s.write_all(&[0]).unwrap();
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    // A real client gets in at once (it evicts an idle one) and streams.
+    let t0 = Instant::now();
+    let mut c = RtdeClient::connect(&addr, ClientConfig::default()).expect("a real client connects while the slots are full");
+    c.negotiate_protocol_version().unwrap();
+    c.setup_outputs(500.0, &["timestamp", "actual_q"]).unwrap();
+    c.start().unwrap();
+    // It streams on, past the idle clients' 5 s start timeout: every wait gets a package.
+    let mut got = 0;
+    while t0.elapsed() < Duration::from_secs(8) {
+        c.receive_data(Duration::from_secs(2)).expect("the real client keeps streaming");
+        got += 1;
+    }
+    assert!(got > 100, "{got} packages in 8 s");
+    // By now every idle and half-sending client has been dropped: their sockets read EOF.
+    for (i, mut s) in idle.into_iter().chain(slow).enumerate() {
+        s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+        let mut b = [0u8; 64];
+        let n = s.read(&mut b);
+        let closed = match &n {
+            Ok(0) => true,
+            Err(e) => e.kind() == std::io::ErrorKind::ConnectionReset,
+            Ok(_) => false,
+        };
+        assert!(closed, "client {i} still connected: {n:?}");
+    }
+    drop(c);
+    let _ = plant.terminate(Duration::from_secs(10));
+    let s = json(&summary);
+    let dropped = s["rtde"]["idle_dropped"].as_u64();
+    assert!(dropped.is_some_and(|d| d >= 18), "all 18 idle or slow clients dropped or evicted: {}", s);
+}
