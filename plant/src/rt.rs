@@ -10,6 +10,7 @@
 //! engage (every joint held at rest where it is) until a valid torque arrives again.
 
 use crate::Plant;
+use crate::limits::{check_joint_limits, LimitViolation};
 use rbfst_controller::{JointVec, NJ};
 use rbfst_shared::peer::PeerWatch;
 use rbfst_shared::rt::{now_ns, sleep_until_ns};
@@ -264,6 +265,9 @@ pub struct LoopOutcome {
     pub diverged: bool,
     /// The tick at which it diverged.
     pub diverged_tick: u64,
+    /// A joint went beyond its speed or position limit: a protective stop, as a UR's safety
+    /// system makes one. The plant latched its safe state (no torque leaves it). The run failed.
+    pub protective_stop: Option<(u64, LimitViolation)>,
 }
 
 /// A torque the plant applies: every entry finite and within the limits.
@@ -345,6 +349,18 @@ pub fn plant_loop(ep: &mut PlantEndpoint, plant: &mut Plant, set: &LoopSettings,
             }
         }
         rec.published = stamp.is_some();
+        // The arm's own safety limits: a protective stop, latched like a UR's.
+        if res.protective_stop.is_none() {
+            if let Some(v) = check_joint_limits(&plant.q, &plant.qd) {
+                res.protective_stop = Some((k, v));
+                if !safe {
+                    safe = true;
+                    safe_since = k;
+                    rec.entered_safe = true;
+                    res.safe_stops += 1;
+                }
+            }
+        }
         if stamp.is_none() {
             res.stale_periods += 1;
         }
@@ -438,7 +454,7 @@ pub fn plant_loop(ep: &mut PlantEndpoint, plant: &mut Plant, set: &LoopSettings,
                         }
                     }
                     rec.controller_pid = controller_pid;
-                    if safe && !res.diverged {
+                    if safe && !res.diverged && res.protective_stop.is_none() {
                         safe = false;
                         rec.left_safe = true;
                     }

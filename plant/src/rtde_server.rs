@@ -57,6 +57,7 @@
 
 use anyhow::{bail, Context, Result};
 use rbfst_controller::{dynamics, JointVec, Mat3, Model, Trajectory, Workspace, NJ, TORQUE_LIMITS_NM};
+use rbfst_plant::limits::{check_joint_limits, LimitViolation};
 use rbfst_plant::{Plant, PlantConfig};
 use rbfst_rtde::{
     encode_versioned, ControllerModel, Direction, FrameReader, InputRegistry, MessageLevel, Packet, RtdeError, ServerSession, SessionEvent, TextMessage, UrModel, Value, VariableStore, PROTOCOL_V1,
@@ -761,6 +762,7 @@ pub fn run(o: Options) -> Result<()> {
     let mut stopped = false;
     let mut timed_out = false;
     let mut protective = false;
+    let mut limit_stop: Option<(u64, LimitViolation)> = None;
     let start = now_ns() + 2 * period_ns;
     let mut k = 0u64;
     let mut rec_dropped = 0u64;
@@ -782,6 +784,19 @@ pub fn run(o: Options) -> Result<()> {
                 protective = true;
                 store.set("safety_mode", Value::Int32(3));
                 let _ = notes.push(Note::Log(format!("plant: protective stop at tick {k} (run time {at} s): safety_mode 3, the registers are ignored from now on")));
+            }
+        }
+        // -- the arm's own safety limits: a protective stop, as the robot's safety system makes
+        //    one (safety_mode 3, robot_mode stays RUNNING, the program stops)
+        if limit_stop.is_none() {
+            if let Some(v) = check_joint_limits(&plant.q, &plant.qd) {
+                limit_stop = Some((k, v));
+                if !protective {
+                    protective = true;
+                    store.set("safety_mode", Value::Int32(3));
+                    store.set("runtime_state", Value::UInt32(1));
+                    let _ = notes.push(Note::Log(format!("plant: PROTECTIVE STOP at tick {k}: {v}: safety_mode 3 (PROTECTIVE_STOP), the program stopped; unlock the protective stop and restart the program to go on")));
+                }
             }
         }
         // -- the URScript program, one cycle
@@ -986,6 +1001,7 @@ pub fn run(o: Options) -> Result<()> {
             "clients_refused_full": net.refused_full,
             "clients_closed": net.closed_by_client,
             "clients_too_slow": net.slow_dropped,
+            "protective_stop": limit_stop.map(|(k, v)| serde_json::json!({"tick": k, "joint": v.joint + 1, "reason": v.to_string()})),
             "framing_lost": net.framing_lost,
             "idle_dropped": net.idle_dropped,
             "io_errors": net.io_errors,

@@ -8,7 +8,7 @@ use std::process::Command;
 use std::time::Duration;
 
 const LIMITS: [f64; 6] = [330.0, 330.0, 150.0, 56.0, 56.0, 56.0];
-const FAULT_KEYS: [&str; 9] = ["deadline_misses", "safe_stops", "detect_periods_max", "controller_restarts", "nonfinite_states", "out_of_range_states", "stale_periods", "rejected_torques", "plant_diverged"];
+const FAULT_KEYS: [&str; 10] = ["deadline_misses", "safe_stops", "detect_periods_max", "controller_restarts", "nonfinite_states", "out_of_range_states", "stale_periods", "rejected_torques", "plant_diverged", "protective_stops"];
 
 fn f(r: &[String], h: &HashMap<String, usize>, k: &str) -> f64 {
     r[h[k]].parse().unwrap_or_else(|_| panic!("column {k} = '{}'", r[h[k]]))
@@ -285,7 +285,9 @@ fn plant_refuses_nonfinite_and_over_limit_torques() {
     let mut ep = ControllerEndpoint::create(&names, &EndpointConfig::default()).unwrap();
     let psum = tmp("rogue.json");
     let mut pc = Command::new(bin("plant"));
-    pc.args(["--prefix", &p, "--no-rt", "--no-pin", "--quiet", "--lockstep", "--duration", "0.5", "--miss-limit", "5", "--summary"]).arg(&psum);
+    // 0.3 s: the plausible torque lets the arm fall, and by 0.33 s the shoulder would pass its
+    // speed limit (a protective stop, tested on its own below).
+    pc.args(["--prefix", &p, "--no-rt", "--no-pin", "--quiet", "--lockstep", "--duration", "0.3", "--miss-limit", "5", "--summary"]).arg(&psum);
     let plant = Logged::spawn(&mut pc);
     ep.wait_for_plant(Duration::from_secs(60)).unwrap();
     let mut sent = 0u64;
@@ -313,7 +315,7 @@ fn plant_refuses_nonfinite_and_over_limit_torques() {
     }
     let (st, err) = plant.finish();
     assert!(st.success(), "{err}");
-    assert_eq!(sent, 501);
+    assert_eq!(sent, 301);
     let s = json(&psum);
     assert_eq!(s["faults"]["rejected_torques"], bad);
     assert_eq!(s["faults"]["safe_stops"], 2, "each burst of 20 exceeds the miss limit of 5");
@@ -421,4 +423,39 @@ fn a_stalled_controller_misses_are_listed_and_attributed() {
     assert!(expect.iter().all(unanswered), "ticks {expect:?} unanswered in the plant's summary: {un:?}");
     let total: u64 = un.iter().map(|r| r[1].as_u64().unwrap() - r[0].as_u64().unwrap() + 1).sum();
     assert!(total == misses || total == misses + 1, "one miss per unanswered state but the last tick's: {total} vs {misses}");
+}
+
+/// The iceoryx2 plant enforces the arm's own safety limits like the UR emulator (issue 23,
+/// class 8): a rogue controller holding +20 N m on wrist 3 spins it past its speed limit of
+/// pi rad/s; the plant makes a protective stop (the safe state, latched: no torque leaves it),
+/// counts it in `faults.protective_stops`, names the joint, and exits non-zero.
+#[test]
+fn a_joint_beyond_its_speed_limit_makes_a_protective_stop() {
+    use rbfst_shared::transport::{ControllerEndpoint, EndpointConfig, ServiceNames};
+    let p = prefix("limit");
+    let names = ServiceNames::new(&p).unwrap();
+    let mut ep = ControllerEndpoint::create(&names, &EndpointConfig::default()).unwrap();
+    let psum = tmp("limit.json");
+    let mut pc = Command::new(bin("plant"));
+    pc.args(["--prefix", &p, "--no-rt", "--no-pin", "--quiet", "--lockstep", "--duration", "2", "--summary"]).arg(&psum);
+    let plant = Logged::spawn(&mut pc);
+    ep.wait_for_plant(Duration::from_secs(60)).unwrap();
+    let mut peak = 0.0f64;
+    loop {
+        let Some(s) = ep.wait_state(Duration::from_secs(20)).unwrap() else { panic!("no state") };
+        if s.flags & rbfst_shared::samples::state_flags::END_OF_RUN != 0 {
+            break;
+        }
+        peak = peak.max(s.qd[5].abs());
+        ep.publish_torque(&s.header, &[0.0, -60.0, -20.0, 0.0, 0.0, 20.0], 0, 0).unwrap();
+    }
+    let (st, err) = plant.finish();
+    assert_eq!(st.code(), Some(3), "a protective stop fails the run:\n{err}");
+    assert!(err.contains("PROTECTIVE STOP at tick") && err.contains("joint J6 (wrist 3) speed"), "{err}");
+    let s = json(&psum);
+    assert_eq!(s["faults"]["protective_stops"], 1);
+    assert_eq!(s["protective_stop"]["joint"], 6);
+    assert!(peak < std::f64::consts::PI + 0.5, "stopped near the limit: peak {peak} rad/s");
+    let k = s["protective_stop"]["tick"].as_u64().unwrap();
+    assert!(k < 2000, "{k}");
 }

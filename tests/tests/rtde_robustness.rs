@@ -280,3 +280,69 @@ fn idle_and_slowloris_clients_cannot_lock_out_a_real_client() {
     let dropped = s["rtde"]["idle_dropped"].as_u64();
     assert!(dropped.is_some_and(|d| d >= 18), "all 18 idle or slow clients dropped or evicted: {}", s);
 }
+
+/// The UR emulator enforces the arm's own safety limits (issue 23, class 8): a client that
+/// writes a steady +2 N m on wrist 3 (gravity is compensated by the script's direct_torque)
+/// spins it up until it passes its speed limit of π rad/s. The emulator then makes a protective
+/// stop as a UR does: safety_mode 3 (PROTECTIVE_STOP), robot_mode still 7, the program stopped
+/// (runtime_state 1), the registers ignored, and the arm stopped near the limit, not at 14 rad/s.
+#[test]
+fn the_emulator_makes_a_protective_stop_at_a_joint_speed_limit() {
+    use rbfst_rtde::client::{ClientConfig, RtdeClient};
+    use rbfst_rtde::types::Value;
+    let dir = tmpdir("limits");
+    let ip = "127.0.0.7";
+    let addr = format!("{ip}:{}", free_port(ip));
+    let summary = dir.join("plant.json");
+    let mut plant = Proc::spawn(
+        "plant",
+        Command::new(bin("plant")).args(["--rtde", &addr, "--handshake-timeout", "30", "--miss-limit", "1000", "--no-rt", "--no-pin", "--quiet", "--summary"]).arg(&summary),
+        &dir,
+        false,
+    );
+    wait_listening(&addr, Duration::from_secs(20));
+    let mut c = RtdeClient::connect(&addr, ClientConfig::default()).unwrap();
+    c.negotiate_protocol_version().unwrap();
+    c.setup_outputs(500.0, &["timestamp", "actual_qd", "safety_mode", "robot_mode", "runtime_state"]).unwrap();
+    let mut names: Vec<String> = (24..32).map(|i| format!("input_double_register_{i}")).collect();
+    names.push("input_int_register_24".into());
+    let rid = c.setup_inputs(&names).unwrap().id();
+    c.start().unwrap();
+    let t0 = Instant::now();
+    let (mut wd, mut peak, mut stop) = (0i32, 0.0f64, None);
+    while t0.elapsed() < Duration::from_secs(30) {
+        let d = c.receive_data(Duration::from_secs(2)).unwrap();
+        let ts = d.values[0].as_f64().unwrap();
+        let Value::Vector6D(qd) = d.values[1] else { panic!("actual_qd: {:?}", d.values[1]) };
+        let (safety, robot, runtime) = (d.values[2].as_i64().unwrap(), d.values[3].as_i64().unwrap(), d.values[4].as_i64().unwrap());
+        peak = peak.max(qd[5].abs());
+        if safety == 3 {
+            stop = Some((robot, runtime, t0.elapsed()));
+            break;
+        }
+        wd += 1;
+        let mut v: Vec<Value> = [0.0, 0.0, 0.0, 0.0, 0.0, 2.0, ts, ts].map(Value::Double).to_vec();
+        v.push(Value::Int32(wd));
+        c.send_inputs(rid, &v).unwrap();
+    }
+    let (robot, runtime, _) = stop.expect("a protective stop within 30 s");
+    assert_eq!((robot, runtime), (7, 1), "robot_mode RUNNING, the program stopped");
+    assert!(peak > 2.5 && peak < std::f64::consts::PI + 0.2, "stopped at the limit, not beyond: peak |qd6| {peak} rad/s");
+    // The registers are ignored from now on: writing more torque does not move the arm on.
+    for _ in 0..250 {
+        let d = c.receive_data(Duration::from_secs(2)).unwrap();
+        assert_eq!(d.values[2].as_i64(), Some(3), "the stop holds until it is unlocked");
+        let Value::Vector6D(qd) = d.values[1] else { panic!() };
+        assert!(qd[5].abs() < std::f64::consts::PI + 0.2, "{qd:?}");
+        wd += 1;
+        let mut v: Vec<Value> = [0.0, 0.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0].map(Value::Double).to_vec();
+        v.push(Value::Int32(wd));
+        let _ = c.send_inputs(rid, &v);
+    }
+    drop(c);
+    let _ = plant.terminate(Duration::from_secs(10));
+    let log = plant.log_text();
+    assert!(log.contains("PROTECTIVE STOP") && log.contains("joint J6 (wrist 3) speed"), "{log}");
+    let s = json(&summary);
+    assert_eq!(s["rtde"]["protective_stop"]["joint"], 6, "{s}");
+}

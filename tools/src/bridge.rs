@@ -710,10 +710,11 @@ fn run_session(cfg: &Config, s: &mut Session, lp: &mut Loop, stop: &AtomicBool) 
         tb.qd = qd;
         let safe = robot_mode != 7 || safety_mode != 1;
         if safe != was_safe {
-            eprintln!(
-                "rtde-bridge: robot_mode {robot_mode}, safety_mode {safety_mode}: {}",
-                if safe { "robot not running normally (SAFE_STATE set on the samples)" } else { "running normally again" }
-            );
+            if safe {
+                eprintln!("rtde-bridge: {}", robot_stop_message(robot_mode, safety_mode));
+            } else {
+                eprintln!("rtde-bridge: robot_mode {robot_mode}, safety_mode {safety_mode}: running normally again");
+            }
             was_safe = safe;
         }
         if safe {
@@ -875,5 +876,54 @@ fn torque_cycle(cfg: &Config, writes: bool, client: &mut RtdeClient, id: u8, lp:
 fn push(lp: &mut Loop, rec: CycleRec) {
     if lp.stats.push(rec).is_err() {
         lp.c.records_dropped += 1;
+    }
+}
+
+/// UR's name of a `safety_mode` value (RTDE, `SafetyMode` of the client library).
+pub fn safety_mode_name(m: i64) -> &'static str {
+    match m {
+        1 => "NORMAL",
+        2 => "REDUCED",
+        3 => "PROTECTIVE_STOP",
+        4 => "RECOVERY",
+        5 => "SAFEGUARD_STOP",
+        6 => "SYSTEM_EMERGENCY_STOP",
+        7 => "ROBOT_EMERGENCY_STOP",
+        8 => "VIOLATION",
+        9 => "FAULT",
+        10 => "VALIDATE_JOINT_ID",
+        12 => "AUTOMATIC_MODE_SAFEGUARD_STOP",
+        13 => "SYSTEM_THREE_POSITION_ENABLING_STOP",
+        _ => "UNDEFINED_SAFETY_MODE",
+    }
+}
+
+/// What a robot that stopped running normally says on the bridge's stderr: the modes by name,
+/// and for a protective stop what it means and the way out.
+pub fn robot_stop_message(robot_mode: i64, safety_mode: i64) -> String {
+    let head = format!("robot_mode {robot_mode}, safety_mode {safety_mode} ({})", safety_mode_name(safety_mode));
+    match (robot_mode, safety_mode) {
+        (7, 3) => format!(
+            "{head}: PROTECTIVE STOP: the robot's safety system stopped the arm (a joint beyond its speed or position limit, a collision or a force limit) and the torque program has stopped; nothing is sent until it runs normally again. Clear it on the pendant (unlock the protective stop), move the arm clear, and restart the program (ur/README.md, first run)"
+        ),
+        (7, 5) | (7, 12) | (7, 13) => format!("{head}: safeguard stop (a safeguard input opened): the arm is stopped; close the safeguard and resume on the pendant"),
+        (_, 6) | (_, 7) => format!("{head}: EMERGENCY STOP: release the e-stop, then power on and restart the program on the pendant"),
+        (r, _) if r != 7 => format!("{head}: the robot is not running (robot_mode 7 RUNNING expected): power it on and release the brakes on the pendant"),
+        _ => format!("{head}: robot not running normally (SAFE_STATE set on the samples)"),
+    }
+}
+
+#[cfg(test)]
+mod stop_message_tests {
+    use super::*;
+
+    #[test]
+    fn a_protective_stop_is_named_with_its_way_out() {
+        let m = robot_stop_message(7, 3);
+        assert!(m.starts_with("robot_mode 7, safety_mode 3 (PROTECTIVE_STOP): PROTECTIVE STOP"), "{m}");
+        assert!(m.contains("unlock the protective stop") && m.contains("restart the program"), "{m}");
+        assert!(robot_stop_message(7, 7).contains("EMERGENCY STOP"));
+        assert!(robot_stop_message(5, 1).contains("not running"));
+        assert_eq!(safety_mode_name(42), "UNDEFINED_SAFETY_MODE");
     }
 }

@@ -390,6 +390,7 @@ fn run() -> Result<()> {
         "stale_periods": outcome.stale_periods,
         "rejected_torques": outcome.rejected_torques,
         "plant_diverged": u64::from(outcome.diverged),
+        "protective_stops": u64::from(outcome.protective_stop.is_some()),
     });
     let report = metrics.finish(&controller_name);
     let mut summary = serde_json::to_value(&report)?;
@@ -426,6 +427,9 @@ fn run() -> Result<()> {
     if outcome.diverged {
         m.insert("diverged_at_tick".into(), outcome.diverged_tick.into());
     }
+    if let Some((k, v)) = outcome.protective_stop {
+        m.insert("protective_stop".into(), serde_json::json!({"tick": k, "joint": v.joint + 1, "reason": v.to_string()}));
+    }
     if let Some(p) = &a.summary {
         write_or_fallback("--summary", p, &(serde_json::to_string_pretty(&summary)? + "\n"))?;
     }
@@ -434,6 +438,13 @@ fn run() -> Result<()> {
             bail!("lockstep: the controller exited before answering a state; stopped");
         }
         bail!("lockstep: no torque answered a state within 10 s; stopped");
+    }
+    if let (Some((k, v)), false) = (outcome.protective_stop, outcome.diverged) {
+        eprintln!(
+            "plant: error: PROTECTIVE STOP at tick {k} (t = {:.3} s): {v}; the safe state is latched to the end, as a UR's safety system holds the arm until the stop is unlocked; the run failed",
+            k as f64 * period_ns as f64 / 1e9
+        );
+        std::process::exit(3);
     }
     if outcome.diverged {
         eprintln!(
