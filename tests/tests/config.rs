@@ -125,5 +125,44 @@ fn hostile_flags_are_refused_by_name_by_every_binary() {
         assert!(!err.contains("rbfst run: prefix"), "refused before starting any process: {err}");
         tried += 1;
     }
+    // The bridge's own timeouts: refused, not silently replaced.
+    for (flag, value, needle) in [
+        ("--data-timeout", "0", "--data-timeout 0: must be a number of seconds in [0.1, 60]"),
+        ("--data-timeout", "-1", "--data-timeout -1: must be a number of seconds in [0.1, 60]"),
+        ("--data-timeout", "nan", "--data-timeout NaN: must be a number of seconds in [0.1, 60]"),
+        ("--handshake-timeout", "1e300", "must be a number of seconds in [0, 3600]"),
+    ] {
+        let o = Command::new(bin("rbfst")).args(["rtde-bridge", "--robot", "127.0.0.1:9", "--no-rt", flag, value]).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "rtde-bridge {flag} {value}: {err}");
+        assert!(err.contains(needle), "rtde-bridge {flag} {value}: {err}");
+        tried += 1;
+    }
+    for (flag, value, needle) in [("--rate", "0", "--rate 0: must be a rate in (0, 100000] Hz"), ("--rate", "10", "--rate (loop.period_ns) = 100000000"), ("--duration", "-1", "--duration (scenario.duration_s) = -1")] {
+        let o = Command::new(bin("rbfst")).args(["latency", "--no-rt", flag, value]).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "latency {flag} {value}: {err}");
+        assert!(err.contains(needle), "latency {flag} {value}: {err}");
+        tried += 1;
+    }
+    // Output paths are checked before anything runs.
+    for (args, needle) in [
+        (vec!["run", "--no-rt", "--summary", "/nonexistent/dir/s.json"], "--summary /nonexistent/dir/s.json: the directory /nonexistent/dir does not exist"),
+        (vec!["run", "--no-rt", "--trace", "/proc/x.csv"], "--trace /proc/x.csv: cannot be written"),
+        (vec!["latency", "--no-rt", "--json", "/nonexistent/l.json"], "--json /nonexistent/l.json"),
+    ] {
+        let o = Command::new(bin("rbfst")).args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle) && !err.contains("rbfst run: prefix"), "{args:?}: {err}");
+        tried += 1;
+    }
+    for (flag, path) in [("--summary", "/nonexistent/p.json"), ("--trace", "/proc/t.csv")] {
+        let o = Command::new(bin("plant")).args(["--no-rt", flag, path]).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "plant {flag}: {err}");
+        assert!(err.contains(&format!("{flag} {path}")) && !err.contains("handshake"), "plant {flag}: {err}");
+        tried += 1;
+    }
     eprintln!("{tried} hostile command lines refused");
 }

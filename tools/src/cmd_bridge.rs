@@ -96,12 +96,16 @@ pub fn run(a: Args) -> Result<()> {
     let speeds = envelope::parse_joint_speeds(a.max_joint_speed.as_deref())?;
     let boxed = a.workspace_box.as_deref().map(envelope::parse_workspace_box).transpose()?;
     let env = envelope::Settings::new(a.max_torque_fraction, a.ramp_ms, speeds, boxed)?.with_controller_timeout(a.controller_timeout)?;
-    if let Some(p) = &a.summary {
-        // Checked before the run: a summary that cannot be written is found out now.
-        let existed = p.exists();
-        std::fs::OpenOptions::new().create(true).append(true).open(p).with_context(|| format!("--summary {}: cannot write", p.display()))?;
-        if !existed {
-            let _ = std::fs::remove_file(p);
+    if !(a.data_timeout.is_finite() && (0.1..=60.0).contains(&a.data_timeout)) {
+        anyhow::bail!("--data-timeout {}: must be a number of seconds in [0.1, 60]", a.data_timeout);
+    }
+    if !(a.handshake_timeout.is_finite() && (0.0..=3600.0).contains(&a.handshake_timeout)) {
+        anyhow::bail!("--handshake-timeout {}: must be a number of seconds in [0, 3600] (0: don't wait)", a.handshake_timeout);
+    }
+    // Checked before the run: outputs that cannot be written are found out now.
+    for (flag, path) in [("--summary", &a.summary), ("--torque-log", &a.torque_log)] {
+        if let Some(p) = path {
+            rbfst_shared::outputs::check_output_file(flag, p)?;
         }
     }
     let fifo = if a.no_rt || a.busy_poll { None } else { Some(a.priority) };
@@ -115,7 +119,7 @@ pub fn run(a: Args) -> Result<()> {
         frequency: a.frequency,
         state_only: a.state_only,
         handshake_timeout: a.handshake_timeout,
-        data_timeout: a.data_timeout.max(0.1),
+        data_timeout: a.data_timeout,
         quiet: a.quiet,
         rt: RtOptions { cpu: a.cpu, fifo_priority: fifo, mlockall: !a.no_rt, cpu_dma_latency: !a.no_rt },
         busy_poll: a.busy_poll,
