@@ -246,7 +246,8 @@ pub fn run_via_rtde(a: &crate::cmd_run::Args) -> Result<()> {
     let port = std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).context("finding a free loopback port")?.port();
     let addr = format!("127.0.0.1:{port}");
     let prefix = a.prefix.clone().unwrap_or_else(|| format!("rbfst_rtde_{}", std::process::id()));
-    let dir = std::env::temp_dir().join(format!("rbfst-rtde-run-{}", std::process::id()));
+    // In this user's private iceoryx2 home, not under a /tmp name another user could plant.
+    let dir = rbfst_shared::transport::private_tmp_dir()?.join(format!("rbfst-rtde-run-{}", std::process::id()));
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let (plant_json, bridge_json, ctrl_json) = (dir.join("plant.json"), dir.join("bridge.json"), dir.join("controller.json"));
     let period_ns: u64 = 2_000_000; // the e-Series controller's 500 Hz
