@@ -37,8 +37,8 @@ pub const MAX_BRAKE_DELAY_S: f64 = 60.0;
 /// A configuration that cannot be used: the file, and the key and value at fault.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    /// The file could not be read.
-    #[error("{path}: {source}")]
+    /// The file could not be read (the OS error follows as the source: `{path}: No such file`).
+    #[error("{path}")]
     Io {
         /// The file.
         path: String,
