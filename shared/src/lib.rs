@@ -4,6 +4,7 @@ pub mod samples;
 pub mod transport;
 pub mod plant_config;
 pub mod scenario;
+pub mod kmeans;
 pub mod metrics;
 pub mod rt;
 pub mod config;

@@ -2,11 +2,7 @@
 //! file), the RBF centres by k-means on the desired states, and the controller built from
 //! validated gains. Everything a process or tool needs before its loop starts (configure).
 
-use linfa::traits::Fit;
-use linfa::DatasetBase;
-use linfa_clustering::KMeans;
-use ndarray::Array2;
-use rand_xoshiro::rand_core::SeedableRng;
+use crate::kmeans;
 use rbfst_controller::rbf::RBF_INPUTS;
 use rbfst_controller::{ControllerKind, Gains, JointVec, Model, Quintic, RbfNetwork, Reference, SlidingModeController, Sinusoid, Trajectory, NJ};
 use thiserror::Error;
@@ -16,6 +12,12 @@ pub const RBF_NODES: usize = 120;
 
 /// The host controller: f64, N = 120.
 pub type HostController = SlidingModeController<f64, RBF_NODES>;
+
+/// The longest trajectory accepted, s (one day): a CSV's times lie within ±this.
+pub const MAX_TRAJECTORY_S: f64 = 86_400.0;
+
+/// The shortest step between a CSV's consecutive times, s (1 µs): the spline divides by it.
+pub const MIN_CSV_STEP_S: f64 = 1e-6;
 
 /// Seed of the k-means initialisation (fixed: centres are the same run to run).
 pub const KMEANS_SEED: u64 = 20260727;
@@ -47,6 +49,16 @@ pub enum ScenarioError {
     /// The RBF network is invalid.
     #[error("{0}")]
     Rbf(#[from] rbfst_controller::rbf::RbfError),
+    /// A number outside its accepted range.
+    #[error("{what} = {value}: accepted {expected}")]
+    Range {
+        /// Which quantity (with its unit).
+        what: &'static str,
+        /// The value.
+        value: f64,
+        /// The accepted range.
+        expected: String,
+    },
     /// k-means failed.
     #[error("k-means for the RBF centres failed: {0}")]
     KMeans(String),
@@ -105,9 +117,15 @@ impl TableTrajectory {
                 }
                 row[k] = x;
             }
+            if row[0].abs() > MAX_TRAJECTORY_S {
+                return Err(err(line, format!("t = {} s is out of range (accepted: |t| <= {MAX_TRAJECTORY_S} s)", fields[0])));
+            }
             if let Some(&last) = t.last() {
                 if row[0] <= last {
                     return Err(err(line, format!("t = {} does not increase (previous t = {last})", row[0])));
+                }
+                if row[0] - last < MIN_CSV_STEP_S {
+                    return Err(err(line, format!("t = {} s is {:e} s after the previous sample (accepted: steps >= {MIN_CSV_STEP_S:e} s)", fields[0], row[0] - last)));
                 }
             }
             t.push(row[0]);
@@ -236,35 +254,60 @@ pub fn controller_kind(name: &str) -> Result<ControllerKind, ScenarioError> {
     ControllerKind::from_name(name).ok_or_else(|| ScenarioError::Unknown { what: "controller", value: name.to_string(), expected: "rbf-stsmc, smc, rbf, stsmc" })
 }
 
-/// RBF centres by k-means (fixed seed) on the desired trajectory's states x = [q_d, qd_d]
-/// sampled every `dt` s over its duration, and the width b = mean pairwise distance between
-/// the centres (SPEC §2). Deterministic run to run.
-pub fn rbf_centres(traj: &dyn Trajectory<f64>, n: usize, dt: f64) -> Result<(Vec<[f64; RBF_INPUTS]>, f64), ScenarioError> {
-    let steps = (traj.duration() / dt).round() as usize;
-    let mut data = Array2::<f64>::zeros((steps + 1, RBF_INPUTS));
-    for k in 0..=steps {
-        let r = traj.sample(k as f64 * dt);
-        for j in 0..NJ {
-            data[(k, j)] = r.q[j];
-            data[(k, NJ + j)] = r.qd[j];
-        }
+/// The densest sampling of the desired trajectory for the RBF centres' k-means, s (the
+/// paper's 1 kHz control period).
+pub const KMEANS_SAMPLE_MIN_S: f64 = 1e-3;
+
+/// The most trajectory samples the centres are computed from (250 s at 1 kHz): a longer
+/// trajectory is sampled more sparsely (spacing duration / KMEANS_MAX_SAMPLES), so that memory
+/// (about 30 MB at most) and time stay bounded whatever its duration.
+pub const KMEANS_MAX_SAMPLES: usize = 250_000;
+
+/// Lloyd iterations at most (linfa's default, kept).
+pub const KMEANS_MAX_ITERATIONS: usize = 300;
+
+/// The samples the RBF centres are clustered from: the desired states x = [q_d, qd_d] at
+/// t_k = k h, k = 0..=round(duration / h), h = max(dt, duration / KMEANS_MAX_SAMPLES), each
+/// of weight 1 (the time the trajectory spends near a state is its weight in k-means).
+/// Refuses a duration outside [0, MAX_TRAJECTORY_S], a period that is not positive and
+/// finite, and a non-finite state, naming the value and the accepted range.
+pub fn kmeans_data(traj: &dyn Trajectory<f64>, dt: f64) -> Result<Vec<[f64; RBF_INPUTS]>, ScenarioError> {
+    let duration = traj.duration();
+    if !(duration.is_finite() && (0.0..=MAX_TRAJECTORY_S).contains(&duration)) {
+        return Err(ScenarioError::Range { what: "trajectory duration (s)", value: duration, expected: format!("0 <= duration <= {MAX_TRAJECTORY_S} s") });
     }
-    let rng = rand_xoshiro::Xoshiro256Plus::seed_from_u64(KMEANS_SEED);
-    let ds = DatasetBase::from(data);
-    let km = KMeans::params_with_rng(n, rng)
-        .n_runs(1)
-        .max_n_iterations(300)
-        .tolerance(1e-8)
-        .fit(&ds)
-        .map_err(|e| ScenarioError::KMeans(e.to_string()))?;
-    let c = km.centroids();
-    let centres: Vec<[f64; RBF_INPUTS]> = (0..n).map(|j| core::array::from_fn(|k| c[(j, k)])).collect();
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(ScenarioError::Range { what: "k-means sample period (s)", value: dt, expected: "a finite period > 0 s".into() });
+    }
+    let h = dt.max(duration / KMEANS_MAX_SAMPLES as f64);
+    let steps = ((duration / h).round() as usize).min(KMEANS_MAX_SAMPLES);
+    let mut points = Vec::with_capacity(steps + 1);
+    for k in 0..=steps {
+        let t = k as f64 * h;
+        let r = traj.sample(t);
+        let x: [f64; RBF_INPUTS] = core::array::from_fn(|i| if i < NJ { r.q[i] } else { r.qd[i - NJ] });
+        if !x.iter().all(|v| v.is_finite()) {
+            return Err(ScenarioError::Range { what: "desired state [q_d, qd_d] at t (s)", value: t, expected: "finite positions (rad) and velocities (rad/s)".into() });
+        }
+        points.push(x);
+    }
+    Ok(points)
+}
+
+/// RBF centres by k-means (fixed seed, [`kmeans::kmeans`]) on the desired trajectory's states
+/// x = [q_d, qd_d] sampled every `dt` s over its duration ([`kmeans_data`]), and the width
+/// b = mean pairwise distance between the centres (SPEC §2). The same trajectory, `n` and `dt`
+/// give the same bits on every run and machine. Not real-time safe (allocates; configure).
+pub fn rbf_centres(traj: &dyn Trajectory<f64>, n: usize, dt: f64) -> Result<(Vec<[f64; RBF_INPUTS]>, f64), ScenarioError> {
+    let points = kmeans_data(traj, dt)?;
+    let weights = vec![1.0; points.len()];
+    let km = kmeans::kmeans(&points, &weights, n, KMEANS_SEED, KMEANS_MAX_ITERATIONS).map_err(|e| ScenarioError::KMeans(format!("{e} (desired trajectory over {} s)", traj.duration())))?;
+    let centres = km.centres;
     let mut sum = 0.0;
     let mut count = 0usize;
     for a in 0..n {
         for b in a + 1..n {
-            let d2: f64 = (0..RBF_INPUTS).map(|k| (centres[a][k] - centres[b][k]).powi(2)).sum();
-            sum += d2.sqrt();
+            sum += kmeans::dist2(&centres[a], &centres[b]).sqrt();
             count += 1;
         }
     }
@@ -272,18 +315,22 @@ pub fn rbf_centres(traj: &dyn Trajectory<f64>, n: usize, dt: f64) -> Result<(Vec
     Ok((centres, width))
 }
 
-/// The densest sampling of the desired trajectory for the RBF centres' k-means, s (the
-/// paper's 1 kHz control period).
-pub const KMEANS_SAMPLE_MIN_S: f64 = 1e-3;
-
 /// Configure: a controller of `kind` with the nominal UR10 model (armature included), the
 /// given gains and the RBF centres computed for `traj`.
 pub fn build_controller(kind: ControllerKind, gains: &Gains, traj: &dyn Trajectory<f64>, dt: f64) -> Result<HostController, ScenarioError> {
     // The k-means data: the desired trajectory every `dt`, but never denser than every
     // KMEANS_SAMPLE_MIN_S: the centres then do not depend on the loop's rate above 1 kHz, and a
     // 10 kHz controller does not spend 10x as long clustering 10x as many points at start-up.
-    let (centres, width) = rbf_centres(traj, RBF_NODES, dt.max(KMEANS_SAMPLE_MIN_S))?;
+    // SMC and STSMC have no RBF term: no centres to compute (the network is never evaluated;
+    // it is built on zero centres of width 1).
+    let (centres, width) = if uses_rbf(kind) { rbf_centres(traj, RBF_NODES, dt.max(KMEANS_SAMPLE_MIN_S))? } else { (vec![[0.0; RBF_INPUTS]; RBF_NODES], 1.0) };
     build_controller_from_centres(kind, gains, centres, width)
+}
+
+/// Whether a controller of `kind` evaluates the RBF network (RBF-STSMC and RBF) and so
+/// needs centres.
+pub fn uses_rbf(kind: ControllerKind) -> bool {
+    matches!(kind, ControllerKind::RbfStsmc | ControllerKind::Rbf)
 }
 
 /// Configure from given centres and width (see [`rbf_centres`]).

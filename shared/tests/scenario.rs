@@ -102,3 +102,91 @@ fn cached_centres_equal_computed_ones_to_the_bit() {
     assert_eq!(w1.to_bits(), w0.to_bits());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// FNV-1a over the bits of the centres and the width.
+fn bits_hash(c: &[[f64; 12]], width: f64) -> u64 {
+    let mut h = 0xcbf29ce484222325u64;
+    for x in c.iter().flatten().chain(std::iter::once(&width)) {
+        for b in x.to_bits().to_le_bytes() {
+            h = (h ^ b as u64).wrapping_mul(0x100000001b3);
+        }
+    }
+    h
+}
+
+/// The centres are the same bits on every machine: k-means++ from a fixed seed, Lloyd with
+/// Hamerly's bounds, every sum in one written order, no FMA, no threads. These hashes were
+/// computed on the project's x86-64 VM; any other machine (or a change of the algorithm, which
+/// changes REPORT.md's numbers: say so in its changelog) must give the same.
+#[test]
+fn kmeans_centres_are_the_same_bits_on_every_machine() {
+    for (name, want) in [("quintic", 0xaa0d00b83a42b641u64), ("sine", 0x9f6b8a46334d1df4u64)] {
+        let traj = DesiredTrajectory::from_name(name).unwrap();
+        let (c, w) = rbf_centres(&traj, 120, 1e-3).unwrap();
+        assert_eq!(bits_hash(&c, w), want, "{name}: centres hash 0x{:016x}", bits_hash(&c, w));
+    }
+}
+
+/// The quintic's states lie in a plane ([q0, 0] + p [D, 0] + p' [0, D]) and so do means of
+/// them: the network's subspace rank is 2, which the controller's step cost relies on.
+#[test]
+fn quintic_centres_lie_in_a_plane() {
+    let (c, w) = rbf_centres(&Quintic::<f64>::paper(), 120, 1e-3).unwrap();
+    let arr: [[f64; 12]; 120] = c.try_into().unwrap();
+    let net = rbfst_controller::RbfNetwork::new(arr, w).unwrap();
+    assert_eq!(net.rank(), 2);
+}
+
+/// A trajectory whose duration is given, and which must not be sampled when `panics`.
+struct Probe {
+    duration: f64,
+    panics: bool,
+}
+
+impl Trajectory<f64> for Probe {
+    fn sample(&self, t: f64) -> rbfst_controller::Reference<f64> {
+        assert!(!self.panics, "sampled at t = {t}");
+        Quintic::<f64>::paper().sample(t % 10.0)
+    }
+    fn duration(&self) -> f64 {
+        self.duration
+    }
+}
+
+/// SMC and STSMC have no RBF term: configuring them samples no trajectory and clusters nothing.
+#[test]
+fn smc_and_stsmc_compute_no_centres() {
+    use rbfst_controller::{ControllerKind, Gains};
+    use rbfst_shared::scenario::build_controller;
+    let never = Probe { duration: 10.0, panics: true };
+    for kind in [ControllerKind::Smc, ControllerKind::Stsmc] {
+        assert!(build_controller(kind, &Gains::default(), &never, 1e-3).is_ok(), "{kind:?}");
+    }
+}
+
+/// Hostile input: a CSV whose last time is huge or whose step is 1e-300 is refused with the
+/// file, the line, the field, the value and the accepted range; a trajectory of any duration
+/// gets a bounded number of k-means samples or a refusal, never an unbounded allocation.
+#[test]
+fn hostile_durations_and_steps_are_refused_or_bounded() {
+    let row = |t: &str| format!("{t},0,-1.5,0,-1.5,0,0\n");
+    let e = TableTrajectory::from_csv("huge.csv", &(row("0") + &row("1e300"))).unwrap_err().to_string();
+    assert!(e.contains("huge.csv") && e.contains("line 2") && e.contains("t = 1e300") && e.contains("|t| <= 86400 s"), "{e}");
+    let e = TableTrajectory::from_csv("tiny.csv", &(row("0") + &row("1e-300"))).unwrap_err().to_string();
+    assert!(e.contains("tiny.csv") && e.contains("line 2") && e.contains("1e-300") && e.contains("steps >= 1e-6 s"), "{e}");
+    for d in [f64::INFINITY, f64::NAN, 1e300, -1.0, 86_400.5] {
+        let e = rbf_centres(&Probe { duration: d, panics: false }, 120, 1e-3).unwrap_err().to_string();
+        assert!(e.contains("trajectory duration") && e.contains("0 <= duration <= 86400 s"), "{d}: {e}");
+    }
+    for dt in [0.0, -1e-3, f64::NAN, f64::INFINITY] {
+        let e = rbf_centres(&Quintic::<f64>::paper(), 120, dt).unwrap_err().to_string();
+        assert!(e.contains("sample period") && e.contains("> 0 s"), "{dt}: {e}");
+    }
+    // A day-long trajectory: at most KMEANS_MAX_SAMPLES + 1 samples, whatever dt.
+    let pts = rbfst_shared::scenario::kmeans_data(&Probe { duration: 86_400.0, panics: false }, 1e-6).unwrap();
+    assert_eq!(pts.len(), rbfst_shared::scenario::KMEANS_MAX_SAMPLES + 1);
+    // A constant trajectory has too few distinct states for 120 centres: an error, no panic.
+    let flat = TableTrajectory::from_csv("flat.csv", &(row("0") + &row("1"))).unwrap();
+    let e = rbf_centres(&flat, 120, 1e-3).unwrap_err().to_string();
+    assert!(e.contains("distinct states"), "{e}");
+}

@@ -181,26 +181,13 @@ pub fn plan() -> Plan {
 /// Runs `cfgs` (each with its `record` flag) on up to `jobs` threads (at least 1), calling
 /// `on_done(index, wall time)` as each finishes. Results in input order.
 pub fn run_many(cfgs: &[(SimConfig, bool)], jobs: usize, on_done: &(dyn Fn(usize, Duration) + Sync)) -> Result<Vec<SimResult>> {
-    let jobs = jobs.max(1).min(cfgs.len().max(1));
-    let next = AtomicUsize::new(0);
-    let slots: Vec<Mutex<Option<Result<SimResult>>>> = cfgs.iter().map(|_| Mutex::new(None)).collect();
-    std::thread::scope(|scope| {
-        for _ in 0..jobs {
-            scope.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::SeqCst);
-                let Some((cfg, record)) = cfgs.get(i) else { break };
-                let t0 = Instant::now();
-                let r = simulate(cfg, *record).map_err(|e| anyhow!(e));
-                on_done(i, t0.elapsed());
-                *slots[i].lock().unwrap_or_else(|p| p.into_inner()) = Some(r);
-            });
-        }
-    });
-    slots
-        .into_iter()
-        .enumerate()
-        .map(|(i, m)| m.into_inner().unwrap_or_else(|p| p.into_inner()).unwrap_or_else(|| Err(anyhow!("run {i} did not finish"))))
-        .collect()
+    on_threads(cfgs.len(), jobs, &|i| {
+        let (cfg, record) = &cfgs[i];
+        let t0 = Instant::now();
+        let r = simulate(cfg, *record).map_err(|e| anyhow!(e));
+        on_done(i, t0.elapsed());
+        r
+    })
 }
 
 /// The finished runs of a [`Plan`].
@@ -280,7 +267,7 @@ pub fn reproduce(out: &Path, jobs: usize, figures: bool, progress: &(dyn Fn(Prog
             return Err(anyhow!("run {}: the plant's integration failed on {} steps", spec.id, r.plant_failures));
         }
     }
-    let figs = if figures { write_figures(&outcome, &out.join("figures"), progress)? } else { Vec::new() };
+    let figs = if figures { write_figures(&outcome, &out.join("figures"), jobs, progress)? } else { Vec::new() };
     write_outputs(&outcome, out, &figs)?;
     progress(Progress::Written);
     Ok((outcome, t0.elapsed()))
@@ -740,14 +727,11 @@ fn series_of<'a>(o: &'a Outcome, traj: &str, kinds: &[ControllerKind]) -> Result
 }
 
 /// Writes figs. 3-10 into `dir`; returns the stems written (each as .svg and .png).
-pub fn write_figures(o: &Outcome, dir: &Path, progress: &(dyn Fn(Progress) + Sync)) -> Result<Vec<String>> {
+pub fn write_figures(o: &Outcome, dir: &Path, jobs: usize, progress: &(dyn Fn(Progress) + Sync)) -> Result<Vec<String>> {
     use ControllerKind::*;
     std::fs::create_dir_all(dir)?;
-    let mut stems = Vec::new();
-    let mut done = |stem: &str| {
-        stems.push(stem.to_string());
-        progress(Progress::Figure(stem.to_string()));
-    };
+    type Draw<'a> = Box<dyn Fn() -> Result<Vec<PathBuf>> + Sync + 'a>;
+    let mut figs: Vec<(String, Draw)> = Vec::new();
     // Fig. 3.
     let colors = [plotters::style::RGBColor(31, 119, 180), plotters::style::RGBColor(214, 39, 40), plotters::style::RGBColor(255, 127, 14)];
     let groups: Vec<BarGroup> = o
@@ -757,46 +741,75 @@ pub fn write_figures(o: &Outcome, dir: &Path, progress: &(dyn Fn(Progress) + Syn
         .enumerate()
         .map(|(i, p)| Ok(BarGroup { label: format!("A = {} N m", p.value), color: colors[i % colors.len()], values: o.get(&p.run_id)?.report.joints.rmse }))
         .collect::<Result<_>>()?;
-    plots::joint_bars(dir, "fig3_disturbance_rmse", "Fig. 3: RBF-STSMC RMSE per joint against the disturbance amplitude (quintic)", "RMSE [rad]", &groups, Some((paper::DISTURBANCE_RMSE_BOUND, "0.005 rad (paper's bound)")))?;
-    done("fig3_disturbance_rmse");
+    figs.push((
+        "fig3_disturbance_rmse".into(),
+        Box::new(move || plots::joint_bars(dir, "fig3_disturbance_rmse", "Fig. 3: RBF-STSMC RMSE per joint against the disturbance amplitude (quintic)", "RMSE [rad]", &groups, Some((paper::DISTURBANCE_RMSE_BOUND, "0.005 rad (paper's bound)")))),
+    ));
     // Fig. 4.
     let pts: Vec<(f64, f64)> = o.plan.wmax.iter().map(|p| Ok((p.value, mean(&o.get(&p.run_id)?.report.joints.rmse)))).collect::<Result<_>>()?;
-    plots::xy_markers(dir, "fig4_wmax_mean_rmse", "Fig. 4: RBF-STSMC mean RMSE against W_max (quintic)", "W_max", "mean RMSE over the joints [rad]", "RBF-STSMC (ours)", &pts, Some((paper::WMAX_MEAN_RMSE, "paper: 0.00054 rad")))?;
-    done("fig4_wmax_mean_rmse");
+    figs.push((
+        "fig4_wmax_mean_rmse".into(),
+        Box::new(move || plots::xy_markers(dir, "fig4_wmax_mean_rmse", "Fig. 4: RBF-STSMC mean RMSE against W_max (quintic)", "W_max", "mean RMSE over the joints [rad]", "RBF-STSMC (ours)", &pts, Some((paper::WMAX_MEAN_RMSE, "paper: 0.00054 rad")))),
+    ));
+    // A joint grid of `kinds` on `traj`.
+    let grid = |stem: String, title: String, traj: &'static str, kinds: Vec<ControllerKind>, signal: Signal, window: Option<(f64, f64)>| -> Result<(String, Draw)> {
+        let series = series_of(o, traj, &kinds)?;
+        let st = stem.clone();
+        Ok((stem, Box::new(move || plots::joint_grid(dir, &st, &title, &series, signal, window))))
+    };
     // Fig. 5: one grid per controller (the paper's a, b, c; d is the ablation), and all on a log axis.
     for (letter, kind) in [('a', Rbf), ('b', Smc), ('c', RbfStsmc), ('d', Stsmc)] {
-        let stem = format!("fig5{letter}_errors_{}", kind.name());
-        plots::joint_grid(dir, &stem, &format!("Fig. 5{letter}: joint tracking errors e = q - q_d, {} (quintic)", dn(kind)), &series_of(o, "quintic", &[kind])?, Signal::Error, None)?;
-        done(&stem);
+        figs.push(grid(format!("fig5{letter}_errors_{}", kind.name()), format!("Fig. 5{letter}: joint tracking errors e = q - q_d, {} (quintic)", dn(kind)), "quintic", vec![kind], Signal::Error, None)?);
     }
-    let all = [Rbf, Smc, RbfStsmc, Stsmc];
-    plots::joint_grid(dir, "fig5_abs_errors_log", "Fig. 5: |e| per joint, all controllers (quintic; log axis, max envelope)", &series_of(o, "quintic", &all)?, Signal::AbsErrorLog, None)?;
-    done("fig5_abs_errors_log");
+    let all = vec![Rbf, Smc, RbfStsmc, Stsmc];
+    figs.push(grid("fig5_abs_errors_log".into(), "Fig. 5: |e| per joint, all controllers (quintic; log axis, max envelope)".into(), "quintic", all.clone(), Signal::AbsErrorLog, None)?);
     // Fig. 6.
-    plots::joint_grid(dir, "fig6_sliding", "Fig. 6: sliding variables s = de + Lambda e (quintic)", &series_of(o, "quintic", &[Smc, RbfStsmc, Stsmc])?, Signal::Sliding, None)?;
-    done("fig6_sliding");
+    figs.push(grid("fig6_sliding".into(), "Fig. 6: sliding variables s = de + Lambda e (quintic)".into(), "quintic", vec![Smc, RbfStsmc, Stsmc], Signal::Sliding, None)?);
     // Fig. 7.
-    plots::joint_grid(dir, "fig7_torques", "Fig. 7: commanded joint torques (quintic)", &series_of(o, "quintic", &[Smc, Rbf, RbfStsmc, Stsmc])?, Signal::Torque, None)?;
-    done("fig7_torques");
-    plots::joint_grid(dir, "fig7_torques_zoom", "Fig. 7 (zoom, t = 5.00-5.05 s): SMC's chattering against the super-twisting torques", &series_of(o, "quintic", &[Smc, RbfStsmc, Stsmc])?, Signal::Torque, Some((5.0, 5.05)))?;
-    done("fig7_torques_zoom");
+    figs.push(grid("fig7_torques".into(), "Fig. 7: commanded joint torques (quintic)".into(), "quintic", vec![Smc, Rbf, RbfStsmc, Stsmc], Signal::Torque, None)?);
+    figs.push(grid("fig7_torques_zoom".into(), "Fig. 7 (zoom, t = 5.00-5.05 s): SMC's chattering against the super-twisting torques".into(), "quintic", vec![Smc, RbfStsmc, Stsmc], Signal::Torque, Some((5.0, 5.05)))?);
     // Fig. 8.
-    plots::weight_norm(dir, "fig8_weight_norm", "Fig. 8: Frobenius norm of the RBF weights (quintic)", &series_of(o, "quintic", &[Rbf, RbfStsmc])?, true)?;
-    done("fig8_weight_norm");
+    let w8 = series_of(o, "quintic", &[Rbf, RbfStsmc])?;
+    figs.push(("fig8_weight_norm".into(), Box::new(move || plots::weight_norm(dir, "fig8_weight_norm", "Fig. 8: Frobenius norm of the RBF weights (quintic)", &w8, true))));
     // Fig. 9.
-    plots::tool0_path(dir, "fig9_tool0_path", "Fig. 9: tool0 path (quintic; start: green circle, end: red triangle)", &series_of(o, "quintic", &all)?)?;
-    done("fig9_tool0_path");
-    plots::ee_error(dir, "fig9_ee_error", "Fig. 9: end-effector position error (quintic)", &series_of(o, "quintic", &all)?)?;
-    done("fig9_ee_error");
+    let p9 = series_of(o, "quintic", &all)?;
+    figs.push(("fig9_tool0_path".into(), Box::new(move || plots::tool0_path(dir, "fig9_tool0_path", "Fig. 9: tool0 path (quintic; start: green circle, end: red triangle)", &p9))));
+    let e9 = series_of(o, "quintic", &all)?;
+    figs.push(("fig9_ee_error".into(), Box::new(move || plots::ee_error(dir, "fig9_ee_error", "Fig. 9: end-effector position error (quintic)", &e9))));
     // Fig. 10.
-    plots::joint_grid(dir, "fig10_sine_errors", "Fig. 10: tracking errors on the sinusoidal trajectory (SMC, RBF-STSMC, STSMC)", &series_of(o, "sine", &[Smc, RbfStsmc, Stsmc])?, Signal::Error, None)?;
-    done("fig10_sine_errors");
-    plots::joint_grid(dir, "fig10_sine_abs_errors_log", "Fig. 10: |e| on the sinusoidal trajectory, all controllers (log axis, max envelope)", &series_of(o, "sine", &all)?, Signal::AbsErrorLog, None)?;
-    done("fig10_sine_abs_errors_log");
-    plots::joint_grid(dir, "fig10_sine_errors_rbf", "Fig. 10: tracking errors on the sinusoidal trajectory, RBF", &series_of(o, "sine", &[Rbf])?, Signal::Error, None)?;
-    done("fig10_sine_errors_rbf");
-    debug_assert_eq!(stems.len() as u64, FIGURE_COUNT);
-    Ok(stems)
+    figs.push(grid("fig10_sine_errors".into(), "Fig. 10: tracking errors on the sinusoidal trajectory (SMC, RBF-STSMC, STSMC)".into(), "sine", vec![Smc, RbfStsmc, Stsmc], Signal::Error, None)?);
+    figs.push(grid("fig10_sine_abs_errors_log".into(), "Fig. 10: |e| on the sinusoidal trajectory, all controllers (log axis, max envelope)".into(), "sine", all.clone(), Signal::AbsErrorLog, None)?);
+    figs.push(grid("fig10_sine_errors_rbf".into(), "Fig. 10: tracking errors on the sinusoidal trajectory, RBF".into(), "sine", vec![Rbf], Signal::Error, None)?);
+    debug_assert_eq!(figs.len() as u64, FIGURE_COUNT);
+    // Each figure is drawn from its own data into its own files: any thread, any order, the
+    // same bytes.
+    on_threads(figs.len(), jobs, &|i| {
+        let r = (figs[i].1)();
+        progress(Progress::Figure(figs[i].0.clone()));
+        r
+    })?;
+    Ok(figs.into_iter().map(|(stem, _)| stem).collect())
+}
+
+/// Calls `f(0..n)` on up to `jobs` threads (at least 1), each taking the next index; the
+/// results in index order.
+fn on_threads<R: Send>(n: usize, jobs: usize, f: &(dyn Fn(usize) -> Result<R> + Sync)) -> Result<Vec<R>> {
+    let jobs = jobs.max(1).min(n.max(1));
+    let next = AtomicUsize::new(0);
+    let slots: Vec<Mutex<Option<Result<R>>>> = (0..n).map(|_| Mutex::new(None)).collect();
+    std::thread::scope(|scope| {
+        for _ in 0..jobs {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::SeqCst);
+                if i >= n {
+                    break;
+                }
+                let r = f(i);
+                *slots[i].lock().unwrap_or_else(|p| p.into_inner()) = Some(r);
+            });
+        }
+    });
+    slots.into_iter().enumerate().map(|(i, m)| m.into_inner().unwrap_or_else(|p| p.into_inner()).unwrap_or_else(|| Err(anyhow!("job {i} did not finish")))).collect()
 }
 
 // ---------------------------------------------------------------------------------------

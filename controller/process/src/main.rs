@@ -13,7 +13,7 @@ use rbfst_shared::config::RunConfig;
 use rbfst_shared::peer::PeerWatch;
 use rbfst_shared::rt::{self, ns_histogram, Percentiles, RtOptions};
 use rbfst_shared::replay::TickRanges;
-use rbfst_shared::scenario::{build_controller, build_controller_from_centres, controller_kind, rbf_centres_cached, DesiredTrajectory, RBF_NODES};
+use rbfst_shared::scenario::{build_controller, build_controller_from_centres, controller_kind, rbf_centres_cached, uses_rbf, DesiredTrajectory, RBF_NODES};
 use rbfst_shared::transport::{ControllerEndpoint, EndpointConfig, ServiceNames, WaitMode, DEFAULT_PREFIX};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -103,11 +103,11 @@ fn run() -> Result<()> {
     // configure (may allocate): k-means centres, model, gains.
     let dt = period_ns as f64 / 1e9;
     let mut ctrl = match &a.centres_cache {
-        Some(cache) => {
+        Some(cache) if uses_rbf(kind) => {
             let (centres, width) = rbf_centres_cached(&traj, &trajectory, RBF_NODES, dt, cache).context("RBF centres")?;
             build_controller_from_centres(kind, &gains, centres, width)
         }
-        None => build_controller(kind, &gains, &traj, dt),
+        _ => build_controller(kind, &gains, &traj, dt),
     }
     .context("building the controller")?;
 
