@@ -351,7 +351,8 @@ struct CentresCache {
 /// [`rbf_centres`] through a cache file: when `cache` holds centres computed under the same
 /// `key` (trajectory, N, dt, seed) they are read back (exactly: JSON keeps every bit of an
 /// f64), else they are computed and written there. k-means is deterministic, so a cached run
-/// equals a computed one; the cache only saves a restarted controller its seconds of k-means.
+/// equals a computed one; the cache saves a restarted controller its k-means (milliseconds
+/// since issue 17, seconds with linfa before).
 pub fn rbf_centres_cached(traj: &dyn Trajectory<f64>, name: &str, n: usize, dt: f64, cache: &std::path::Path) -> Result<(Vec<[f64; RBF_INPUTS]>, f64), ScenarioError> {
     // Sampled as build_controller samples it (never denser than KMEANS_SAMPLE_MIN_S).
     let dt = dt.max(KMEANS_SAMPLE_MIN_S);

@@ -1243,8 +1243,17 @@ pub fn report_markdown(o: &Outcome, tables: &[Table], figures: &[String]) -> Res
         );
     }
     let _ = writeln!(w, "\nSweep points equal to the default scenario (A = 0.5 N m, W_max = 200) are the run `{base_id}` itself.");
+    let _ = writeln!(w, "\n## Changelog\n\n{CHANGELOG}");
     Ok(m)
 }
+
+/// What changed in this report's numbers, newest first (REPORT.md's last section).
+pub const CHANGELOG: &str = "- The RBF centres come from rbfst's own k-means (`rbfst_shared::kmeans`: k-means++ from the same seed, Lloyd's \
+iterations with Hamerly's bounds to a fixed point, every sum in one written order: the same bits on every machine) instead of \
+linfa-clustering's, which took 95 % of `rbfst sim` (docs/performance.md). Both reach the same k-means objective on the \
+quintic's 10 001 samples (0.78845 against 0.78848) but not the same local optimum, so the RBF-STSMC and RBF numbers moved in \
+their fourth significant digit (e.g. RBF-STSMC's ITAE sum 1.266e-3 → 1.265e-3 rad s², peak |tau_2| 133.38 → 133.36 N m, \
+chattering ratio on J2 478 → 482); SMC and STSMC, which have no RBF term, are unchanged to the bit. Every claim holds as before.";
 
 /// Paths written by [`reproduce`] for figure `stem` in `out`.
 pub fn figure_paths(out: &Path, stem: &str) -> [PathBuf; 2] {

@@ -60,7 +60,7 @@ struct Args {
     #[arg(long)]
     summary: Option<std::path::PathBuf>,
     /// Read the RBF centres from this file if it holds them for this trajectory, N and
-    /// period, else compute them (k-means, seconds) and write them there (`rbfst run` uses it
+    /// period, else compute them (k-means, tens of ms) and write them there (`rbfst run` uses it
     /// so that a restarted controller starts in milliseconds).
     #[arg(long, value_name = "FILE")]
     centres_cache: Option<std::path::PathBuf>,
