@@ -77,12 +77,15 @@ fn pick(mass: &[f64], total: f64, u: f64) -> Option<usize> {
     mass.iter().rposition(|&m| m > 0.0)
 }
 
+/// Seeds, each point's nearest seed, and its squared distance to it.
+type Seeded<const D: usize> = (Vec<[f64; D]>, Vec<usize>, Vec<f64>);
+
 /// k-means++ (Arthur and Vassilvitskii, 2007) for weighted points: the first centre with
 /// probability proportional to the weight, each next one proportional to weight times the
 /// squared distance to the nearest centre chosen so far. Returns the centres and each point's
 /// nearest centre and squared distance to it. A point is re-measured against a new centre c
 /// only when ||c - c_a|| < 2 d(x, c_a) (else c cannot be nearer: triangle inequality).
-fn seed_plus_plus<const D: usize>(x: &[[f64; D]], w: &[f64], k: usize, rng: &mut rand_xoshiro::Xoshiro256Plus) -> Result<(Vec<[f64; D]>, Vec<usize>, Vec<f64>), KMeansError> {
+fn seed_plus_plus<const D: usize>(x: &[[f64; D]], w: &[f64], k: usize, rng: &mut rand_xoshiro::Xoshiro256Plus) -> Result<Seeded<D>, KMeansError> {
     let mut centres = Vec::with_capacity(k);
     let total_w: f64 = w.iter().sum();
     let first = pick(w, total_w, uniform(rng)).ok_or(KMeansError::TooFewDistinct { k, found: 0 })?;
@@ -193,7 +196,7 @@ fn update_centres<const D: usize>(x: &[[f64; D]], w: &[f64], a: &[usize], c: &mu
 /// (assign each point to its nearest centre, move each centre to its cluster's weighted mean)
 /// until no assignment changes or `max_iterations` ([`lloyd`]). Not real-time safe (allocates).
 pub fn kmeans<const D: usize>(x: &[[f64; D]], w: &[f64], k: usize, seed: u64, max_iterations: usize) -> Result<KMeans<D>, KMeansError> {
-    if let Some(index) = x.iter().zip(w).position(|(p, wi)| !(wi.is_finite() && *wi > 0.0) || !p.iter().all(|v| v.is_finite())) {
+    if let Some(index) = x.iter().zip(w).position(|(p, wi)| !(wi.is_finite() && *wi > 0.0 && p.iter().all(|v| v.is_finite()))) {
         return Err(KMeansError::BadPoint { index });
     }
     let x = &x[..x.len().min(w.len())];
@@ -351,7 +354,7 @@ mod tests {
         let km = kmeans(&x, &w, 15, 1, 300).unwrap();
         assert!(km.converged);
         let mut sums = vec![[0.0; 3]; 15];
-        let mut mass = vec![0.0; 15];
+        let mut mass = [0.0; 15];
         for (p, wi) in x.iter().zip(&w) {
             let (j, _, _) = nearest_two(p, &km.centres);
             for k in 0..3 {
