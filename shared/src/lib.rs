@@ -6,6 +6,7 @@ pub mod ipc_files;
 pub mod outputs;
 pub mod plant_config;
 pub mod scenario;
+pub mod kmeans;
 pub mod metrics;
 pub mod rt;
 pub mod config;
