@@ -125,7 +125,7 @@ fn exit_codes_are_clean() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("--period-ns (loop.period_ns) = 0"));
     let o = run(Command::new(bin("controller")).args(["--controller", "pid"]));
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown controller 'pid'"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--controller (scenario.controller) = \"pid\": expected one of rbf-stsmc, smc, rbf, stsmc"));
     let o = run(Command::new(bin("rbfst")).args(["sim", "--delay-samples", "3"]));
     assert_ne!(o.status.code(), Some(0));
     let o = run(Command::new(bin("rbfst")).args(["dynamics", "--q", "1,2,x,4,5,6"]));
