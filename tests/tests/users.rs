@@ -154,14 +154,10 @@ fn another_user_cannot_block_the_next_start() {
     let o = c.output().unwrap();
     check_run("first run", o.status, &String::from_utf8_lossy(&o.stderr), &first, 201);
     let prefix = std::fs::read_to_string(format!("/tmp/rbfst-{}/prefix", user.uid)).unwrap().trim().to_owned();
-    // root plays the hostile user: a file of its own under the user's prefix, as every
-    // global counter name would be, and the counter itself is closed to others.
-    let counter = std::fs::read_dir("/dev/shm").unwrap().flatten().map(|e| e.path()).find(|p| {
-        let n = p.file_name().unwrap().to_string_lossy();
-        n.starts_with(&prefix) && n.ends_with(".global_mgmt")
-    });
-    let counter = counter.expect("the user's global node counter");
-    assert_eq!(std::fs::metadata(&counter).unwrap().mode() & 0o777, 0o600, "{}", counter.display());
+    // root plays the hostile user: a file of its own under the user's prefix, a name it could
+    // have seen in the public listing of /dev/shm during the first run. (The user's global
+    // node counter is closed to others while it exists, isolation.rs, and removed when the
+    // run ends, leftovers.rs.)
     let planted = PathBuf::from(format!("/dev/shm/{prefix}planted_by_root"));
     std::fs::write(&planted, "").unwrap();
     let second = out.join("second.json");
