@@ -1,5 +1,6 @@
 //! Criterion bench of one controller step (RBF-STSMC, N = 120, nominal dynamics included),
-//! f64 and f32, and of the other laws for comparison.
+//! f64 and f32, and of the other laws for comparison, on the fast layer the binaries run
+//! (`rbfst_kernels::Tuned`); `..._reference` is the reference layer alone.
 //!
 //! Each step is measured twice: in wall-clock time (criterion's default, `step_<law>_<scalar>`)
 //! and in the bench thread's CPU time (`CLOCK_THREAD_CPUTIME_ID`, `step_<law>_<scalar>_cpu`).
@@ -9,27 +10,28 @@
 use criterion::measurement::{Measurement, ValueFormatter};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use rbfst_controller::rbf::RBF_INPUTS;
-use rbfst_controller::{ControllerKind, Gains, JointController, Model, Quintic, RbfNetwork, Real, SlidingModeController, State, Trajectory};
+use rbfst_controller::{ControllerKind, Gains, JointController, Kernels, Model, Quintic, RbfNetwork, Real, ReferenceKernels, SlidingModeController, State, Trajectory};
+use rbfst_kernels::Tuned;
 use std::hint::black_box;
 
-fn make<T: Real>(kind: ControllerKind) -> SlidingModeController<T, 120> {
+fn make<T: Real, K: Kernels<T>>(kind: ControllerKind) -> SlidingModeController<T, 120, K> {
     // Centres along the paper's trajectory (k-means is the std side's job; any centres cost the same).
     let traj = Quintic::<f64>::paper();
     let c: [[T; RBF_INPUTS]; 120] = core::array::from_fn(|j| {
         let r = traj.sample(j as f64 * 10.0 / 119.0);
-        core::array::from_fn(|k| T::c(if k < 6 { r.q[k] } else { r.qd[k - 6] }))
+        core::array::from_fn(|k| T::of_f64(if k < 6 { r.q[k] } else { r.qd[k - 6] }))
     });
-    SlidingModeController::new(kind, Model::<f64>::ur10().cast(), &Gains::default(), RbfNetwork::new(c, T::c(1.0)).unwrap()).unwrap()
+    SlidingModeController::new(kind, Model::<f64>::ur10().cast(), &Gains::default(), RbfNetwork::new(c, T::of_f64(1.0)).unwrap()).unwrap()
 }
 
-fn bench_kind<T: Real, M: Measurement + 'static>(c: &mut Criterion<M>, kind: ControllerKind, name: &str, suffix: &str) {
-    let mut ctrl = make::<T>(kind);
+fn bench_kind<T: Real, K: Kernels<T>, M: Measurement + 'static>(c: &mut Criterion<M>, kind: ControllerKind, name: &str, suffix: &str) {
+    let mut ctrl = make::<T, K>(kind);
     let traj = Quintic::<T>::paper();
-    let r = traj.sample(T::c(3.0));
-    let state = State { q: r.q.map(|x| x + T::c(1e-3)), qd: r.qd };
+    let r = traj.sample(T::of_f64(3.0));
+    let state = State { q: r.q.map(|x| x + T::of_f64(1e-3)), qd: r.qd };
     ctrl.activate(T::zero(), &state);
     let mut t = T::zero();
-    let dt = T::c(1e-3);
+    let dt = T::of_f64(1e-3);
     c.bench_function(&format!("step_{}_{name}{suffix}", kind.name()), |b| {
         b.iter(|| {
             t += dt;
@@ -39,15 +41,17 @@ fn bench_kind<T: Real, M: Measurement + 'static>(c: &mut Criterion<M>, kind: Con
 }
 
 fn all<M: Measurement + 'static>(c: &mut Criterion<M>, suffix: &str) {
-    bench_kind::<f64, M>(c, ControllerKind::RbfStsmc, "f64", suffix);
-    bench_kind::<f32, M>(c, ControllerKind::RbfStsmc, "f32", suffix);
-    bench_kind::<f64, M>(c, ControllerKind::Smc, "f64", suffix);
-    bench_kind::<f64, M>(c, ControllerKind::Stsmc, "f64", suffix);
+    bench_kind::<f64, Tuned, M>(c, ControllerKind::RbfStsmc, "f64", suffix);
+    bench_kind::<f32, Tuned, M>(c, ControllerKind::RbfStsmc, "f32", suffix);
+    bench_kind::<f64, Tuned, M>(c, ControllerKind::Smc, "f64", suffix);
+    bench_kind::<f64, Tuned, M>(c, ControllerKind::Stsmc, "f64", suffix);
+    bench_kind::<f64, ReferenceKernels, M>(c, ControllerKind::RbfStsmc, "f64_reference", suffix);
+    bench_kind::<f32, ReferenceKernels, M>(c, ControllerKind::RbfStsmc, "f32_reference", suffix);
 }
 
 fn wall(c: &mut Criterion) {
-    // The f64 kernels this CPU runs (the same bits whichever; src/real.rs).
-    eprintln!("f64 RBF kernels: {}", rbfst_controller::real::f64_rbf_kernels());
+    // The f64 kernels this CPU runs.
+    eprintln!("f64 kernels: {}", rbfst_kernels::f64_kernels());
     all(c, "");
 }
 

@@ -1,19 +1,21 @@
 //! Criterion benches of the dynamics: RNEA, CRBA, M0 + nle together, the CRBA + Cholesky
 //! forward dynamics, the ABA (what the plant evaluates 3 times per simulated ms) and the tool0
-//! forward kinematics (the metrics'), f64 and f32.
+//! forward kinematics (the metrics'), f64 and f32, in the reference; `..._tuned` is the fast
+//! layer's RNEA, ABA and tool0 position.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use rbfst_controller::aba::{aba, AbaModel, AbaWorkspace};
-use rbfst_controller::{dynamics, JointVec, Model, Real, Workspace};
+use rbfst_controller::{dynamics, JointVec, Kernels, Model, Workspace};
+use rbfst_kernels::{FastReal, Tuned};
 use std::hint::black_box;
 
-fn bench_scalar<T: Real>(c: &mut Criterion, name: &str) {
+fn bench_scalar<T: FastReal>(c: &mut Criterion, name: &str) {
     let model: Model<T> = Model::<f64>::ur10().cast();
     let mut ws = Workspace::<T>::new();
-    let q = JointVec::from([0.3, -1.2, 0.8, -1.0, 0.5, 0.2].map(T::c));
-    let qd = JointVec::from([0.5, -0.3, 0.4, 1.0, -0.8, 1.5].map(T::c));
-    let qdd = JointVec::from([1.0, 2.0, -1.0, 0.5, 0.1, -2.0].map(T::c));
-    let tau = JointVec::from([10.0, -50.0, 20.0, 1.0, 0.5, 0.2].map(T::c));
+    let q = JointVec::from([0.3, -1.2, 0.8, -1.0, 0.5, 0.2].map(T::of_f64));
+    let qd = JointVec::from([0.5, -0.3, 0.4, 1.0, -0.8, 1.5].map(T::of_f64));
+    let qdd = JointVec::from([1.0, 2.0, -1.0, 0.5, 0.1, -2.0].map(T::of_f64));
+    let tau = JointVec::from([10.0, -50.0, 20.0, 1.0, 0.5, 0.2].map(T::of_f64));
     c.bench_function(&format!("rnea_{name}"), |b| b.iter(|| dynamics::rnea(&model, &mut ws, black_box(&q), black_box(&qd), black_box(&qdd))));
     c.bench_function(&format!("crba_{name}"), |b| b.iter(|| dynamics::crba(&model, &mut ws, black_box(&q))));
     c.bench_function(&format!("m0_and_nle_{name}"), |b| b.iter(|| dynamics::mass_matrix_and_nle(&model, &mut ws, black_box(&q), black_box(&qd))));
@@ -23,6 +25,10 @@ fn bench_scalar<T: Real>(c: &mut Criterion, name: &str) {
     c.bench_function(&format!("aba_{name}"), |b| b.iter(|| aba(&am, &mut aws, black_box(&q), black_box(&qd), black_box(&tau))));
     c.bench_function(&format!("tool0_pose_{name}"), |b| b.iter(|| dynamics::tool0_pose(&model, &mut ws, black_box(&q))));
     c.bench_function(&format!("tool0_position_{name}"), |b| b.iter(|| dynamics::tool0_position(&model, &mut ws, black_box(&q))));
+    c.bench_function(&format!("rnea_{name}_tuned"), |b| b.iter(|| <Tuned as Kernels<T>>::rnea(&model, &mut ws, black_box(&q), black_box(&qd), black_box(&qdd))));
+    let sc = <Tuned as Kernels<T>>::joint_sin_cos(&q);
+    c.bench_function(&format!("aba_{name}_tuned"), |b| b.iter(|| <Tuned as Kernels<T>>::aba_sin_cos(&am, &mut aws, black_box(&sc), black_box(&qd), black_box(&tau))));
+    c.bench_function(&format!("tool0_position_{name}_tuned"), |b| b.iter(|| <Tuned as Kernels<T>>::tool0_position(&model, &mut ws, black_box(&q))));
 }
 
 fn benches(c: &mut Criterion) {

@@ -1,25 +1,8 @@
-//! Forward dynamics by the articulated-body algorithm (ABA; Featherstone, *Rigid Body Dynamics
-//! Algorithms*, 2008, Table 7.1): `qdd = M(q)^-1 (tau - C(q, qd) qd - g(q))` in O(n), without
-//! forming or factorising M. What the plant's integrator evaluates several times per
-//! millisecond; the controller keeps the CRBA (it needs M itself, eq. 6).
-//!
-//! The model is preprocessed once ([`AbaModel::new`]): link inertias about the joint origins
-//! and first moments `m c`. Joints classified [`JointFrame::X`]/`Y`/`Z` (axis `e_k`,
-//! placement a rotation about it: every UR10 joint; see [`crate::model::JointFrame`]) move by
-//! the plane rotation `X_i = R_k(theta0 + q_i)` and have the motion subspace `S = e_k`
-//! (angular): a rotation of a 3-vector is 4 multiplications, of a symmetric 3x3 block 11, of
-//! a general one 24 (instead of 9, 45 and 54), and `U = I^A S` is a column. Other joints take
-//! the dense path. The result equals [`crate::dynamics::forward_dynamics`] (tested to 1e-10,
-//! also with skew and negative axes) and Pinocchio's `aba` to 1e-9.
-//!
-//! Conventions are those of [`crate::dynamics`]: spatial vectors (linear, angular) in the
-//! body frame at its origin, gravity as a base acceleration `-g`, armature `a_i` adds to the
-//! joint's articulated inertia `D_i` (= adding `diag(a)` to M).
-//!
-//! Real-time safe: no allocation, no locks, no syscalls, no panics, constant work whatever
-//! the input (non-finite inputs give non-finite outputs).
+//! Forward dynamics by the articulated-body algorithm (Featherstone, *Rigid Body Dynamics
+//! Algorithms*, 2008, Table 7.1): `qdd = M(q)^-1 (tau - C qd - g)` in O(n), what the plant
+//! integrates; three passes over per-joint steps specialised by the joint's axis.
 
-use crate::dynamics::{axis_angle_sc, axis_index, compose_sc, with_rot, AxisRot, DenseRot, JointRot, UR10_AXES};
+use crate::dynamics::{axis_angle_sc, compose_sc, with_rot, AxisRot, DenseRot, JointRot};
 use crate::model::JointFrame;
 use crate::{JointVec, Mat3, Model, Real, Vec3, NJ};
 
@@ -34,10 +17,6 @@ pub struct AbaJoint<T: Real> {
     pub axis: Vec3<T>,
     /// Origin of the joint frame in the parent's frame, m.
     pub trans: Vec3<T>,
-    /// Which components of `trans` are non-zero (bit 0: x, 1: y, 2: z): the ABA's cross
-    /// products with `trans` leave out the others (`Trans`). Derived by [`AbaModel::new`]:
-    /// a changed `trans` needs a new model (or `0b111`, always correct).
-    pub trans_mask: u8,
     /// Link mass, kg.
     pub mass: T,
     /// First moment `m c` (c: centre of mass in the joint frame), kg m.
@@ -71,7 +50,6 @@ impl<T: Real> AbaModel<T> {
                 placement_rotation: j.placement_rotation,
                 axis: j.axis,
                 trans: j.placement_translation,
-                trans_mask: (0..3).map(|k| ((j.placement_translation[k] != T::zero()) as u8) << k).sum(),
                 mass: j.mass,
                 mass_com: c * j.mass,
                 inertia_origin,
@@ -88,7 +66,7 @@ impl<T: Real> AbaModel<T> {
 /// A symmetric 3x3 matrix by its six entries (the linear-linear and angular-angular blocks
 /// of an articulated inertia).
 #[derive(Clone, Copy, Debug, PartialEq)]
-struct Sym3<T: Real> {
+pub struct Sym3<T: Real> {
     xx: T,
     yy: T,
     zz: T,
@@ -210,7 +188,7 @@ impl<T: Real> Sym3<T> {
     }
     /// `[p]x M` for a symmetric `M` (a general matrix).
     #[inline(always)]
-    fn cross_left<const M: u8>(&self, p: &Trans<T, M>) -> Mat3<T> {
+    fn cross_left<P: Translation<T>>(&self, p: &P) -> Mat3<T> {
         let c0 = Vec3::new(self.xx, self.xy, self.xz);
         let c1 = Vec3::new(self.xy, self.yy, self.yz);
         let c2 = Vec3::new(self.xz, self.yz, self.zz);
@@ -218,49 +196,29 @@ impl<T: Real> Sym3<T> {
     }
 }
 
-/// A joint translation `p` whose zero components are known at compile time (`M`: bit 0 x,
-/// bit 1 y, bit 2 z non-zero; 7 = dense). The UR10's are all of one or two components (z, y,
-/// yz, z, y, z), so its twelve cross products per joint and evaluation drop their products
-/// with zero. Every remaining product and difference is the dense formula's, so a result
-/// differs from the dense one at most in the sign of a zero (`-(a b)` for `0 - a b`), which no
-/// later operation of the ABA turns into a different non-zero value (no division by, or
-/// product with, an infinity). Tested against the dense `M = 7` path (bits) and the CRBA.
-#[derive(Clone, Copy)]
-pub(crate) struct Trans<T: Real, const M: u8>(Vec3<T>);
-
-impl<T: Real, const M: u8> Trans<T, M> {
-    #[inline(always)]
-    fn product(&self, k: usize, x: T) -> Option<T> {
-        (M & (1 << k) != 0).then(|| self.0[k] * x)
-    }
-    /// `p x v` (nalgebra's formula, without the zero products).
-    #[inline(always)]
-    fn cross(&self, v: &Vec3<T>) -> Vec3<T> {
-        let m = |k, x| self.product(k, x);
-        Vec3::new(diff(m(1, v[2]), m(2, v[1])), diff(m(2, v[0]), m(0, v[2])), diff(m(0, v[1]), m(1, v[0])))
-    }
+/// A joint's translation `p` as the ABA applies it: `p x v` and `v x p`. A kernel may
+/// implement it with the products by known zeros left out (the same non-zero results).
+pub trait Translation<T: Real> {
+    /// `p x v`.
+    fn cross(&self, v: &Vec3<T>) -> Vec3<T>;
     /// `v x p`.
-    #[inline(always)]
-    fn rcross(&self, v: &Vec3<T>) -> Vec3<T> {
-        let m = |k, x| self.product(k, x);
-        Vec3::new(diff(m(2, v[1]), m(1, v[2])), diff(m(0, v[2]), m(2, v[0])), diff(m(1, v[0]), m(0, v[1])))
-    }
+    fn rcross(&self, v: &Vec3<T>) -> Vec3<T>;
 }
 
-/// `a - b` where an absent term is a zero product.
-#[inline(always)]
-fn diff<T: Real>(a: Option<T>, b: Option<T>) -> T {
-    match (a, b) {
-        (Some(a), Some(b)) => a - b,
-        (Some(a), None) => a,
-        (None, Some(b)) => -b,
-        (None, None) => T::zero(),
+impl<T: Real> Translation<T> for Vec3<T> {
+    #[inline(always)]
+    fn cross(&self, v: &Vec3<T>) -> Vec3<T> {
+        nalgebra::Matrix::cross(self, v)
+    }
+    #[inline(always)]
+    fn rcross(&self, v: &Vec3<T>) -> Vec3<T> {
+        v.cross(self)
     }
 }
 
 /// What the ABA needs of a joint rotation beyond [`JointRot`]: rotations of the articulated
 /// inertia's blocks and the columns `U = I^A S`.
-trait AbaRot<T: Real>: JointRot<T> {
+pub trait AbaRot<T: Real>: JointRot<T> {
     /// `X S X^T` for a symmetric `S`.
     fn rot_sym(&self, m: &Sym3<T>) -> Sym3<T>;
     /// `M S` for a symmetric `M`.
@@ -315,33 +273,7 @@ impl<T: Real> AbaRot<T> for DenseRot<T> {
 /// [`with_rot`] for joint `$i` of an [`AbaModel`] with the rotations of this call.
 macro_rules! aba_rot {
     ($model:expr, $ws:expr, $i:expr, |$x:ident| $body:expr) => {
-        with_rot!(
-            $model.joints[$i].frame,
-            $ws.sc[$i],
-            $ws.rot[$i],
-            $model.joints[$i].axis,
-            |$x| $body
-        )
-    };
-    ($model:expr, $ws:expr, $i:expr, |$x:ident, $p:ident| $body:expr) => {
-        match $model.joints[$i].trans_mask {
-            0b100 => {
-                let $p = Trans::<T, 0b100>($model.joints[$i].trans);
-                aba_rot!($model, $ws, $i, |$x| $body)
-            }
-            0b010 => {
-                let $p = Trans::<T, 0b010>($model.joints[$i].trans);
-                aba_rot!($model, $ws, $i, |$x| $body)
-            }
-            0b110 => {
-                let $p = Trans::<T, 0b110>($model.joints[$i].trans);
-                aba_rot!($model, $ws, $i, |$x| $body)
-            }
-            _ => {
-                let $p = Trans::<T, 0b111>($model.joints[$i].trans);
-                aba_rot!($model, $ws, $i, |$x| $body)
-            }
-        }
+        with_rot!($model.joints[$i].frame, $ws.sc[$i], $ws.rot[$i], $model.joints[$i].axis, |$x| $body)
     };
 }
 
@@ -365,6 +297,14 @@ pub struct AbaWorkspace<T: Real> {
     u_ang: [Vec3<T>; NJ],
     dinv: [T; NJ],
     u: [T; NJ],
+}
+
+impl<T: Real> AbaWorkspace<T> {
+    /// `(sin, cos)` of each X/Y/Z joint's plane rotation, as [`aba_rotations`] left them.
+    #[inline(always)]
+    pub fn plane_sin_cos(&self) -> &[(T, T); NJ] {
+        &self.sc
+    }
 }
 
 impl<T: Real> Default for AbaWorkspace<T> {
@@ -398,7 +338,7 @@ impl<T: Real> AbaWorkspace<T> {
 
 /// `[p]x M`: the cross product of `p` with each column of `m`.
 #[inline(always)]
-fn cross_mat<T: Real, const M: u8>(p: &Trans<T, M>, m: &Mat3<T>) -> Mat3<T> {
+fn cross_mat<T: Real, P: Translation<T>>(p: &P, m: &Mat3<T>) -> Mat3<T> {
     Mat3::from_columns(&[
         p.cross(&m.column(0).into_owned()),
         p.cross(&m.column(1).into_owned()),
@@ -409,165 +349,64 @@ fn cross_mat<T: Real, const M: u8>(p: &Trans<T, M>, m: &Mat3<T>) -> Mat3<T> {
 /// Forward dynamics `qdd = M(q)^-1 (tau - C(q, qd) qd - g(q))`, rad/s^2 (armature included),
 /// by the ABA. Non-finite inputs give non-finite outputs; a non-positive articulated inertia
 /// `D_i` (impossible for a physical model) gives a non-finite result too. Real-time safe.
-pub fn aba<T: Real>(
-    model: &AbaModel<T>,
-    ws: &mut AbaWorkspace<T>,
-    q: &JointVec<T>,
-    qd: &JointVec<T>,
-    tau: &JointVec<T>,
-) -> JointVec<T> {
+pub fn aba<T: Real>(model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, q: &JointVec<T>, qd: &JointVec<T>, tau: &JointVec<T>) -> JointVec<T> {
     aba_sin_cos(model, ws, &joint_sin_cos(q), qd, tau)
 }
 
 /// `(sin q_i, cos q_i)` of every joint, as [`aba_sin_cos`] takes them. Real-time safe.
 #[inline]
 pub fn joint_sin_cos<T: Real>(q: &JointVec<T>) -> [(T, T); NJ] {
-    T::sin_cos_joints(&(*q).into())
+    core::array::from_fn(|i| q[i].sin_cos_())
 }
 
 /// [`aba`] at the configuration whose joint angles have the sines and cosines `sc`
 /// (`sc[i] = (sin q_i, cos q_i)`): for a caller that has them already (the plant's
-/// Runge-Kutta stages, `rbfst_plant`). `aba(q)` is `aba_sin_cos(joint_sin_cos(q))` to the
-/// bit. Real-time safe.
-pub fn aba_sin_cos<T: Real>(
-    model: &AbaModel<T>,
-    ws: &mut AbaWorkspace<T>,
-    sc: &[(T, T); NJ],
-    qd: &JointVec<T>,
-    tau: &JointVec<T>,
-) -> JointVec<T> {
-    T::aba_kernel(model, ws, sc, qd, tau)
+/// Runge-Kutta stages). `aba(q)` is `aba_sin_cos(joint_sin_cos(q))` to the bit. Real-time safe.
+#[inline(always)]
+pub fn aba_sin_cos<T: Real>(model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, sc: &[(T, T); NJ], qd: &JointVec<T>, tau: &JointVec<T>) -> JointVec<T> {
+    aba_rotations(model, ws, sc);
+    // Pass 1, outwards.
+    let (mut v_p, mut w_p) = (Vec3::zeros(), Vec3::zeros());
+    for i in 0..NJ {
+        let p = &model.joints[i].trans;
+        aba_rot!(model, ws, i, |x| aba_pass1(&x, p, &model.joints[i], ws, i, &mut v_p, &mut w_p, qd[i]));
+    }
+    // Pass 2, inwards.
+    for i in (0..NJ).rev() {
+        let p = &model.joints[i].trans;
+        aba_rot!(model, ws, i, |x| aba_pass2::<T, _, _, 3>(&x, p, model, ws, i, tau[i]));
+    }
+    // Pass 3, outwards: accelerations.
+    let (mut a_p, mut alpha_p) = (-model.gravity, Vec3::zeros());
+    let mut qdd = JointVec::zeros();
+    for i in 0..NJ {
+        let p = &model.joints[i].trans;
+        qdd[i] = aba_rot!(model, ws, i, |x| aba_pass3(&x, p, ws, i, &mut a_p, &mut alpha_p));
+    }
+    qdd
 }
 
-/// The body of [`aba_sin_cos`], inlined into each build of it ([`Real::aba_kernel`]: the f64
-/// build on x86-64 compiles it for AVX2 too). Real-time safe.
+/// The joint rotations of [`aba_sin_cos`] from `sc`: the plane rotations' `(sin, cos)` of
+/// X/Y/Z joints, the dense matrices of General ones. Real-time safe.
 #[inline(always)]
-pub fn aba_sin_cos_body<T: Real>(
-    model: &AbaModel<T>,
-    ws: &mut AbaWorkspace<T>,
-    sc: &[(T, T); NJ],
-    qd: &JointVec<T>,
-    tau: &JointVec<T>,
-) -> JointVec<T> {
+pub fn aba_rotations<T: Real>(model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, sc: &[(T, T); NJ]) {
     for i in 0..NJ {
         let j = &model.joints[i];
         let (s, c) = sc[i];
         match j.frame {
             // (sin, cos) of theta0 + q: the entries of R_k(theta0) R_k(q).
-            JointFrame::X { c0, s0 } | JointFrame::Y { c0, s0 } | JointFrame::Z { c0, s0 } => {
-                ws.sc[i] = compose_sc(c0, s0, s, c)
-            }
-            JointFrame::General => {
-                ws.rot[i] = j.placement_rotation * axis_angle_sc(&j.axis, s, c)
-            }
+            JointFrame::X { c0, s0 } | JointFrame::Y { c0, s0 } | JointFrame::Z { c0, s0 } => ws.sc[i] = compose_sc(c0, s0, s, c),
+            JointFrame::General => ws.rot[i] = j.placement_rotation * axis_angle_sc(&j.axis, s, c),
         }
     }
-    if has_ur10_joint_kinds(model) {
-        return aba_ur10_kinds(model, ws, qd, tau);
-    }
-    // Pass 1, outwards.
-    let mut v_p = Vec3::zeros();
-    let mut w_p = Vec3::zeros();
-    for i in 0..NJ {
-        aba_rot!(model, ws, i, |x, p| aba_pass1(
-            &x,
-            &p,
-            &model.joints[i],
-            ws,
-            i,
-            &mut v_p,
-            &mut w_p,
-            qd[i]
-        ));
-    }
-    // Pass 2, inwards.
-    for i in (0..NJ).rev() {
-        aba_rot!(model, ws, i, |x, p| aba_pass2::<T, _, _, 3>(&x, &p, model, ws, i, tau[i]));
-    }
-    // Pass 3, outwards: accelerations.
-    let mut a_p = -model.gravity;
-    let mut alpha_p = Vec3::zeros();
-    let mut qdd = JointVec::zeros();
-    for i in 0..NJ {
-        qdd[i] = aba_rot!(model, ws, i, |x, p| aba_pass3(
-            &x,
-            &p,
-            ws,
-            i,
-            &mut a_p,
-            &mut alpha_p
-        ));
-    }
-    qdd
 }
 
-/// The UR10's joint kinds: axis index ([`crate::dynamics::UR10_AXES`]) and translation
-/// sparsity ([`AbaJoint::trans_mask`]), joint by joint.
-const UR10_TRANS_MASKS: [u8; NJ] = [0b100, 0b010, 0b110, 0b100, 0b010, 0b100];
-
-/// Whether every joint of `model` is of the UR10's kind at its place (checked on each call:
-/// twelve comparisons instead of eighteen dispatches on the joint kinds).
+/// Pass 1 at joint `i`: velocity, velocity-product acceleration and bias force (Table 7.1,
+/// first loop). Real-time safe.
 #[inline(always)]
-fn has_ur10_joint_kinds<T: Real>(model: &AbaModel<T>) -> bool {
-    (0..NJ).all(|i| {
-        let j = &model.joints[i];
-        axis_index(&j.frame) == UR10_AXES[i] && j.trans_mask == UR10_TRANS_MASKS[i]
-    })
-}
-
-/// Passes 1-3 of [`aba_sin_cos`] for a model with the UR10's joint kinds
-/// ([`has_ur10_joint_kinds`]), unrolled with each joint's kind known at compile time: the
-/// same functions with the same arguments as the loops' (so the same bits), without the
-/// per-joint dispatch. `ws.sc` must hold the joint rotations.
-#[inline(always)]
-fn aba_ur10_kinds<T: Real>(model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, qd: &JointVec<T>, tau: &JointVec<T>) -> JointVec<T> {
-    #[inline(always)]
-    fn p1<T: Real, const K: usize, const M: u8>(model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, i: usize, v_p: &mut Vec3<T>, w_p: &mut Vec3<T>, qd: T) {
-        debug_assert!(UR10_AXES[i] == K && UR10_TRANS_MASKS[i] == M);
-        let (x, p) = (AxisRot::<T, K>::new(ws.sc[i]), Trans::<T, M>(model.joints[i].trans));
-        aba_pass1(&x, &p, &model.joints[i], ws, i, v_p, w_p, qd)
-    }
-    #[inline(always)]
-    fn p2<T: Real, const K: usize, const M: u8, const PARENT_K: usize>(model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, i: usize, tau: T) {
-        let (x, p) = (AxisRot::<T, K>::new(ws.sc[i]), Trans::<T, M>(model.joints[i].trans));
-        aba_pass2::<T, _, M, PARENT_K>(&x, &p, model, ws, i, tau)
-    }
-    #[inline(always)]
-    fn p3<T: Real, const K: usize, const M: u8>(model: &AbaModel<T>, ws: &AbaWorkspace<T>, i: usize, a_p: &mut Vec3<T>, alpha_p: &mut Vec3<T>) -> T {
-        let (x, p) = (AxisRot::<T, K>::new(ws.sc[i]), Trans::<T, M>(model.joints[i].trans));
-        aba_pass3(&x, &p, ws, i, a_p, alpha_p)
-    }
-    let (mut v_p, mut w_p) = (Vec3::zeros(), Vec3::zeros());
-    p1::<T, 2, 0b100>(model, ws, 0, &mut v_p, &mut w_p, qd[0]);
-    p1::<T, 1, 0b010>(model, ws, 1, &mut v_p, &mut w_p, qd[1]);
-    p1::<T, 1, 0b110>(model, ws, 2, &mut v_p, &mut w_p, qd[2]);
-    p1::<T, 1, 0b100>(model, ws, 3, &mut v_p, &mut w_p, qd[3]);
-    p1::<T, 2, 0b010>(model, ws, 4, &mut v_p, &mut w_p, qd[4]);
-    p1::<T, 1, 0b100>(model, ws, 5, &mut v_p, &mut w_p, qd[5]);
-    // (PARENT_K 3: the parent's whole articulated inertia; joint 1's parent is the root.)
-    p2::<T, 1, 0b100, 3>(model, ws, 5, tau[5]);
-    p2::<T, 2, 0b010, 3>(model, ws, 4, tau[4]);
-    p2::<T, 1, 0b100, 3>(model, ws, 3, tau[3]);
-    p2::<T, 1, 0b110, 3>(model, ws, 2, tau[2]);
-    p2::<T, 1, 0b010, { UR10_AXES[0] }>(model, ws, 1, tau[1]);
-    p2::<T, 2, 0b100, 3>(model, ws, 0, tau[0]);
-    let (mut a_p, mut alpha_p) = (-model.gravity, Vec3::zeros());
-    let mut qdd = JointVec::zeros();
-    qdd[0] = p3::<T, 2, 0b100>(model, ws, 0, &mut a_p, &mut alpha_p);
-    qdd[1] = p3::<T, 1, 0b010>(model, ws, 1, &mut a_p, &mut alpha_p);
-    qdd[2] = p3::<T, 1, 0b110>(model, ws, 2, &mut a_p, &mut alpha_p);
-    qdd[3] = p3::<T, 1, 0b100>(model, ws, 3, &mut a_p, &mut alpha_p);
-    qdd[4] = p3::<T, 2, 0b010>(model, ws, 4, &mut a_p, &mut alpha_p);
-    qdd[5] = p3::<T, 1, 0b100>(model, ws, 5, &mut a_p, &mut alpha_p);
-    qdd
-}
-
-/// Pass 1 at joint `i`: velocity, velocity-product acceleration, rigid-body inertia and bias
-/// force (Table 7.1, first loop).
-#[inline(always)]
-fn aba_pass1<T: Real, R: AbaRot<T>, const M: u8>(
+pub fn aba_pass1<T: Real, R: AbaRot<T>, P: Translation<T>>(
     x: &R,
-    p: &Trans<T, M>,
+    p: &P,
     j: &AbaJoint<T>,
     ws: &mut AbaWorkspace<T>,
     i: usize,
@@ -588,8 +427,7 @@ fn aba_pass1<T: Real, R: AbaRot<T>, const M: u8>(
     // p = v x* h = (w x h_lin, w x h_ang + v x h_lin).
     ws.pa_lin[i] = w.cross(&h_lin);
     ws.pa_ang[i] = w.cross(&h_ang) + v.cross(&h_lin);
-    // The rigid-body inertia I is not stored here: pass 2 adds it where it needs it
-    // ([`rigid_inertia`]), saving 21 stores per joint.
+    // The rigid-body inertia is added where pass 2 needs it ([`rigid_inertia`]).
     *v_p = v;
     *w_p = w;
 }
@@ -616,11 +454,12 @@ fn rigid_inertia<T: Real>(j: &AbaJoint<T>) -> (Sym3<T>, Mat3<T>, Sym3<T>) {
 /// Pass 2 at joint `i`: `U`, `D`, `u`, and the articulated inertia and bias force added to the
 /// parent's (Table 7.1, second loop). The workspace's `ia_*[i]` hold `I^A_i` once joint `i + 1`
 /// has passed (the rigid-body inertia plus the child's share); the last body's is its
-/// rigid-body inertia.
+/// rigid-body inertia. `PARENT_K < 3`: as [`crate::dynamics::rnea_backward_step`]'s (the joint
+/// loop passes 3). Real-time safe.
 #[inline(always)]
-fn aba_pass2<T: Real, R: AbaRot<T>, const M: u8, const PARENT_K: usize>(
+pub fn aba_pass2<T: Real, R: AbaRot<T>, P: Translation<T>, const PARENT_K: usize>(
     x: &R,
-    p: &Trans<T, M>,
+    p: &P,
     model: &AbaModel<T>,
     ws: &mut AbaWorkspace<T>,
     i: usize,
@@ -699,10 +538,11 @@ fn aba_pass2<T: Real, R: AbaRot<T>, const M: u8, const PARENT_K: usize>(
 }
 
 /// Pass 3 at joint `i`: the joint acceleration and the body's (Table 7.1, third loop).
+/// Real-time safe.
 #[inline(always)]
-fn aba_pass3<T: Real, R: AbaRot<T>, const M: u8>(
+pub fn aba_pass3<T: Real, R: AbaRot<T>, P: Translation<T>>(
     x: &R,
-    p: &Trans<T, M>,
+    p: &P,
     ws: &AbaWorkspace<T>,
     i: usize,
     a_p: &mut Vec3<T>,

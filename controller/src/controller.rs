@@ -1,24 +1,10 @@
-//! RBF-STSMC (eqs. 4, 6, 7, 8) and the baselines SMC, RBF and STSMC (SPEC §2), behind one
-//! interface: [`JointController::step`]`(t, state, reference) -> Torque`.
-//!
-//! Lifecycle as ros2_control has it: `configure` is [`SlidingModeController::new`] (validating
-//! constructor, may be called off the real-time path), [`JointController::activate`] resets
-//! from the measured state, [`JointController::step`] is the real-time update,
-//! [`JointController::deactivate`] returns the safe torque.
-//!
-//! Discretisation (explicit Euler, the paper's): at step k, with `dt_k = t_k - t_{k-1}` taken
-//! from the samples' times, the states are first advanced with the previous step's
-//! sliding variable and basis — `v_k = clamp(v_{k-1} - beta sign(s_{k-1}) dt_k)` and
-//! `W_k = P(W_{k-1} + dt_k Gamma Phi_{k-1} s_{k-1}^T)` — then the torque of step k is
-//! computed from `v_k` and `W_k`. A `dt` that is not finite, not positive or larger than
-//! `dt_max` skips the integration (a gap in the samples freezes the integrators: no wind-up).
-//! `sign(0) = 0`.
+//! RBF-STSMC (eqs. 4, 6, 7, 8) and the baselines SMC, RBF and STSMC (SPEC §2) behind one
+//! interface, [`JointController`]: configure ([`SlidingModeController::new`]), `activate`,
+//! `step` (real-time), `deactivate`, as ros2_control has them.
 
-use core::mem::MaybeUninit;
-use core::ptr::addr_of_mut;
-
-use crate::dynamics::{self, Workspace};
-use crate::rbf::{RbfError, RbfNetwork, Weights, RBF_INPUTS};
+use crate::dynamics::Workspace;
+use crate::kernels::{Kernels, ReferenceKernels};
+use crate::rbf::{AdaptiveLaw, RbfBasis, RbfError, RbfNetwork, Weights, RBF_INPUTS};
 use crate::trajectory::Reference;
 use crate::{JointVec, Model, Real, NJ};
 
@@ -112,7 +98,7 @@ impl core::fmt::Display for ParamError {
 #[cfg(feature = "std")]
 impl std::error::Error for ParamError {}
 
-/// Why [`SlidingModeController::init_in_place`] refused its configuration.
+/// Why [`SlidingModeController::configure`] refused its configuration.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ConfigError {
     /// A gain or limit (see [`ParamError`]).
@@ -331,10 +317,17 @@ pub fn sliding_surface<T: Real>(lambda: &JointVec<T>, state: &State<T>, r: &Refe
 /// Super-twisting term of eq. (7): `u_st = -alpha |s|^(1/2) sign(s) + v`. Real-time safe.
 #[inline]
 pub fn super_twisting<T: Real>(alpha: &JointVec<T>, s: &JointVec<T>, v: &JointVec<T>) -> JointVec<T> {
-    JointVec::from_fn(|i, _| -alpha[i] * s[i].abs().sqrt_() * sign(s[i]) + v[i])
+    super_twisting_with(alpha, s, v, T::sqrt_)
 }
 
-/// One Euler step of `v' = -beta sign(s)`, then the clamp `|v| <= v_clamp`. Real-time safe.
+/// [`super_twisting`] with the square root `sqrt` (a kernel's, of the same bits).
+#[inline(always)]
+fn super_twisting_with<T: Real>(alpha: &JointVec<T>, s: &JointVec<T>, v: &JointVec<T>, sqrt: impl Fn(T) -> T) -> JointVec<T> {
+    JointVec::from_fn(|i, _| -alpha[i] * sqrt(s[i].abs()) * sign(s[i]) + v[i])
+}
+
+/// One Euler step of eq. (7)'s `v' = -beta sign(s)`, then the clamp `|v| <= v_clamp` (the
+/// super-twisting clamp). Real-time safe.
 #[inline]
 pub fn super_twisting_integral<T: Real>(v: &mut JointVec<T>, beta: &JointVec<T>, s: &JointVec<T>, dt: T, v_clamp: T) {
     for i in 0..NJ {
@@ -342,341 +335,279 @@ pub fn super_twisting_integral<T: Real>(v: &mut JointVec<T>, beta: &JointVec<T>,
     }
 }
 
-/// RBF-STSMC and its baselines, with an RBF of `N` nodes. Model + workspace + states.
+/// The gains and limits of eqs. (4), (7), (8) in the core's scalar: immutable after configure.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Parameters<T: Real> {
+    /// Which law.
+    pub kind: ControllerKind,
+    /// Lambda of eq. (4), 1/s.
+    pub lambda: JointVec<T>,
+    /// alpha of eq. (7).
+    pub alpha: JointVec<T>,
+    /// beta of eq. (7).
+    pub beta: JointVec<T>,
+    /// K of the SMC baseline.
+    pub smc_gain: JointVec<T>,
+    /// gamma of eq. (8).
+    pub gamma: T,
+    /// W_max of eq. (8).
+    pub w_max: T,
+    /// Clamp on v.
+    pub v_clamp: T,
+    /// Largest integrated sample interval, s.
+    pub dt_max_s: T,
+    /// Output torque limits, N m.
+    pub torque_limits_nm: JointVec<T>,
+    /// Joint range, rad.
+    pub q_max_rad: JointVec<T>,
+    /// Joint speed range, rad/s.
+    pub qd_max_rad_s: JointVec<T>,
+}
+
+impl<T: Real> Parameters<T> {
+    /// Validated gains in this scalar. Not real-time relevant.
+    pub fn new(kind: ControllerKind, gains: &Gains) -> Result<Self, ParamError> {
+        gains.validate()?;
+        let jv = |a: &[f64; NJ]| JointVec::from(a.map(T::of_f64));
+        Ok(Parameters {
+            kind,
+            lambda: jv(&gains.lambda),
+            alpha: jv(&gains.alpha),
+            beta: jv(&gains.beta),
+            smc_gain: jv(&gains.smc_gain),
+            gamma: T::of_f64(gains.gamma),
+            w_max: T::of_f64(gains.w_max),
+            v_clamp: T::of_f64(gains.v_clamp),
+            dt_max_s: T::of_f64(gains.dt_max_s),
+            torque_limits_nm: jv(&gains.torque_limits_nm),
+            q_max_rad: jv(&gains.q_max_rad),
+            qd_max_rad_s: jv(&gains.qd_max_rad_s),
+        })
+    }
+}
+
+/// What a controller carries from step to step: v of eq. (7), W of eq. (8), the previous
+/// step's s and Phi, and the law's own state.
 #[derive(Clone, Debug)]
-#[repr(C)]
-pub struct SlidingModeController<T: Real, const N: usize> {
-    kind: ControllerKind,
-    model: Model<T>,
-    ws: Workspace<T>,
-    lambda: JointVec<T>,
-    alpha: JointVec<T>,
-    beta: JointVec<T>,
-    smc_gain: JointVec<T>,
-    gamma: T,
-    w_max: T,
-    v_clamp: T,
-    dt_max: T,
-    torque_limits: JointVec<T>,
-    q_max: JointVec<T>,
-    qd_max: JointVec<T>,
-    // States.
+pub struct ControllerState<T: Real, const N: usize, L> {
     active: bool,
     v: JointVec<T>,
-    prev: usize,
-    /// `||phi[i]||^2` of the two buffers (the recurrence's `||a||^2`).
+    weights: Weights<T, N>,
+    /// Phi of the last two steps: `phi[prev]` is the previous step's (the adaptive law's), the
+    /// other receives this step's.
+    phi: [nalgebra::SVector<T, N>; 2],
+    /// `||phi[i]||^2` of the two buffers.
     phi_sq: [T; 2],
-    /// `W^T Phi` of the last RBF term, with the W and Phi it was computed from (f_{k-1}).
-    f_prev: JointVec<T>,
-    /// ||W||_F^2 by the recurrence of eq. (8)'s Euler step (see `rbf_term`), and a bound on
-    /// its distance from the exact ||W||_F^2 of the stored W.
-    nsq: T,
-    nsq_err: T,
-    /// `(N + 16) eps`: the rounding of one step of the recurrence, relative (see `rbf_term`).
-    nsq_err_coef: T,
-    /// `W_max^2 (1 - 8 eps)`: the recurrence is trusted below this, with its error bound.
-    nsq_limit: T,
+    prev: usize,
+    law: L,
     weight_norm: T,
     s_prev: JointVec<T>,
     t_prev: T,
     have_prev: bool,
-    // The N-sized arrays last (repr(C), the order as written): with the compiler's own
-    // layout the model and workspace landed behind them and the Cortex-M4F step took 350
-    // cycles more (address arithmetic where an immediate offset did before; measured with
-    // `run-qemu --profile`).
-    weights: Weights<T, N>,
-    /// Phi of the last two steps: `phi[prev]` is the previous step's basis (the adaptive
-    /// law's), the other buffer receives this step's. Swapping the index replaces a copy.
-    phi: [nalgebra::SVector<T, N>; 2],
-    rbf: RbfNetwork<T, N>,
 }
 
-fn jv<T: Real>(a: &[f64; NJ]) -> JointVec<T> {
-    JointVec::from(a.map(T::c))
-}
-
-impl<T: Real, const N: usize> SlidingModeController<T, N> {
-    /// Configure: validates the gains, takes the nominal model and the RBF centres/width.
-    /// Not on the real-time path (but allocation-free). Returns the controller by value (it
-    /// holds the network, W and two Phi: 84 B x N + 2.1 KB in f32); on a small stack use
-    /// [`SlidingModeController::init_in_place`].
-    pub fn new(kind: ControllerKind, model: Model<T>, gains: &Gains, rbf: RbfNetwork<T, N>) -> Result<Self, ParamError> {
-        gains.validate()?;
-        let mut slot = MaybeUninit::<Self>::uninit();
-        let p = slot.as_mut_ptr();
-        // SAFETY: `rbf` is written here, every other field by `write_fields`; no reference to
-        // the uninitialised slot is made before.
-        unsafe {
-            addr_of_mut!((*p).rbf).write(rbf);
-            Self::write_fields(p, kind, &model, gains);
-            Ok(slot.assume_init())
+impl<T: Real, const N: usize, L: Default> ControllerState<T, N, L> {
+    /// Inactive, all zero, in place.
+    fn reset(&mut self) {
+        let z = JointVec::zeros();
+        self.active = false;
+        self.v = z;
+        self.weights.set_zero();
+        for p in self.phi.iter_mut() {
+            p.fill(T::zero());
         }
+        self.phi_sq = [T::zero(); 2];
+        self.prev = 0;
+        self.law = L::default();
+        self.weight_norm = T::zero();
+        self.s_prev = z;
+        self.t_prev = T::zero();
+        self.have_prev = false;
     }
 
-    /// Configure in place: what [`SlidingModeController::new`] does, plus the validation and
-    /// construction of the RBF network from its centres and width, written directly into
-    /// `slot` (e.g. a `static` on a microcontroller), without a temporary copy of the
-    /// controller or the network on the stack. On `Err` the slot is left uninitialised.
+    /// Inactive, all zero.
+    fn new() -> Self {
+        let z = JointVec::zeros();
+        ControllerState {
+            active: false,
+            v: z,
+            weights: Weights::zeros(),
+            phi: [nalgebra::SVector::zeros(); 2],
+            phi_sq: [T::zero(); 2],
+            prev: 0,
+            law: L::default(),
+            weight_norm: T::zero(),
+            s_prev: z,
+            t_prev: T::zero(),
+            have_prev: false,
+        }
+    }
+}
+
+/// RBF-STSMC and its baselines with an RBF of `N` nodes: parameters (gains, nominal model,
+/// basis), state and workspace, each its own type. `K` is the seam to a fast layer
+/// ([`Kernels`]); the default is the reference.
+///
+/// Discretisation (explicit Euler, the paper's): at step k, with `dt_k = t_k - t_{k-1}` from
+/// the samples' times, the states are first advanced with the previous step's s and Phi —
+/// `v_k = clamp(v_{k-1} - beta sign(s_{k-1}) dt_k)`, `W_k = P(W_{k-1} + dt_k Gamma Phi_{k-1}
+/// s_{k-1}^T)` — then the torque of step k is computed from `v_k` and `W_k`. A `dt` that is not
+/// finite, not positive or above `dt_max` skips the integration (a gap freezes the
+/// integrators: no wind-up). `sign(0) = 0`.
+#[derive(Clone, Debug)]
+pub struct SlidingModeController<T: Real, const N: usize, K: Kernels<T> = ReferenceKernels> {
+    params: Parameters<T>,
+    model: Model<T>,
+    basis: K::Basis<N>,
+    state: ControllerState<T, N, K::Law<N>>,
+    ws: Workspace<T>,
+}
+
+impl<T: Real, const N: usize, K: Kernels<T>> SlidingModeController<T, N, K> {
+    /// Configure: validates the gains, takes the nominal model and the RBF network.
     /// Not on the real-time path (allocation-free).
-    pub fn init_in_place<'a>(
-        slot: &'a mut MaybeUninit<Self>,
-        kind: ControllerKind,
-        model: &Model<T>,
-        gains: &Gains,
-        centres: &[[T; RBF_INPUTS]; N],
-        width: T,
-    ) -> Result<&'a mut Self, ConfigError> {
-        gains.validate()?;
-        RbfNetwork::<T, N>::validate(centres, width)?;
-        let p = slot.as_mut_ptr();
-        // SAFETY: the network is built in its field (MaybeUninit<X> has the layout of X, and
-        // the field is not yet initialised), every other field by `write_fields`.
-        unsafe {
-            let rbf = &mut *(addr_of_mut!((*p).rbf) as *mut MaybeUninit<RbfNetwork<T, N>>);
-            RbfNetwork::init_in_place(rbf, centres, width)?;
-            Self::write_fields(p, kind, model, gains);
-            Ok(slot.assume_init_mut())
-        }
+    pub fn new(kind: ControllerKind, model: Model<T>, gains: &Gains, rbf: RbfNetwork<T, N>) -> Result<Self, ParamError> {
+        let params = Parameters::new(kind, gains)?;
+        Ok(SlidingModeController { params, model, basis: K::Basis::new(rbf.centres(), rbf.width()), state: ControllerState::new(), ws: Workspace::new() })
     }
 
-    /// Writes every field but `rbf` of the controller at `p`, large arrays element by element
-    /// (no temporaries of their size).
-    ///
-    /// # Safety
-    /// `p` must be valid for writes of one `Self`.
-    unsafe fn write_fields(p: *mut Self, kind: ControllerKind, model: &Model<T>, gains: &Gains) {
-        // Keeps this list complete: a new field fails to compile here until it is written below.
-        #[allow(dead_code)]
-        fn all_fields<T: Real, const N: usize>(c: &SlidingModeController<T, N>) {
-            let SlidingModeController {
-                kind: _,
-                model: _,
-                ws: _,
-                rbf: _,
-                lambda: _,
-                alpha: _,
-                beta: _,
-                smc_gain: _,
-                gamma: _,
-                w_max: _,
-                v_clamp: _,
-                dt_max: _,
-                torque_limits: _,
-                q_max: _,
-                qd_max: _,
-                active: _,
-                weights: _,
-                v: _,
-                phi: _,
-                prev: _,
-                phi_sq: _,
-                f_prev: _,
-                nsq: _,
-                nsq_err: _,
-                nsq_err_coef: _,
-                nsq_limit: _,
-                weight_norm: _,
-                s_prev: _,
-                t_prev: _,
-                have_prev: _,
-            } = c;
-        }
-        // SAFETY (all writes): fields of the valid-for-writes `*p`, through raw pointers.
-        unsafe {
-            addr_of_mut!((*p).kind).write(kind);
-            addr_of_mut!((*p).model).write(*model);
-            addr_of_mut!((*p).ws).write(Workspace::new());
-            addr_of_mut!((*p).lambda).write(jv(&gains.lambda));
-            addr_of_mut!((*p).alpha).write(jv(&gains.alpha));
-            addr_of_mut!((*p).beta).write(jv(&gains.beta));
-            addr_of_mut!((*p).smc_gain).write(jv(&gains.smc_gain));
-            addr_of_mut!((*p).gamma).write(T::c(gains.gamma));
-            addr_of_mut!((*p).w_max).write(T::c(gains.w_max));
-            addr_of_mut!((*p).v_clamp).write(T::c(gains.v_clamp));
-            addr_of_mut!((*p).dt_max).write(T::c(gains.dt_max_s));
-            addr_of_mut!((*p).torque_limits).write(jv(&gains.torque_limits_nm));
-            addr_of_mut!((*p).q_max).write(jv(&gains.q_max_rad));
-            addr_of_mut!((*p).qd_max).write(jv(&gains.qd_max_rad_s));
-            addr_of_mut!((*p).active).write(false);
-            // W (N x 6) and the two Phi buffers (2 x N), scalar by scalar: `Weights` is
-            // repr(transparent) over [[T; 6]; N]; an SVector is nalgebra's repr(C) Matrix over
-            // its repr(transparent) ArrayStorage [[T; N]; 1], so [SVector; 2] is 2 N scalars.
-            let w = addr_of_mut!((*p).weights) as *mut T;
-            for i in 0..N * NJ {
-                w.add(i).write(T::zero());
-            }
-            let phi = addr_of_mut!((*p).phi) as *mut T;
-            for i in 0..2 * N {
-                phi.add(i).write(T::zero());
-            }
-            addr_of_mut!((*p).prev).write(0);
-            addr_of_mut!((*p).phi_sq).write([T::zero(); 2]);
-            addr_of_mut!((*p).f_prev).write(JointVec::zeros());
-            addr_of_mut!((*p).nsq).write(T::zero());
-            addr_of_mut!((*p).nsq_err).write(T::zero());
-            let eps = T::default_epsilon();
-            addr_of_mut!((*p).nsq_err_coef).write(T::c(N as f64 + 16.0) * eps);
-            let w_max = T::c(gains.w_max);
-            addr_of_mut!((*p).nsq_limit).write(w_max * w_max * (T::one() - T::c(8.0) * eps));
-            addr_of_mut!((*p).v).write(JointVec::zeros());
-            addr_of_mut!((*p).weight_norm).write(T::zero());
-            addr_of_mut!((*p).s_prev).write(JointVec::zeros());
-            addr_of_mut!((*p).t_prev).write(T::zero());
-            addr_of_mut!((*p).have_prev).write(false);
-        }
+    /// [`SlidingModeController::new`] from the RBF centres and width, both validated.
+    pub fn configure(kind: ControllerKind, model: &Model<T>, gains: &Gains, centres: &[[T; RBF_INPUTS]; N], width: T) -> Result<Self, ConfigError> {
+        let params = Parameters::new(kind, gains)?;
+        RbfNetwork::validate(centres, width)?;
+        Ok(SlidingModeController { params, model: *model, basis: K::Basis::new(centres, width), state: ControllerState::new(), ws: Workspace::new() })
+    }
+
+    /// [`SlidingModeController::configure`] in place: the controller becomes the one
+    /// `configure` would build (inactive), without a temporary of its size (for a
+    /// microcontroller's static). On `Err` it is left unchanged. Not on the real-time path.
+    pub fn reconfigure(&mut self, kind: ControllerKind, model: &Model<T>, gains: &Gains, centres: &[[T; RBF_INPUTS]; N], width: T) -> Result<(), ConfigError> {
+        let params = Parameters::new(kind, gains)?;
+        RbfNetwork::validate(centres, width)?;
+        self.params = params;
+        self.model = *model;
+        self.basis.rebuild(centres, width);
+        self.state.reset();
+        self.ws = Workspace::new();
+        Ok(())
     }
 
     /// Which law this is.
     pub fn kind(&self) -> ControllerKind {
-        self.kind
+        self.params.kind
+    }
+    /// The gains and limits.
+    pub fn parameters(&self) -> &Parameters<T> {
+        &self.params
     }
     /// The estimated weights W (N x 6).
     pub fn weights(&self) -> &Weights<T, N> {
-        &self.weights
+        &self.state.weights
     }
     /// The super-twisting integral state v.
     pub fn v(&self) -> &JointVec<T> {
-        &self.v
+        &self.state.v
     }
-    /// The RBF network.
-    pub fn rbf(&self) -> &RbfNetwork<T, N> {
-        &self.rbf
+    /// The RBF basis as this controller evaluates it.
+    pub fn basis(&self) -> &K::Basis<N> {
+        &self.basis
     }
 
     fn safe(&self, flags_: u32, s: JointVec<T>, e: JointVec<T>) -> Torque<T> {
         Torque {
             tau: JointVec::zeros(),
-            report: Report { s, e, weight_norm: self.weight_norm, saturated_mask: 0, flags: flags_ | flags::SAFE_TORQUE | flags::INTEGRATION_SKIPPED },
+            report: Report { s, e, weight_norm: self.state.weight_norm, saturated_mask: 0, flags: flags_ | flags::SAFE_TORQUE | flags::INTEGRATION_SKIPPED },
         }
     }
 
     /// This step's `W^T Phi(x)` (eq. 3), x = [q, qd]; when `gain_dt` is given, W is first
-    /// advanced by the Euler step of eq. (8) with the previous step's Phi and s and projected
-    /// back onto the ball, in one sweep over W with the output. Returns `(W^T Phi, projected)`.
-    /// Real-time safe.
-    ///
-    /// ||W||_F^2 after the Euler step `W_k = W_{k-1} + a c^T` (a = Phi_{k-1}, c = gamma dt
-    /// s_{k-1}) follows from the previous step's output `f_{k-1} = W_{k-1}^T a`:
-    /// `||W_k||^2 = ||W_{k-1}||^2 + 2 c . f_{k-1} + ||a||^2 ||c||^2` (O(N) instead of a third
-    /// multiply-add per weight). The recurrence carries a bound `err` on its distance from
-    /// the exact ||W||_F^2 of the stored W, grown each step by `(N + 16) eps` times
-    /// `(2 (nsq + err) + |pred| + 2 sum_k |c_k f_k| + 2 ||a||^2 ||c||^2)` (the rounding of
-    /// f, of the stored update and of the recurrence itself, each below half of that). It is
-    /// used only while `(pred + err) (1 + (N + 16) eps) <= W_max^2 (1 - 8 eps)`, which keeps
-    /// the computed ||W||_F (`Weights::norm`) at or below W_max; otherwise the sweep also
-    /// computes ||W||_F^2 exactly, the projection acts on that, and the recurrence restarts
-    /// from it. A skipped integration leaves W and the recurrence as they are; the output
-    /// is `W^T Phi` of the W and Phi kept, as the recurrence needs.
+    /// advanced by eq. (8) with the previous step's Phi and s and projected. Returns
+    /// `(W^T Phi, projected)`. Real-time safe.
     #[inline]
     fn rbf_term(&mut self, q: &JointVec<T>, qd: &JointVec<T>, gain_dt: Option<T>) -> (JointVec<T>, bool) {
-        let (prev, cur) = match &mut self.phi {
-            [a, b] if self.prev == 0 => (&*a, b),
+        let ControllerState { phi, phi_sq, prev, law, weights, s_prev, weight_norm, .. } = &mut self.state;
+        let (phi_prev, cur) = match phi {
+            [a, b] if *prev == 0 => (&*a, b),
             [a, b] => (&*b, a),
         };
-        let cur_sq = self.rbf.activations_into(q, qd, cur);
-        let mut projected = false;
-        let f_hat = match gain_dt {
+        let cur_sq = self.basis.activations_into(q, qd, cur);
+        let (f_hat, projected) = match gain_dt {
             Some(g) => {
-                let (mut cf, mut cf_abs, mut cc) = (T::zero(), T::zero(), T::zero());
-                for k in 0..NJ {
-                    let ck = g * self.s_prev[k];
-                    let p = ck * self.f_prev[k];
-                    cf += p;
-                    cf_abs += p.abs();
-                    cc += ck * ck;
-                }
-                let ac = self.phi_sq[self.prev] * cc;
-                let pred = (self.nsq + (cf + cf)) + ac;
-                let hi = self.nsq + self.nsq_err;
-                let err = self.nsq_err + self.nsq_err_coef * (((hi + hi) + pred.abs()) + ((cf_abs + cf_abs) + (ac + ac)));
-                if (pred + err) * (T::one() + self.nsq_err_coef) <= self.nsq_limit {
-                    // Inside the ball with margin: W += dt Gamma Phi s^T needs no projection.
-                    self.nsq = pred;
-                    self.nsq_err = err;
-                    self.weight_norm = pred.sqrt_();
-                    self.weights.adapt_and_output_only(prev, &self.s_prev, g, cur)
-                } else {
-                    // W += dt Gamma Phi s^T, then back onto the ball (the discrete eq. 8).
-                    let (f_hat, nsq) = self.weights.adapt_and_output(prev, &self.s_prev, g, cur);
-                    let (p, n, nsq, out) = crate::rbf::project_weights_and_output(&mut self.weights, nsq, self.w_max, cur);
-                    self.weight_norm = n;
-                    self.nsq = nsq;
-                    self.nsq_err = self.nsq_err_coef * nsq;
-                    projected = p;
-                    out.unwrap_or(f_hat)
-                }
+                let (f, norm, projected) = law.adapt(weights, phi_prev, phi_sq[*prev], s_prev, g, self.params.w_max, cur);
+                *weight_norm = norm;
+                (f, projected)
             }
-            None => self.weights.output(cur),
+            None => (law.hold(weights, cur), false),
         };
-        self.phi_sq[self.prev ^ 1] = cur_sq;
-        self.f_prev = f_hat;
-        self.prev ^= 1;
+        phi_sq[*prev ^ 1] = cur_sq;
+        *prev ^= 1;
         (f_hat, projected)
     }
 }
 
-impl<T: Real, const N: usize> JointController<T> for SlidingModeController<T, N> {
+impl<T: Real, const N: usize, K: Kernels<T>> JointController<T> for SlidingModeController<T, N, K> {
     fn activate(&mut self, t: T, _state: &State<T>) {
-        self.active = true;
-        self.weights.set_zero();
-        self.weight_norm = T::zero();
-        self.phi_sq = [T::zero(); 2];
-        self.f_prev = JointVec::zeros();
-        self.nsq = T::zero();
-        self.nsq_err = T::zero();
-        self.v = JointVec::zeros();
-        for p in self.phi.iter_mut() {
+        let st = &mut self.state;
+        st.active = true;
+        st.weights.set_zero();
+        st.weight_norm = T::zero();
+        st.phi_sq = [T::zero(); 2];
+        st.law.reset();
+        st.v = JointVec::zeros();
+        for p in st.phi.iter_mut() {
             p.fill(T::zero());
         }
-        self.s_prev = JointVec::zeros();
-        self.t_prev = t;
-        self.have_prev = false;
+        st.s_prev = JointVec::zeros();
+        st.t_prev = t;
+        st.have_prev = false;
     }
 
     fn step(&mut self, t: T, state: &State<T>, r: &Reference<T>) -> Torque<T> {
         let z = JointVec::zeros();
-        if !self.active {
+        if !self.state.active {
             return self.safe(flags::INACTIVE, z, z);
         }
         // Input checks: a defined safe output for any bad input.
         let finite = |v: &JointVec<T>| v.iter().all(|x| x.finite());
         if !finite(&state.q) || !finite(&state.qd) {
-            self.have_prev = false;
+            self.state.have_prev = false;
             return self.safe(flags::FAULT_NONFINITE_STATE, z, z);
         }
-        if (0..NJ).any(|i| state.q[i].abs() > self.q_max[i] || state.qd[i].abs() > self.qd_max[i]) {
-            self.have_prev = false;
+        if (0..NJ).any(|i| state.q[i].abs() > self.params.q_max_rad[i] || state.qd[i].abs() > self.params.qd_max_rad_s[i]) {
+            self.state.have_prev = false;
             return self.safe(flags::FAULT_OUT_OF_RANGE, z, z);
         }
         if !finite(&r.q) || !finite(&r.qd) || !finite(&r.qdd) {
-            self.have_prev = false;
+            self.state.have_prev = false;
             return self.safe(flags::FAULT_NONFINITE_REFERENCE, z, z);
         }
         let mut out_flags = 0;
         // Advance the integrators over [t_prev, t] (explicit Euler with the previous s, Phi).
-        let dt = t - self.t_prev;
-        let integrate = self.have_prev && t.finite() && dt > T::zero() && dt <= self.dt_max;
+        let dt = t - self.state.t_prev;
+        let integrate = self.state.have_prev && t.finite() && dt > T::zero() && dt <= self.params.dt_max_s;
         if !integrate {
             out_flags |= flags::INTEGRATION_SKIPPED;
         }
         if t.finite() {
-            self.t_prev = t;
+            self.state.t_prev = t;
         }
-        if integrate && self.kind.uses_super_twisting() {
-            super_twisting_integral(&mut self.v, &self.beta, &self.s_prev, dt, self.v_clamp);
+        let p = &self.params;
+        if integrate && p.kind.uses_super_twisting() {
+            super_twisting_integral(&mut self.state.v, &p.beta, &self.state.s_prev, dt, p.v_clamp);
         }
 
         // eq. (4)
-        let (s, e, ed) = sliding_surface(&self.lambda, state, r);
+        let (s, e, ed) = sliding_surface(&p.lambda, state, r);
         // Robust term entering as M0 u.
-        let u = match self.kind {
-            ControllerKind::RbfStsmc | ControllerKind::Stsmc => super_twisting(&self.alpha, &s, &self.v),
-            ControllerKind::Smc => JointVec::from_fn(|i, _| -self.smc_gain[i] * sign(s[i])),
+        let u = match p.kind {
+            ControllerKind::RbfStsmc | ControllerKind::Stsmc => super_twisting_with(&p.alpha, &s, &self.state.v, K::sqrt),
+            ControllerKind::Smc => JointVec::from_fn(|i, _| -p.smc_gain[i] * sign(s[i])),
             ControllerKind::Rbf => JointVec::zeros(),
         };
         // RBF term W^T Phi(x), x = [q, qd], with W advanced by eq. (8) first.
-        let f_hat = if self.kind.uses_rbf() {
-            let (f_hat, projected) = self.rbf_term(&state.q, &state.qd, if integrate { Some(self.gamma * dt) } else { None });
+        let acc = r.qdd - p.lambda.component_mul(&ed) + u;
+        let f_hat = if p.kind.uses_rbf() {
+            let (f_hat, projected) = self.rbf_term(&state.q, &state.qd, if integrate { Some(self.params.gamma * dt) } else { None });
             if projected {
                 out_flags |= flags::PROJECTED;
             }
@@ -686,19 +617,18 @@ impl<T: Real, const N: usize> JointController<T> for SlidingModeController<T, N>
         };
         // eq. (6): tau = M0 (qdd_d - Lambda ed + u) + C0 qd + G0 - W^T Phi, the nominal part as
         // one inverse-dynamics pass: M0 a + C0 qd + G0 = RNEA(q, qd, a) (armature included).
-        let acc = r.qdd - self.lambda.component_mul(&ed) + u;
-        let tau_raw = dynamics::rnea(&self.model, &mut self.ws, &state.q, &state.qd, &acc) - f_hat;
+        let tau_raw = K::rnea(&self.model, &mut self.ws, &state.q, &state.qd, &acc) - f_hat;
 
-        self.s_prev = s;
-        self.have_prev = true;
+        self.state.s_prev = s;
+        self.state.have_prev = true;
 
         if !finite(&tau_raw) {
-            self.have_prev = false;
+            self.state.have_prev = false;
             return self.safe(flags::FAULT_NONFINITE_TORQUE, s, e);
         }
         let mut mask = 0u8;
         let tau = JointVec::from_fn(|i, _| {
-            let l = self.torque_limits[i];
+            let l = self.params.torque_limits_nm[i];
             if tau_raw[i] > l || tau_raw[i] < -l {
                 mask |= 1 << i;
             }
@@ -707,12 +637,12 @@ impl<T: Real, const N: usize> JointController<T> for SlidingModeController<T, N>
         if mask != 0 {
             out_flags |= flags::SATURATED;
         }
-        Torque { tau, report: Report { s, e, weight_norm: self.weight_norm, saturated_mask: mask, flags: out_flags } }
+        Torque { tau, report: Report { s, e, weight_norm: self.state.weight_norm, saturated_mask: mask, flags: out_flags } }
     }
 
     fn deactivate(&mut self) -> Torque<T> {
-        self.active = false;
-        self.have_prev = false;
+        self.state.active = false;
+        self.state.have_prev = false;
         let z = JointVec::zeros();
         self.safe(flags::INACTIVE, z, z)
     }

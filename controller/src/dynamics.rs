@@ -1,20 +1,6 @@
-//! Rigid-body dynamics of a serial chain of revolute joints, in the core's scalar:
-//! forward kinematics, RNEA (inverse dynamics, `nle`, gravity), CRBA (joint-space inertia,
-//! armature included) and forward dynamics (Cholesky solve of M).
-//!
-//! Conventions are Pinocchio's: each joint frame is `parent * placement * Rot(axis, q)`;
-//! spatial vectors are (linear, angular) expressed in the body frame at its origin;
-//! gravity enters RNEA as a base acceleration `-g`.
-//!
-//! Joints classified [`JointFrame::X`]/`Y`/`Z` at configure (axis `e_k`, placement a rotation
-//! about it: every UR10 joint) are applied as plane rotations `R_k(theta0 + q)` (4
-//! multiplications per 3-vector instead of 9, `v x S` a swap, no 3x3 products to form the
-//! joint rotation); other joints take the dense path. The specialised formulas are the dense
-//! ones with the exact zeros and ones of `P` and `Rot(e_k, q)` dropped.
-//!
-//! Every function here is real-time safe: no allocation, no locks, no syscalls, no panics,
-//! constant work whatever the input (non-finite inputs give non-finite outputs; callers
-//! check, see [`crate::controller`]).
+//! Rigid-body dynamics of a serial chain of revolute joints in Pinocchio's conventions: FK,
+//! RNEA, CRBA and forward dynamics, short drivers over per-joint steps specialised by the
+//! joint's axis ([`JointFrame`]). All real-time safe: no allocation, lock, syscall or panic.
 
 use crate::model::JointFrame;
 use crate::{JointMat, JointVec, Mat3, Model, Real, Vec3, NJ};
@@ -42,6 +28,14 @@ pub struct Workspace<T: Real> {
     cm: [T; NJ],
     cc: [Vec3<T>; NJ],
     ci: [Mat3<T>; NJ],
+}
+
+impl<T: Real> Workspace<T> {
+    /// `(sin, cos)` of each X/Y/Z joint's plane rotation, as [`joint_rotations`] left them.
+    #[inline(always)]
+    pub fn plane_sin_cos(&self) -> &[(T, T); NJ] {
+        &self.sc
+    }
 }
 
 impl<T: Real> Default for Workspace<T> {
@@ -74,14 +68,14 @@ impl<T: Real> Workspace<T> {
 /// `R = c I + s [k]x + (1 - c) k k^T`).
 /// Also the ABA's dense path ([`crate::aba`]).
 #[inline]
-pub(crate) fn axis_angle<T: Real>(k: &Vec3<T>, angle: T) -> Mat3<T> {
+fn axis_angle<T: Real>(k: &Vec3<T>, angle: T) -> Mat3<T> {
     let (s, c) = angle.sin_cos_();
     axis_angle_sc(k, s, c)
 }
 
 /// [`axis_angle`] from the angle's `(sin, cos)`.
 #[inline]
-pub(crate) fn axis_angle_sc<T: Real>(k: &Vec3<T>, s: T, c: T) -> Mat3<T> {
+pub fn axis_angle_sc<T: Real>(k: &Vec3<T>, s: T, c: T) -> Mat3<T> {
     let v = T::one() - c;
     let (x, y, z) = (k[0], k[1], k[2]);
     Mat3::new(
@@ -99,7 +93,7 @@ pub(crate) fn axis_angle_sc<T: Real>(k: &Vec3<T>, s: T, c: T) -> Mat3<T> {
 
 /// A joint rotation `X` (child frame in its parent's frame) at the current q, and its motion
 /// subspace `S` (the unit axis), as the algorithms apply them.
-pub(crate) trait JointRot<T: Real> {
+pub trait JointRot<T: Real> {
     /// `X v`.
     fn rot(&self, v: &Vec3<T>) -> Vec3<T>;
     /// `X^T v`.
@@ -116,16 +110,21 @@ pub(crate) trait JointRot<T: Real> {
 
 /// `R_k(phi)`, the plane rotation about `e_K` (`(K, A, B)` cyclic) with `(sin, cos) = (s, c)`.
 #[derive(Clone, Copy)]
-pub(crate) struct AxisRot<T: Real, const K: usize> {
-    pub(crate) s: T,
-    pub(crate) c: T,
+pub struct AxisRot<T: Real, const K: usize> {
+    /// `sin phi`.
+    pub s: T,
+    /// `cos phi`.
+    pub c: T,
 }
 
 impl<T: Real, const K: usize> AxisRot<T, K> {
-    pub(crate) const A: usize = (K + 1) % 3;
-    pub(crate) const B: usize = (K + 2) % 3;
+    /// The first axis of the rotated plane.
+    pub const A: usize = (K + 1) % 3;
+    /// The second axis of the rotated plane.
+    pub const B: usize = (K + 2) % 3;
+    /// The rotation with `(sin, cos)` = `sc`.
     #[inline(always)]
-    pub(crate) fn new(sc: (T, T)) -> Self {
+    pub fn new(sc: (T, T)) -> Self {
         AxisRot { s: sc.0, c: sc.1 }
     }
 }
@@ -182,9 +181,11 @@ impl<T: Real, const K: usize> JointRot<T> for AxisRot<T, K> {
 }
 
 /// The dense rotation of a [`JointFrame::General`] joint.
-pub(crate) struct DenseRot<T: Real> {
-    pub(crate) r: Mat3<T>,
-    pub(crate) axis: Vec3<T>,
+pub struct DenseRot<T: Real> {
+    /// The rotation matrix.
+    pub r: Mat3<T>,
+    /// The unit axis (the motion subspace).
+    pub axis: Vec3<T>,
 }
 
 impl<T: Real> JointRot<T> for DenseRot<T> {
@@ -260,32 +261,36 @@ macro_rules! joint_rot {
 /// `(sin, cos)` of `theta0 + q` from `(c0, s0)` and `q`'s `(s, c)`: the entries of
 /// `R_k(theta0) R_k(q)`, formed exactly as the dense product forms them.
 #[inline(always)]
-pub(crate) fn compose_sc<T: Real>(c0: T, s0: T, s: T, c: T) -> (T, T) {
+pub fn compose_sc<T: Real>(c0: T, s0: T, s: T, c: T) -> (T, T) {
     (s0 * c + c0 * s, c0 * c - s0 * s)
 }
 
 /// What RNEA and CRBA need of the joint rotations at `q`: `ws.sc` of X/Y/Z joints, `ws.rot`
 /// of General ones. Real-time safe.
 #[inline(always)]
-fn joint_rotations<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>) {
-    // On x86-64 all six at once: [`Real::sin_cos_joints`] (libm's bits, four per AVX2
-    // register). Elsewhere joint by joint, interleaved with the composition: the same bits,
-    // 73 Cortex-M4 cycles per step fewer than forming all six first (tools/mcu/run-qemu).
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    let sc = T::sin_cos_joints(&(*q).into());
+pub fn joint_rotations<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>) {
     for i in 0..NJ {
-        match model.frames()[i] {
-            JointFrame::X { c0, s0 } | JointFrame::Y { c0, s0 } | JointFrame::Z { c0, s0 } => {
-                #[cfg(all(feature = "std", target_arch = "x86_64"))]
-                let (s, c) = sc[i];
-                #[cfg(not(all(feature = "std", target_arch = "x86_64")))]
-                let (s, c) = q[i].sin_cos_();
-                ws.sc[i] = compose_sc(c0, s0, s, c)
-            }
-            JointFrame::General => {
-                let j = &model.joints[i];
-                ws.rot[i] = j.placement_rotation * axis_angle(&j.axis, q[i]);
-            }
+        joint_rotation(model, ws, i, q[i], q[i].sin_cos_());
+    }
+}
+
+/// [`joint_rotations`] from the joint angles' `(sin q_i, cos q_i)` computed elsewhere (the
+/// same values as [`Real::sin_cos_`] of each). Real-time safe.
+#[inline(always)]
+pub fn joint_rotations_from_sin_cos<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>, sc: &[(T, T); NJ]) {
+    for i in 0..NJ {
+        joint_rotation(model, ws, i, q[i], sc[i]);
+    }
+}
+
+/// Joint `i`'s rotation at `q_i`, whose `(sin, cos)` is `(s, c)`.
+#[inline(always)]
+fn joint_rotation<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, i: usize, q: T, (s, c): (T, T)) {
+    match model.frames()[i] {
+        JointFrame::X { c0, s0 } | JointFrame::Y { c0, s0 } | JointFrame::Z { c0, s0 } => ws.sc[i] = compose_sc(c0, s0, s, c),
+        JointFrame::General => {
+            let j = &model.joints[i];
+            ws.rot[i] = j.placement_rotation * axis_angle(&j.axis, q);
         }
     }
 }
@@ -335,25 +340,19 @@ fn mul_rot<T: Real>(model: &Model<T>, ws: &Workspace<T>, i: usize, r: &Mat3<T>) 
     }
 }
 
-/// tool0's origin in the world frame, m, without filling the workspace's placements (what
-/// the tracking metrics need, twice per step). Evaluated from the tool inwards, Horner-like:
-/// `p = t_1 + R_1 (t_2 + R_2 (... (t_6 + R_6 t_tool)))`, a joint rotation applied to a
-/// vector (4 multiplications for an X/Y/Z joint) instead of composed into the world
-/// rotation (12, plus a dense product with each translation). Equal to [`tool0_pose`]'s
-/// position to rounding (the operations differ: a few 1e-16 m; tested). Real-time safe.
-pub fn tool0_position<T: Real>(
-    model: &Model<T>,
-    ws: &mut Workspace<T>,
-    q: &JointVec<T>,
-) -> Vec3<T> {
-    T::tool0_position_kernel(model, ws, q)
+/// tool0's origin in the world frame, m, without filling the workspace's placements (the
+/// tracking metrics' forward kinematics), from the tool inwards:
+/// `p = t_1 + R_1 (t_2 + R_2 (... (t_6 + R_6 t_tool)))`. Equal to [`tool0_pose`]'s position to
+/// rounding (tested). Real-time safe.
+#[inline(always)]
+pub fn tool0_position<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>) -> Vec3<T> {
+    joint_rotations(model, ws, q);
+    tool0_position_from_rotations(model, ws)
 }
 
-/// The body of [`tool0_position`], inlined into each build of it
-/// ([`Real::tool0_position_kernel`]). Real-time safe.
+/// [`tool0_position`] on rotations [`joint_rotations`] computed. Real-time safe.
 #[inline(always)]
-pub fn tool0_position_body<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>) -> Vec3<T> {
-    joint_rotations(model, ws, q);
+pub fn tool0_position_from_rotations<T: Real>(model: &Model<T>, ws: &Workspace<T>) -> Vec3<T> {
     let mut p = model.tool0_translation;
     for i in (0..NJ).rev() {
         p = model.joints[i].placement_translation + joint_rot!(model, ws, i, |x| x.rot(&p));
@@ -389,24 +388,29 @@ pub fn tool0_pose<T: Real>(
 }
 
 /// Spatial velocity and acceleration of a body (linear, angular), in its joint frame.
-#[derive(Clone, Copy)]
-struct Motion<T: Real> {
+#[derive(Clone, Copy, Debug)]
+pub struct Motion<T: Real> {
     v: Vec3<T>,
     w: Vec3<T>,
     a: Vec3<T>,
     alpha: Vec3<T>,
 }
 
-/// One joint of the RNEA's forward pass: the body's motion from its parent's, and the body
-/// force `(f, n)` it needs.
+impl<T: Real> Motion<T> {
+    /// The base's: at rest, with gravity as a fictitious base acceleration `-g` (Featherstone,
+    /// Pinocchio) when `with_gravity`.
+    #[inline(always)]
+    pub fn base(model: &Model<T>, with_gravity: bool) -> Self {
+        let z = Vec3::zeros();
+        Motion { v: z, w: z, a: if with_gravity { -model.gravity } else { z }, alpha: z }
+    }
+}
+
+/// The RNEA's forward step at joint `i`: the body's motion from its parent's `p` (updated in
+/// place), and the body force it needs, stored in the workspace. Real-time safe.
 #[inline(always)]
-fn rnea_forward_joint<T: Real, R: JointRot<T>>(
-    x: &R,
-    j: &crate::model::Joint<T>,
-    p: &Motion<T>,
-    qd: T,
-    qdd: T,
-) -> (Motion<T>, Vec3<T>, Vec3<T>) {
+pub fn rnea_forward_step<T: Real, R: JointRot<T>>(x: &R, model: &Model<T>, ws: &mut Workspace<T>, i: usize, p: &mut Motion<T>, qd: T, qdd: T) {
+    let j = &model.joints[i];
     let t = j.placement_translation;
     // v_i = X_i v_{i-1} + S qd_i
     let w = x.rot_t(&p.w) + x.s(qd);
@@ -415,77 +419,22 @@ fn rnea_forward_joint<T: Real, R: JointRot<T>>(
     let a = x.rot_t(&(p.a + p.alpha.cross(&t))) + x.cross_s(&v, qd);
     let alpha = x.rot_t(&p.alpha) + x.s(qdd) + x.cross_s(&w, qd);
     // f_i = I_i a_i + v_i x* I_i v_i
-    let m = j.mass;
-    let c = j.com;
+    let (m, c) = (j.mass, j.com);
     let f_ia = (a + alpha.cross(&c)) * m;
     let n_ia = j.inertia * alpha + c.cross(&f_ia);
     let h = (v + w.cross(&c)) * m;
     let l = j.inertia * w + c.cross(&h);
-    (
-        Motion { v, w, a, alpha },
-        f_ia + w.cross(&h),
-        n_ia + w.cross(&l) + v.cross(&h),
-    )
+    ws.f[i] = f_ia + w.cross(&h);
+    ws.n[i] = n_ia + w.cross(&l) + v.cross(&h);
+    *p = Motion { v, w, a, alpha };
 }
 
-/// RNEA on rotations already computed by [`joint_rotations`].
-fn rnea_from_kinematics<T: Real>(
-    model: &Model<T>,
-    ws: &mut Workspace<T>,
-    qd: &JointVec<T>,
-    qdd: &JointVec<T>,
-    with_gravity: bool,
-) -> JointVec<T> {
-    rnea_from_kinematics_body(model, ws, qd, qdd, with_gravity)
-}
-
+/// The RNEA's backward step at joint `i`: its torque `S^T n_i + a_i qdd_i`, and its force moved
+/// into the parent's frame and added to the parent's. `PARENT_K < 3` says the parent is the
+/// root, of axis `e_PARENT_K`, whose torque reads only that component of its moment: only it is
+/// formed, by the same operations. The joint loop passes 3. Real-time safe.
 #[inline(always)]
-fn rnea_from_kinematics_body<T: Real>(
-    model: &Model<T>,
-    ws: &mut Workspace<T>,
-    qd: &JointVec<T>,
-    qdd: &JointVec<T>,
-    with_gravity: bool,
-) -> JointVec<T> {
-    let z = Vec3::zeros();
-    // Gravity as a fictitious base acceleration -g (Featherstone / Pinocchio).
-    let p = Motion {
-        v: z,
-        w: z,
-        a: if with_gravity { -model.gravity } else { z },
-        alpha: z,
-    };
-    if has_ur10_axes(model) {
-        return rnea_ur10_axes(model, ws, p, qd, qdd);
-    }
-    rnea_loop(model, ws, p, qd, qdd)
-}
-
-/// The RNEA's two passes as joint loops, each joint dispatched on its kind.
-#[inline(always)]
-fn rnea_loop<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, mut p: Motion<T>, qd: &JointVec<T>, qdd: &JointVec<T>) -> JointVec<T> {
-    for i in 0..NJ {
-        let j = &model.joints[i];
-        let (m, f, n) = joint_rot!(model, ws, i, |x| rnea_forward_joint(
-            &x, j, &p, qd[i], qdd[i]
-        ));
-        ws.f[i] = f;
-        ws.n[i] = n;
-        p = m;
-    }
-    let mut tau = JointVec::zeros();
-    for i in (0..NJ).rev() {
-        tau[i] = joint_rot!(model, ws, i, |x| rnea_backward_joint::<T, _, 3>(&x, model, ws, i, qdd[i]));
-    }
-    tau
-}
-
-/// The backward pass of the RNEA at joint `i`: its torque `S^T n_i + a_i qdd_i`, and its
-/// force moved into the parent's frame and added to the parent's. `PARENT_K < 3`: the
-/// parent is the root, of axis `e_PARENT_K`, whose torque reads only that component of its
-/// moment; only it is formed (by the same operations: the same bits).
-#[inline(always)]
-fn rnea_backward_joint<T: Real, R: JointRot<T>, const PARENT_K: usize>(x: &R, model: &Model<T>, ws: &mut Workspace<T>, i: usize, qdd: T) -> T {
+pub fn rnea_backward_step<T: Real, R: JointRot<T>, const PARENT_K: usize>(x: &R, model: &Model<T>, ws: &mut Workspace<T>, i: usize, qdd: T) -> T {
     let j = &model.joints[i];
     let (f, n) = (ws.f[i], ws.n[i]);
     if i > 0 {
@@ -502,80 +451,26 @@ fn rnea_backward_joint<T: Real, R: JointRot<T>, const PARENT_K: usize>(x: &R, mo
     x.s_dot(&n) + j.armature * qdd
 }
 
-/// The UR10's joint axes (`e_x`, `e_y`, `e_z` of each joint frame: 0, 1, 2).
-pub(crate) const UR10_AXES: [usize; NJ] = [2, 1, 1, 1, 2, 1];
-
-/// Whether every joint of `model` is an X/Y/Z joint with the UR10's axis at its place.
+/// The RNEA's two passes on rotations [`joint_rotations`] computed. Real-time safe.
 #[inline(always)]
-fn has_ur10_axes<T: Real>(model: &Model<T>) -> bool {
-    (0..NJ).all(|i| axis_index(&model.frames()[i]) == UR10_AXES[i])
-}
-
-/// 0, 1, 2 for an X, Y, Z joint, 3 for a General one.
-#[inline(always)]
-pub(crate) fn axis_index<T: Real>(f: &JointFrame<T>) -> usize {
-    match f {
-        JointFrame::X { .. } => 0,
-        JointFrame::Y { .. } => 1,
-        JointFrame::Z { .. } => 2,
-        JointFrame::General => 3,
+pub fn rnea_from_rotations<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, qd: &JointVec<T>, qdd: &JointVec<T>, with_gravity: bool) -> JointVec<T> {
+    let mut p = Motion::base(model, with_gravity);
+    for i in 0..NJ {
+        joint_rot!(model, ws, i, |x| rnea_forward_step(&x, model, ws, i, &mut p, qd[i], qdd[i]));
     }
-}
-
-/// [`rnea_from_kinematics`] for a model with the UR10's axes ([`has_ur10_axes`]), unrolled
-/// with each joint's axis known at compile time: the same functions with the same
-/// arguments as the loops' (the same bits), without the per-joint dispatch, and the root's
-/// moment formed only along its axis.
-#[inline(always)]
-fn rnea_ur10_axes<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, mut p: Motion<T>, qd: &JointVec<T>, qdd: &JointVec<T>) -> JointVec<T> {
-    #[inline(always)]
-    fn fwd<T: Real, const K: usize>(model: &Model<T>, ws: &mut Workspace<T>, i: usize, p: &mut Motion<T>, qd: T, qdd: T) {
-        debug_assert!(UR10_AXES[i] == K);
-        let (m, f, n) = rnea_forward_joint(&AxisRot::<T, K>::new(ws.sc[i]), &model.joints[i], p, qd, qdd);
-        ws.f[i] = f;
-        ws.n[i] = n;
-        *p = m;
-    }
-    #[inline(always)]
-    fn bwd<T: Real, const K: usize, const PARENT_K: usize>(model: &Model<T>, ws: &mut Workspace<T>, i: usize, qdd: T) -> T {
-        rnea_backward_joint::<T, _, PARENT_K>(&AxisRot::<T, K>::new(ws.sc[i]), model, ws, i, qdd)
-    }
-    fwd::<T, 2>(model, ws, 0, &mut p, qd[0], qdd[0]);
-    fwd::<T, 1>(model, ws, 1, &mut p, qd[1], qdd[1]);
-    fwd::<T, 1>(model, ws, 2, &mut p, qd[2], qdd[2]);
-    fwd::<T, 1>(model, ws, 3, &mut p, qd[3], qdd[3]);
-    fwd::<T, 2>(model, ws, 4, &mut p, qd[4], qdd[4]);
-    fwd::<T, 1>(model, ws, 5, &mut p, qd[5], qdd[5]);
     let mut tau = JointVec::zeros();
-    tau[5] = bwd::<T, 1, 3>(model, ws, 5, qdd[5]);
-    tau[4] = bwd::<T, 2, 3>(model, ws, 4, qdd[4]);
-    tau[3] = bwd::<T, 1, 3>(model, ws, 3, qdd[3]);
-    tau[2] = bwd::<T, 1, 3>(model, ws, 2, qdd[2]);
-    tau[1] = bwd::<T, 1, { UR10_AXES[0] }>(model, ws, 1, qdd[1]);
-    tau[0] = bwd::<T, 2, 3>(model, ws, 0, qdd[0]);
+    for i in (0..NJ).rev() {
+        tau[i] = joint_rot!(model, ws, i, |x| rnea_backward_step::<T, _, 3>(&x, model, ws, i, qdd[i]));
+    }
     tau
 }
 
-/// Inverse dynamics `tau = M(q) qdd + C(q, qd) qd + g(q)` (armature included), N m.
-/// One pass, no M: this is how the controller evaluates `M0 a + C0 qd + G0` of eq. (6)
-/// (half the work of [`mass_matrix_and_nle`] followed by `M0 * a + nle`; equal to it to
-/// rounding, tested). Real-time safe.
-pub fn rnea<T: Real>(
-    model: &Model<T>,
-    ws: &mut Workspace<T>,
-    q: &JointVec<T>,
-    qd: &JointVec<T>,
-    qdd: &JointVec<T>,
-) -> JointVec<T> {
-    T::rnea_kernel(model, ws, q, qd, qdd)
-}
-
-/// The body of [`rnea`], inlined into each build of it ([`Real::rnea_kernel`]: the f64 build
-/// on x86-64 compiles it for AVX2 too). Real-time safe.
+/// Inverse dynamics `tau = M(q) qdd + C(q, qd) qd + g(q)` (armature included), N m: how the
+/// controller evaluates `M0 a + C0 qd + G0` of eq. (6), one pass without M. Real-time safe.
 #[inline(always)]
-pub fn rnea_body<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>, qd: &JointVec<T>, qdd: &JointVec<T>) -> JointVec<T> {
+pub fn rnea<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>, qd: &JointVec<T>, qdd: &JointVec<T>) -> JointVec<T> {
     joint_rotations(model, ws, q);
-    rnea_from_kinematics_body(model, ws, qd, qdd, true)
+    rnea_from_rotations(model, ws, qd, qdd, true)
 }
 
 /// Nonlinear effects `C(q, qd) qd + g(q)`, N m. Real-time safe.
@@ -586,14 +481,14 @@ pub fn nonlinear_effects<T: Real>(
     qd: &JointVec<T>,
 ) -> JointVec<T> {
     joint_rotations(model, ws, q);
-    rnea_from_kinematics(model, ws, qd, &JointVec::zeros(), true)
+    rnea_from_rotations(model, ws, qd, &JointVec::zeros(), true)
 }
 
 /// Generalised gravity `g(q)`, N m. Real-time safe.
 pub fn gravity<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>) -> JointVec<T> {
     joint_rotations(model, ws, q);
     let z = JointVec::zeros();
-    rnea_from_kinematics(model, ws, &z, &z, true)
+    rnea_from_rotations(model, ws, &z, &z, true)
 }
 
 /// CRBA on rotations already computed by [`joint_rotations`].
@@ -675,7 +570,7 @@ pub fn mass_matrix_and_nle<T: Real>(
     qd: &JointVec<T>,
 ) -> (JointMat<T>, JointVec<T>) {
     joint_rotations(model, ws, q);
-    let nle = rnea_from_kinematics(model, ws, qd, &JointVec::zeros(), true);
+    let nle = rnea_from_rotations(model, ws, qd, &JointVec::zeros(), true);
     let m = crba_from_kinematics(model, ws);
     (m, nle)
 }
@@ -705,7 +600,7 @@ pub fn total_energy<T: Real>(
 ) -> T {
     let m = crba(model, ws, q);
     forward_kinematics(model, ws, q);
-    let ke = (qd.transpose() * m * qd)[(0, 0)] * T::c(0.5);
+    let ke = (qd.transpose() * m * qd)[(0, 0)] * T::of_f64(0.5);
     let mut pe = T::zero();
     for i in 0..NJ {
         let j = &model.joints[i];
@@ -713,35 +608,4 @@ pub fn total_energy<T: Real>(
         pe -= j.mass * model.gravity.dot(&com_world);
     }
     ke + pe
-}
-
-#[cfg(test)]
-mod unrolled_tests {
-    use super::*;
-
-    /// The RNEA unrolled for the UR10's axes equals the joint loop to the bit (f64 and f32),
-    /// with and without gravity, over states across the joint range.
-    #[test]
-    fn rnea_unrolled_equals_the_loop_to_the_bit() {
-        fn check<T: Real + core::fmt::Debug>() {
-            let model = Model::<T>::ur10();
-            assert!(has_ur10_axes(&model));
-            let (mut wa, mut wb) = (Workspace::new(), Workspace::new());
-            for k in 0..500 {
-                let x = k as f64 * 0.37;
-                let q = JointVec::from_fn(|i, _| T::c((x + i as f64).sin() * 6.0));
-                let qd = JointVec::from_fn(|i, _| T::c((x * 1.3 + i as f64).cos() * 3.0));
-                let qdd = JointVec::from_fn(|i, _| T::c((x * 0.7 - i as f64).sin() * 50.0));
-                let z = Vec3::zeros();
-                let p = Motion { v: z, w: z, a: if k % 2 == 0 { -model.gravity } else { z }, alpha: z };
-                joint_rotations(&model, &mut wa, &q);
-                joint_rotations(&model, &mut wb, &q);
-                let a = rnea_ur10_axes(&model, &mut wa, p, &qd, &qdd);
-                let b = rnea_loop(&model, &mut wb, p, &qd, &qdd);
-                assert!(a.iter().zip(b.iter()).all(|(a, b)| a.to_f64().to_bits() == b.to_f64().to_bits()), "state {k}: {a:?} vs {b:?}");
-            }
-        }
-        check::<f64>();
-        check::<f32>();
-    }
 }

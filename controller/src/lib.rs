@@ -1,17 +1,11 @@
-//! rbfst controller core: `no_std`, allocation-free, fixed-size.
-//!
-//! Pinocchio's split: an immutable [`Model`] (parameters) and a preallocated
-//! [`Workspace`] (data); algorithms are plain functions over (model, workspace, inputs).
-//! Generic over the scalar ([`Real`]: `f64` on the host, `f32` on the MCU) and sized by
-//! const generics.
+//! rbfst controller core, the reference: `no_std`, allocation-free, fixed-size. Pinocchio's
+//! split (an immutable [`Model`], a preallocated [`Workspace`], algorithms as free functions),
+//! generic over the scalar ([`Real`]); a fast layer plugs in through [`kernels::Kernels`].
 #![cfg_attr(not(feature = "std"), no_std)]
 
 pub mod aba;
 pub mod dynamics;
-#[cfg(all(feature = "m4f-asm", target_arch = "arm", target_abi = "eabihf"))]
-mod m4f;
-#[cfg(all(feature = "m4f-asm", not(all(target_arch = "arm", target_abi = "eabihf"))))]
-compile_error!("feature `m4f-asm` is the Cortex-M4F (thumbv7em-none-eabihf, hard-float ABI) assembly of the weight sweep and the RBF basis: build it for that target only");
+pub mod kernels;
 pub mod model;
 pub mod real;
 /// The URDF's numbers are kept as written (1.57079632679, not pi/2): Pinocchio uses them too.
@@ -22,7 +16,7 @@ pub use dynamics::Workspace;
 pub use model::Model;
 pub use real::Real;
 
-/// Number of joints of the UR10.
+/// The number of joints of the chain (the UR10's six): the one name for it.
 pub const NJ: usize = 6;
 
 /// Standard gravity used by the model, m/s^2 (along -z of the base frame).
@@ -46,10 +40,10 @@ pub type JointVec<T> = nalgebra::SVector<T, NJ>;
 pub type JointMat<T> = nalgebra::SMatrix<T, NJ, NJ>;
 
 pub mod controller;
-pub mod fastmath;
 pub mod rbf;
 pub mod trajectory;
 
-pub use controller::{ConfigError, ControllerKind, Gains, JointController, ParamError, SlidingModeController, State, Torque};
+pub use controller::{ConfigError, ControllerKind, ControllerState, Gains, JointController, ParamError, Parameters, SlidingModeController, State, Torque};
+pub use kernels::{Kernels, ReferenceKernels};
 pub use rbf::{RbfNetwork, Weights};
 pub use trajectory::{Quintic, Reference, Sinusoid, Trajectory};

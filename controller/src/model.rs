@@ -1,9 +1,6 @@
 //! The immutable robot model (Pinocchio's `Model`): joint placements, axes, link inertias,
-//! armature, gravity and the tool0 frame, as plain fixed-size data.
-//!
-//! The numbers come from the URDF through a generator (`rbfst gen-model`), which writes
-//! [`crate::ur10_data`]; nothing here is hand-typed. [`Model::from_data`] turns that `f64`
-//! data into the scalar the core computes in.
+//! armature, gravity and the tool0 frame, as plain fixed-size data generated from the URDF
+//! (`rbfst gen-model` writes [`crate::ur10_data`]; [`Model::from_data`] casts it).
 
 use crate::{Mat3, Real, Vec3, NJ};
 
@@ -67,7 +64,7 @@ pub struct Joint<T: Real> {
 }
 
 /// How a joint's rotation at `q` is formed, classified once from its placement rotation `P`
-/// and axis ([`JointFrame::classify`], called by [`Model::new`]).
+/// and axis ([`JointFrame::classify`], called by [`Model::new`]): the joint's type.
 ///
 /// When the axis is a coordinate axis `e_k` of the joint frame and `P` is a rotation by some
 /// `theta0` about that same axis (the UR10's case: `P` is identity or `Ry(1.57079632679)`,
@@ -75,7 +72,10 @@ pub struct Joint<T: Real> {
 /// applying it to a 3-vector takes 4 multiplications, and `v x S` with `S = e_k` is a swap.
 /// `(c0, s0) = (cos theta0, sin theta0)` are read from `P` itself, so `R_k` is formed with the
 /// same products as `P * Rot(e_k, q)` would be.
+/// `repr(u8)`: a defined layout whose all-zero bits are `X { c0: 0, s0: 0 }` (a firmware may
+/// zero-initialise a static controller and reconfigure it in place).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(u8)]
 pub enum JointFrame<T: Real> {
     /// Axis `e_x`, `P` a rotation about x.
     X {
@@ -153,9 +153,9 @@ pub struct Model<T: Real> {
 
 /// URDF roll-pitch-yaw to a rotation matrix: `R = Rz(yaw) * Ry(pitch) * Rx(roll)`.
 pub fn rpy_to_rotation<T: Real>(rpy: [f64; 3]) -> Mat3<T> {
-    let (sr, cr) = (T::c(rpy[0]).sin(), T::c(rpy[0]).cos());
-    let (sp, cp) = (T::c(rpy[1]).sin(), T::c(rpy[1]).cos());
-    let (sy, cy) = (T::c(rpy[2]).sin(), T::c(rpy[2]).cos());
+    let (sr, cr) = (T::of_f64(rpy[0]).sin(), T::of_f64(rpy[0]).cos());
+    let (sp, cp) = (T::of_f64(rpy[1]).sin(), T::of_f64(rpy[1]).cos());
+    let (sy, cy) = (T::of_f64(rpy[2]).sin(), T::of_f64(rpy[2]).cos());
     Mat3::new(
         cy * cp,
         cy * sp * sr - sy * cr,
@@ -170,11 +170,11 @@ pub fn rpy_to_rotation<T: Real>(rpy: [f64; 3]) -> Mat3<T> {
 }
 
 fn v3<T: Real>(a: [f64; 3]) -> Vec3<T> {
-    Vec3::new(T::c(a[0]), T::c(a[1]), T::c(a[2]))
+    Vec3::new(T::of_f64(a[0]), T::of_f64(a[1]), T::of_f64(a[2]))
 }
 
 fn m3<T: Real>(a: [[f64; 3]; 3]) -> Mat3<T> {
-    Mat3::from_fn(|r, c| T::c(a[r][c]))
+    Mat3::from_fn(|r, c| T::of_f64(a[r][c]))
 }
 
 impl<T: Real> Model<T> {
@@ -220,15 +220,15 @@ impl<T: Real> Model<T> {
                 placement_rotation: rpy_to_rotation(j.origin_rpy),
                 placement_translation: v3(j.origin_xyz),
                 axis: v3(j.axis),
-                mass: T::c(j.mass),
+                mass: T::of_f64(j.mass),
                 com: v3(j.com),
                 inertia: m3(j.inertia),
-                armature: T::c(armature[i]),
+                armature: T::of_f64(armature[i]),
             }
         });
         Model::new(
             joints,
-            Vec3::new(T::zero(), T::zero(), T::c(-crate::GRAVITY_MPS2)),
+            Vec3::new(T::zero(), T::zero(), T::of_f64(-crate::GRAVITY_MPS2)),
             rpy_to_rotation(data.tool0_rpy),
             v3(data.tool0_xyz),
         )
@@ -249,12 +249,12 @@ impl<T: Real> Model<T> {
     pub fn cast<U: Real>(&self) -> Model<U> {
         let cv = |v: &Vec3<T>| {
             Vec3::new(
-                U::c(v[0].to_f64()),
-                U::c(v[1].to_f64()),
-                U::c(v[2].to_f64()),
+                U::of_f64(v[0].to_f64()),
+                U::of_f64(v[1].to_f64()),
+                U::of_f64(v[2].to_f64()),
             )
         };
-        let cm = |m: &Mat3<T>| Mat3::from_fn(|r, c| U::c(m[(r, c)].to_f64()));
+        let cm = |m: &Mat3<T>| Mat3::from_fn(|r, c| U::of_f64(m[(r, c)].to_f64()));
         Model::new(
             core::array::from_fn(|i| {
                 let j = &self.joints[i];
@@ -262,10 +262,10 @@ impl<T: Real> Model<T> {
                     placement_rotation: cm(&j.placement_rotation),
                     placement_translation: cv(&j.placement_translation),
                     axis: cv(&j.axis),
-                    mass: U::c(j.mass.to_f64()),
+                    mass: U::of_f64(j.mass.to_f64()),
                     com: cv(&j.com),
                     inertia: cm(&j.inertia),
-                    armature: U::c(j.armature.to_f64()),
+                    armature: U::of_f64(j.armature.to_f64()),
                 }
             }),
             cv(&self.gravity),

@@ -31,13 +31,13 @@ pub trait Trajectory<T: Real> {
 
 /// The paper's start pose `q0 = [0, -pi/2, 0, -pi/2, 0, 0]` rad.
 pub fn paper_q0<T: Real>() -> JointVec<T> {
-    let h = T::c(-core::f64::consts::FRAC_PI_2);
+    let h = T::of_f64(-core::f64::consts::FRAC_PI_2);
     JointVec::from([T::zero(), h, T::zero(), h, T::zero(), T::zero()])
 }
 
 /// The paper's goal pose `qf = [0.316, 0.672, 0.506, 0.672, 0, 1.255]` rad.
 pub fn paper_qf<T: Real>() -> JointVec<T> {
-    JointVec::from([0.316, 0.672, 0.506, 0.672, 0.0, 1.255].map(T::c))
+    JointVec::from([0.316, 0.672, 0.506, 0.672, 0.0, 1.255].map(T::of_f64))
 }
 
 /// Fifth-order polynomial from `q0` to `qf` in `duration` s, with zero velocity and
@@ -55,7 +55,7 @@ pub struct Quintic<T: Real> {
 impl<T: Real> Quintic<T> {
     /// The paper's point-to-point motion (section 4.1): q0 → qf in 10 s.
     pub fn paper() -> Self {
-        Quintic { q0: paper_q0(), qf: paper_qf(), duration: T::c(10.0) }
+        Quintic { q0: paper_q0(), qf: paper_qf(), duration: T::of_f64(10.0) }
     }
 }
 
@@ -65,9 +65,9 @@ impl<T: Real> Trajectory<T> for Quintic<T> {
         let tau = if t.finite() { (t / tt).max(T::zero()).min(T::one()) } else { T::zero() };
         let (t2, t3) = (tau * tau, tau * tau * tau);
         // s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5
-        let s = t3 * (T::c(10.0) - T::c(15.0) * tau + T::c(6.0) * t2);
-        let ds = t2 * (T::c(30.0) - T::c(60.0) * tau + T::c(30.0) * t2) / tt;
-        let dds = tau * (T::c(60.0) - T::c(180.0) * tau + T::c(120.0) * t2) / (tt * tt);
+        let s = t3 * (T::of_f64(10.0) - T::of_f64(15.0) * tau + T::of_f64(6.0) * t2);
+        let ds = t2 * (T::of_f64(30.0) - T::of_f64(60.0) * tau + T::of_f64(30.0) * t2) / tt;
+        let dds = tau * (T::of_f64(60.0) - T::of_f64(180.0) * tau + T::of_f64(120.0) * t2) / (tt * tt);
         let d = self.qf - self.q0;
         Reference { q: self.q0 + d * s, qd: d * ds, qdd: d * dds }
     }
@@ -94,9 +94,9 @@ impl<T: Real> Sinusoid<T> {
     pub fn paper() -> Self {
         Sinusoid {
             q0: paper_q0(),
-            amplitude: JointVec::from([0.4, 0.3, 0.3, 0.5, 0.5, 0.6].map(T::c)),
-            frequency_hz: JointVec::from([0.10, 0.15, 0.20, 0.25, 0.30, 0.35].map(T::c)),
-            duration: T::c(10.0),
+            amplitude: JointVec::from([0.4, 0.3, 0.3, 0.5, 0.5, 0.6].map(T::of_f64)),
+            frequency_hz: JointVec::from([0.10, 0.15, 0.20, 0.25, 0.30, 0.35].map(T::of_f64)),
+            duration: T::of_f64(10.0),
         }
     }
 }

@@ -122,29 +122,3 @@ fn aba_non_finite_input_gives_non_finite_output() {
     tau[0] = f64::INFINITY;
     assert!(aba(&am, &mut ws, &JointVec::zeros(), &JointVec::zeros(), &tau).iter().any(|x| !x.is_finite()));
 }
-
-/// The cross products with the joint translations leave out the zero components (the UR10's
-/// translations have one or two); the result equals the dense formula's to the bit. The
-/// sparse UR10 model also takes the unrolled path for the UR10's joint kinds (with the
-/// root's trimmed articulated inertia), the dense one (`trans_mask` 0b111) the joint loop:
-/// so this also shows the unrolled path equal to the loop to the bit.
-#[test]
-fn aba_sparse_translations_equal_dense_to_the_bit() {
-    for model in [Model::<f64>::ur10(), Model::ur10().with_dense_frames()] {
-        let sparse = AbaModel::new(&model);
-        assert_eq!(sparse.joints.map(|j| j.trans_mask), [0b100, 0b010, 0b110, 0b100, 0b010, 0b100], "the UR10's translations: z, y, yz, z, y, z");
-        let mut dense = sparse;
-        for j in dense.joints.iter_mut() {
-            j.trans_mask = 0b111;
-        }
-        let (mut ws, mut wd) = (AbaWorkspace::new(), AbaWorkspace::new());
-        for k in 0..500 {
-            let x = k as f64 * 0.29;
-            let q = JointVec::from_fn(|i, _| (x + i as f64).sin() * 3.0);
-            let qd = JointVec::from_fn(|i, _| (x * 1.7 + i as f64).cos() * 3.0);
-            let tau = JointVec::from_fn(|i, _| (x * 0.3 - i as f64).sin() * 200.0);
-            let (a, b) = (aba(&sparse, &mut ws, &q, &qd, &tau), aba(&dense, &mut wd, &q, &qd, &tau));
-            assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "state {k}: {a} vs {b}");
-        }
-    }
-}

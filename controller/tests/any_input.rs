@@ -84,8 +84,8 @@ fn steps() -> impl Strategy<Value = Vec<StepInput>> {
 }
 
 fn centres<T: Real, const N: usize>() -> RbfNetwork<T, N> {
-    let c = core::array::from_fn(|j| core::array::from_fn(|k| T::c((((j * 7 + k * 3) % 11) as f64 - 5.0) * 0.2)));
-    RbfNetwork::new(c, T::c(1.5)).unwrap()
+    let c = core::array::from_fn(|j| core::array::from_fn(|k| T::of_f64((((j * 7 + k * 3) % 11) as f64 - 5.0) * 0.2)));
+    RbfNetwork::new(c, T::of_f64(1.5)).unwrap()
 }
 
 fn check<T: Real, const N: usize>(cases: u32, w_max: f64) {
@@ -98,21 +98,21 @@ fn check<T: Real, const N: usize>(cases: u32, w_max: f64) {
                 c.activate(T::zero(), &State { q: paper_q0(), qd: JointVec::zeros() });
                 let mut t = T::zero();
                 for s in &seq {
-                    t += T::c(s.dt);
-                    let cv = |a: &[f64; NJ]| JointVec::<T>::from(a.map(T::c));
+                    t += T::of_f64(s.dt);
+                    let cv = |a: &[f64; NJ]| JointVec::<T>::from(a.map(T::of_f64));
                     let st = State { q: cv(&s.q), qd: cv(&s.qd) };
                     let r = Reference { q: cv(&s.rq), qd: cv(&s.rqd), qdd: cv(&s.rqdd) };
                     let out = c.step(t, &st, &r);
                     for i in 0..NJ {
                         let x = out.tau[i];
-                        prop_assert!(x.finite() && x.abs() <= T::c(gains.torque_limits_nm[i]), "{kind:?}: tau[{i}] = {x:?}");
+                        prop_assert!(x.finite() && x.abs() <= T::of_f64(gains.torque_limits_nm[i]), "{kind:?}: tau[{i}] = {x:?}");
                     }
                     let wn = c.weights().norm();
-                    prop_assert!(wn.finite() && wn <= T::c(w_max), "{kind:?}: ||W||_F = {wn:?} > {w_max}");
-                    prop_assert!(out.report.weight_norm.finite() && out.report.weight_norm <= T::c(w_max), "{kind:?}: reported ||W||_F = {:?}", out.report.weight_norm);
-                    prop_assert!(c.v().iter().all(|v| v.finite() && v.abs() <= T::c(gains.v_clamp)), "{kind:?}: v = {:?}", c.v());
+                    prop_assert!(wn.finite() && wn <= T::of_f64(w_max), "{kind:?}: ||W||_F = {wn:?} > {w_max}");
+                    prop_assert!(out.report.weight_norm.finite() && out.report.weight_norm <= T::of_f64(w_max), "{kind:?}: reported ||W||_F = {:?}", out.report.weight_norm);
+                    prop_assert!(c.v().iter().all(|v| v.finite() && v.abs() <= T::of_f64(gains.v_clamp)), "{kind:?}: v = {:?}", c.v());
                     let state_nonfinite = st.q.iter().chain(st.qd.iter()).any(|x| !x.finite());
-                    let out_of_range = !state_nonfinite && (0..NJ).any(|i| st.q[i].abs() > T::c(gains.q_max_rad[i]) || st.qd[i].abs() > T::c(gains.qd_max_rad_s[i]));
+                    let out_of_range = !state_nonfinite && (0..NJ).any(|i| st.q[i].abs() > T::of_f64(gains.q_max_rad[i]) || st.qd[i].abs() > T::of_f64(gains.qd_max_rad_s[i]));
                     let f = out.report.flags;
                     if state_nonfinite {
                         prop_assert!(f & flags::FAULT_NONFINITE_STATE != 0 && f & flags::SAFE_TORQUE != 0, "{kind:?}: non-finite state not flagged: {f:#x}");

@@ -4,7 +4,7 @@
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 use rbfst_controller::controller::{flags, sign, super_twisting_integral};
-use rbfst_controller::rbf::{adaptive_law_direction, project_weights, RBF_INPUTS};
+use rbfst_controller::rbf::{adaptive_law_direction, project_weights, RbfBasis, RBF_INPUTS};
 use rbfst_controller::trajectory::paper_q0;
 use rbfst_controller::{
     ControllerKind, Gains, JointController, JointVec, Model, ParamError, RbfNetwork, Real, Reference, SlidingModeController, State, Weights, NJ,
@@ -17,8 +17,8 @@ fn runner(cases: u32) -> TestRunner {
 
 /// Centres spread over the workspace deterministically (the core takes any finite centres).
 fn centres<T: Real, const N: usize>() -> RbfNetwork<T, N> {
-    let c = core::array::from_fn(|j| core::array::from_fn(|k| T::c((((j * 7 + k * 3) % 11) as f64 - 5.0) * 0.2)));
-    RbfNetwork::new(c, T::c(1.5)).unwrap()
+    let c = core::array::from_fn(|j| core::array::from_fn(|k| T::of_f64((((j * 7 + k * 3) % 11) as f64 - 5.0) * 0.2)));
+    RbfNetwork::new(c, T::of_f64(1.5)).unwrap()
 }
 
 fn controller<T: Real, const N: usize>(kind: ControllerKind) -> SlidingModeController<T, N> {
@@ -197,8 +197,8 @@ fn robust<T: Real, const N: usize>(cases: u32) {
                 c.activate(T::zero(), &State { q: q0, qd: JointVec::zeros() });
                 let mut t = T::zero();
                 for (q, qd, rq, rqd, rqdd, dt) in &steps {
-                    t += T::c(*dt);
-                    let cv = |a: &[f64; NJ]| JointVec::from(a.map(T::c));
+                    t += T::of_f64(*dt);
+                    let cv = |a: &[f64; NJ]| JointVec::from(a.map(T::of_f64));
                     let st = State { q: cv(q), qd: cv(qd) };
                     let r = Reference { q: cv(rq), qd: cv(rqd), qdd: cv(rqdd) };
                     let out = c.step(t, &st, &r);
@@ -281,52 +281,6 @@ fn gaps_freeze_the_integrators() {
     assert!(c.v()[0] < v1[0], "integrates again after the gap");
 }
 
-/// The branch-free exp of the basis agrees with libm to a few ulps over its whole range.
-#[test]
-fn fast_exp_matches_libm() {
-    let mut worst64: f64 = 0.0;
-    let mut worst32: f32 = 0.0;
-    for i in 0..200_000 {
-        let x = -(i as f64) * 750.0 / 200_000.0;
-        let (a, b) = (x.exp_nonpositive(), libm::exp(x));
-        if b >= f64::MIN_POSITIVE {
-            let rel = ((a - b) / b).abs();
-            assert!(rel < 4.0 * f64::EPSILON, "exp({x}) = {a:e}, libm {b:e}");
-            worst64 = worst64.max(rel);
-        } else {
-            assert!(a <= f64::MIN_POSITIVE);
-        }
-        let xf = (x as f32).max(-90.0);
-        let (c, d) = (xf.exp_nonpositive(), libm::expf(xf));
-        if d >= f32::MIN_POSITIVE {
-            worst32 = worst32.max(((c - d) / d).abs());
-        }
-    }
-    eprintln!("exp_nonpositive: worst relative error f64 {:.2} eps, f32 {:.2} eps", worst64 / f64::EPSILON, worst32 / f32::EPSILON);
-    assert!(worst64 < 4.0 * f64::EPSILON, "f64 relative error {worst64:e}");
-    assert!(worst32 < 4.0 * f32::EPSILON, "f32 relative error {worst32:e}");
-    assert_eq!(f64::NAN.exp_nonpositive(), 0.0);
-    assert_eq!(0.0f64.exp_nonpositive(), 1.0);
-    assert_eq!(f64::NEG_INFINITY.exp_nonpositive(), 0.0);
-    assert_eq!(f32::NAN.exp_nonpositive(), 0.0);
-    assert_eq!(0.0f32.exp_nonpositive(), 1.0);
-    assert_eq!(f32::NEG_INFINITY.exp_nonpositive(), 0.0);
-    assert_eq!((3.5f64).exp_nonpositive(), 1.0);
-    assert_eq!((3.5f32).exp_nonpositive(), 1.0);
-    // Results that would be subnormal are +0.0 (bits 0), never a subnormal, on both sides of
-    // ln(MIN_POSITIVE); from it on they are normal.
-    for i in 0..20_000 {
-        let x = -700.0 - i as f64 * 0.0025; // -700 .. -750
-        let y = x.exp_nonpositive();
-        assert!(y == 0.0 && y.to_bits() == 0 || y >= f64::MIN_POSITIVE * (1.0 - 4.0 * f64::EPSILON), "exp({x}) = {y:e}");
-        assert_eq!(y == 0.0, x < -708.396_418_532_264_1, "exp({x}) = {y:e}");
-        let xf = -85.0 - i as f32 * 0.0005; // -85 .. -95
-        let yf = xf.exp_nonpositive();
-        assert!(yf == 0.0 && yf.to_bits() == 0 || yf >= f32::MIN_POSITIVE * (1.0 - 4.0 * f32::EPSILON), "exp({xf}) = {yf:e}");
-        assert_eq!(yf == 0.0, xf < -87.336_54, "exp({xf}) = {yf:e}");
-    }
-}
-
 /// The f32-only sin/cos (no software f64 on the MCU) stays within a few ulps of libm over
 /// the joint range.
 #[test]
@@ -361,7 +315,7 @@ fn step_matches_a_direct_implementation_of_the_equations() {
         let jv = |a: &[f64; NJ]| JointVec::from(*a);
         let (lambda, alpha, beta) = (jv(&gains.lambda), jv(&gains.alpha), jv(&gains.beta));
         for kind in ControllerKind::ALL {
-            let mut c = SlidingModeController::new(kind, model, &gains, net.clone()).unwrap();
+            let mut c = SlidingModeController::<_, 13>::new(kind, model, &gains, net.clone()).unwrap();
             let mut ws = Workspace::new();
             let (mut w, mut v) = (SMatrix::<f64, M, NJ>::zeros(), JointVec::<f64>::zeros());
             let (mut phi_prev, mut s_prev) = (SVector::<f64, M>::zeros(), JointVec::<f64>::zeros());
@@ -426,19 +380,19 @@ fn step_matches_a_direct_implementation_of_the_equations() {
 fn fused_weight_sweep_equals_the_separate_operations() {
     fn check<T: Real>(w0: &[f64], pp: &[f64], phi: &[f64], s: [f64; NJ], g: f64) -> Result<(), TestCaseError> {
         const M: usize = 13;
-        let m = nalgebra::SMatrix::<T, M, NJ>::from_iterator(w0.iter().map(|&x| T::c(x)));
-        let pp = nalgebra::SVector::<T, M>::from_iterator(pp.iter().map(|&x| T::c(x)));
-        let phi = nalgebra::SVector::<T, M>::from_iterator(phi.iter().map(|&x| T::c(x)));
-        let s = JointVec::from(s.map(T::c));
+        let m = nalgebra::SMatrix::<T, M, NJ>::from_iterator(w0.iter().map(|&x| T::of_f64(x)));
+        let pp = nalgebra::SVector::<T, M>::from_iterator(pp.iter().map(|&x| T::of_f64(x)));
+        let phi = nalgebra::SVector::<T, M>::from_iterator(phi.iter().map(|&x| T::of_f64(x)));
+        let s = JointVec::from(s.map(T::of_f64));
         let mut a = Weights::<T, M>::from_matrix(&m);
         let mut b = a;
-        let (f, nsq) = a.adapt_and_output(&pp, &s, T::c(g), &phi);
-        b.adapt(&pp, &s, T::c(g));
+        let (f, nsq) = a.adapt_and_output(&pp, &s, T::of_f64(g), &phi);
+        b.adapt(&pp, &s, T::of_f64(g));
         prop_assert_eq!(a, b);
         prop_assert_eq!(f, b.output(&phi));
         prop_assert_eq!(nsq, b.norm_squared());
         let eps = T::default_epsilon().to_f64() * 64.0;
-        let want = m + pp * s.transpose() * T::c(g);
+        let want = m + pp * s.transpose() * T::of_f64(g);
         prop_assert!((b.matrix() - want).abs().max().to_f64() <= eps * 4.0);
         prop_assert!((want.tr_mul(&phi) - f).abs().max().to_f64() <= eps * 8.0);
         prop_assert!((want.norm_squared() - nsq).abs().to_f64() <= eps * (1.0 + nsq.to_f64()));
@@ -461,7 +415,7 @@ fn fused_weight_sweep_equals_the_separate_operations() {
         .unwrap();
 }
 
-/// The blocked basis (blocks of 8 nodes, then a tail) against the formula with libm's exp.
+/// The basis against the formula of eq. (3) evaluated in f64.
 #[test]
 fn basis_matches_the_formula() {
     fn check<T: Real, const M: usize>() {
@@ -469,8 +423,8 @@ fn basis_matches_the_formula() {
         let cs = net.centres();
         let b = net.width().to_f64();
         for k in 0..50 {
-            let q = JointVec::from_fn(|i, _| T::c(((k * 5 + i * 3) % 13) as f64 * 0.15 - 0.9));
-            let qd = JointVec::from_fn(|i, _| T::c(((k * 7 + i) % 11) as f64 * 0.1 - 0.5));
+            let q = JointVec::from_fn(|i, _| T::of_f64(((k * 5 + i * 3) % 13) as f64 * 0.15 - 0.9));
+            let qd = JointVec::from_fn(|i, _| T::of_f64(((k * 7 + i) % 11) as f64 * 0.1 - 0.5));
             let phi = net.activations(&q, &qd);
             for j in 0..M {
                 let d2: f64 = (0..RBF_INPUTS).map(|i| ((if i < NJ { q[i] } else { qd[i - NJ] }).to_f64() - cs[j][i].to_f64()).powi(2)).sum();
@@ -487,20 +441,20 @@ fn basis_matches_the_formula() {
     check::<f64, 3>();
 }
 
-/// The in-place constructor builds what `new` builds (every field: the Debug forms are equal)
-/// and refuses what `new` and `RbfNetwork::new` refuse, naming the field and value.
+/// `configure` (from centres and width) builds what `new` builds (the Debug forms are equal,
+/// and so are the steps) and refuses what `new` and `RbfNetwork::new` refuse, naming the field
+/// and value.
 #[test]
-fn init_in_place_builds_what_new_builds() {
-    use core::mem::MaybeUninit;
+fn configure_builds_what_new_builds() {
     use rbfst_controller::{ConfigError, Quintic, Trajectory};
     let model: Model<f32> = Model::<f64>::ur10().cast();
     let raw: [[f32; RBF_INPUTS]; 120] = core::array::from_fn(|j| core::array::from_fn(|k| (((j * 7 + k * 3) % 11) as f32 - 5.0) * 0.2));
     let net = RbfNetwork::new(raw, 1.5).unwrap();
     let traj = Quintic::<f32>::paper();
+    type C = SlidingModeController<f32, 120>;
     for kind in ControllerKind::ALL {
-        let mut a = SlidingModeController::new(kind, model, &Gains::default(), net.clone()).unwrap();
-        let mut slot = MaybeUninit::uninit();
-        let b = SlidingModeController::init_in_place(&mut slot, kind, &model, &Gains::default(), &raw, net.width()).unwrap();
+        let mut a = C::new(kind, model, &Gains::default(), net.clone()).unwrap();
+        let mut b = C::configure(kind, &model, &Gains::default(), &raw, net.width()).unwrap();
         assert_eq!(format!("{a:?}"), format!("{b:?}"));
         let st = State { q: traj.sample(0.0).q, qd: JointVec::zeros() };
         a.activate(0.0, &st);
@@ -512,144 +466,41 @@ fn init_in_place_builds_what_new_builds() {
             assert_eq!(a.step(t, &st, &r), b.step(t, &st, &r));
         }
     }
-    let mut slot = MaybeUninit::<SlidingModeController<f32, 120>>::uninit();
     let g = Gains { w_max: -1.0, ..Gains::default() };
-    let e = SlidingModeController::init_in_place(&mut slot, ControllerKind::RbfStsmc, &model, &g, &net.centres(), net.width()).map(|_| ()).unwrap_err();
+    let e = C::configure(ControllerKind::RbfStsmc, &model, &g, net.centres(), net.width()).map(|_| ()).unwrap_err();
     assert_eq!(e.to_string(), "w_max = -1: must be positive and finite");
     assert!(matches!(e, ConfigError::Gains(_)));
-    let mut c = net.centres();
+    let mut c = *net.centres();
     c[7][11] = f32::INFINITY;
-    let e = SlidingModeController::init_in_place(&mut slot, ControllerKind::RbfStsmc, &model, &Gains::default(), &c, 1.0).map(|_| ()).unwrap_err();
+    let e = C::configure(ControllerKind::RbfStsmc, &model, &Gains::default(), &c, 1.0).map(|_| ()).unwrap_err();
     assert_eq!(e.to_string(), "rbf centres[7][11] = inf: must be finite");
-    let e = SlidingModeController::init_in_place(&mut slot, ControllerKind::RbfStsmc, &model, &Gains::default(), &net.centres(), 0.0).map(|_| ()).unwrap_err();
+    let e = C::configure(ControllerKind::RbfStsmc, &model, &Gains::default(), net.centres(), 0.0).map(|_| ()).unwrap_err();
     assert_eq!(e.to_string(), "rbf width b = 0: must be positive and finite");
 }
 
-/// The expanded exponent of the f32 basis (about the mean of the centres) against the direct
-/// formula in f64: clouds of centres of any spread (0.05 to 3 rad) anywhere in the UR10's
-/// range (|q| <= 2 pi), the width b = mean pairwise centre distance (SPEC §2), x anywhere in
-/// the cloud's box, and x at a centre (Phi = 1, the worst cancellation): Phi within 1e-6
-/// relative (plus 1e-30 absolute). A width 10 times narrower than the rule scales the error
-/// by 100 (|s| = 1 / (2 b^2)): within 5e-5 (the direct formula stays near 1e-6 wherever Phi is
-/// not negligible).
+/// The reference reports the exact ||W||_F of the stored W after every step, never above W_max,
+/// with and without projections (a gap every 500 steps skips the integration), f64 and f32.
 #[test]
-fn f32_basis_rounding_over_the_state_range() {
-    const M: usize = 24;
-    let mut rng = TestRng::from_seed(RngAlgorithm::ChaCha, &[5; 32]);
-    for (narrow, bound) in [(1.0, 1e-6), (0.1, 5e-5)] {
-        let mut worst = 0.0f64;
-        for _ in 0..1000 {
-            let mut u = |m: f64| (rng.next_u32() as f64 / u32::MAX as f64 * 2.0 - 1.0) * m;
-            let spread = 0.05 + (u(1.0) + 1.0) * 1.5;
-            let centre: [f64; RBF_INPUTS] = core::array::from_fn(|k| u(if k < NJ { core::f64::consts::TAU - spread } else { 2.2 }));
-            let c: [[f32; RBF_INPUTS]; M] = core::array::from_fn(|_| core::array::from_fn(|k| (centre[k] + u(spread)) as f32));
-            let mut b = 0.0;
-            for i in 0..M {
-                for j in i + 1..M {
-                    b += (0..RBF_INPUTS).map(|k| (c[i][k] as f64 - c[j][k] as f64).powi(2)).sum::<f64>().sqrt();
-                }
-            }
-            let b = (b / (M * (M - 1) / 2) as f64 * narrow) as f32;
-            let net = RbfNetwork::<f32, M>::new(c, b).unwrap();
-            let x: [f64; RBF_INPUTS] = core::array::from_fn(|k| (centre[k] + u(spread)) as f32 as f64);
-            let bf = b as f64;
-            let mut check = |x: &[f64; RBF_INPUTS]| {
-                let (q, qd) = (JointVec::from_fn(|i, _| x[i] as f32), JointVec::from_fn(|i, _| x[NJ + i] as f32));
-                let phi = net.activations(&q, &qd);
-                for j in 0..M {
-                    let d2: f64 = (0..RBF_INPUTS).map(|k| (x[k] - c[j][k] as f64).powi(2)).sum();
-                    let want = (-d2 / (2.0 * bf * bf)).exp();
-                    worst = worst.max((phi[j] as f64 - want).abs() / (want + 1e-30));
-                }
-            };
-            check(&x);
-            check(&core::array::from_fn(|k| c[3][k] as f64));
-        }
-        assert!(worst <= bound, "width x {narrow}: worst relative error of Phi {worst:e} > {bound:e}");
-        eprintln!("width x {narrow}: worst relative error of the f32 basis {worst:e}");
-    }
-}
-
-/// Centres in a 2-D affine subspace (as the k-means centres of a quintic are: x = [q0 + D p,
-/// D p'] spans [D, 0] and [0, D] about [q0, 0]) give r = 2 in f64 and in f32 (the f32 cast's
-/// rounding is below the tolerance); the projected centres (`centres()`) are within the
-/// stated bound of the given ones, and the basis matches the direct formula on them. Centres
-/// spanning all 12 directions keep r = 12 and the given centres to rounding.
-#[test]
-fn basis_in_the_centres_subspace() {
-    use rbfst_controller::rbf::SUBSPACE_TOL_EPS;
-    use rbfst_controller::{Quintic, Trajectory};
-    fn check<T: Real>(planar: bool) {
-        const M: usize = 40;
-        let traj = Quintic::<f64>::paper();
-        let c: [[T; RBF_INPUTS]; M] = core::array::from_fn(|j| {
-            let r = traj.sample(10.0 * j as f64 / (M - 1) as f64);
-            core::array::from_fn(|k| {
-                let x = if k < NJ { r.q[k] } else { r.qd[k - NJ] };
-                // Off the plane: a different wiggle per coordinate.
-                T::c(if planar { x } else { x + 0.05 * ((j * (k + 1)) as f64 * 0.7).sin() })
-            })
-        });
-        let width = T::c(0.4);
-        let net = RbfNetwork::new(c, width).unwrap();
-        assert_eq!(net.rank(), if planar { 2 } else { 12 }, "{}", core::any::type_name::<T>());
-        let cs = net.centres();
-        let eps = T::default_epsilon().to_f64();
-        let scale = c.iter().map(|x| x.iter().map(|v| v.to_f64().powi(2)).sum::<f64>().sqrt()).fold(0.0, f64::max);
-        let moved = cs.iter().zip(c.iter()).map(|(a, b)| (0..RBF_INPUTS).map(|k| (a[k].to_f64() - b[k].to_f64()).powi(2)).sum::<f64>().sqrt()).fold(0.0, f64::max);
-        // The projection's bound plus the rounding of m + U z.
-        assert!(moved <= (SUBSPACE_TOL_EPS + 8.0) * eps * scale, "centres moved by {moved:e}");
-        let b = width.to_f64();
-        for k in 0..60 {
-            let r = traj.sample(k as f64 * 0.17);
-            let q = JointVec::from_fn(|i, _| T::c(r.q[i] + 0.02 * ((k + i) as f64).sin()));
-            let qd = JointVec::from_fn(|i, _| T::c(r.qd[i] + 0.05 * ((k * 3 + i) as f64).cos()));
-            let phi = net.activations(&q, &qd);
-            for j in 0..M {
-                let d2: f64 = (0..RBF_INPUTS).map(|i| ((if i < NJ { q[i] } else { qd[i - NJ] }).to_f64() - cs[j][i].to_f64()).powi(2)).sum();
-                let want = libm::exp(-d2 / (2.0 * b * b));
-                // Rounding relative to the exponent's terms (module docs of rbf.rs).
-                let tol = 64.0 * eps * (1.0 + d2 / (b * b)) * want + 1e-300;
-                assert!((phi[j].to_f64() - want).abs() <= tol, "planar {planar}, node {j}: {:e} vs {want:e}", phi[j].to_f64());
-            }
-        }
-    }
-    for planar in [true, false] {
-        check::<f64>(planar);
-        check::<f32>(planar);
-    }
-}
-
-/// ||W||_F by the recurrence of `rbf_term` stays within rounding of the exact norm of the
-/// stored W over a long run, with and without projections, f64 and f32; the reported norm
-/// never exceeds W_max and neither does the exact one.
-#[test]
-fn weight_norm_recurrence_tracks_the_exact_norm() {
+fn reported_weight_norm_is_the_exact_norm() {
     use rbfst_controller::{Quintic, Trajectory};
     fn check<T: Real>(w_max: f64, gamma: f64) -> usize {
         let gains = Gains { w_max, gamma, ..Gains::default() };
         let mut c = SlidingModeController::<T, 13>::new(ControllerKind::RbfStsmc, Model::<f64>::ur10().cast(), &gains, centres()).unwrap();
         let traj = Quintic::<f64>::paper();
-        c.activate(T::zero(), &State { q: traj.sample(0.0).q.map(T::c), qd: JointVec::zeros() });
-        let mut projections = 0;
-        let eps = T::default_epsilon().to_f64();
-        for k in 0..6000 {
-            let t = k as f64 * 1e-3;
-            let r = traj.sample(t);
-            let q = r.q + JointVec::from_fn(|i, _| 0.03 * (t * (1.0 + i as f64) + i as f64).sin());
-            let qd = r.qd + JointVec::from_fn(|i, _| 0.2 * (t * (2.0 + i as f64)).cos());
-            let cv = |v: JointVec<f64>| v.map(T::c);
-            let rr = rbfst_controller::Reference { q: cv(r.q), qd: cv(r.qd), qdd: cv(r.qdd) };
-            // Every 500 steps a gap: the integration is skipped.
-            let tt = if k % 500 == 499 { t + 1.0 } else { t };
-            let out = c.step(T::c(tt), &State { q: cv(q), qd: cv(qd) }, &rr);
-            projections += (out.report.flags & flags::PROJECTED != 0) as usize;
-            let exact = c.weights().norm().to_f64();
-            let got = out.report.weight_norm.to_f64();
-            assert!(exact <= w_max && got <= w_max, "step {k}: ||W|| {exact}, reported {got}, W_max {w_max}");
-            assert!((got - exact).abs() <= 1e4 * eps * (exact + 1e-30), "step {k}: reported {got:e}, exact {exact:e}");
-        }
-        projections
+        c.activate(T::zero(), &State { q: traj.sample(0.0).q.map(T::of_f64), qd: JointVec::zeros() });
+        let cv = |v: JointVec<f64>| v.map(T::of_f64);
+        (0..6000)
+            .filter(|&k| {
+                let t = k as f64 * 1e-3;
+                let r = traj.sample(t);
+                let q = r.q + JointVec::from_fn(|i, _| 0.03 * (t * (1.0 + i as f64) + i as f64).sin());
+                let rr = rbfst_controller::Reference { q: cv(r.q), qd: cv(r.qd), qdd: cv(r.qdd) };
+                let out = c.step(T::of_f64(if k % 500 == 499 { t + 1.0 } else { t }), &State { q: cv(q), qd: cv(r.qd) }, &rr);
+                assert_eq!(out.report.weight_norm, c.weights().norm(), "step {k}");
+                assert!(out.report.weight_norm.to_f64() <= w_max, "step {k}");
+                out.report.flags & flags::PROJECTED != 0
+            })
+            .count()
     }
     assert_eq!(check::<f64>(200.0, 0.5), 0);
     assert_eq!(check::<f32>(200.0, 0.5), 0);

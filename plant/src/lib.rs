@@ -7,9 +7,20 @@
 //! Equation (1) of the paper: `M(q) qdd + C(q, qd) qd + G(q) + tau_f(qd) = tau + tau_d`,
 //! solved for `qdd` by the articulated-body algorithm ([`rbfst_controller::aba`]).
 
-use rbfst_controller::aba::{self, AbaModel, AbaWorkspace};
-use rbfst_controller::{JointVec, Model, Vec3, NJ};
+use rbfst_controller::aba::{AbaModel, AbaWorkspace};
+use rbfst_controller::{JointVec, Kernels, Model, ReferenceKernels, Vec3, NJ};
 pub use rbfst_shared::plant_config::{Friction, Integrator, Perturbation, PlantConfig};
+
+pub mod fastmath;
+
+/// The friction torque of the paper's model at joint velocity `qd` (rad/s), N m:
+/// `c1 + c2 qd + c3 / (1 + exp(-c4 (qd + c5)))` per joint, the `exp` inlined ([`fastmath::exp`]).
+pub fn friction_torque(f: &Friction, qd: &JointVec<f64>) -> JointVec<f64> {
+    JointVec::from_fn(|i, _| {
+        let [c1, c2, c3, c4, c5] = f.coefficients[i];
+        c1 + c2 * qd[i] + c3 / (1.0 + fastmath::exp(-c4 * (qd[i] + c5)))
+    })
+}
 
 /// The nominal model with a perturbation applied (armature unchanged).
 pub fn perturbed_model(nominal: &Model<f64>, p: &Perturbation) -> Model<f64> {
@@ -33,9 +44,10 @@ pub struct StepReport {
     pub diverged: bool,
 }
 
-/// The true UR10 with its state. Model + workspace + state, stepped by [`Plant::step`].
+/// The true UR10 with its state. Model + workspace + state, stepped by [`Plant::step`]. `K`
+/// is the seam to a fast layer for the ABA and the joints' `sincos` (the same bits either way).
 #[derive(Clone, Debug)]
-pub struct Plant {
+pub struct Plant<K: Kernels<f64> = ReferenceKernels> {
     model: Model<f64>,
     aba: AbaModel<f64>,
     ws: AbaWorkspace<f64>,
@@ -44,14 +56,22 @@ pub struct Plant {
     pub q: JointVec<f64>,
     /// Joint velocities, rad/s.
     pub qd: JointVec<f64>,
+    kernels: core::marker::PhantomData<K>,
 }
 
 impl Plant {
-    /// A plant at rest at `q0` (rad).
+    /// A plant at rest at `q0` (rad), on the reference kernels.
     pub fn new(cfg: PlantConfig, q0: JointVec<f64>) -> Self {
+        Self::with_kernels(cfg, q0)
+    }
+}
+
+impl<K: Kernels<f64>> Plant<K> {
+    /// A plant at rest at `q0` (rad), on the kernels `K`.
+    pub fn with_kernels(cfg: PlantConfig, q0: JointVec<f64>) -> Self {
         let nominal = Model::from_data(&rbfst_controller::ur10_data::UR10, cfg.armature_kgm2);
         let model = perturbed_model(&nominal, &cfg.perturbation);
-        Plant { aba: AbaModel::new(&model), model, ws: AbaWorkspace::new(), cfg, q: q0, qd: JointVec::zeros() }
+        Plant { aba: AbaModel::new(&model), model, ws: AbaWorkspace::new(), cfg, q: q0, qd: JointVec::zeros(), kernels: core::marker::PhantomData }
     }
 
     /// The plant's (perturbed) model.
@@ -65,9 +85,9 @@ impl Plant {
     }
 
     /// Disturbance torque at simulated time `t` (s), N m. The sine is libm's kernel inlined
-    /// ([`rbfst_controller::fastmath::sin_cos`], within 1 ulp of libm).
+    /// ([`fastmath::sin_cos`], within 1 ulp of libm).
     pub fn disturbance(&self, t: f64) -> JointVec<f64> {
-        let a = self.cfg.disturbance_amplitude_nm * rbfst_controller::fastmath::sin_cos(2.0 * core::f64::consts::PI * self.cfg.disturbance_frequency_hz * t).0;
+        let a = self.cfg.disturbance_amplitude_nm * fastmath::sin_cos(2.0 * core::f64::consts::PI * self.cfg.disturbance_frequency_hz * t).0;
         JointVec::repeat(a)
     }
 
@@ -88,15 +108,15 @@ impl Plant {
     /// Joint accelerations of eq. (1) at (t, q, qd) under the applied torque, rad/s^2, by
     /// the articulated-body algorithm; `None` when the result is not finite. Real-time safe.
     pub fn acceleration(&mut self, t: f64, q: &JointVec<f64>, qd: &JointVec<f64>, applied: &JointVec<f64>) -> Option<JointVec<f64>> {
-        self.acceleration_sc(t, &aba::joint_sin_cos(q), qd, applied)
+        self.acceleration_sc(t, &K::joint_sin_cos(q), qd, applied)
     }
 
     /// [`Plant::acceleration`] at the configuration whose joint angles have the sines and
     /// cosines `sc` (`(sin q_i, cos q_i)`).
     #[inline]
     fn acceleration_sc(&mut self, t: f64, sc: &SinCos, qd: &JointVec<f64>, applied: &JointVec<f64>) -> Option<JointVec<f64>> {
-        let rhs = applied + self.disturbance(t) - self.cfg.friction.torque(qd);
-        let qdd = aba::aba_sin_cos(&self.aba, &mut self.ws, sc, qd, &rhs);
+        let rhs = applied + self.disturbance(t) - friction_torque(&self.cfg.friction, qd);
+        let qdd = K::aba_sin_cos(&self.aba, &mut self.ws, sc, qd, &rhs);
         qdd.iter().all(|x| x.is_finite()).then_some(qdd)
     }
 
@@ -132,7 +152,7 @@ impl Plant {
         let (mut q, mut qd) = (self.q, self.qd);
         for k in 0..substeps {
             let t = t0 + k as f64 * h;
-            let sc = aba::joint_sin_cos(&q);
+            let sc = K::joint_sin_cos(&q);
             let Some(k1a) = self.acceleration_sc(t, &sc, &qd, &applied) else { return self.diverged(applied, saturated) };
             let (q2, qd2) = (q + qd * (h / 2.0), qd + k1a * (h / 2.0));
             let Some(k2a) = self.acceleration_sc(t + h / 2.0, &shifted_sin_cos(&sc, &q, &q2), &qd2, &applied) else { return self.diverged(applied, saturated) };
@@ -151,7 +171,7 @@ impl Plant {
         let (mut q, mut qd) = (self.q, self.qd);
         for k in 0..substeps {
             let t = t0 + k as f64 * h;
-            let sc = aba::joint_sin_cos(&q);
+            let sc = K::joint_sin_cos(&q);
             let Some(k1a) = self.acceleration_sc(t, &sc, &qd, &applied) else { return self.diverged(applied, saturated) };
             let (q2, qd2) = (q + qd * (h / 2.0), qd + k1a * (h / 2.0));
             let Some(k2a) = self.acceleration_sc(t + h / 2.0, &shifted_sin_cos(&sc, &q, &q2), &qd2, &applied) else { return self.diverged(applied, saturated) };
@@ -211,6 +231,7 @@ pub mod rt;
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rbfst_controller::aba;
 
     /// The stage rotations by angle addition agree with libm's sincos of the stage angle to
     /// 2e-16 (absolute), over the joint range and every shift up to the fallback bound, and a

@@ -284,7 +284,7 @@ fn corrupt(q: &mut [f64; 6], qd: &mut [f64; 6], mask: u8) {
 /// Runs the loop. Real-time safe: no allocation, no I/O besides the iceoryx2 calls and the
 /// absolute-deadline sleep; records go through `out` (wait-free push), the controller's
 /// liveness is one atomic load.
-pub fn plant_loop(ep: &mut PlantEndpoint, plant: &mut Plant, set: &LoopSettings, out: &mut rtrb::Producer<TickRecord>, stop: &AtomicBool) -> LoopOutcome {
+pub fn plant_loop<K: rbfst_controller::Kernels<f64>>(ep: &mut PlantEndpoint, plant: &mut Plant<K>, set: &LoopSettings, out: &mut rtrb::Producer<TickRecord>, stop: &AtomicBool) -> LoopOutcome {
     let dt = set.period_ns as f64 / 1e9;
     let limits = plant.config().torque_limits_nm;
     let brake_ticks = (plant.config().brake_delay_s / dt).round() as u64;

@@ -158,7 +158,7 @@ fn perturbation_matches_the_paper() {
 fn friction_and_saturation() {
     let f = Friction::paper();
     let qd = JointVec::from([0.1, -0.2, 0.3, 0.0, 0.05, -0.05]);
-    let t = f.torque(&qd);
+    let t = rbfst_plant::friction_torque(&f, &qd);
     for i in 0..6 {
         let [c1, c2, c3, c4, c5] = f.coefficients[i];
         let want = c1 + c2 * qd[i] + c3 / (1.0 + (-c4 * (qd[i] + c5)).exp());

@@ -1,7 +1,8 @@
 //! Tracking metrics of SPEC §4, accumulated sample by sample (no allocation after
 //! construction, so the plant process can feed it from its loop), and their JSON form (§6).
 
-use rbfst_controller::{dynamics, JointVec, Model, Workspace, NJ};
+use rbfst_controller::{JointVec, Kernels, Model, Workspace, NJ};
+use rbfst_kernels::Tuned;
 use serde::{Deserialize, Serialize};
 
 /// Per-joint metrics (arrays of 6), SPEC §6 `joints`.
@@ -77,8 +78,8 @@ pub struct TrackingMetrics {
 
 /// |p(q) - p(q_d)|, tool0 positions, m. Real-time safe.
 fn ee_error(model: &Model<f64>, ws: &mut Workspace<f64>, q: &JointVec<f64>, q_des: &JointVec<f64>) -> f64 {
-    let p = dynamics::tool0_position(model, ws, q);
-    let pd = dynamics::tool0_position(model, ws, q_des);
+    let p = <Tuned as Kernels<f64>>::tool0_position(model, ws, q);
+    let pd = <Tuned as Kernels<f64>>::tool0_position(model, ws, q_des);
     (p - pd).norm()
 }
 

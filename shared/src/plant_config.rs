@@ -1,7 +1,7 @@
 //! Plain configuration data shared by the processes and tools: the true plant's parameters
 //! (SPEC §1). The plant crate turns them into a model; everything here is data + validation.
 
-use rbfst_controller::{JointVec, NJ, TORQUE_LIMITS_NM};
+use rbfst_controller::{NJ, TORQUE_LIMITS_NM};
 use serde::{Deserialize, Serialize};
 
 /// Parameter errors of the true plant relative to the nominal model (SPEC §1, paper §4.1).
@@ -65,14 +65,6 @@ impl Friction {
     /// No friction.
     pub fn none() -> Self {
         Friction { coefficients: [[0.0; 5]; NJ] }
-    }
-    /// Friction torque at joint velocity `qd` (rad/s), N m. The sigmoid's `exp` is
-    /// [`rbfst_controller::fastmath::exp`] (inlined; within 2 ulp of libm's).
-    pub fn torque(&self, qd: &JointVec<f64>) -> JointVec<f64> {
-        JointVec::from_fn(|i, _| {
-            let [c1, c2, c3, c4, c5] = self.coefficients[i];
-            c1 + c2 * qd[i] + c3 / (1.0 + rbfst_controller::fastmath::exp(-c4 * (qd[i] + c5)))
-        })
     }
 }
 

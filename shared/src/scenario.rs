@@ -14,8 +14,8 @@ use thiserror::Error;
 /// Number of RBF nodes the binaries are built with (the paper's N = 120).
 pub const RBF_NODES: usize = 120;
 
-/// The host controller: f64, N = 120.
-pub type HostController = SlidingModeController<f64, RBF_NODES>;
+/// The host controller: f64, N = 120, on the fast layer.
+pub type HostController = SlidingModeController<f64, RBF_NODES, rbfst_kernels::Tuned>;
 
 /// Seed of the k-means initialisation (fixed: centres are the same run to run).
 pub const KMEANS_SEED: u64 = 20260727;

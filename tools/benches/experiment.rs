@@ -12,16 +12,20 @@
 //!   refused evaluations at |q| ~ 1e30, timing libm's argument reduction.)
 //! - `controller_10s_rbf_stsmc`: the controller alone on the plant's recorded states (10 001
 //!   steps of the default run), so the controller's share is visible too.
+//! - `..._reference`: the same on the reference layer alone (`ReferenceKernels` for the plant
+//!   and the controller; the metrics keep the fast tool0 position), docs/performance.md.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use rbfst_controller::{ControllerKind, JointController, JointVec, State, Trajectory};
 use rbfst_plant::{Integrator, Plant, PlantConfig};
 use rbfst_shared::scenario::{build_controller, tick_time_s, DesiredTrajectory};
-use rbfst_tools::sim::{simulate_with, SimConfig};
+use rbfst_controller::{Model, RbfNetwork, ReferenceKernels, SlidingModeController};
+use rbfst_shared::scenario::{rbf_centres, RBF_NODES};
+use rbfst_tools::sim::{simulate_on, simulate_with, SimConfig};
 use std::hint::black_box;
 
-fn plant_10s(cfg: &PlantConfig, q0: JointVec<f64>, taus: &[JointVec<f64>]) -> JointVec<f64> {
-    let mut p = Plant::new(cfg.clone(), q0);
+fn plant_10s<K: rbfst_controller::Kernels<f64>>(cfg: &PlantConfig, q0: JointVec<f64>, taus: &[JointVec<f64>]) -> JointVec<f64> {
+    let mut p = Plant::<K>::with_kernels(cfg.clone(), q0);
     let mut diverged = 0;
     for (k, tau) in taus.iter().enumerate() {
         diverged += p.step(tau, tick_time_s(k as u64, 1_000_000), 1e-3).diverged as u32;
@@ -31,14 +35,23 @@ fn plant_10s(cfg: &PlantConfig, q0: JointVec<f64>, taus: &[JointVec<f64>]) -> Jo
 }
 
 fn bench(c: &mut Criterion) {
-    // The f64 kernels this CPU runs (the same bits whichever; controller/src/real.rs).
-    eprintln!("f64 RBF kernels: {}", rbfst_controller::real::f64_rbf_kernels());
+    // The f64 kernels this CPU runs.
+    eprintln!("f64 RBF kernels: {}", rbfst_kernels::f64_kernels());
     let cfg = SimConfig::paper(ControllerKind::RbfStsmc, DesiredTrajectory::from_name("quintic").unwrap());
     let ctrl = build_controller(cfg.kind, &cfg.gains, &cfg.trajectory, 1e-3).unwrap();
     c.bench_function("experiment_10s_rbf_stsmc", |b| {
         b.iter(|| {
             let mut k = ctrl.clone();
             simulate_with(&cfg, &mut k, false)
+        })
+    });
+    let (centres, width) = rbf_centres(&cfg.trajectory, RBF_NODES, 1e-3).unwrap();
+    let arr: [[f64; 12]; RBF_NODES] = centres.try_into().unwrap();
+    let reference = SlidingModeController::<f64, RBF_NODES, ReferenceKernels>::new(cfg.kind, Model::ur10(), &cfg.gains, RbfNetwork::new(arr, width).unwrap()).unwrap();
+    c.bench_function("experiment_10s_rbf_stsmc_reference", |b| {
+        b.iter(|| {
+            let mut k = reference.clone();
+            simulate_on::<ReferenceKernels, _>(&cfg, &mut k, false)
         })
     });
     let mut rk4 = cfg.clone();
@@ -52,7 +65,7 @@ fn bench(c: &mut Criterion) {
 
     // The default run, recorded: the controller's states and the torques it commanded.
     let q0 = cfg.trajectory.start();
-    let mut plant = Plant::new(cfg.plant.clone(), q0);
+    let mut plant = Plant::<rbfst_kernels::Tuned>::with_kernels(cfg.plant.clone(), q0);
     let mut k = ctrl.clone();
     k.activate(0.0, &State { q: plant.q, qd: plant.qd });
     let mut samples = Vec::with_capacity(10_001);
@@ -68,21 +81,20 @@ fn bench(c: &mut Criterion) {
             taus.push(out.tau);
         }
     }
-    c.bench_function("plant_10s_rk3", |b| b.iter(|| plant_10s(black_box(&cfg.plant), q0, &taus)));
-    c.bench_function("plant_10s_rk4x4", |b| b.iter(|| plant_10s(black_box(&rk4.plant), q0, &taus)));
+    c.bench_function("plant_10s_rk3", |b| b.iter(|| plant_10s::<rbfst_kernels::Tuned>(black_box(&cfg.plant), q0, &taus)));
+    c.bench_function("plant_10s_rk3_reference", |b| b.iter(|| plant_10s::<ReferenceKernels>(black_box(&cfg.plant), q0, &taus)));
+    c.bench_function("plant_10s_rk4x4", |b| b.iter(|| plant_10s::<rbfst_kernels::Tuned>(black_box(&rk4.plant), q0, &taus)));
 
     // The controller alone, on the states of the default run.
-    c.bench_function("controller_10s_rbf_stsmc", |b| {
-        b.iter(|| {
-            let mut k = ctrl.clone();
-            k.activate(0.0, &samples[0].1);
-            let mut acc = 0.0;
-            for (t, state, r) in &samples {
-                acc += k.step(*t, state, r).tau[5];
-            }
-            acc
-        })
-    });
+    c.bench_function("controller_10s_rbf_stsmc", |b| b.iter(|| replay(&ctrl, &samples)));
+    c.bench_function("controller_10s_rbf_stsmc_reference", |b| b.iter(|| replay(&reference, &samples)));
+}
+
+/// The controller's steps on recorded samples; the sum of joint 6's torques.
+fn replay<C: JointController<f64> + Clone>(ctrl: &C, samples: &[(f64, State<f64>, rbfst_controller::Reference<f64>)]) -> f64 {
+    let mut k = ctrl.clone();
+    k.activate(0.0, &samples[0].1);
+    samples.iter().map(|(t, state, r)| k.step(*t, state, r).tau[5]).sum()
 }
 
 criterion_group! {

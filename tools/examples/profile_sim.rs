@@ -29,7 +29,7 @@ fn experiment(cfg: &SimConfig, ctrl: &HostController) -> SimResult {
 
 #[inline(never)]
 fn plant_replay(cfg: &SimConfig, taus: &[JointVec<f64>]) -> JointVec<f64> {
-    let mut p = Plant::new(cfg.plant.clone(), cfg.trajectory.start());
+    let mut p = Plant::<rbfst_kernels::Tuned>::with_kernels(cfg.plant.clone(), cfg.trajectory.start());
     for (k, tau) in taus.iter().enumerate() {
         p.step(tau, tick_time_s(k as u64, cfg.period_ns), 1e-3);
     }
@@ -41,7 +41,7 @@ fn plant_replay(cfg: &SimConfig, taus: &[JointVec<f64>]) -> JointVec<f64> {
 fn bare_loop(cfg: &SimConfig, ctrl: &HostController) -> JointVec<f64> {
     let mut k = ctrl.clone();
     let dt = cfg.period_ns as f64 / 1e9;
-    let mut plant = Plant::new(cfg.plant.clone(), cfg.trajectory.start());
+    let mut plant = Plant::<rbfst_kernels::Tuned>::with_kernels(cfg.plant.clone(), cfg.trajectory.start());
     k.activate(0.0, &State { q: plant.q, qd: plant.qd });
     let mut acc = JointVec::zeros();
     for i in 0..=cfg.steps() {
@@ -95,7 +95,7 @@ fn main() {
     println!("itae {:?}\nrmse {:?}\nee_max {:e}", j.itae, j.rmse, res.report.ee_max_error_m);
 
     // The run's torques, recorded outside the profiled functions.
-    let mut plant = Plant::new(cfg.plant.clone(), cfg.trajectory.start());
+    let mut plant = Plant::<rbfst_kernels::Tuned>::with_kernels(cfg.plant.clone(), cfg.trajectory.start());
     let mut k = ctrl.clone();
     k.activate(0.0, &State { q: plant.q, qd: plant.qd });
     let mut taus = Vec::with_capacity(cfg.steps() as usize);

@@ -36,6 +36,9 @@ enum Cmd {
         /// Tool link name.
         #[arg(long, default_value = "tool0")]
         tip: String,
+        /// Also write the chain's joint kinds for the kernels crate's unrolled passes here.
+        #[arg(long)]
+        kinds: Option<PathBuf>,
     },
     /// Print M, nle, g, tau and the tool0 pose at one state, as JSON.
     Dynamics(cmd_dynamics::Args),
@@ -65,12 +68,16 @@ fn run() -> Result<()> {
     let matches = Cli::command().get_matches();
     let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     match cli.cmd {
-        Cmd::GenModel { urdf, out, tip } => {
+        Cmd::GenModel { urdf, out, tip, kinds } => {
             let text = std::fs::read_to_string(&urdf).with_context(|| format!("reading {}", urdf.display()))?;
             let parsed = rbfst_tools::urdf::parse(&text)?;
             let chain = rbfst_tools::urdf::chain(&parsed, &tip)?;
             let name = urdf.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
             let src = rbfst_tools::urdf::render(&chain, &format!("data/{name}"), &rbfst_tools::urdf::sha256_hex(text.as_bytes()));
+            if let Some(p) = kinds {
+                let k = rbfst_tools::urdf::render_kinds(&chain, &format!("data/{name}"), &rbfst_tools::urdf::sha256_hex(text.as_bytes()))?;
+                std::fs::write(&p, k).with_context(|| format!("writing {}", p.display()))?;
+            }
             match out {
                 Some(p) => std::fs::write(&p, src).with_context(|| format!("writing {}", p.display()))?,
                 None => print!("{src}"),

@@ -23,7 +23,7 @@ use std::path::{Path, PathBuf};
 /// Result of drawing on one backend.
 type DrawResult = std::result::Result<(), Box<dyn std::error::Error + Send + Sync>>;
 
-const NJ: usize = 6;
+use rbfst_controller::NJ;
 const FONT: &str = "sans-serif";
 /// Size of the per-joint grids (3 rows x 2 columns), px.
 const GRID_SIZE: (u32, u32) = (1500, 1200);

@@ -7,6 +7,7 @@
 //! metrics about 1 % ([`simulate_with`]).
 
 use rbfst_controller::{ControllerKind, Gains, JointController, JointVec, State, Trajectory, NJ};
+use rbfst_kernels::Tuned;
 use rbfst_plant::{Plant, PlantConfig};
 use rbfst_shared::metrics::{TrackingMetrics, TrackingReport};
 use rbfst_shared::replay::RunSchedule;
@@ -93,13 +94,19 @@ pub fn simulate(cfg: &SimConfig, record: bool) -> Result<SimResult, ScenarioErro
 /// the first transient; `TrackingMetrics::push`). Before that bound they ran on a second
 /// thread fed by a ring, which cost more wall time than it saved once they were cheap.
 pub fn simulate_with<C: JointController<f64>>(cfg: &SimConfig, ctrl: &mut C, record: bool) -> SimResult {
+    simulate_on::<Tuned, C>(cfg, ctrl, record)
+}
+
+/// [`simulate_with`] with the plant on the kernels `K` (the same bits with either; the
+/// reference's figures in docs/performance.md).
+pub fn simulate_on<K: rbfst_controller::Kernels<f64>, C: JointController<f64>>(cfg: &SimConfig, ctrl: &mut C, record: bool) -> SimResult {
     let dt = cfg.period_ns as f64 / 1e9;
     let n = cfg.steps();
     let mut metrics = TrackingMetrics::new(n as f64 * dt, dt);
     let mut trace = record.then(Trace::default);
     let model = rbfst_controller::Model::ur10();
     let mut ws = rbfst_controller::Workspace::new();
-    let mut plant = Plant::new(cfg.plant.clone(), cfg.trajectory.start());
+    let mut plant = Plant::<K>::with_kernels(cfg.plant.clone(), cfg.trajectory.start());
     // Without a replay: every state answered, in time, from tick 0.
     let first_tick = cfg.replay.as_ref().map_or(0, |r| r.first_tick);
     let mut skipped = cfg.replay.as_ref().map(|r| r.skipped.cursor());
@@ -140,8 +147,8 @@ pub fn simulate_with<C: JointController<f64>>(cfg: &SimConfig, ctrl: &mut C, rec
             tr.tau.push(out.tau.into());
             tr.s.push(out.report.s.into());
             tr.weight_norm.push(out.report.weight_norm);
-            let p = rbfst_controller::dynamics::tool0_position(&model, &mut ws, &state.q);
-            let pd = rbfst_controller::dynamics::tool0_position(&model, &mut ws, &r.q);
+            let p = <Tuned as rbfst_controller::Kernels<f64>>::tool0_position(&model, &mut ws, &state.q);
+            let pd = <Tuned as rbfst_controller::Kernels<f64>>::tool0_position(&model, &mut ws, &r.q);
             tr.ee.push(p.into());
             tr.ee_des.push(pd.into());
         }

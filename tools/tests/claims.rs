@@ -20,14 +20,13 @@
 //!
 //! The ten simulations run once, on two threads (`std::thread::scope`), shared by all tests.
 
-use rbfst_controller::{ControllerKind, TORQUE_LIMITS_NM};
+use rbfst_controller::{ControllerKind, NJ, TORQUE_LIMITS_NM};
 use rbfst_shared::metrics::TrackingReport;
 use rbfst_shared::scenario::DesiredTrajectory;
 use rbfst_tools::sim::{simulate, SimConfig, SimResult};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Mutex, OnceLock};
 
-const NJ: usize = 6;
 
 /// The runs, by index.
 const Q_RBFSTSMC: usize = 0;

@@ -15,13 +15,12 @@
 //!
 //! The final |e| (a single sample) is not compared: its floor is of the order of the value.
 
-use rbfst_controller::{ControllerKind, Trajectory};
+use rbfst_controller::{ControllerKind, Trajectory, NJ};
 use rbfst_plant::Integrator;
 use rbfst_shared::metrics::TrackingReport;
 use rbfst_shared::scenario::{build_controller, DesiredTrajectory};
 use rbfst_tools::sim::{simulate_with, SimConfig};
 
-const NJ: usize = 6;
 
 struct Runs {
     name: &'static str,

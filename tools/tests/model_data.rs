@@ -16,6 +16,18 @@ fn generated_file_is_up_to_date_with_the_urdf() {
     assert!(src == checked_in, "controller/src/ur10_data.rs is stale: regenerate it with `rbfst gen-model`");
 }
 
+/// The kernels crate's unrolled chain (controller/kernels/src/chains/ur10_kinds.rs) is what
+/// `rbfst gen-model --kinds` makes of the URDF, not written by hand.
+#[test]
+fn generated_kinds_are_up_to_date_with_the_urdf() {
+    let text = std::fs::read_to_string(root("data/ur10.urdf")).unwrap();
+    let chain = urdf::chain(&urdf::parse(&text).unwrap(), "tool0").unwrap();
+    let src = urdf::render_kinds(&chain, "data/ur10.urdf", &urdf::sha256_hex(text.as_bytes())).unwrap();
+    let checked_in = std::fs::read_to_string(root("controller/kernels/src/chains/ur10_kinds.rs")).unwrap();
+    assert!(src == checked_in, "controller/kernels/src/chains/ur10_kinds.rs is stale: regenerate it with `rbfst gen-model --kinds`");
+    assert_eq!(rbfst_kernels::chains::ur10::AXES, [2, 1, 1, 1, 2, 1]);
+}
+
 #[test]
 fn urdf_is_the_shared_model() {
     let text = std::fs::read_to_string(root("data/ur10.urdf")).unwrap();

@@ -158,7 +158,7 @@ pub trait Integrators {
     fn integrator_state(&self) -> ([f64; NJ], f64);
 }
 
-impl<const N: usize> Integrators for SlidingModeController<f64, N> {
+impl<const N: usize, K: rbfst_controller::Kernels<f64>> Integrators for SlidingModeController<f64, N, K> {
     fn integrator_state(&self) -> ([f64; NJ], f64) {
         let w = self.weights();
         ((*self.v()).into(), (0..N).map(|i| w.row(i).iter().sum::<f64>()).sum())

@@ -178,7 +178,7 @@ fn run() -> Result<()> {
     let dt = period_ns as f64 / 1e9;
     let last_tick = (duration / dt).round() as u64;
     let brake_ms = pcfg.brake_delay_s * 1e3;
-    let mut plant = Plant::new(pcfg, traj.start());
+    let mut plant = Plant::<rbfst_kernels::Tuned>::with_kernels(pcfg, traj.start());
     let prefix = a.prefix.clone().or(cfg.prefix.clone()).unwrap_or_else(|| DEFAULT_PREFIX.to_string());
     let names = ServiceNames::new(&prefix)?;
     let ecfg = EndpointConfig { wait_mode: if busy_poll { WaitMode::BusyPoll } else { WaitMode::Event }, ..EndpointConfig::default() };

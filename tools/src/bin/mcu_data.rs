@@ -18,6 +18,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{ensure, Context, Result};
 use clap::{Parser, Subcommand};
+use rbfst_kernels::subspace::SubspaceBasis;
+use rbfst_kernels::Tuned;
 use rbfst_controller::rbf::RBF_INPUTS;
 use rbfst_controller::{
     ControllerKind, Gains, JointController, JointVec, Model, RbfNetwork, Reference,
@@ -26,7 +28,7 @@ use rbfst_controller::{
 use rbfst_shared::scenario::{rbf_centres, DesiredTrajectory, RBF_NODES};
 use rbfst_tools::sim::{simulate_with, SimConfig};
 
-type Mcu = SlidingModeController<f32, RBF_NODES>;
+type Mcu = SlidingModeController<f32, RBF_NODES, Tuned>;
 
 #[derive(Parser)]
 #[command(
@@ -241,7 +243,7 @@ fn gen(start: u64, steps: usize, data: &Path, expected: &Path, trajectory: &str)
         core::array::from_fn(|j| c64[j].map(|x| x as f32));
     let width = w64 as f32;
     {
-        let net = RbfNetwork::new(centres, width)?;
+        let net = SubspaceBasis::new(&RbfNetwork::new(centres, width)?);
         let moved = net
             .centres()
             .iter()
@@ -301,7 +303,7 @@ fn gen(start: u64, steps: usize, data: &Path, expected: &Path, trajectory: &str)
     // where s ||y||^2 = 0, -30, -70, -80, -90, -250: all but the first two make the M4F
     // basis kernel take its clamping loop (exponents below ln(MIN_POSITIVE) possible); the
     // last three flush some (-80, -90) or all (-250) nodes to 0. Each line: probe, FNV-1a of the 120 Phi bits, ||Phi||^2 bits, zero count.
-    let net = host.rbf();
+    let net = host.basis();
     let (mean, s_neg) = (*net.mean(), -1.0 / (2.0 * (width as f64).powi(2)));
     let dir: [f64; RBF_INPUTS] = core::array::from_fn(|k| if k % 2 == 0 { 1.0 } else { -0.5 } / (RBF_INPUTS as f64 * 0.625).sqrt());
     let probes: Vec<[f32; RBF_INPUTS]> = [0.0f64, -30.0, -70.0, -80.0, -90.0, -250.0]
@@ -384,7 +386,7 @@ fn gen(start: u64, steps: usize, data: &Path, expected: &Path, trajectory: &str)
 
 /// `activations_into` at x: (FNV-1a of the Phi bits, ||Phi||^2, how many Phi are 0). The
 /// firmware computes the same (main.rs `basis_probe`).
-fn basis_probe(net: &RbfNetwork<f32, RBF_NODES>, x: &[f32; RBF_INPUTS]) -> (u32, f32, u32) {
+fn basis_probe(net: &SubspaceBasis<f32, RBF_NODES>, x: &[f32; RBF_INPUTS]) -> (u32, f32, u32) {
     let q = JointVec::<f32>::from_fn(|i, _| x[i]);
     let qd = JointVec::<f32>::from_fn(|i, _| x[NJ + i]);
     let mut phi = nalgebra::SVector::<f32, RBF_NODES>::zeros();

@@ -31,6 +31,8 @@ use cortex_m::peripheral::SYST;
 use cortex_m_rt::{entry, exception, ExceptionFrame};
 use cortex_m_semihosting::{debug, hio};
 use rbfst_controller::model::Joint;
+use rbfst_controller::rbf::RbfBasis;
+use rbfst_kernels::Tuned;
 use rbfst_controller::rbf::RBF_INPUTS;
 use rbfst_controller::{
     ConfigError, ControllerKind, Gains, JointController, JointVec, Mat3, Model, Reference,
@@ -44,11 +46,11 @@ mod data;
 
 /// RBF nodes (the paper's N).
 const N: usize = 120;
-type Ctrl = SlidingModeController<f32, N>;
+type Ctrl = SlidingModeController<f32, N, Tuned>;
 
-/// The controller lives in a static (counted in .bss), built there by the core's in-place
-/// constructor: no temporary copy of the controller or of the network on the stack.
-static mut CTRL: MaybeUninit<Ctrl> = MaybeUninit::uninit();
+/// The controller lives in a static (counted in .bss), all zero bits until `configure`
+/// reconfigures it in place (no temporary of its size on the stack).
+static mut CTRL: MaybeUninit<Ctrl> = MaybeUninit::zeroed();
 
 /// Centres as f32 data in flash (.rodata), converted at compile time from the generated bits.
 static CENTRES: [[f32; RBF_INPUTS]; N] = bits_to_f32(&data::CENTRES_BITS);
@@ -232,24 +234,19 @@ extern "C" {
 }
 
 /// Configure (off the real-time path): the nominal model (host's f32 cast), the paper's gains,
-/// the host's k-means centres (read from flash), all validated and written into `CTRL` in
-/// place. Its own frame, so that its few temporaries (the model, the gains) do not stay on
-/// the stack under the real-time loop.
+/// the host's k-means centres (read from flash), all validated and written into `CTRL`. Its
+/// own frame, so that its temporaries do not stay on the stack under the real-time loop.
 #[inline(never)]
 fn configure() -> &'static mut Ctrl {
     let model = model_from_bits(&data::MODEL_BITS);
     // SAFETY: single-threaded, no interrupts; CTRL is initialised once, here, then only used
     // through the returned reference.
-    let slot = unsafe { &mut *addr_of_mut!(CTRL) };
-    match Ctrl::init_in_place(
-        slot,
-        ControllerKind::RbfStsmc,
-        &model,
-        &Gains::default(),
-        &CENTRES,
-        f32::from_bits(data::WIDTH_BITS),
-    ) {
-        Ok(c) => c,
+    // All zero bits are a valid controller: every field is an f32, an integer, a bool, or an
+    // enum whose discriminant 0 holds only those (ControllerKind::RbfStsmc, fieldless;
+    // JointFrame::X, repr(u8)).
+    let ctrl = unsafe { (*addr_of_mut!(CTRL)).assume_init_mut() };
+    match ctrl.reconfigure(ControllerKind::RbfStsmc, &model, &Gains::default(), &CENTRES, f32::from_bits(data::WIDTH_BITS)) {
+        Ok(()) => ctrl,
         Err(ConfigError::Gains(_)) => fail(b"gains refused"),
         Err(ConfigError::Rbf(_)) => fail(b"rbf network refused"),
     }
@@ -368,8 +365,8 @@ fn basis_probes(ctrl: &Ctrl, out: &mut hio::HostStream) {
     for (k, x) in data::PROBES.iter().enumerate() {
         let q = JointVec::<f32>::from_fn(|i, _| f32::from_bits(x[i]));
         let qd = JointVec::<f32>::from_fn(|i, _| f32::from_bits(x[NJ + i]));
-        let mut phi = ctrl.rbf().activations(&q, &qd);
-        let sq = ctrl.rbf().activations_into(&q, &qd, &mut phi);
+        let mut phi = ctrl.basis().activations(&q, &qd);
+        let sq = ctrl.basis().activations_into(&q, &qd, &mut phi);
         let mut h: u32 = 0x811c_9dc5;
         let mut zeros = 0u32;
         for p in phi.iter() {

@@ -1,24 +1,9 @@
-//! Two f32 kernels of the RBF term in Thumb-2 VFP assembly, for a Cortex-M4F (feature
-//! `m4f-asm`, target thumbv7em-none-eabihf): the weight sweep of
-//! [`crate::Real::adapt_rows_and_output`] and the Gaussian basis of
-//! [`crate::Real::rbf_basis_kernel`]. Both do the Rust code's operations in the Rust code's
-//! order, so their results are bit for bit the host f32 core's (checked on every run of
-//! `tools/mcu/run-qemu`: the firmware's torques against the host's).
-//!
-//! **The weight sweep.** It is the largest part of a step on the M4F. LLVM loads and stores each of the
-//! 720 weights with its own VLDR/VSTR (2 cycles each by the Cortex-M4 TRM); this routine moves
-//! two rows (12 weights) with one VLDM and one VSTM (13 cycles each) and keeps the six
-//! `c_k`, the six sums and both nodes' `a_i`, `phi_i` in registers.
-//!
-//! The arithmetic is the Rust loop's, operation for operation and in the same order: per node
-//! i (ascending), per joint k, `t = c_k * a_i` (VMUL), `w = W_ik + t` (VADD), then
-//! `t = w * phi_i` (VMUL), `out_k = out_k + t` (VADD); no fused multiply-add. IEEE addition
-//! and multiplication are commutative, so the results are bit for bit those of
-//! [`crate::real::adapt_rows_and_output_loop`] (checked on every run of `tools/mcu/run-qemu`:
-//! the firmware's torques against the host f32 core's).
+//! The f32 kernels in Thumb-2 VFP assembly for a Cortex-M4F (feature `m4f-asm`): the weight
+//! sweep, the Gaussian basis and the FPU's square root, each with the portable code's
+//! operations in its order (the same bits; `tools/mcu/run-qemu` checks on every run).
 
-use crate::real::{f32_exp, EXP_Q_F32};
-use crate::NJ;
+use crate::exp::{f32_exp, EXP_Q_F32};
+use rbfst_controller::NJ;
 
 const _: () = assert!(NJ == 6, "the assembly sweep is written for 6 joints");
 
@@ -36,7 +21,11 @@ extern "C" {
     fn rbfst_m4f_adapt_rows_and_output(rows: *mut f32, a: *const f32, phi: *const f32, io: *mut Io);
 }
 
-/// [`crate::Real::adapt_rows_and_output`] for f32 and an even N >= 2 (the caller checks).
+/// [`crate::FastReal::adapt_rows_and_output`] for f32 and an even N >= 2 (the caller checks).
+/// Two rows (12 weights) move with one VLDM and one VSTM; the six `c_k`, the six sums and both
+/// nodes' `a_i`, `phi_i` stay in registers: per node i (ascending), per joint k,
+/// `t = c_k * a_i` (VMUL), `w = W_ik + t` (VADD), `t = w * phi_i` (VMUL), `out_k = out_k + t`
+/// (VADD), as [`crate::exp::adapt_rows_and_output_loop`].
 /// Real-time safe: no allocation, no branch but the loop's; 56 bytes of stack (s16-s29).
 #[inline(always)]
 pub(crate) fn adapt_rows_and_output<const N: usize>(rows: &mut [[f32; NJ]; N], a: &[f32; N], phi: &[f32; N], c: &[f32; NJ]) -> [f32; NJ] {
@@ -168,12 +157,12 @@ extern "C" {
     fn rbfst_m4f_rbf_basis(io: *const BasisIo, phi: *mut f32) -> f32;
 }
 
-/// [`crate::Real::rbf_basis_kernel`] for f32 and N a multiple of 4 (the caller checks).
+/// [`crate::FastReal::rbf_basis_kernel`] for f32 and N a multiple of 4 (the caller checks).
 /// Real-time safe: no allocation; 88 bytes of stack (r4-r10, lr, s16-s29).
 ///
 /// **The basis.** Per block of 4 nodes: the exponents `(x_term + ct_j) + sum_k xs_k z_kj`
 /// stay in registers (one VLDM of 4 centre coordinates per k), then each goes through the
-/// instructions of [`crate::Real::exp_nonpositive`] for f32 (the clamp to FLUSH below
+/// instructions of [`crate::exp::ExpNonPositive::exp_nonpositive`] for f32 (the clamp to FLUSH below
 /// ln(MIN_POSITIVE) or for NaN, the sign mask, the Cody-Waite reduction, the Horner
 /// polynomial, 2^k from the exponent bits) with its 13 constants held in s14-s26, and the
 /// squares go into four partial sums. The Rust code stores the exponents and reloads them
@@ -333,3 +322,28 @@ rbfst_m4f_rbf_basis:
 "#,
     options(raw)
 );
+
+/// Square root by the FPU's `vsqrt.f32` (libm's `sqrtf` is a software loop on this target):
+/// correctly rounded, so the bits of [`rbfst_controller::Real::sqrt_`]. Real-time safe.
+#[inline(always)]
+pub(crate) fn sqrt(x: f32) -> f32 {
+    // Stable Rust offers no FPU register class for asm! on this target (the `sreg` class
+    // asks for the `vfp2` feature, which thumbv7em-none-eabihf does not name, rust-lang/rust
+    // #161826), so the value travels through core registers and s0 is restored.
+    let mut bits = x.to_bits();
+    // SAFETY: registers only; s0 is saved in a declared scratch register and restored, so
+    // no undeclared register changes; an eabihf target runs with the FPU enabled.
+    unsafe {
+        core::arch::asm!(
+            "vmov {save}, s0",
+            "vmov s0, {v}",
+            "vsqrt.f32 s0, s0",
+            "vmov {v}, s0",
+            "vmov s0, {save}",
+            v = inout(reg) bits,
+            save = out(reg) _,
+            options(pure, nomem, nostack, preserves_flags),
+        )
+    };
+    f32::from_bits(bits)
+}

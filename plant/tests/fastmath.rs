@@ -1,6 +1,6 @@
 //! `fastmath::sin_cos` and `fastmath::exp` against libm (the accuracy the module docs claim).
 
-use rbfst_controller::fastmath;
+use rbfst_plant::fastmath;
 
 /// Distance in ulps between two finite doubles of the same sign (or both near 0).
 fn ulps(a: f64, b: f64) -> u64 {
