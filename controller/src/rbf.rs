@@ -323,7 +323,6 @@ pub trait AdaptiveLaw<T: Real, const N: usize>: Clone + core::fmt::Debug + Defau
     /// `W += gain_dt Phi_prev s_prev^T` (gain_dt = gamma dt), then W back onto the ball
     /// ||W||_F <= `w_max`; returns `(W^T phi, ||W||_F, projected)` of the new W.
     /// `phi_prev_sq` is ||Phi_prev||^2. Real-time safe.
-    #[allow(clippy::too_many_arguments)] // the law's inputs, each named in eq. (8)
     fn adapt(&mut self, w: &mut Weights<T, N>, phi_prev: &SVector<T, N>, phi_prev_sq: T, s_prev: &JointVec<T>, gain_dt: T, w_max: T, phi: &SVector<T, N>) -> (JointVec<T>, T, bool);
     /// `W^T phi` with W kept (a step without integration). Real-time safe.
     fn hold(&mut self, w: &Weights<T, N>, phi: &SVector<T, N>) -> JointVec<T>;

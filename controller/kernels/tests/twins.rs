@@ -444,7 +444,7 @@ fn weight_norm_recurrence_tracks_the_exact_norm() {
 }
 
 /// The whole step on the fast layer against the reference, f64, over a 6 s closed-loop-like
-/// run: the same flags, and torques within 1e-9 relative (1e-9 N m absolute): the basis and
+/// run: the same flags, and torques within 1e-12 relative (1e-12 N m absolute): the basis and
 /// the norm differ by the bounds above, the rest to the bit.
 #[test]
 fn tuned_step_tracks_the_reference_step() {
@@ -470,7 +470,7 @@ fn tuned_step_tracks_the_reference_step() {
         for i in 0..NJ {
             let d = (x.tau[i] - y.tau[i]).abs();
             worst = worst.max(d / (y.tau[i].abs() + 1.0));
-            assert!(d <= 1e-9 * (y.tau[i].abs() + 1.0), "step {k}, joint {i}: {} vs {}", x.tau[i], y.tau[i]);
+            assert!(d <= 1e-12 * (y.tau[i].abs() + 1.0), "step {k}, joint {i}: {} vs {}", x.tau[i], y.tau[i]);
         }
     }
     println!("tuned vs reference step: worst torque difference {worst:e} (relative to |tau| + 1 N m)");

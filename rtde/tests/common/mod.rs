@@ -1,5 +1,6 @@
 //! Shared fixtures: one packet of every kind (both directions), recipes
 //! covering every data type.
+// Each test binary includes this module and uses a different part of it.
 #![allow(dead_code)]
 
 use rbfst_rtde::*;

@@ -1,6 +1,7 @@
 //! Helpers of the RTDE end-to-end tests (tests/tests/rtde_*.rs): the binaries beside the test
 //! executable, children that are stopped when dropped, logs in files, loopback addresses.
 
+// Each rtde_* test binary includes this module and uses a different part of it.
 #![allow(dead_code)]
 
 use std::io::{BufRead, BufReader};

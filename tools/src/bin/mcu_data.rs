@@ -480,6 +480,7 @@ fn elf_sections(bytes: &[u8]) -> Result<Vec<(String, u32, u64)>> {
 const SHF_WRITE: u32 = 1;
 const SHF_ALLOC: u32 = 2;
 
+// The report joins every measured quantity of one run; each is its own argument.
 #[allow(clippy::too_many_arguments)]
 fn report(
     expected: &Path,
