@@ -8,7 +8,7 @@ use rbfst_controller::rbf::{RbfBasis, RbfNetwork, RBF_INPUTS};
 use rbfst_controller::{JointVec, Real, NJ};
 
 /// Nodes per block in the basis loop: the block's 12 exponents stay in registers, so each input
-/// coordinate is loaded once per block (docs/performance.md has the measurement).
+/// coordinate is loaded once per block (12 of the Cortex-M4F's 32 single-precision registers).
 pub const LANES: usize = 12;
 
 /// The Gaussian basis of an [`RbfNetwork`] prepared for evaluation in its centres' subspace.
