@@ -10,8 +10,8 @@ use thiserror::Error;
 /// Number of RBF nodes the binaries are built with (the paper's N = 120).
 pub const RBF_NODES: usize = 120;
 
-/// The host controller: f64, N = 120.
-pub type HostController = SlidingModeController<f64, RBF_NODES>;
+/// The host controller: f64, N = 120, on the fast layer.
+pub type HostController = SlidingModeController<f64, RBF_NODES, rbfst_kernels::Tuned>;
 
 /// The longest trajectory accepted, s (one day): a CSV's times lie within ±this.
 pub const MAX_TRAJECTORY_S: f64 = 86_400.0;
