@@ -43,8 +43,7 @@ impl<T: Real> AbaModel<T> {
         let joints = core::array::from_fn(|i| {
             let j = &model.joints[i];
             let c = j.com;
-            let inertia_origin =
-                j.inertia + (Mat3::identity() * c.norm_squared() - c * c.transpose()) * j.mass;
+            let inertia_origin = j.inertia + (Mat3::identity() * c.norm_squared() - c * c.transpose()) * j.mass;
             AbaJoint {
                 frame: model.frames()[i],
                 placement_rotation: j.placement_rotation,
@@ -56,10 +55,7 @@ impl<T: Real> AbaModel<T> {
                 armature: j.armature,
             }
         });
-        AbaModel {
-            joints,
-            gravity: model.gravity,
-        }
+        AbaModel { joints, gravity: model.gravity }
     }
 }
 
@@ -79,26 +75,12 @@ impl<T: Real> Sym3<T> {
     #[inline(always)]
     fn zero() -> Self {
         let z = T::zero();
-        Sym3 {
-            xx: z,
-            yy: z,
-            zz: z,
-            xy: z,
-            xz: z,
-            yz: z,
-        }
+        Sym3 { xx: z, yy: z, zz: z, xy: z, xz: z, yz: z }
     }
     /// The symmetric part's entries of a matrix that is symmetric.
     #[inline(always)]
     fn from_mat(m: &Mat3<T>) -> Self {
-        Sym3 {
-            xx: m[(0, 0)],
-            yy: m[(1, 1)],
-            zz: m[(2, 2)],
-            xy: m[(0, 1)],
-            xz: m[(0, 2)],
-            yz: m[(1, 2)],
-        }
+        Sym3 { xx: m[(0, 0)], yy: m[(1, 1)], zz: m[(2, 2)], xy: m[(0, 1)], xz: m[(0, 2)], yz: m[(1, 2)] }
     }
     /// Column `k` (`k < 3`; a constant at every call site).
     #[inline(always)]
@@ -112,11 +94,7 @@ impl<T: Real> Sym3<T> {
     /// `S v`.
     #[inline(always)]
     fn mul(&self, v: &Vec3<T>) -> Vec3<T> {
-        Vec3::new(
-            self.xx * v[0] + self.xy * v[1] + self.xz * v[2],
-            self.xy * v[0] + self.yy * v[1] + self.yz * v[2],
-            self.xz * v[0] + self.yz * v[1] + self.zz * v[2],
-        )
+        Vec3::new(self.xx * v[0] + self.xy * v[1] + self.xz * v[2], self.xy * v[0] + self.yy * v[1] + self.yz * v[2], self.xz * v[0] + self.yz * v[1] + self.zz * v[2])
     }
     /// Entry `(i, j)` (constants at every call site).
     #[inline(always)]
@@ -145,14 +123,7 @@ impl<T: Real> Sym3<T> {
     /// `S - a b^T` where `a b^T` is symmetric (`a` parallel to `b`).
     #[inline(always)]
     fn sub_outer(&self, a: &Vec3<T>, b: &Vec3<T>) -> Self {
-        Sym3 {
-            xx: self.xx - a[0] * b[0],
-            yy: self.yy - a[1] * b[1],
-            zz: self.zz - a[2] * b[2],
-            xy: self.xy - a[0] * b[1],
-            xz: self.xz - a[0] * b[2],
-            yz: self.yz - a[1] * b[2],
-        }
+        Sym3 { xx: self.xx - a[0] * b[0], yy: self.yy - a[1] * b[1], zz: self.zz - a[2] * b[2], xy: self.xy - a[0] * b[1], xz: self.xz - a[0] * b[2], yz: self.yz - a[1] * b[2] }
     }
     #[inline(always)]
     fn add(&mut self, o: &Self) {
@@ -168,23 +139,10 @@ impl<T: Real> Sym3<T> {
     fn rotate(&self, r: &Mat3<T>) -> Self {
         // T = S R^T (columns t_j = S r_j, r_j the j-th row of R), then (R T)_ij for i <= j.
         let row = |i: usize| Vec3::new(r[(i, 0)], r[(i, 1)], r[(i, 2)]);
-        let s_mul = |v: &Vec3<T>| {
-            Vec3::new(
-                self.xx * v[0] + self.xy * v[1] + self.xz * v[2],
-                self.xy * v[0] + self.yy * v[1] + self.yz * v[2],
-                self.xz * v[0] + self.yz * v[1] + self.zz * v[2],
-            )
-        };
+        let s_mul = |v: &Vec3<T>| Vec3::new(self.xx * v[0] + self.xy * v[1] + self.xz * v[2], self.xy * v[0] + self.yy * v[1] + self.yz * v[2], self.xz * v[0] + self.yz * v[1] + self.zz * v[2]);
         let (r0, r1, r2) = (row(0), row(1), row(2));
         let (t0, t1, t2) = (s_mul(&r0), s_mul(&r1), s_mul(&r2));
-        Sym3 {
-            xx: r0.dot(&t0),
-            yy: r1.dot(&t1),
-            zz: r2.dot(&t2),
-            xy: r0.dot(&t1),
-            xz: r0.dot(&t2),
-            yz: r1.dot(&t2),
-        }
+        Sym3 { xx: r0.dot(&t0), yy: r1.dot(&t1), zz: r2.dot(&t2), xy: r0.dot(&t1), xz: r0.dot(&t2), yz: r1.dot(&t2) }
     }
     /// `[p]x M` for a symmetric `M` (a general matrix).
     #[inline(always)]
@@ -339,11 +297,7 @@ impl<T: Real> AbaWorkspace<T> {
 /// `[p]x M`: the cross product of `p` with each column of `m`.
 #[inline(always)]
 fn cross_mat<T: Real, P: Translation<T>>(p: &P, m: &Mat3<T>) -> Mat3<T> {
-    Mat3::from_columns(&[
-        p.cross(&m.column(0).into_owned()),
-        p.cross(&m.column(1).into_owned()),
-        p.cross(&m.column(2).into_owned()),
-    ])
+    Mat3::from_columns(&[p.cross(&m.column(0).into_owned()), p.cross(&m.column(1).into_owned()), p.cross(&m.column(2).into_owned())])
 }
 
 /// Forward dynamics `qdd = M(q)^-1 (tau - C(q, qd) qd - g(q))`, rad/s^2 (armature included),
@@ -404,16 +358,7 @@ pub fn aba_rotations<T: Real>(model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, sc:
 /// Pass 1 at joint `i`: velocity, velocity-product acceleration and bias force (Table 7.1,
 /// first loop). Real-time safe.
 #[inline(always)]
-pub fn aba_pass1<T: Real, R: AbaRot<T>, P: Translation<T>>(
-    x: &R,
-    p: &P,
-    j: &AbaJoint<T>,
-    ws: &mut AbaWorkspace<T>,
-    i: usize,
-    v_p: &mut Vec3<T>,
-    w_p: &mut Vec3<T>,
-    qd: T,
-) {
+pub fn aba_pass1<T: Real, R: AbaRot<T>, P: Translation<T>>(x: &R, p: &P, j: &AbaJoint<T>, ws: &mut AbaWorkspace<T>, i: usize, v_p: &mut Vec3<T>, w_p: &mut Vec3<T>, qd: T) {
     let w = x.rot_t(w_p) + x.s(qd);
     let v = x.rot_t(&(*v_p + p.rcross(w_p)));
     // c = v x (S qd) with S = (0, axis): (v x axis qd, w x axis qd).
@@ -437,18 +382,7 @@ pub fn aba_pass1<T: Real, R: AbaRot<T>, P: Translation<T>>(
 #[inline(always)]
 fn rigid_inertia<T: Real>(j: &AbaJoint<T>) -> (Sym3<T>, Mat3<T>, Sym3<T>) {
     let (z, m, mc) = (T::zero(), j.mass, j.mass_com);
-    (
-        Sym3 {
-            xx: m,
-            yy: m,
-            zz: m,
-            xy: z,
-            xz: z,
-            yz: z,
-        },
-        Mat3::new(z, mc[2], -mc[1], -mc[2], z, mc[0], mc[1], -mc[0], z),
-        Sym3::from_mat(&j.inertia_origin),
-    )
+    (Sym3 { xx: m, yy: m, zz: m, xy: z, xz: z, yz: z }, Mat3::new(z, mc[2], -mc[1], -mc[2], z, mc[0], mc[1], -mc[0], z), Sym3::from_mat(&j.inertia_origin))
 }
 
 /// Pass 2 at joint `i`: `U`, `D`, `u`, and the articulated inertia and bias force added to the
@@ -457,14 +391,7 @@ fn rigid_inertia<T: Real>(j: &AbaJoint<T>) -> (Sym3<T>, Mat3<T>, Sym3<T>) {
 /// rigid-body inertia. `PARENT_K < 3`: as [`crate::dynamics::rnea_backward_step`]'s (the joint
 /// loop passes 3). Real-time safe.
 #[inline(always)]
-pub fn aba_pass2<T: Real, R: AbaRot<T>, P: Translation<T>, const PARENT_K: usize>(
-    x: &R,
-    p: &P,
-    model: &AbaModel<T>,
-    ws: &mut AbaWorkspace<T>,
-    i: usize,
-    tau: T,
-) {
+pub fn aba_pass2<T: Real, R: AbaRot<T>, P: Translation<T>, const PARENT_K: usize>(x: &R, p: &P, model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, i: usize, tau: T) {
     let (a, b, cc) = if i + 1 == NJ { rigid_inertia(&model.joints[i]) } else { (ws.ia_a[i], ws.ia_b[i], ws.ia_c[i]) };
     // U = I^A S, D = S^T U + armature, u = tau - S^T p^A.
     let u_lin = x.mat_s(&b);
@@ -498,7 +425,7 @@ pub fn aba_pass2<T: Real, R: AbaRot<T>, P: Translation<T>, const PARENT_K: usize
     let cr = x.rot_sym(&cc);
     let k = ar.cross_left(p); // [p]x A_r
     let l = cross_mat(p, &br); // [p]x B_r
-                                // m = [p]x K^T: entry (i, j) = (p x K^T e_j)_i, K^T e_j = row j of K; only i <= j.
+                               // m = [p]x K^T: entry (i, j) = (p x K^T e_j)_i, K^T e_j = row j of K; only i <= j.
     let krow = |r: usize| Vec3::new(k[(r, 0)], k[(r, 1)], k[(r, 2)]);
     let (m0, m1, m2) = (p.cross(&krow(0)), p.cross(&krow(1)), p.cross(&krow(2)));
     let two = T::one() + T::one();
@@ -540,14 +467,7 @@ pub fn aba_pass2<T: Real, R: AbaRot<T>, P: Translation<T>, const PARENT_K: usize
 /// Pass 3 at joint `i`: the joint acceleration and the body's (Table 7.1, third loop).
 /// Real-time safe.
 #[inline(always)]
-pub fn aba_pass3<T: Real, R: AbaRot<T>, P: Translation<T>>(
-    x: &R,
-    p: &P,
-    ws: &AbaWorkspace<T>,
-    i: usize,
-    a_p: &mut Vec3<T>,
-    alpha_p: &mut Vec3<T>,
-) -> T {
+pub fn aba_pass3<T: Real, R: AbaRot<T>, P: Translation<T>>(x: &R, p: &P, ws: &AbaWorkspace<T>, i: usize, a_p: &mut Vec3<T>, alpha_p: &mut Vec3<T>) -> T {
     let a = x.rot_t(&(*a_p + p.rcross(alpha_p))) + ws.c_lin[i];
     let alpha = x.rot_t(alpha_p) + ws.c_ang[i];
     let qdd = (ws.u[i] - ws.u_lin[i].dot(&a) - ws.u_ang[i].dot(&alpha)) * ws.dinv[i];

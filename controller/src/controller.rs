@@ -210,9 +210,7 @@ impl Gains {
 
     /// Builds gains from slices (config files), checking each length first.
     pub fn from_slices(lambda: &[f64], alpha: &[f64], beta: &[f64], smc_gain: &[f64]) -> Result<[[f64; NJ]; 4], ParamError> {
-        let arr = |field: &'static str, v: &[f64]| -> Result<[f64; NJ], ParamError> {
-            v.try_into().map_err(|_| ParamError::WrongLength { field, expected: NJ, got: v.len() })
-        };
+        let arr = |field: &'static str, v: &[f64]| -> Result<[f64; NJ], ParamError> { v.try_into().map_err(|_| ParamError::WrongLength { field, expected: NJ, got: v.len() }) };
         Ok([arr("lambda", lambda)?, arr("alpha", alpha)?, arr("beta", beta)?, arr("smc_gain", smc_gain)?])
     }
 }
@@ -302,7 +300,11 @@ pub fn sign<T: Real>(x: T) -> T {
 #[inline]
 fn clamp<T: Real>(x: T, l: T) -> T {
     let y = if x > -l { x } else { -l };
-    if y < l { y } else { l }
+    if y < l {
+        y
+    } else {
+        l
+    }
 }
 
 /// Sliding surface of eq. (4): `s = ed + Lambda e`, with `e = q - q_d`, `ed = qd - qd_d`.
@@ -514,10 +516,7 @@ impl<T: Real, const N: usize, K: Kernels<T>> SlidingModeController<T, N, K> {
     }
 
     fn safe(&self, flags_: u32, s: JointVec<T>, e: JointVec<T>) -> Torque<T> {
-        Torque {
-            tau: JointVec::zeros(),
-            report: Report { s, e, weight_norm: self.state.weight_norm, saturated_mask: 0, flags: flags_ | flags::SAFE_TORQUE | flags::INTEGRATION_SKIPPED },
-        }
+        Torque { tau: JointVec::zeros(), report: Report { s, e, weight_norm: self.state.weight_norm, saturated_mask: 0, flags: flags_ | flags::SAFE_TORQUE | flags::INTEGRATION_SKIPPED } }
     }
 
     /// This step's `W^T Phi(x)` (eq. 3), x = [q, qd]; when `gain_dt` is given, W is first

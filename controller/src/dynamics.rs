@@ -78,17 +78,7 @@ fn axis_angle<T: Real>(k: &Vec3<T>, angle: T) -> Mat3<T> {
 pub fn axis_angle_sc<T: Real>(k: &Vec3<T>, s: T, c: T) -> Mat3<T> {
     let v = T::one() - c;
     let (x, y, z) = (k[0], k[1], k[2]);
-    Mat3::new(
-        c + v * x * x,
-        v * x * y - s * z,
-        v * x * z + s * y,
-        v * x * y + s * z,
-        c + v * y * y,
-        v * y * z - s * x,
-        v * x * z - s * y,
-        v * y * z + s * x,
-        c + v * z * z,
-    )
+    Mat3::new(c + v * x * x, v * x * y - s * z, v * x * z + s * y, v * x * y + s * z, c + v * y * y, v * y * z - s * x, v * x * z - s * y, v * y * z + s * x, c + v * z * z)
 }
 
 /// A joint rotation `X` (child frame in its parent's frame) at the current q, and its motion
@@ -165,18 +155,9 @@ impl<T: Real, const K: usize> JointRot<T> for AxisRot<T, K> {
     #[inline(always)]
     fn rot_mat(&self, m: &Mat3<T>) -> Mat3<T> {
         // X M (columns rotated), then (X (X M)^T)^T.
-        let xm = Mat3::from_columns(&[
-            self.rot(&m.column(0).into_owned()),
-            self.rot(&m.column(1).into_owned()),
-            self.rot(&m.column(2).into_owned()),
-        ]);
+        let xm = Mat3::from_columns(&[self.rot(&m.column(0).into_owned()), self.rot(&m.column(1).into_owned()), self.rot(&m.column(2).into_owned())]);
         let t = xm.transpose();
-        Mat3::from_columns(&[
-            self.rot(&t.column(0).into_owned()),
-            self.rot(&t.column(1).into_owned()),
-            self.rot(&t.column(2).into_owned()),
-        ])
-        .transpose()
+        Mat3::from_columns(&[self.rot(&t.column(0).into_owned()), self.rot(&t.column(1).into_owned()), self.rot(&t.column(2).into_owned())]).transpose()
     }
 }
 
@@ -234,10 +215,7 @@ macro_rules! with_rot {
                 $body
             }
             $crate::model::JointFrame::General => {
-                let $x = $crate::dynamics::DenseRot {
-                    r: $rot,
-                    axis: $axis,
-                };
+                let $x = $crate::dynamics::DenseRot { r: $rot, axis: $axis };
                 $body
             }
         }
@@ -248,13 +226,7 @@ pub(crate) use with_rot;
 /// [`with_rot`] for joint `$i` of a [`Model`] whose rotations [`joint_rotations`] filled.
 macro_rules! joint_rot {
     ($model:expr, $ws:expr, $i:expr, |$x:ident| $body:expr) => {
-        with_rot!(
-            $model.frames()[$i],
-            $ws.sc[$i],
-            $ws.rot[$i],
-            $model.joints[$i].axis,
-            |$x| $body
-        )
+        with_rot!($model.frames()[$i], $ws.sc[$i], $ws.rot[$i], $model.joints[$i].axis, |$x| $body)
     };
 }
 
@@ -376,11 +348,7 @@ pub fn forward_kinematics<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &
 
 /// Pose of the tool0 frame in the world frame: (rotation, position in m).
 /// Real-time safe.
-pub fn tool0_pose<T: Real>(
-    model: &Model<T>,
-    ws: &mut Workspace<T>,
-    q: &JointVec<T>,
-) -> (Mat3<T>, Vec3<T>) {
+pub fn tool0_pose<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>) -> (Mat3<T>, Vec3<T>) {
     forward_kinematics(model, ws, q);
     let r6 = ws.world_rot[NJ - 1];
     let p = ws.world_pos[NJ - 1] + r6 * model.tool0_translation;
@@ -474,12 +442,7 @@ pub fn rnea<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>, q
 }
 
 /// Nonlinear effects `C(q, qd) qd + g(q)`, N m. Real-time safe.
-pub fn nonlinear_effects<T: Real>(
-    model: &Model<T>,
-    ws: &mut Workspace<T>,
-    q: &JointVec<T>,
-    qd: &JointVec<T>,
-) -> JointVec<T> {
+pub fn nonlinear_effects<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>, qd: &JointVec<T>) -> JointVec<T> {
     joint_rotations(model, ws, q);
     rnea_from_rotations(model, ws, qd, &JointVec::zeros(), true)
 }
@@ -500,16 +463,9 @@ fn crba_from_kinematics<T: Real>(model: &Model<T>, ws: &mut Workspace<T>) -> Joi
         if i + 1 < NJ {
             // Child composite, moved into this frame: c' = R c + t, I' = R I R^T.
             let m2 = ws.cm[i + 1];
-            let (c2, i2) = joint_rot!(model, ws, i + 1, |x| (
-                x.rot(&ws.cc[i + 1]) + model.joints[i + 1].placement_translation,
-                x.rot_mat(&ws.ci[i + 1])
-            ));
+            let (c2, i2) = joint_rot!(model, ws, i + 1, |x| (x.rot(&ws.cc[i + 1]) + model.joints[i + 1].placement_translation, x.rot_mat(&ws.ci[i + 1])));
             let mt = m + m2;
-            let ct = if mt > T::zero() {
-                (c * m + c2 * m2) / mt
-            } else {
-                Vec3::zeros()
-            };
+            let ct = if mt > T::zero() { (c * m + c2 * m2) / mt } else { Vec3::zeros() };
             let d1 = c - ct;
             let d2 = c2 - ct;
             ic = ic + i2 + parallel_axis(m, &d1) + parallel_axis(m2, &d2);
@@ -534,10 +490,7 @@ fn crba_from_kinematics<T: Real>(model: &Model<T>, ws: &mut Workspace<T>) -> Joi
             // To joint i's frame through joint i+1's placement, then S_i^T n.
             let (fp, np) = joint_rot!(model, ws, i + 1, |x| {
                 let fp = x.rot(&f);
-                (
-                    fp,
-                    x.rot(&n) + model.joints[i + 1].placement_translation.cross(&fp),
-                )
+                (fp, x.rot(&n) + model.joints[i + 1].placement_translation.cross(&fp))
             });
             f = fp;
             n = np;
@@ -563,12 +516,7 @@ pub fn crba<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>) -
 
 /// `M(q)` and `C(q, qd) qd + g(q)` together, sharing one kinematics pass: what the
 /// controller needs every cycle. Real-time safe.
-pub fn mass_matrix_and_nle<T: Real>(
-    model: &Model<T>,
-    ws: &mut Workspace<T>,
-    q: &JointVec<T>,
-    qd: &JointVec<T>,
-) -> (JointMat<T>, JointVec<T>) {
+pub fn mass_matrix_and_nle<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>, qd: &JointVec<T>) -> (JointMat<T>, JointVec<T>) {
     joint_rotations(model, ws, q);
     let nle = rnea_from_rotations(model, ws, qd, &JointVec::zeros(), true);
     let m = crba_from_kinematics(model, ws);
@@ -578,13 +526,7 @@ pub fn mass_matrix_and_nle<T: Real>(
 /// Forward dynamics `qdd = M(q)^-1 (tau - C(q, qd) qd - g(q))`, rad/s^2, by a Cholesky
 /// solve. `None` when M is not numerically positive definite (non-finite input).
 /// Real-time safe.
-pub fn forward_dynamics<T: Real>(
-    model: &Model<T>,
-    ws: &mut Workspace<T>,
-    q: &JointVec<T>,
-    qd: &JointVec<T>,
-    tau: &JointVec<T>,
-) -> Option<JointVec<T>> {
+pub fn forward_dynamics<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>, qd: &JointVec<T>, tau: &JointVec<T>) -> Option<JointVec<T>> {
     let (m, nle) = mass_matrix_and_nle(model, ws, q, qd);
     let chol = Cholesky::new(m)?;
     Some(chol.solve(&(tau - nle)))
@@ -592,12 +534,7 @@ pub fn forward_dynamics<T: Real>(
 
 /// Kinetic energy `1/2 qd^T M qd` plus potential energy `sum m_i g_z z_i`, J, of the chain
 /// (armature's kinetic energy included). Used by the energy-conservation tests. Real-time safe.
-pub fn total_energy<T: Real>(
-    model: &Model<T>,
-    ws: &mut Workspace<T>,
-    q: &JointVec<T>,
-    qd: &JointVec<T>,
-) -> T {
+pub fn total_energy<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, q: &JointVec<T>, qd: &JointVec<T>) -> T {
     let m = crba(model, ws, q);
     forward_kinematics(model, ws, q);
     let ke = (qd.transpose() * m * qd)[(0, 0)] * T::of_f64(0.5);

@@ -114,13 +114,7 @@ impl<T: Real> JointFrame<T> {
             // (k, a, b) cyclic: R_k rotates the (a, b) plane.
             let (a, b) = ((k + 1) % 3, (k + 2) % 3);
             let is_axis = axis[k] == o && axis[a] == z && axis[b] == z;
-            let about_axis = p[(k, k)] == o
-                && p[(k, a)] == z
-                && p[(k, b)] == z
-                && p[(a, k)] == z
-                && p[(b, k)] == z
-                && p[(a, a)] == p[(b, b)]
-                && p[(b, a)] == -p[(a, b)];
+            let about_axis = p[(k, k)] == o && p[(k, a)] == z && p[(k, b)] == z && p[(a, k)] == z && p[(b, k)] == z && p[(a, a)] == p[(b, b)] && p[(b, a)] == -p[(a, b)];
             if is_axis && about_axis {
                 let (c0, s0) = (p[(a, a)], p[(b, a)]);
                 return match k {
@@ -156,17 +150,7 @@ pub fn rpy_to_rotation<T: Real>(rpy: [f64; 3]) -> Mat3<T> {
     let (sr, cr) = (T::of_f64(rpy[0]).sin(), T::of_f64(rpy[0]).cos());
     let (sp, cp) = (T::of_f64(rpy[1]).sin(), T::of_f64(rpy[1]).cos());
     let (sy, cy) = (T::of_f64(rpy[2]).sin(), T::of_f64(rpy[2]).cos());
-    Mat3::new(
-        cy * cp,
-        cy * sp * sr - sy * cr,
-        cy * sp * cr + sy * sr,
-        sy * cp,
-        sy * sp * sr + cy * cr,
-        sy * sp * cr - cy * sr,
-        -sp,
-        cp * sr,
-        cp * cr,
-    )
+    Mat3::new(cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr, sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr, -sp, cp * sr, cp * cr)
 }
 
 fn v3<T: Real>(a: [f64; 3]) -> Vec3<T> {
@@ -181,22 +165,9 @@ impl<T: Real> Model<T> {
     /// The model of these joints, gravity (base frame, m/s^2) and tool0 placement (in the
     /// last joint frame), with the joints classified ([`JointFrame::classify`]).
     /// Not real-time relevant (called once at configure).
-    pub fn new(
-        joints: [Joint<T>; NJ],
-        gravity: Vec3<T>,
-        tool0_rotation: Mat3<T>,
-        tool0_translation: Vec3<T>,
-    ) -> Self {
-        let frames = core::array::from_fn(|i| {
-            JointFrame::classify(&joints[i].placement_rotation, &joints[i].axis)
-        });
-        Model {
-            joints,
-            gravity,
-            tool0_rotation,
-            tool0_translation,
-            frames,
-        }
+    pub fn new(joints: [Joint<T>; NJ], gravity: Vec3<T>, tool0_rotation: Mat3<T>, tool0_translation: Vec3<T>) -> Self {
+        let frames = core::array::from_fn(|i| JointFrame::classify(&joints[i].placement_rotation, &joints[i].axis));
+        Model { joints, gravity, tool0_rotation, tool0_translation, frames }
     }
 
     /// The same model with every joint on the dense path ([`JointFrame::General`]): the
@@ -226,12 +197,7 @@ impl<T: Real> Model<T> {
                 armature: T::of_f64(armature[i]),
             }
         });
-        Model::new(
-            joints,
-            Vec3::new(T::zero(), T::zero(), T::of_f64(-crate::GRAVITY_MPS2)),
-            rpy_to_rotation(data.tool0_rpy),
-            v3(data.tool0_xyz),
-        )
+        Model::new(joints, Vec3::new(T::zero(), T::zero(), T::of_f64(-crate::GRAVITY_MPS2)), rpy_to_rotation(data.tool0_rpy), v3(data.tool0_xyz))
     }
 
     /// The nominal UR10 of `data/ur10.urdf` with the default armature
@@ -247,13 +213,7 @@ impl<T: Real> Model<T> {
 
     /// The same model in another scalar (e.g. the f64 model as f32 for the MCU).
     pub fn cast<U: Real>(&self) -> Model<U> {
-        let cv = |v: &Vec3<T>| {
-            Vec3::new(
-                U::of_f64(v[0].to_f64()),
-                U::of_f64(v[1].to_f64()),
-                U::of_f64(v[2].to_f64()),
-            )
-        };
+        let cv = |v: &Vec3<T>| Vec3::new(U::of_f64(v[0].to_f64()), U::of_f64(v[1].to_f64()), U::of_f64(v[2].to_f64()));
         let cm = |m: &Mat3<T>| Mat3::from_fn(|r, c| U::of_f64(m[(r, c)].to_f64()));
         Model::new(
             core::array::from_fn(|i| {

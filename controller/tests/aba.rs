@@ -66,14 +66,7 @@ proptest! {
 /// of the alignment; the result is still the CRBA's.
 #[test]
 fn aba_on_other_joint_axes() {
-    let axes = [
-        Vec3::new(1.0, 0.0, 0.0),
-        Vec3::new(0.0, -1.0, 0.0),
-        Vec3::new(0.0, 0.0, -1.0),
-        Vec3::new(-1.0, 0.0, 0.0),
-        Vec3::new(0.48, 0.6, 0.64),
-        Vec3::new(0.0, 0.6, -0.8),
-    ];
+    let axes = [Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.0, -1.0, 0.0), Vec3::new(0.0, 0.0, -1.0), Vec3::new(-1.0, 0.0, 0.0), Vec3::new(0.48, 0.6, 0.64), Vec3::new(0.0, 0.6, -0.8)];
     let ur10 = Model::<f64>::ur10();
     let mut joints = ur10.joints;
     for (i, a) in axes.iter().enumerate() {

@@ -6,10 +6,7 @@ use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 use rbfst_controller::controller::{flags, sign, super_twisting_integral};
 use rbfst_controller::rbf::{adaptive_law_direction, project_weights, RbfBasis, RBF_INPUTS};
 use rbfst_controller::trajectory::paper_q0;
-use rbfst_controller::{
-    ControllerKind, Gains, JointController, JointVec, Model, ParamError, RbfNetwork, Real, Reference, SlidingModeController, State, Weights, NJ,
-    TORQUE_LIMITS_NM,
-};
+use rbfst_controller::{ControllerKind, Gains, JointController, JointVec, Model, ParamError, RbfNetwork, Real, Reference, SlidingModeController, State, Weights, NJ, TORQUE_LIMITS_NM};
 
 fn runner(cases: u32) -> TestRunner {
     TestRunner::new_with_rng(Config { cases, failure_persistence: None, ..Config::default() }, TestRng::from_seed(RngAlgorithm::ChaCha, &[11; 32]))
@@ -65,28 +62,25 @@ fn sign_of_zero_is_zero() {
 fn projection_keeps_weights_on_the_ball() {
     let w_max = 200.0;
     runner(3000)
-        .run(
-            &(prop::collection::vec(-1.0f64..1.0, 8 * NJ), prop::collection::vec(-1.0f64..1.0, 8 * NJ), 0.5f64..1.5, 0.0f64..1e4),
-            |(w0, y, radius, step)| {
-                // Start on, inside or outside the boundary; step along random (often outward) Y.
-                let mut w = Weights::<f64, 8>::from_matrix(&nalgebra::SMatrix::from_column_slice(&w0));
-                let n = w.norm();
-                if n > 0.0 {
-                    w.scale(radius * w_max / n);
-                }
-                project_weights(&mut w, w_max);
-                prop_assert!(w.norm() <= w_max);
-                let y = nalgebra::SMatrix::<f64, 8, NJ>::from_column_slice(&y);
-                let outward = (w.matrix().transpose() * y).trace() > 0.0;
-                w = Weights::from_matrix(&(w.matrix() + y * step));
-                let changed = project_weights(&mut w, w_max);
-                prop_assert!(w.norm() <= w_max, "||W|| = {} > W_max after an {} step", w.norm(), if outward { "outward" } else { "inward" });
-                if changed {
-                    prop_assert!(w.norm() > w_max * (1.0 - 1e-12), "projection lands on the boundary");
-                }
-                Ok(())
-            },
-        )
+        .run(&(prop::collection::vec(-1.0f64..1.0, 8 * NJ), prop::collection::vec(-1.0f64..1.0, 8 * NJ), 0.5f64..1.5, 0.0f64..1e4), |(w0, y, radius, step)| {
+            // Start on, inside or outside the boundary; step along random (often outward) Y.
+            let mut w = Weights::<f64, 8>::from_matrix(&nalgebra::SMatrix::from_column_slice(&w0));
+            let n = w.norm();
+            if n > 0.0 {
+                w.scale(radius * w_max / n);
+            }
+            project_weights(&mut w, w_max);
+            prop_assert!(w.norm() <= w_max);
+            let y = nalgebra::SMatrix::<f64, 8, NJ>::from_column_slice(&y);
+            let outward = (w.matrix().transpose() * y).trace() > 0.0;
+            w = Weights::from_matrix(&(w.matrix() + y * step));
+            let changed = project_weights(&mut w, w_max);
+            prop_assert!(w.norm() <= w_max, "||W|| = {} > W_max after an {} step", w.norm(), if outward { "outward" } else { "inward" });
+            if changed {
+                prop_assert!(w.norm() > w_max * (1.0 - 1e-12), "projection lands on the boundary");
+            }
+            Ok(())
+        })
         .unwrap();
     // Non-finite weights are reset, not propagated.
     let mut w = Weights::<f64, 2>::zeros();
@@ -104,21 +98,18 @@ fn projection_keeps_weights_on_the_ball() {
 #[test]
 fn adaptive_law_cancels_the_lyapunov_cross_term() {
     runner(2000)
-        .run(
-            &(prop::collection::vec(-2.0f64..2.0, 5 * NJ), prop::array::uniform6(-1.0f64..1.0), prop::array::uniform5(0.0f64..1.0), 0.01f64..5.0),
-            |(wt, s, phi, gamma)| {
-                let w_tilde = nalgebra::SMatrix::<f64, 5, NJ>::from_column_slice(&wt);
-                let s = JointVec::from(s);
-                let phi = nalgebra::SVector::<f64, 5>::from(phi);
-                let y = adaptive_law_direction(gamma, &phi, &s);
-                let from_plant = -(s.transpose() * w_tilde.transpose() * phi)[(0, 0)];
-                let from_law = (w_tilde.transpose() * y).trace() / gamma;
-                prop_assert!((from_plant + from_law).abs() <= 1e-12 * (1.0 + from_plant.abs()));
-                // The opposite sign would not cancel (unless the term is zero anyway).
-                prop_assert!((from_plant - from_law).abs() >= (2.0 * from_plant.abs()) * (1.0 - 1e-9));
-                Ok(())
-            },
-        )
+        .run(&(prop::collection::vec(-2.0f64..2.0, 5 * NJ), prop::array::uniform6(-1.0f64..1.0), prop::array::uniform5(0.0f64..1.0), 0.01f64..5.0), |(wt, s, phi, gamma)| {
+            let w_tilde = nalgebra::SMatrix::<f64, 5, NJ>::from_column_slice(&wt);
+            let s = JointVec::from(s);
+            let phi = nalgebra::SVector::<f64, 5>::from(phi);
+            let y = adaptive_law_direction(gamma, &phi, &s);
+            let from_plant = -(s.transpose() * w_tilde.transpose() * phi)[(0, 0)];
+            let from_law = (w_tilde.transpose() * y).trace() / gamma;
+            prop_assert!((from_plant + from_law).abs() <= 1e-12 * (1.0 + from_plant.abs()));
+            // The opposite sign would not cancel (unless the term is zero anyway).
+            prop_assert!((from_plant - from_law).abs() >= (2.0 * from_plant.abs()) * (1.0 - 1e-9));
+            Ok(())
+        })
         .unwrap();
 }
 
@@ -400,13 +391,7 @@ fn fused_weight_sweep_equals_the_separate_operations() {
     }
     runner(1000)
         .run(
-            &(
-                prop::collection::vec(-1.0f64..1.0, 13 * NJ),
-                prop::collection::vec(0.0f64..1.0, 13),
-                prop::collection::vec(0.0f64..1.0, 13),
-                prop::array::uniform6(-1.0f64..1.0),
-                0.0f64..0.01,
-            ),
+            &(prop::collection::vec(-1.0f64..1.0, 13 * NJ), prop::collection::vec(0.0f64..1.0, 13), prop::collection::vec(0.0f64..1.0, 13), prop::array::uniform6(-1.0f64..1.0), 0.0f64..0.01),
             |(w0, pp, phi, s, g)| {
                 check::<f64>(&w0, &pp, &phi, s, g)?;
                 check::<f32>(&w0, &pp, &phi, s, g)

@@ -5,14 +5,8 @@
 use rbfst_controller::{JointVec, NJ};
 
 /// UR10 / UR10e joint speed limits, rad/s.
-pub const JOINT_SPEED_LIMITS_RAD_S: [f64; NJ] = [
-    120.0 * core::f64::consts::PI / 180.0,
-    120.0 * core::f64::consts::PI / 180.0,
-    core::f64::consts::PI,
-    core::f64::consts::PI,
-    core::f64::consts::PI,
-    core::f64::consts::PI,
-];
+pub const JOINT_SPEED_LIMITS_RAD_S: [f64; NJ] =
+    [120.0 * core::f64::consts::PI / 180.0, 120.0 * core::f64::consts::PI / 180.0, core::f64::consts::PI, core::f64::consts::PI, core::f64::consts::PI, core::f64::consts::PI];
 
 /// Joint position limit, rad (every joint of a UR10 turns ±360°).
 pub const JOINT_POSITION_LIMIT_RAD: f64 = 2.0 * core::f64::consts::PI;
@@ -48,24 +42,22 @@ impl core::fmt::Display for LimitViolation {
             LimitKind::Speed => ("speed", "rad/s"),
             LimitKind::Position => ("position", "rad"),
         };
-        write!(
-            f,
-            "joint J{} ({}) {what} {:.4} {unit} is beyond its limit ±{:.4} {unit}",
-            self.joint + 1,
-            JOINT_NAMES[self.joint],
-            self.value,
-            self.limit
-        )
+        write!(f, "joint J{} ({}) {what} {:.4} {unit} is beyond its limit ±{:.4} {unit}", self.joint + 1, JOINT_NAMES[self.joint], self.value, self.limit)
     }
+}
+
+/// |x| <= limit, false for a NaN.
+fn within(x: f64, limit: f64) -> bool {
+    x.is_finite() && x.abs() <= limit
 }
 
 /// The first joint beyond its speed or position limit, if any (a non-finite value counts as
 /// beyond). Real-time safe: no allocation, a fixed number of comparisons.
 pub fn check_joint_limits(q: &JointVec<f64>, qd: &JointVec<f64>) -> Option<LimitViolation> {
     (0..NJ).find_map(|j| {
-        if !(qd[j].abs() <= JOINT_SPEED_LIMITS_RAD_S[j]) {
+        if !within(qd[j], JOINT_SPEED_LIMITS_RAD_S[j]) {
             Some(LimitViolation { joint: j, kind: LimitKind::Speed, value: qd[j], limit: JOINT_SPEED_LIMITS_RAD_S[j] })
-        } else if !(q[j].abs() <= JOINT_POSITION_LIMIT_RAD) {
+        } else if !within(q[j], JOINT_POSITION_LIMIT_RAD) {
             Some(LimitViolation { joint: j, kind: LimitKind::Position, value: q[j], limit: JOINT_POSITION_LIMIT_RAD })
         } else {
             None
@@ -86,7 +78,7 @@ mod tests {
         let v = check_joint_limits(&z, &qd).unwrap();
         assert_eq!((v.joint, v.kind), (5, LimitKind::Speed));
         assert_eq!(v.to_string(), "joint J6 (wrist 3) speed 3.2000 rad/s is beyond its limit ±3.1416 rad/s");
-        qd[5] = -3.14;
+        qd[5] = -3.1;
         assert_eq!(check_joint_limits(&z, &qd), None, "just inside");
         let mut q = z;
         q[0] = -7.0;

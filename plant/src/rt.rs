@@ -9,8 +9,8 @@
 //! The safe state: zero torque with joint damping; after `brake_delay_s` the holding brakes
 //! engage (every joint held at rest where it is) until a valid torque arrives again.
 
-use crate::Plant;
 use crate::limits::{check_joint_limits, LimitViolation};
+use crate::Plant;
 use rbfst_controller::{JointVec, NJ};
 use rbfst_shared::peer::PeerWatch;
 use rbfst_shared::rt::{now_ns, sleep_until_ns};

@@ -795,7 +795,9 @@ pub fn run(o: Options) -> Result<()> {
                     protective = true;
                     store.set("safety_mode", Value::Int32(3));
                     store.set("runtime_state", Value::UInt32(1));
-                    let _ = notes.push(Note::Log(format!("plant: PROTECTIVE STOP at tick {k}: {v}: safety_mode 3 (PROTECTIVE_STOP), the program stopped; unlock the protective stop and restart the program to go on")));
+                    let _ = notes.push(Note::Log(format!(
+                        "plant: PROTECTIVE STOP at tick {k}: {v}: safety_mode 3 (PROTECTIVE_STOP), the program stopped; unlock the protective stop and restart the program to go on"
+                    )));
                 }
             }
         }

@@ -9,7 +9,11 @@ fn ulps(a: f64, b: f64) -> u64 {
     }
     let key = |x: f64| {
         let i = x.to_bits() as i64;
-        if i < 0 { i64::MIN - i } else { i }
+        if i < 0 {
+            i64::MIN - i
+        } else {
+            i
+        }
     };
     key(a).abs_diff(key(b))
 }

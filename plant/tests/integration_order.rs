@@ -61,12 +61,7 @@ fn rk3_converges_with_order_three_from_the_default_step() {
 /// Max |E - E0| over 10 s of unactuated, frictionless, undisturbed motion at `substeps` per
 /// ms, and the initial kinetic energy, J.
 fn energy_drift(integrator: Integrator, substeps: u32) -> (f64, f64) {
-    let cfg = PlantConfig {
-        perturbation: Perturbation::none(),
-        friction: Friction::none(),
-        disturbance_amplitude_nm: 0.0,
-        ..PlantConfig::default().with_integrator(integrator)
-    };
+    let cfg = PlantConfig { perturbation: Perturbation::none(), friction: Friction::none(), disturbance_amplitude_nm: 0.0, ..PlantConfig::default().with_integrator(integrator) };
     let mut p = Plant::new(cfg, JointVec::from([0.3, -1.2, 0.8, -1.0, 0.5, 0.2]));
     p.qd = JointVec::from([0.5, -0.3, 0.4, 1.0, -0.8, 1.5]);
     let mut ws = Workspace::new();

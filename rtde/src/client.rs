@@ -33,10 +33,7 @@ use std::time::{Duration, Instant};
 
 use crate::error::RtdeError;
 use crate::frame::FrameReader;
-use crate::packet::{
-    encode_versioned, package_type, ControllerVersion, Direction, Packet, TextMessage, PROTOCOL_V1,
-    PROTOCOL_V2,
-};
+use crate::packet::{encode_versioned, package_type, ControllerVersion, Direction, Packet, TextMessage, PROTOCOL_V1, PROTOCOL_V2};
 use crate::recipe::Recipe;
 use crate::types::{FieldType, Value};
 
@@ -83,9 +80,7 @@ pub struct DataPackage {
 impl DataPackage {
     /// Value of `name` in `recipe`.
     pub fn get(&self, recipe: &Recipe, name: &str) -> Option<Value> {
-        recipe
-            .index_of(name)
-            .and_then(|i| self.values.get(i).copied())
+        recipe.index_of(name).and_then(|i| self.values.get(i).copied())
     }
 }
 
@@ -126,10 +121,7 @@ pub struct RtdeClient {
 const MAX_QUEUED_MESSAGES: usize = 256;
 
 fn is_timeout(e: &io::Error) -> bool {
-    matches!(
-        e.kind(),
-        io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
-    )
+    matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut)
 }
 
 impl RtdeClient {
@@ -143,11 +135,7 @@ impl RtdeClient {
                 Err(e) => last = Some(e),
             }
         }
-        Err(last
-            .unwrap_or_else(|| {
-                io::Error::new(io::ErrorKind::InvalidInput, "address resolved to nothing")
-            })
-            .into())
+        Err(last.unwrap_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "address resolved to nothing")).into())
     }
 
     /// Wraps an already connected stream.
@@ -233,10 +221,7 @@ impl RtdeClient {
 
     /// Asks for one protocol version; on acceptance switches to it.
     pub fn request_protocol_version(&mut self, version: u16) -> Result<bool, RtdeError> {
-        let p = self.request(
-            &Packet::RequestProtocolVersion { version },
-            "REQUEST_PROTOCOL_VERSION answer",
-        )?;
+        let p = self.request(&Packet::RequestProtocolVersion { version }, "REQUEST_PROTOCOL_VERSION answer")?;
         match p {
             Packet::ProtocolVersionAnswer { accepted } => {
                 if accepted {
@@ -245,10 +230,7 @@ impl RtdeClient {
                 }
                 Ok(accepted)
             }
-            _ => Err(RtdeError::UnexpectedPacket {
-                expected: "REQUEST_PROTOCOL_VERSION",
-                got: p.kind(),
-            }),
+            _ => Err(RtdeError::UnexpectedPacket { expected: "REQUEST_PROTOCOL_VERSION", got: p.kind() }),
         }
     }
 
@@ -256,10 +238,7 @@ impl RtdeClient {
     pub fn controller_version(&mut self) -> Result<ControllerVersion, RtdeError> {
         match self.request(&Packet::GetUrControlVersion, "GET_URCONTROL_VERSION answer")? {
             Packet::UrControlVersion(v) => Ok(v),
-            p => Err(RtdeError::UnexpectedPacket {
-                expected: "GET_URCONTROL_VERSION",
-                got: p.kind(),
-            }),
+            p => Err(RtdeError::UnexpectedPacket { expected: "GET_URCONTROL_VERSION", got: p.kind() }),
         }
     }
 
@@ -268,25 +247,13 @@ impl RtdeClient {
     /// listing every `NOT_FOUND` name; [`RtdeError::RecipeRefused`] for id 0
     /// (see [`ClientConfig::accept_output_recipe_id_zero`]);
     /// [`RtdeError::UnsupportedType`] for a type word this crate lacks.
-    pub fn setup_outputs<S: AsRef<str>>(
-        &mut self,
-        frequency: f64,
-        names: &[S],
-    ) -> Result<Recipe, RtdeError> {
+    pub fn setup_outputs<S: AsRef<str>>(&mut self, frequency: f64, names: &[S]) -> Result<Recipe, RtdeError> {
         let names: Vec<String> = names.iter().map(|s| s.as_ref().to_owned()).collect();
         let frequency = (self.protocol != PROTOCOL_V1).then_some(frequency);
-        let req = Packet::SetupOutputs {
-            frequency,
-            variables: names.clone(),
-        };
+        let req = Packet::SetupOutputs { frequency, variables: names.clone() };
         let (recipe_id, types) = match self.request(&req, "SETUP_OUTPUTS answer")? {
             Packet::SetupOutputsAnswer { recipe_id, types } => (recipe_id, types),
-            p => {
-                return Err(RtdeError::UnexpectedPacket {
-                    expected: "SETUP_OUTPUTS",
-                    got: p.kind(),
-                })
-            }
+            p => return Err(RtdeError::UnexpectedPacket { expected: "SETUP_OUTPUTS", got: p.kind() }),
         };
         check_len("SETUP_OUTPUTS", &names, &types)?;
         let not_found = select(&names, &types, |t| *t == FieldType::NotFound);
@@ -297,9 +264,7 @@ impl RtdeClient {
         // v1 answers carry no id; v1 data packages are then accepted whatever id they carry.
         let id = recipe_id.unwrap_or(0);
         if recipe_id == Some(0) && !self.cfg.accept_output_recipe_id_zero {
-            return Err(RtdeError::RecipeRefused {
-                what: "SETUP_OUTPUTS",
-            });
+            return Err(RtdeError::RecipeRefused { what: "SETUP_OUTPUTS" });
         }
         let recipe = Recipe::new(id, fields);
         self.output = Some(recipe.clone());
@@ -311,17 +276,10 @@ impl RtdeClient {
     /// `IN_USE` and `NOT_FOUND` names; [`RtdeError::RecipeRefused`] for id 0.
     pub fn setup_inputs<S: AsRef<str>>(&mut self, names: &[S]) -> Result<Recipe, RtdeError> {
         let names: Vec<String> = names.iter().map(|s| s.as_ref().to_owned()).collect();
-        let req = Packet::SetupInputs {
-            variables: names.clone(),
-        };
+        let req = Packet::SetupInputs { variables: names.clone() };
         let (recipe_id, types) = match self.request(&req, "SETUP_INPUTS answer")? {
             Packet::SetupInputsAnswer { recipe_id, types } => (recipe_id, types),
-            p => {
-                return Err(RtdeError::UnexpectedPacket {
-                    expected: "SETUP_INPUTS",
-                    got: p.kind(),
-                })
-            }
+            p => return Err(RtdeError::UnexpectedPacket { expected: "SETUP_INPUTS", got: p.kind() }),
         };
         check_len("SETUP_INPUTS", &names, &types)?;
         let in_use = select(&names, &types, |t| *t == FieldType::InUse);
@@ -331,9 +289,7 @@ impl RtdeClient {
         }
         let fields = typed_fields(&names, &types)?;
         if recipe_id == 0 {
-            return Err(RtdeError::RecipeRefused {
-                what: "SETUP_INPUTS",
-            });
+            return Err(RtdeError::RecipeRefused { what: "SETUP_INPUTS" });
         }
         let recipe = Recipe::new(recipe_id, fields);
         self.inputs.retain(|r| r.id() != recipe_id);
@@ -349,10 +305,7 @@ impl RtdeClient {
                 Ok(())
             }
             Packet::StartAnswer { accepted: false } => Err(RtdeError::NotAccepted("START")),
-            p => Err(RtdeError::UnexpectedPacket {
-                expected: "START",
-                got: p.kind(),
-            }),
+            p => Err(RtdeError::UnexpectedPacket { expected: "START", got: p.kind() }),
         }
     }
 
@@ -366,10 +319,7 @@ impl RtdeClient {
                 Ok(())
             }
             Packet::PauseAnswer { accepted: false } => Err(RtdeError::NotAccepted("PAUSE")),
-            p => Err(RtdeError::UnexpectedPacket {
-                expected: "PAUSE",
-                got: p.kind(),
-            }),
+            p => Err(RtdeError::UnexpectedPacket { expected: "PAUSE", got: p.kind() }),
         }
     }
 
@@ -380,13 +330,7 @@ impl RtdeClient {
 
     /// Sends one input data package for input recipe `recipe_id`.
     pub fn send_inputs(&mut self, recipe_id: u8, values: &[Value]) -> Result<(), RtdeError> {
-        let recipe =
-            self.inputs
-                .iter()
-                .find(|r| r.id() == recipe_id)
-                .ok_or(RtdeError::InvalidState(
-                    "send_inputs: no input recipe with that id",
-                ))?;
+        let recipe = self.inputs.iter().find(|r| r.id() == recipe_id).ok_or(RtdeError::InvalidState("send_inputs: no input recipe with that id"))?;
         self.tx.clear();
         recipe.encode_package(values, &mut self.tx)?;
         self.stream.write_all(&self.tx)?;
@@ -435,16 +379,8 @@ impl RtdeClient {
         }
         let (recipe_id, data) = newest.expect("loop breaks only with a package");
         let recipe = self.output.as_ref().expect("checked above");
-        let values = if self.protocol == PROTOCOL_V1 {
-            recipe.decode_values(&data)?
-        } else {
-            recipe.decode_package(recipe_id, &data)?
-        };
-        Ok(DataPackage {
-            recipe_id,
-            values,
-            skipped,
-        })
+        let values = if self.protocol == PROTOCOL_V1 { recipe.decode_values(&data)? } else { recipe.decode_package(recipe_id, &data)? };
+        Ok(DataPackage { recipe_id, values, skipped })
     }
 
     // ------------------------------------------------------------ plumbing
@@ -465,9 +401,7 @@ impl RtdeClient {
         loop {
             while let Some(p) = self.next_buffered()? {
                 match p {
-                    Packet::DataPackage { recipe_id, data }
-                        if want != package_type::DATA_PACKAGE =>
-                    {
+                    Packet::DataPackage { recipe_id, data } if want != package_type::DATA_PACKAGE => {
                         if self.pending.is_some() {
                             self.pending_skipped += 1;
                             self.stats.packages_skipped += 1;
@@ -553,37 +487,22 @@ impl RtdeClient {
 
 fn check_len(what: &'static str, names: &[String], types: &[FieldType]) -> Result<(), RtdeError> {
     if names.len() != types.len() {
-        return Err(RtdeError::AnswerLength {
-            what,
-            expected: names.len(),
-            actual: types.len(),
-        });
+        return Err(RtdeError::AnswerLength { what, expected: names.len(), actual: types.len() });
     }
     Ok(())
 }
 
 fn select(names: &[String], types: &[FieldType], f: impl Fn(&FieldType) -> bool) -> Vec<String> {
-    names
-        .iter()
-        .zip(types)
-        .filter(|(_, t)| f(t))
-        .map(|(n, _)| n.clone())
-        .collect()
+    names.iter().zip(types).filter(|(_, t)| f(t)).map(|(n, _)| n.clone()).collect()
 }
 
-fn typed_fields(
-    names: &[String],
-    types: &[FieldType],
-) -> Result<Vec<(String, crate::RtdeType)>, RtdeError> {
+fn typed_fields(names: &[String], types: &[FieldType]) -> Result<Vec<(String, crate::RtdeType)>, RtdeError> {
     names
         .iter()
         .zip(types)
         .map(|(n, t)| match t.rtde_type() {
             Some(ty) => Ok((n.clone(), ty)),
-            None => Err(RtdeError::UnsupportedType {
-                name: n.clone(),
-                word: t.as_str().to_owned(),
-            }),
+            None => Err(RtdeError::UnsupportedType { name: n.clone(), word: t.as_str().to_owned() }),
         })
         .collect()
 }

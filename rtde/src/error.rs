@@ -67,9 +67,7 @@ pub enum RtdeError {
     },
 
     /// A data package had bytes left after the last recipe field.
-    #[error(
-        "data package for recipe {recipe_id} has {extra} byte(s) beyond its {expected}-byte recipe"
-    )]
+    #[error("data package for recipe {recipe_id} has {extra} byte(s) beyond its {expected}-byte recipe")]
     TrailingData {
         /// Recipe id.
         recipe_id: u8,
@@ -193,12 +191,6 @@ impl RtdeError {
     /// closed, framing lost). Other errors concern one packet or one request
     /// and the session can go on.
     pub fn is_fatal(&self) -> bool {
-        matches!(
-            self,
-            RtdeError::Io(_)
-                | RtdeError::ConnectionClosed
-                | RtdeError::FramingLost
-                | RtdeError::SizeTooSmall { .. }
-        )
+        matches!(self, RtdeError::Io(_) | RtdeError::ConnectionClosed | RtdeError::FramingLost | RtdeError::SizeTooSmall { .. })
     }
 }

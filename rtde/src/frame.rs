@@ -42,14 +42,7 @@ const READ_CHUNK: usize = 16 * 1024;
 impl FrameReader {
     /// A reader for packets sent in direction `dir`, protocol v2 layouts.
     pub fn new(dir: Direction) -> FrameReader {
-        FrameReader {
-            dir,
-            version: PROTOCOL_V2,
-            buf: Vec::new(),
-            start: 0,
-            end: 0,
-            poisoned: false,
-        }
+        FrameReader { dir, version: PROTOCOL_V2, buf: Vec::new(), start: 0, end: 0, poisoned: false }
     }
 
     /// Switches the layouts used for later packets (after negotiation).
@@ -161,14 +154,7 @@ mod tests {
     use crate::packet::encode;
 
     fn stream() -> (Vec<u8>, Vec<Packet>) {
-        let pkts = vec![
-            Packet::StartAnswer { accepted: true },
-            Packet::DataPackage {
-                recipe_id: 1,
-                data: (0..200).collect(),
-            },
-            Packet::PauseAnswer { accepted: false },
-        ];
+        let pkts = vec![Packet::StartAnswer { accepted: true }, Packet::DataPackage { recipe_id: 1, data: (0..200).collect() }, Packet::PauseAnswer { accepted: false }];
         let mut b = Vec::new();
         for p in &pkts {
             encode(p, &mut b).unwrap();
@@ -202,25 +188,13 @@ mod tests {
         let mut r = FrameReader::new(Direction::ServerToClient);
         r.push(&[0, 5, b'X', 1, 2]); // unknown type, sane size
         r.push(&[0, 4, b'S', 1]);
-        assert!(matches!(
-            r.next_packet(),
-            Err(RtdeError::UnknownPacketType { byte: b'X' })
-        ));
-        assert_eq!(
-            r.next_packet().unwrap(),
-            Some(Packet::StartAnswer { accepted: true })
-        );
+        assert!(matches!(r.next_packet(), Err(RtdeError::UnknownPacketType { byte: b'X' })));
+        assert_eq!(r.next_packet().unwrap(), Some(Packet::StartAnswer { accepted: true }));
         r.push(&[0, 1, b'S', 0, 4, b'S', 1]);
-        assert!(matches!(
-            r.next_packet(),
-            Err(RtdeError::SizeTooSmall { size: 1 })
-        ));
+        assert!(matches!(r.next_packet(), Err(RtdeError::SizeTooSmall { size: 1 })));
         assert!(matches!(r.next_packet(), Err(RtdeError::FramingLost)));
         r.reset();
         r.push(&[0, 4, b'S', 1]);
-        assert_eq!(
-            r.next_packet().unwrap(),
-            Some(Packet::StartAnswer { accepted: true })
-        );
+        assert_eq!(r.next_packet().unwrap(), Some(Packet::StartAnswer { accepted: true }));
     }
 }

@@ -5,30 +5,16 @@
 //! the decoder, or in an invariant below).
 
 use crate::frame::FrameReader;
-use crate::packet::{
-    decode_versioned, encode_versioned, frame_len, Direction, Packet, PROTOCOL_V1, PROTOCOL_V2,
-};
+use crate::packet::{decode_versioned, encode_versioned, frame_len, Direction, Packet, PROTOCOL_V1, PROTOCOL_V2};
 use crate::recipe::Recipe;
 use crate::types::{RtdeType, Value};
 use crate::RtdeError;
 
 /// Recipes that data packages are decoded against.
 pub fn recipes() -> Vec<Recipe> {
-    let all: Vec<(String, RtdeType)> = RtdeType::ALL
-        .iter()
-        .enumerate()
-        .map(|(i, t)| (format!("f{i}_{t}"), *t))
-        .collect();
+    let all: Vec<(String, RtdeType)> = RtdeType::ALL.iter().enumerate().map(|(i, t)| (format!("f{i}_{t}"), *t)).collect();
     vec![
-        Recipe::new(
-            1,
-            vec![
-                ("timestamp".into(), RtdeType::Double),
-                ("actual_q".into(), RtdeType::Vector6D),
-                ("robot_mode".into(), RtdeType::Int32),
-                ("runtime_state".into(), RtdeType::UInt32),
-            ],
-        ),
+        Recipe::new(1, vec![("timestamp".into(), RtdeType::Double), ("actual_q".into(), RtdeType::Vector6D), ("robot_mode".into(), RtdeType::Int32), ("runtime_state".into(), RtdeType::UInt32)]),
         Recipe::new(2, vec![("input_bit_register_64".into(), RtdeType::Bool)]),
         Recipe::new(3, all),
         Recipe::new(4, vec![]),
@@ -80,8 +66,7 @@ fn check_one(dir: Direction, version: u16, data: &[u8], recipes: &[Recipe]) {
                         assert_eq!(values.len(), r.len());
                         assert_eq!(data.len(), r.payload_len());
                         let mut b = Vec::new();
-                        r.encode_values(&values, &mut b)
-                            .expect("decoded values encode");
+                        r.encode_values(&values, &mut b).expect("decoded values encode");
                         assert_eq!(&b, data);
                     }
                     let _ = r.decode_package(*recipe_id, data);
@@ -115,11 +100,7 @@ fn check_stream(dir: Direction, data: &[u8], recipes: &[Recipe]) {
     assert_eq!(whole, chunked);
 }
 
-fn stream_results<'a>(
-    dir: Direction,
-    chunks: impl Iterator<Item = &'a [u8]>,
-    recipes: &[Recipe],
-) -> Vec<String> {
+fn stream_results<'a>(dir: Direction, chunks: impl Iterator<Item = &'a [u8]>, recipes: &[Recipe]) -> Vec<String> {
     let mut r = FrameReader::new(dir);
     let mut out = Vec::new();
     for c in chunks {
@@ -129,11 +110,7 @@ fn stream_results<'a>(
                 Ok(Some(p)) => {
                     if let Packet::DataPackage { recipe_id, data } = &p {
                         for rc in recipes {
-                            out.push(format!(
-                                "{:?}",
-                                rc.decode_package(*recipe_id, data)
-                                    .map_err(|e| e.to_string())
-                            ));
+                            out.push(format!("{:?}", rc.decode_package(*recipe_id, data).map_err(|e| e.to_string())));
                         }
                     }
                     out.push(format!("{p:?}"));

@@ -30,14 +30,10 @@ pub use client::{ClientConfig, ClientStats, DataPackage, RtdeClient};
 pub use error::RtdeError;
 pub use frame::FrameReader;
 pub use packet::{
-    decode, decode_payload, decode_versioned, encode, encode_to_vec, encode_versioned, frame_len,
-    package_type, ControllerVersion, Direction, MessageLevel, Packet, TextMessage, HEADER_LEN,
+    decode, decode_payload, decode_versioned, encode, encode_to_vec, encode_versioned, frame_len, package_type, ControllerVersion, Direction, MessageLevel, Packet, TextMessage, HEADER_LEN,
     MAX_PACKET_LEN, PROTOCOL_V1, PROTOCOL_V2, RTDE_PORT,
 };
 pub use recipe::Recipe;
-pub use server::{
-    serve_one, ControllerModel, InputRegistry, OutputSetup, Reply, ServeEnd, ServeOptions,
-    ServeReport, ServerSession, SessionEvent, UrModel, ValueSource, VariableStore,
-};
+pub use server::{serve_one, ControllerModel, InputRegistry, OutputSetup, Reply, ServeEnd, ServeOptions, ServeReport, ServerSession, SessionEvent, UrModel, ValueSource, VariableStore};
 pub use types::{FieldType, RtdeType, Value};
 pub use variables::{input_variable_type, variable_type};

@@ -76,22 +76,13 @@ pub struct ControllerVersion {
 impl ControllerVersion {
     /// Builds a version.
     pub const fn new(major: u32, minor: u32, bugfix: u32, build: u32) -> Self {
-        ControllerVersion {
-            major,
-            minor,
-            bugfix,
-            build,
-        }
+        ControllerVersion { major, minor, bugfix, build }
     }
 }
 
 impl std::fmt::Display for ControllerVersion {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "{}.{}.{}.{}",
-            self.major, self.minor, self.bugfix, self.build
-        )
+        write!(f, "{}.{}.{}.{}", self.major, self.minor, self.bugfix, self.build)
     }
 }
 
@@ -232,9 +223,7 @@ impl Packet {
     pub fn type_byte(&self) -> u8 {
         use package_type::*;
         match self {
-            Packet::RequestProtocolVersion { .. } | Packet::ProtocolVersionAnswer { .. } => {
-                REQUEST_PROTOCOL_VERSION
-            }
+            Packet::RequestProtocolVersion { .. } | Packet::ProtocolVersionAnswer { .. } => REQUEST_PROTOCOL_VERSION,
             Packet::GetUrControlVersion | Packet::UrControlVersion(_) => GET_URCONTROL_VERSION,
             Packet::SetupOutputs { .. } | Packet::SetupOutputsAnswer { .. } => SETUP_OUTPUTS,
             Packet::SetupInputs { .. } | Packet::SetupInputsAnswer { .. } => SETUP_INPUTS,
@@ -248,12 +237,9 @@ impl Packet {
     /// Who sends this variant; `None` for the ones both sides send.
     pub fn direction(&self) -> Option<Direction> {
         match self {
-            Packet::RequestProtocolVersion { .. }
-            | Packet::GetUrControlVersion
-            | Packet::SetupOutputs { .. }
-            | Packet::SetupInputs { .. }
-            | Packet::Start
-            | Packet::Pause => Some(Direction::ClientToServer),
+            Packet::RequestProtocolVersion { .. } | Packet::GetUrControlVersion | Packet::SetupOutputs { .. } | Packet::SetupInputs { .. } | Packet::Start | Packet::Pause => {
+                Some(Direction::ClientToServer)
+            }
             Packet::ProtocolVersionAnswer { .. }
             | Packet::UrControlVersion(_)
             | Packet::SetupOutputsAnswer { .. }
@@ -308,10 +294,7 @@ pub fn encode_versioned(packet: &Packet, version: u16, out: &mut Vec<u8>) -> Res
     let size = out.len() - start;
     if size > MAX_PACKET_LEN {
         out.truncate(start);
-        return Err(RtdeError::TooLarge {
-            packet: packet.kind(),
-            size,
-        });
+        return Err(RtdeError::TooLarge { packet: packet.kind(), size });
     }
     out[start..start + 2].copy_from_slice(&(size as u16).to_be_bytes());
     Ok(())
@@ -328,31 +311,16 @@ fn encode_payload(packet: &Packet, version: u16, out: &mut Vec<u8>) -> Result<()
     match packet {
         Packet::RequestProtocolVersion { version } => out.extend_from_slice(&version.to_be_bytes()),
         Packet::GetUrControlVersion | Packet::Start | Packet::Pause => {}
-        Packet::SetupOutputs {
-            frequency,
-            variables,
-        } => {
+        Packet::SetupOutputs { frequency, variables } => {
             if let Some(f) = frequency {
                 out.extend_from_slice(&f.to_be_bytes());
             }
-            join_words(
-                variables.iter().map(String::as_str),
-                "SETUP_OUTPUTS",
-                "variable_names",
-                out,
-            )?;
+            join_words(variables.iter().map(String::as_str), "SETUP_OUTPUTS", "variable_names", out)?;
         }
         Packet::SetupInputs { variables } => {
-            join_words(
-                variables.iter().map(String::as_str),
-                "SETUP_INPUTS",
-                "variable_names",
-                out,
-            )?;
+            join_words(variables.iter().map(String::as_str), "SETUP_INPUTS", "variable_names", out)?;
         }
-        Packet::ProtocolVersionAnswer { accepted }
-        | Packet::StartAnswer { accepted }
-        | Packet::PauseAnswer { accepted } => out.push(u8::from(*accepted)),
+        Packet::ProtocolVersionAnswer { accepted } | Packet::StartAnswer { accepted } | Packet::PauseAnswer { accepted } => out.push(u8::from(*accepted)),
         Packet::UrControlVersion(v) => {
             for x in [v.major, v.minor, v.bugfix, v.build] {
                 out.extend_from_slice(&x.to_be_bytes());
@@ -362,21 +330,11 @@ fn encode_payload(packet: &Packet, version: u16, out: &mut Vec<u8>) -> Result<()
             if let Some(id) = recipe_id {
                 out.push(*id);
             }
-            join_words(
-                types.iter().map(FieldType::as_str),
-                "SETUP_OUTPUTS",
-                "variable_types",
-                out,
-            )?;
+            join_words(types.iter().map(FieldType::as_str), "SETUP_OUTPUTS", "variable_types", out)?;
         }
         Packet::SetupInputsAnswer { recipe_id, types } => {
             out.push(*recipe_id);
-            join_words(
-                types.iter().map(FieldType::as_str),
-                "SETUP_INPUTS",
-                "variable_types",
-                out,
-            )?;
+            join_words(types.iter().map(FieldType::as_str), "SETUP_INPUTS", "variable_types", out)?;
         }
         Packet::TextMessage(m) => {
             if version == PROTOCOL_V1 {
@@ -397,29 +355,16 @@ fn encode_payload(packet: &Packet, version: u16, out: &mut Vec<u8>) -> Result<()
 }
 
 fn short_string(s: &str, field: &'static str, out: &mut Vec<u8>) -> Result<(), RtdeError> {
-    let len = u8::try_from(s.len()).map_err(|_| RtdeError::Malformed {
-        packet: "TEXT_MESSAGE",
-        field,
-        reason: format!("{} bytes, at most 255 fit the u8 length", s.len()),
-    })?;
+    let len = u8::try_from(s.len()).map_err(|_| RtdeError::Malformed { packet: "TEXT_MESSAGE", field, reason: format!("{} bytes, at most 255 fit the u8 length", s.len()) })?;
     out.push(len);
     out.extend_from_slice(s.as_bytes());
     Ok(())
 }
 
-fn join_words<'a>(
-    words: impl Iterator<Item = &'a str>,
-    packet: &'static str,
-    field: &'static str,
-    out: &mut Vec<u8>,
-) -> Result<(), RtdeError> {
+fn join_words<'a>(words: impl Iterator<Item = &'a str>, packet: &'static str, field: &'static str, out: &mut Vec<u8>) -> Result<(), RtdeError> {
     for (i, w) in words.enumerate() {
         if w.is_empty() || w.contains(',') {
-            return Err(RtdeError::Malformed {
-                packet,
-                field,
-                reason: format!("entry {i} ({w:?}) is empty or contains a comma"),
-            });
+            return Err(RtdeError::Malformed { packet, field, reason: format!("entry {i} ({w:?}) is empty or contains a comma") });
         }
         if i > 0 {
             out.push(b',');
@@ -437,9 +382,7 @@ fn join_words<'a>(
 /// 3. Does not check the type byte.
 pub fn frame_len(buf: &[u8]) -> Result<usize, RtdeError> {
     if buf.len() < HEADER_LEN {
-        return Err(RtdeError::Incomplete {
-            needed: HEADER_LEN - buf.len(),
-        });
+        return Err(RtdeError::Incomplete { needed: HEADER_LEN - buf.len() });
     }
     let size = u16::from_be_bytes([buf[0], buf[1]]);
     if usize::from(size) < HEADER_LEN {
@@ -460,16 +403,10 @@ pub fn decode(dir: Direction, buf: &[u8]) -> Result<(Packet, usize), RtdeError> 
 /// Errors, in the order checked: `Incomplete` (header or declared body
 /// missing), `SizeTooSmall`, `UnknownPacketType`, `Malformed` naming the
 /// field. Only `buf[..size]` is ever read.
-pub fn decode_versioned(
-    dir: Direction,
-    version: u16,
-    buf: &[u8],
-) -> Result<(Packet, usize), RtdeError> {
+pub fn decode_versioned(dir: Direction, version: u16, buf: &[u8]) -> Result<(Packet, usize), RtdeError> {
     let size = frame_len(buf)?;
     if buf.len() < size {
-        return Err(RtdeError::Incomplete {
-            needed: size - buf.len(),
-        });
+        return Err(RtdeError::Incomplete { needed: size - buf.len() });
     }
     let ty = buf[2];
     let payload = &buf[HEADER_LEN..size];
@@ -478,21 +415,12 @@ pub fn decode_versioned(
 }
 
 /// Decodes a payload (the bytes after the header) of type `ty`.
-pub fn decode_payload(
-    dir: Direction,
-    version: u16,
-    ty: u8,
-    payload: &[u8],
-) -> Result<Packet, RtdeError> {
+pub fn decode_payload(dir: Direction, version: u16, ty: u8, payload: &[u8]) -> Result<Packet, RtdeError> {
     use package_type::*;
     use Direction::*;
     let v1 = version == PROTOCOL_V1;
     let name = type_name(ty);
-    let mut r = Reader {
-        buf: payload,
-        pos: 0,
-        packet: name,
-    };
+    let mut r = Reader { buf: payload, pos: 0, packet: name };
     let p = match (ty, dir) {
         (REQUEST_PROTOCOL_VERSION, ClientToServer) => {
             let version = r.u16("protocol_version")?;
@@ -514,22 +442,13 @@ pub fn decode_payload(
             let bugfix = r.u32("bugfix")?;
             let build = r.u32("build")?;
             r.end()?;
-            Packet::UrControlVersion(ControllerVersion {
-                major,
-                minor,
-                bugfix,
-                build,
-            })
+            Packet::UrControlVersion(ControllerVersion { major, minor, bugfix, build })
         }
         (TEXT_MESSAGE, _) => {
             if v1 {
                 let level = MessageLevel::from_u8(r.u8("message_type")?);
                 let message = String::from_utf8_lossy(r.rest()).into_owned();
-                Packet::TextMessage(TextMessage {
-                    level,
-                    message,
-                    source: String::new(),
-                })
+                Packet::TextMessage(TextMessage { level, message, source: String::new() })
             } else {
                 let n = usize::from(r.u8("message_length")?);
                 let message = String::from_utf8_lossy(r.bytes(n, "message")?).into_owned();
@@ -537,44 +456,24 @@ pub fn decode_payload(
                 let source = String::from_utf8_lossy(r.bytes(n, "source")?).into_owned();
                 let level = MessageLevel::from_u8(r.u8("warning_level")?);
                 r.end()?;
-                Packet::TextMessage(TextMessage {
-                    level,
-                    message,
-                    source,
-                })
+                Packet::TextMessage(TextMessage { level, message, source })
             }
         }
         (DATA_PACKAGE, _) => {
             let recipe_id = r.u8("recipe_id")?;
-            Packet::DataPackage {
-                recipe_id,
-                data: r.rest().to_vec(),
-            }
+            Packet::DataPackage { recipe_id, data: r.rest().to_vec() }
         }
         (SETUP_OUTPUTS, ClientToServer) => {
-            let frequency = if v1 {
-                None
-            } else {
-                Some(r.f64("output_frequency")?)
-            };
+            let frequency = if v1 { None } else { Some(r.f64("output_frequency")?) };
             let variables = r.words("variable_names")?;
-            Packet::SetupOutputs {
-                frequency,
-                variables,
-            }
+            Packet::SetupOutputs { frequency, variables }
         }
         (SETUP_OUTPUTS, ServerToClient) => {
-            let recipe_id = if v1 {
-                None
-            } else {
-                Some(r.u8("output_recipe_id")?)
-            };
+            let recipe_id = if v1 { None } else { Some(r.u8("output_recipe_id")?) };
             let types = r.types("variable_types")?;
             Packet::SetupOutputsAnswer { recipe_id, types }
         }
-        (SETUP_INPUTS, ClientToServer) => Packet::SetupInputs {
-            variables: r.words("variable_names")?,
-        },
+        (SETUP_INPUTS, ClientToServer) => Packet::SetupInputs { variables: r.words("variable_names")? },
         (SETUP_INPUTS, ServerToClient) => {
             let recipe_id = r.u8("input_recipe_id")?;
             let types = r.types("variable_types")?;
@@ -612,11 +511,7 @@ struct Reader<'a> {
 
 impl<'a> Reader<'a> {
     fn err(&self, field: &'static str, reason: String) -> RtdeError {
-        RtdeError::Malformed {
-            packet: self.packet,
-            field,
-            reason,
-        }
+        RtdeError::Malformed { packet: self.packet, field, reason }
     }
 
     fn bytes(&mut self, n: usize, field: &'static str) -> Result<&'a [u8], RtdeError> {
@@ -675,8 +570,7 @@ impl<'a> Reader<'a> {
     /// Comma-separated UTF-8 words; an empty payload is an empty list.
     fn words(&mut self, field: &'static str) -> Result<Vec<String>, RtdeError> {
         let rest = self.rest();
-        let s =
-            std::str::from_utf8(rest).map_err(|e| self.err(field, format!("not UTF-8: {e}")))?;
+        let s = std::str::from_utf8(rest).map_err(|e| self.err(field, format!("not UTF-8: {e}")))?;
         if s.is_empty() {
             return Ok(Vec::new());
         }
@@ -684,11 +578,7 @@ impl<'a> Reader<'a> {
     }
 
     fn types(&mut self, field: &'static str) -> Result<Vec<FieldType>, RtdeError> {
-        Ok(self
-            .words(field)?
-            .iter()
-            .map(|w| FieldType::parse(w))
-            .collect())
+        Ok(self.words(field)?.iter().map(|w| FieldType::parse(w)).collect())
     }
 }
 
@@ -706,10 +596,7 @@ mod tests {
 
     #[test]
     fn setup_outputs_layout() {
-        let p = Packet::SetupOutputs {
-            frequency: Some(125.0),
-            variables: vec!["timestamp".into(), "actual_q".into()],
-        };
+        let p = Packet::SetupOutputs { frequency: Some(125.0), variables: vec!["timestamp".into(), "actual_q".into()] };
         let b = encode_to_vec(&p).unwrap();
         assert_eq!(&b[..3], &[0, (3 + 8 + 18) as u8, b'O']);
         assert_eq!(&b[3..11], &125.0f64.to_be_bytes());
@@ -720,16 +607,10 @@ mod tests {
     #[test]
     fn same_byte_other_direction() {
         let b = [0, 4, b'V', 1];
-        assert_eq!(
-            decode(Direction::ServerToClient, &b).unwrap().0,
-            Packet::ProtocolVersionAnswer { accepted: true }
-        );
+        assert_eq!(decode(Direction::ServerToClient, &b).unwrap().0, Packet::ProtocolVersionAnswer { accepted: true });
         // From a client, 'V' needs a u16.
         match decode(Direction::ClientToServer, &b) {
-            Err(RtdeError::Malformed {
-                field: "protocol_version",
-                ..
-            }) => {}
+            Err(RtdeError::Malformed { field: "protocol_version", .. }) => {}
             other => panic!("{other:?}"),
         }
     }
@@ -746,111 +627,43 @@ mod tests {
 
     #[test]
     fn errors() {
-        assert!(matches!(
-            decode(Direction::ServerToClient, &[0]),
-            Err(RtdeError::Incomplete { needed: 2 })
-        ));
-        assert!(matches!(
-            decode(Direction::ServerToClient, &[0, 10, b'U', 1]),
-            Err(RtdeError::Incomplete { needed: 6 })
-        ));
-        assert!(matches!(
-            decode(Direction::ServerToClient, &[0, 2, b'U']),
-            Err(RtdeError::SizeTooSmall { size: 2 })
-        ));
-        assert!(matches!(
-            decode(Direction::ServerToClient, &[0, 3, b'X']),
-            Err(RtdeError::UnknownPacketType { byte: b'X' })
-        ));
-        assert!(matches!(
-            decode(Direction::ServerToClient, &[0, 5, b'S', 1, 1]),
-            Err(RtdeError::Malformed { field: "end", .. })
-        ));
-        assert!(matches!(
-            decode(Direction::ServerToClient, &[0, 3, b'U']),
-            Err(RtdeError::Malformed {
-                field: "recipe_id",
-                ..
-            })
-        ));
-        assert!(matches!(
-            decode(
-                Direction::ServerToClient,
-                &[0, 8, b'M', 9, b'a', b'b', b'c', b'd']
-            ),
-            Err(RtdeError::Malformed {
-                field: "message",
-                ..
-            })
-        ));
-        assert!(matches!(
-            decode(Direction::ClientToServer, &[0, 5, b'I', 0xff, 0xfe]),
-            Err(RtdeError::Malformed {
-                field: "variable_names",
-                ..
-            })
-        ));
+        assert!(matches!(decode(Direction::ServerToClient, &[0]), Err(RtdeError::Incomplete { needed: 2 })));
+        assert!(matches!(decode(Direction::ServerToClient, &[0, 10, b'U', 1]), Err(RtdeError::Incomplete { needed: 6 })));
+        assert!(matches!(decode(Direction::ServerToClient, &[0, 2, b'U']), Err(RtdeError::SizeTooSmall { size: 2 })));
+        assert!(matches!(decode(Direction::ServerToClient, &[0, 3, b'X']), Err(RtdeError::UnknownPacketType { byte: b'X' })));
+        assert!(matches!(decode(Direction::ServerToClient, &[0, 5, b'S', 1, 1]), Err(RtdeError::Malformed { field: "end", .. })));
+        assert!(matches!(decode(Direction::ServerToClient, &[0, 3, b'U']), Err(RtdeError::Malformed { field: "recipe_id", .. })));
+        assert!(matches!(decode(Direction::ServerToClient, &[0, 8, b'M', 9, b'a', b'b', b'c', b'd']), Err(RtdeError::Malformed { field: "message", .. })));
+        assert!(matches!(decode(Direction::ClientToServer, &[0, 5, b'I', 0xff, 0xfe]), Err(RtdeError::Malformed { field: "variable_names", .. })));
     }
 
     #[test]
     fn encode_refuses_bad_input() {
         let mut out = vec![7];
-        let p = Packet::SetupInputs {
-            variables: vec!["a,b".into()],
-        };
+        let p = Packet::SetupInputs { variables: vec!["a,b".into()] };
         assert!(encode(&p, &mut out).is_err());
         assert_eq!(out, [7], "nothing appended on error");
-        let p = Packet::DataPackage {
-            recipe_id: 1,
-            data: vec![0; 65532],
-        };
-        assert!(matches!(
-            encode(&p, &mut out),
-            Err(RtdeError::TooLarge { .. })
-        ));
-        let p = Packet::DataPackage {
-            recipe_id: 1,
-            data: vec![0; 65531],
-        };
+        let p = Packet::DataPackage { recipe_id: 1, data: vec![0; 65532] };
+        assert!(matches!(encode(&p, &mut out), Err(RtdeError::TooLarge { .. })));
+        let p = Packet::DataPackage { recipe_id: 1, data: vec![0; 65531] };
         encode(&p, &mut out).unwrap();
         assert_eq!(out.len(), 1 + 65535);
         let long = "x".repeat(256);
-        let p = Packet::TextMessage(TextMessage {
-            level: MessageLevel::Info,
-            message: long,
-            source: String::new(),
-        });
+        let p = Packet::TextMessage(TextMessage { level: MessageLevel::Info, message: long, source: String::new() });
         assert!(encode(&p, &mut out).is_err());
     }
 
     #[test]
     fn v1_layouts() {
-        let m = Packet::TextMessage(TextMessage {
-            level: MessageLevel::Warning,
-            message: "hello".into(),
-            source: String::new(),
-        });
+        let m = Packet::TextMessage(TextMessage { level: MessageLevel::Warning, message: "hello".into(), source: String::new() });
         let mut b = Vec::new();
         encode_versioned(&m, PROTOCOL_V1, &mut b).unwrap();
         assert_eq!(b, [0, 9, b'M', 2, b'h', b'e', b'l', b'l', b'o']);
-        assert_eq!(
-            decode_versioned(Direction::ServerToClient, PROTOCOL_V1, &b)
-                .unwrap()
-                .0,
-            m
-        );
-        let p = Packet::SetupOutputsAnswer {
-            recipe_id: None,
-            types: vec![FieldType::NotFound],
-        };
+        assert_eq!(decode_versioned(Direction::ServerToClient, PROTOCOL_V1, &b).unwrap().0, m);
+        let p = Packet::SetupOutputsAnswer { recipe_id: None, types: vec![FieldType::NotFound] };
         b.clear();
         encode_versioned(&p, PROTOCOL_V1, &mut b).unwrap();
         assert_eq!(&b[3..], b"NOT_FOUND");
-        assert_eq!(
-            decode_versioned(Direction::ServerToClient, PROTOCOL_V1, &b)
-                .unwrap()
-                .0,
-            p
-        );
+        assert_eq!(decode_versioned(Direction::ServerToClient, PROTOCOL_V1, &b).unwrap().0, p);
     }
 }

@@ -17,11 +17,7 @@ impl Recipe {
     /// A recipe with `id` and `fields` in wire order.
     pub fn new(id: u8, fields: Vec<(String, RtdeType)>) -> Recipe {
         let payload_len = fields.iter().map(|(_, t)| t.size()).sum();
-        Recipe {
-            id,
-            fields,
-            payload_len,
-        }
+        Recipe { id, fields, payload_len }
     }
 
     /// Recipe id as assigned by the controller.
@@ -79,11 +75,7 @@ impl Recipe {
     }
 
     /// Like [`Recipe::decode_values`] into a reused vector (cleared first).
-    pub fn decode_values_into(
-        &self,
-        data: &[u8],
-        values: &mut Vec<Value>,
-    ) -> Result<(), RtdeError> {
+    pub fn decode_values_into(&self, data: &[u8], values: &mut Vec<Value>) -> Result<(), RtdeError> {
         values.clear();
         let mut pos = 0;
         for (name, ty) in &self.fields {
@@ -92,11 +84,7 @@ impl Recipe {
             pos += n;
         }
         if pos != data.len() {
-            return Err(RtdeError::TrailingData {
-                recipe_id: self.id,
-                expected: self.payload_len,
-                extra: data.len() - pos,
-            });
+            return Err(RtdeError::TrailingData { recipe_id: self.id, expected: self.payload_len, extra: data.len() - pos });
         }
         Ok(())
     }
@@ -104,36 +92,22 @@ impl Recipe {
     /// Decodes a data package's fields after checking its recipe id.
     pub fn decode_package(&self, recipe_id: u8, data: &[u8]) -> Result<Vec<Value>, RtdeError> {
         if recipe_id != self.id {
-            return Err(RtdeError::RecipeMismatch {
-                expected: self.id,
-                actual: recipe_id,
-            });
+            return Err(RtdeError::RecipeMismatch { expected: self.id, actual: recipe_id });
         }
         self.decode_values(data)
     }
 
     fn check(&self, values: &[Value]) -> Result<(), RtdeError> {
         if values.len() != self.fields.len() {
-            return Err(RtdeError::ValueCount {
-                expected: self.fields.len(),
-                actual: values.len(),
-            });
+            return Err(RtdeError::ValueCount { expected: self.fields.len(), actual: values.len() });
         }
         for (index, ((name, ty), v)) in self.fields.iter().zip(values).enumerate() {
             if v.rtde_type() != *ty {
-                return Err(RtdeError::ValueType {
-                    index,
-                    name: name.clone(),
-                    expected: *ty,
-                    actual: v.rtde_type(),
-                });
+                return Err(RtdeError::ValueType { index, name: name.clone(), expected: *ty, actual: v.rtde_type() });
             }
         }
         if self.packet_len() > MAX_PACKET_LEN {
-            return Err(RtdeError::TooLarge {
-                packet: "DATA_PACKAGE",
-                size: self.packet_len(),
-            });
+            return Err(RtdeError::TooLarge { packet: "DATA_PACKAGE", size: self.packet_len() });
         }
         Ok(())
     }
@@ -163,10 +137,7 @@ impl Recipe {
     pub fn to_packet(&self, values: &[Value]) -> Result<Packet, RtdeError> {
         let mut data = Vec::with_capacity(self.payload_len);
         self.encode_values(values, &mut data)?;
-        Ok(Packet::DataPackage {
-            recipe_id: self.id,
-            data,
-        })
+        Ok(Packet::DataPackage { recipe_id: self.id, data })
     }
 }
 
@@ -176,70 +147,35 @@ mod tests {
     use crate::packet::{decode, Direction};
 
     fn recipe() -> Recipe {
-        Recipe::new(
-            3,
-            vec![
-                ("timestamp".into(), RtdeType::Double),
-                ("actual_q".into(), RtdeType::Vector6D),
-                ("robot_mode".into(), RtdeType::Int32),
-            ],
-        )
+        Recipe::new(3, vec![("timestamp".into(), RtdeType::Double), ("actual_q".into(), RtdeType::Vector6D), ("robot_mode".into(), RtdeType::Int32)])
     }
 
     #[test]
     fn package_round_trip() {
         let r = recipe();
-        let vals = [
-            Value::Double(1.5),
-            Value::Vector6D([1., 2., 3., 4., 5., 6.]),
-            Value::Int32(7),
-        ];
+        let vals = [Value::Double(1.5), Value::Vector6D([1., 2., 3., 4., 5., 6.]), Value::Int32(7)];
         let mut b = Vec::new();
         r.encode_package(&vals, &mut b).unwrap();
         assert_eq!(b.len(), r.packet_len());
         let (p, n) = decode(Direction::ServerToClient, &b).unwrap();
         assert_eq!(n, b.len());
-        let Packet::DataPackage { recipe_id, data } = p else {
-            panic!()
-        };
+        let Packet::DataPackage { recipe_id, data } = p else { panic!() };
         assert_eq!(r.decode_package(recipe_id, &data).unwrap(), vals);
-        assert_eq!(
-            r.to_packet(&vals).unwrap(),
-            Packet::DataPackage { recipe_id, data }
-        );
+        assert_eq!(r.to_packet(&vals).unwrap(), Packet::DataPackage { recipe_id, data });
     }
 
     #[test]
     fn wrong_lengths() {
         let r = recipe();
         let e = r.decode_values(&[0; 59]).unwrap_err();
-        assert!(
-            matches!(&e, RtdeError::BadField { field, .. } if field == "robot_mode"),
-            "{e}"
-        );
+        assert!(matches!(&e, RtdeError::BadField { field, .. } if field == "robot_mode"), "{e}");
         let e = r.decode_values(&[0; 61]).unwrap_err();
-        assert!(matches!(
-            e,
-            RtdeError::TrailingData {
-                extra: 1,
-                expected: 60,
-                ..
-            }
-        ));
-        assert!(matches!(
-            r.decode_package(4, &[0; 60]),
-            Err(RtdeError::RecipeMismatch { .. })
-        ));
+        assert!(matches!(e, RtdeError::TrailingData { extra: 1, expected: 60, .. }));
+        assert!(matches!(r.decode_package(4, &[0; 60]), Err(RtdeError::RecipeMismatch { .. })));
         let mut out = Vec::new();
-        assert!(matches!(
-            r.encode_values(&[Value::Double(0.)], &mut out),
-            Err(RtdeError::ValueCount { .. })
-        ));
+        assert!(matches!(r.encode_values(&[Value::Double(0.)], &mut out), Err(RtdeError::ValueCount { .. })));
         let bad = [Value::Double(0.), Value::Vector3D([0.; 3]), Value::Int32(0)];
-        assert!(matches!(
-            r.encode_values(&bad, &mut out),
-            Err(RtdeError::ValueType { index: 1, .. })
-        ));
+        assert!(matches!(r.encode_values(&bad, &mut out), Err(RtdeError::ValueType { index: 1, .. })));
         assert!(out.is_empty());
     }
 }

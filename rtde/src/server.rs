@@ -46,10 +46,7 @@ use std::time::{Duration, Instant};
 
 use crate::error::RtdeError;
 use crate::frame::FrameReader;
-use crate::packet::{
-    encode_versioned, ControllerVersion, Direction, MessageLevel, Packet, TextMessage, PROTOCOL_V1,
-    PROTOCOL_V2,
-};
+use crate::packet::{encode_versioned, ControllerVersion, Direction, MessageLevel, Packet, TextMessage, PROTOCOL_V1, PROTOCOL_V2};
 use crate::recipe::Recipe;
 use crate::types::{FieldType, RtdeType, Value};
 use crate::variables;
@@ -85,20 +82,12 @@ pub struct UrModel {
 impl UrModel {
     /// e-Series, software 5.23.0, 500 Hz.
     pub fn e_series() -> UrModel {
-        UrModel {
-            version: ControllerVersion::new(5, 23, 0, 0),
-            max_output_frequency: 500.0,
-            e_series: true,
-        }
+        UrModel { version: ControllerVersion::new(5, 23, 0, 0), max_output_frequency: 500.0, e_series: true }
     }
 
     /// CB3, software 3.15.8, 125 Hz; e-Series-only variables are `NOT_FOUND`.
     pub fn cb3() -> UrModel {
-        UrModel {
-            version: ControllerVersion::new(3, 15, 8, 0),
-            max_output_frequency: 125.0,
-            e_series: false,
-        }
+        UrModel { version: ControllerVersion::new(3, 15, 8, 0), max_output_frequency: 125.0, e_series: false }
     }
 }
 
@@ -110,14 +99,10 @@ impl ControllerModel for UrModel {
         self.max_output_frequency
     }
     fn output_type(&self, name: &str) -> Option<RtdeType> {
-        variables::output_info(name)
-            .filter(|i| self.e_series || !i.e_series_only)
-            .map(|i| i.ty)
+        variables::output_info(name).filter(|i| self.e_series || !i.e_series_only).map(|i| i.ty)
     }
     fn input_type(&self, name: &str) -> Option<RtdeType> {
-        variables::input_info(name)
-            .filter(|i| self.e_series || !i.e_series_only)
-            .map(|i| i.ty)
+        variables::input_info(name).filter(|i| self.e_series || !i.e_series_only).map(|i| i.ty)
     }
 }
 
@@ -156,10 +141,7 @@ impl InputRegistry {
     /// none is and `claim` is set, all are claimed for `session`.
     fn check_and_claim(&self, session: u64, names: &[String], claim: bool) -> Vec<bool> {
         let mut g = self.lock();
-        let in_use: Vec<bool> = names
-            .iter()
-            .map(|n| g.owners.get(n).is_some_and(|&o| o != session))
-            .collect();
+        let in_use: Vec<bool> = names.iter().map(|n| g.owners.get(n).is_some_and(|&o| o != session)).collect();
         if claim && !in_use.contains(&true) {
             for n in names {
                 g.owners.insert(n.clone(), session);
@@ -361,11 +343,7 @@ fn msg(level: MessageLevel, text: String) -> Packet {
         }
         message.truncate(cut);
     }
-    Packet::TextMessage(TextMessage {
-        level,
-        message,
-        source: "RTDE".into(),
-    })
+    Packet::TextMessage(TextMessage { level, message, source: "RTDE".into() })
 }
 
 impl ServerSession {
@@ -430,22 +408,10 @@ impl ServerSession {
                     self.negotiated = true;
                     self.reader.set_protocol_version(version);
                 }
-                Reply {
-                    packets: vec![Packet::ProtocolVersionAnswer { accepted }],
-                    event: Some(SessionEvent::ProtocolVersion {
-                        requested: version,
-                        accepted,
-                    }),
-                }
+                Reply { packets: vec![Packet::ProtocolVersionAnswer { accepted }], event: Some(SessionEvent::ProtocolVersion { requested: version, accepted }) }
             }
-            Packet::GetUrControlVersion => Reply {
-                packets: vec![Packet::UrControlVersion(self.model.version())],
-                event: None,
-            },
-            Packet::SetupOutputs {
-                frequency,
-                variables,
-            } => self.setup_outputs(frequency, variables),
+            Packet::GetUrControlVersion => Reply { packets: vec![Packet::UrControlVersion(self.model.version())], event: None },
+            Packet::SetupOutputs { frequency, variables } => self.setup_outputs(frequency, variables),
             Packet::SetupInputs { variables } => self.setup_inputs(variables),
             Packet::Start => {
                 let accepted = self.started || self.output.is_some() || !self.inputs.is_empty();
@@ -467,66 +433,34 @@ impl ServerSession {
             }
             Packet::Pause => {
                 self.started = false;
-                Reply {
-                    packets: vec![Packet::PauseAnswer { accepted: true }],
-                    event: Some(SessionEvent::Paused),
-                }
+                Reply { packets: vec![Packet::PauseAnswer { accepted: true }], event: Some(SessionEvent::Paused) }
             }
             Packet::DataPackage { recipe_id, data } => self.inputs_package(recipe_id, &data),
-            Packet::TextMessage(m) => Reply {
-                packets: vec![],
-                event: Some(SessionEvent::TextMessage(m)),
-            },
-            other => self.refuse(
-                format!("unexpected {} packet from a client", other.kind()),
-                vec![],
-            ),
+            Packet::TextMessage(m) => Reply { packets: vec![], event: Some(SessionEvent::TextMessage(m)) },
+            other => self.refuse(format!("unexpected {} packet from a client", other.kind()), vec![]),
         }
     }
 
     fn refuse(&self, text: String, mut packets: Vec<Packet>) -> Reply {
         packets.push(msg(MessageLevel::Error, text.clone()));
-        Reply {
-            packets,
-            event: Some(SessionEvent::Refused(text)),
-        }
+        Reply { packets, event: Some(SessionEvent::Refused(text)) }
     }
 
     fn setup_outputs(&mut self, frequency: Option<f64>, names: Vec<String>) -> Reply {
         let max = self.model.max_output_frequency();
         let v1 = frequency.is_none();
-        let answer = |id: u8, types: Vec<FieldType>| Packet::SetupOutputsAnswer {
-            recipe_id: if v1 { None } else { Some(id) },
-            types,
-        };
-        let types: Vec<FieldType> = names
-            .iter()
-            .map(|n| {
-                self.model
-                    .output_type(n)
-                    .map_or(FieldType::NotFound, FieldType::Type)
-            })
-            .collect();
-        let not_found: Vec<&str> = names
-            .iter()
-            .zip(&types)
-            .filter(|(_, t)| **t == FieldType::NotFound)
-            .map(|(n, _)| n.as_str())
-            .collect();
+        let answer = |id: u8, types: Vec<FieldType>| Packet::SetupOutputsAnswer { recipe_id: if v1 { None } else { Some(id) }, types };
+        let types: Vec<FieldType> = names.iter().map(|n| self.model.output_type(n).map_or(FieldType::NotFound, FieldType::Type)).collect();
+        let not_found: Vec<&str> = names.iter().zip(&types).filter(|(_, t)| **t == FieldType::NotFound).map(|(n, _)| n.as_str()).collect();
         let f = frequency.unwrap_or(max);
         let problem = if self.started {
             Some("SETUP_OUTPUTS refused while started; PAUSE first".to_string())
         } else if names.is_empty() {
             Some("SETUP_OUTPUTS refused: no variables".to_string())
         } else if !not_found.is_empty() {
-            Some(format!(
-                "SETUP_OUTPUTS: variable(s) not found: {}",
-                not_found.join(",")
-            ))
+            Some(format!("SETUP_OUTPUTS: variable(s) not found: {}", not_found.join(",")))
         } else if !(f > 0.0 && f <= max) {
-            Some(format!(
-                "SETUP_OUTPUTS refused: frequency {f} Hz not in (0, {max}]"
-            ))
+            Some(format!("SETUP_OUTPUTS refused: frequency {f} Hz not in (0, {max}]"))
         } else if self.next_output_id == 0 {
             Some("SETUP_OUTPUTS refused: recipe ids exhausted".to_string())
         } else {
@@ -537,57 +471,22 @@ impl ServerSession {
         }
         let id = self.next_output_id;
         self.next_output_id = self.next_output_id.wrapping_add(1);
-        let fields = names
-            .into_iter()
-            .zip(types.iter().filter_map(FieldType::rtde_type))
-            .collect();
-        self.output = Some(OutputSetup {
-            recipe: Recipe::new(if v1 { 0 } else { id }, fields),
-            frequency: f,
-        });
-        Reply {
-            packets: vec![answer(id, types)],
-            event: Some(SessionEvent::OutputsConfigured {
-                recipe_id: id,
-                frequency: f,
-            }),
-        }
+        let fields = names.into_iter().zip(types.iter().filter_map(FieldType::rtde_type)).collect();
+        self.output = Some(OutputSetup { recipe: Recipe::new(if v1 { 0 } else { id }, fields), frequency: f });
+        Reply { packets: vec![answer(id, types)], event: Some(SessionEvent::OutputsConfigured { recipe_id: id, frequency: f }) }
     }
 
     fn setup_inputs(&mut self, names: Vec<String>) -> Reply {
-        let mut types: Vec<FieldType> = names
-            .iter()
-            .map(|n| {
-                self.model
-                    .input_type(n)
-                    .map_or(FieldType::NotFound, FieldType::Type)
-            })
-            .collect();
-        let refuse = |s: &Self, text: String, types: Vec<FieldType>| {
-            s.refuse(
-                text,
-                vec![Packet::SetupInputsAnswer {
-                    recipe_id: 0,
-                    types,
-                }],
-            )
-        };
+        let mut types: Vec<FieldType> = names.iter().map(|n| self.model.input_type(n).map_or(FieldType::NotFound, FieldType::Type)).collect();
+        let refuse = |s: &Self, text: String, types: Vec<FieldType>| s.refuse(text, vec![Packet::SetupInputsAnswer { recipe_id: 0, types }]);
         if self.started {
-            return refuse(
-                self,
-                "SETUP_INPUTS refused while started; PAUSE first".into(),
-                types,
-            );
+            return refuse(self, "SETUP_INPUTS refused while started; PAUSE first".into(), types);
         }
         if names.is_empty() {
             return refuse(self, "SETUP_INPUTS refused: no variables".into(), types);
         }
         if self.inputs.len() >= 255 {
-            return refuse(
-                self,
-                "SETUP_INPUTS refused: recipe ids exhausted".into(),
-                types,
-            );
+            return refuse(self, "SETUP_INPUTS refused: recipe ids exhausted".into(), types);
         }
         // Claims only if every name exists and none is owned by another
         // session; otherwise marks IN_USE (known names only) and claims nothing.
@@ -598,64 +497,35 @@ impl ServerSession {
                 *t = FieldType::InUse;
             }
         }
-        if types
-            .iter()
-            .any(|t| matches!(t, FieldType::NotFound | FieldType::InUse))
-        {
-            return refuse(
-                self,
-                "SETUP_INPUTS refused: variable(s) not found or in use by another client".into(),
-                types,
-            );
+        if types.iter().any(|t| matches!(t, FieldType::NotFound | FieldType::InUse)) {
+            return refuse(self, "SETUP_INPUTS refused: variable(s) not found or in use by another client".into(), types);
         }
         let id = self.inputs.len() as u8 + 1;
-        let fields = names
-            .into_iter()
-            .zip(types.iter().filter_map(FieldType::rtde_type))
-            .collect();
+        let fields = names.into_iter().zip(types.iter().filter_map(FieldType::rtde_type)).collect();
         self.inputs.push(Recipe::new(id, fields));
-        Reply {
-            packets: vec![Packet::SetupInputsAnswer {
-                recipe_id: id,
-                types,
-            }],
-            event: Some(SessionEvent::InputsConfigured { recipe_id: id }),
-        }
+        Reply { packets: vec![Packet::SetupInputsAnswer { recipe_id: id, types }], event: Some(SessionEvent::InputsConfigured { recipe_id: id }) }
     }
 
     fn inputs_package(&mut self, recipe_id: u8, data: &[u8]) -> Reply {
         let Some(recipe) = self.inputs.iter().find(|r| r.id() == recipe_id) else {
-            return self.refuse(
-                format!("DATA_PACKAGE for unknown input recipe {recipe_id}"),
-                vec![],
-            );
+            return self.refuse(format!("DATA_PACKAGE for unknown input recipe {recipe_id}"), vec![]);
         };
         let values = match recipe.decode_values(data) {
             Ok(v) => v,
             Err(e) => return self.refuse(format!("bad input DATA_PACKAGE: {e}"), vec![]),
         };
         if !self.started {
-            return Reply {
-                packets: vec![],
-                event: Some(SessionEvent::InputsIgnored { recipe_id }),
-            };
+            return Reply { packets: vec![], event: Some(SessionEvent::InputsIgnored { recipe_id }) };
         }
         let values = recipe.names().map(str::to_owned).zip(values).collect();
-        Reply {
-            packets: vec![],
-            event: Some(SessionEvent::Inputs { recipe_id, values }),
-        }
+        Reply { packets: vec![], event: Some(SessionEvent::Inputs { recipe_id, values }) }
     }
 
     /// Feeds bytes received from the client; appends the encoded answers to
     /// `out` and returns the events. Bad packets are answered with a
     /// `TEXT_MESSAGE` and reported as [`SessionEvent::Refused`]; only lost
     /// framing is returned as an error (close the connection then).
-    pub fn handle_bytes(
-        &mut self,
-        bytes: &[u8],
-        out: &mut Vec<u8>,
-    ) -> Result<Vec<SessionEvent>, RtdeError> {
+    pub fn handle_bytes(&mut self, bytes: &[u8], out: &mut Vec<u8>) -> Result<Vec<SessionEvent>, RtdeError> {
         self.reader.push(bytes);
         let mut events = Vec::new();
         loop {
@@ -678,18 +548,13 @@ impl ServerSession {
     /// an output recipe exists (missing values are sent as zero). Returns
     /// whether a package was appended. A value of the wrong type is an
     /// error.
-    pub fn encode_output(
-        &mut self,
-        source: &dyn ValueSource,
-        out: &mut Vec<u8>,
-    ) -> Result<bool, RtdeError> {
+    pub fn encode_output(&mut self, source: &dyn ValueSource, out: &mut Vec<u8>) -> Result<bool, RtdeError> {
         let Some(setup) = self.output.as_ref().filter(|_| self.started) else {
             return Ok(false);
         };
         self.values.clear();
         for (name, ty) in setup.recipe.fields() {
-            self.values
-                .push(source.value(name, *ty).unwrap_or(Value::zero(*ty)));
+            self.values.push(source.value(name, *ty).unwrap_or(Value::zero(*ty)));
         }
         setup.recipe.encode_package(&self.values, out)?;
         Ok(true)
@@ -699,17 +564,8 @@ impl ServerSession {
     /// appends an output package when one is due at the recipe's frequency
     /// (frequencies that do not divide the controller rate are spread
     /// evenly, as a phase accumulator). Returns whether one was appended.
-    pub fn on_controller_tick(
-        &mut self,
-        source: &dyn ValueSource,
-        out: &mut Vec<u8>,
-    ) -> Result<bool, RtdeError> {
-        let Some(f) = self
-            .output
-            .as_ref()
-            .filter(|_| self.started)
-            .map(|o| o.frequency)
-        else {
+    pub fn on_controller_tick(&mut self, source: &dyn ValueSource, out: &mut Vec<u8>) -> Result<bool, RtdeError> {
+        let Some(f) = self.output.as_ref().filter(|_| self.started).map(|o| o.frequency) else {
             return Ok(false);
         };
         let max = self.model.max_output_frequency();
@@ -784,13 +640,7 @@ fn write_out(stream: &mut impl Write, out: &mut Vec<u8>, chunk: Option<usize>) -
 }
 
 fn is_disconnect(e: &io::Error) -> bool {
-    matches!(
-        e.kind(),
-        io::ErrorKind::BrokenPipe
-            | io::ErrorKind::ConnectionReset
-            | io::ErrorKind::ConnectionAborted
-            | io::ErrorKind::UnexpectedEof
-    )
+    matches!(e.kind(), io::ErrorKind::BrokenPipe | io::ErrorKind::ConnectionReset | io::ErrorKind::ConnectionAborted | io::ErrorKind::UnexpectedEof)
 }
 
 /// Accepts one connection on `listener` and runs a simulated controller
@@ -800,42 +650,23 @@ fn is_disconnect(e: &io::Error) -> bool {
 /// called to update the values, then an output package is sent if due.
 /// Inputs received while started are written into `store` under their
 /// names before `on_tick` sees them (so `input_*` registers read back).
-pub fn serve_one<F>(
-    listener: &TcpListener,
-    model: Arc<dyn ControllerModel>,
-    registry: InputRegistry,
-    store: &mut VariableStore,
-    opts: &ServeOptions,
-    mut on_tick: F,
-) -> Result<ServeReport, RtdeError>
+pub fn serve_one<F>(listener: &TcpListener, model: Arc<dyn ControllerModel>, registry: InputRegistry, store: &mut VariableStore, opts: &ServeOptions, mut on_tick: F) -> Result<ServeReport, RtdeError>
 where
     F: FnMut(u64, &[SessionEvent], &mut VariableStore),
 {
     let (mut stream, _) = listener.accept()?;
     stream.set_nodelay(true)?;
     stream.set_write_timeout(Some(Duration::from_secs(2)))?;
-    let period = opts
-        .tick
-        .unwrap_or_else(|| Duration::from_secs_f64(1.0 / model.max_output_frequency().max(1.0)));
+    let period = opts.tick.unwrap_or_else(|| Duration::from_secs_f64(1.0 / model.max_output_frequency().max(1.0)));
     let mut session = ServerSession::new(model, registry);
-    let mut report = ServeReport {
-        end: ServeEnd::ClientClosed,
-        ticks: 0,
-        packages_sent: 0,
-        inputs_received: 0,
-        events: vec![],
-    };
+    let mut report = ServeReport { end: ServeEnd::ClientClosed, ticks: 0, packages_sent: 0, inputs_received: 0, events: vec![] };
     let began = Instant::now();
     let mut next_tick = began + period;
     let mut buf = vec![0u8; 16 * 1024];
     let mut out = Vec::new();
     let mut pending: Vec<SessionEvent> = Vec::new();
     let end = loop {
-        if opts
-            .stop
-            .as_ref()
-            .is_some_and(|s| s.load(Ordering::Relaxed))
-        {
+        if opts.stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed)) {
             break ServeEnd::Stopped;
         }
         if opts.max_duration.is_some_and(|d| began.elapsed() >= d) {
@@ -869,11 +700,7 @@ where
                         return Err(e.into());
                     }
                 }
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
-                    ) => {}
+                Err(e) if matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut) => {}
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
                 Err(e) if is_disconnect(&e) => break ServeEnd::ClientClosed,
                 Err(e) => return Err(e.into()),
@@ -909,9 +736,7 @@ mod tests {
 
     fn session(reg: &InputRegistry) -> ServerSession {
         let mut s = ServerSession::new(Arc::new(UrModel::e_series()), reg.clone());
-        s.handle(Packet::RequestProtocolVersion {
-            version: PROTOCOL_V2,
-        });
+        s.handle(Packet::RequestProtocolVersion { version: PROTOCOL_V2 });
         s
     }
 
@@ -923,82 +748,27 @@ mod tests {
     fn outputs_not_found_and_frequency() {
         let reg = InputRegistry::new();
         let mut s = session(&reg);
-        let r = s.handle(Packet::SetupOutputs {
-            frequency: Some(500.0),
-            variables: names(&["timestamp", "nope"]),
-        });
-        assert_eq!(
-            r.packets[0],
-            Packet::SetupOutputsAnswer {
-                recipe_id: Some(0),
-                types: vec![FieldType::Type(RtdeType::Double), FieldType::NotFound]
-            }
-        );
+        let r = s.handle(Packet::SetupOutputs { frequency: Some(500.0), variables: names(&["timestamp", "nope"]) });
+        assert_eq!(r.packets[0], Packet::SetupOutputsAnswer { recipe_id: Some(0), types: vec![FieldType::Type(RtdeType::Double), FieldType::NotFound] });
         assert!(matches!(r.packets[1], Packet::TextMessage(_)));
-        let r = s.handle(Packet::SetupOutputs {
-            frequency: Some(501.0),
-            variables: names(&["timestamp"]),
-        });
-        assert!(matches!(
-            r.packets[0],
-            Packet::SetupOutputsAnswer {
-                recipe_id: Some(0),
-                ..
-            }
-        ));
-        let r = s.handle(Packet::SetupOutputs {
-            frequency: Some(500.0),
-            variables: names(&["timestamp"]),
-        });
-        assert!(matches!(
-            r.packets[0],
-            Packet::SetupOutputsAnswer {
-                recipe_id: Some(1),
-                ..
-            }
-        ));
-        let r = s.handle(Packet::SetupOutputs {
-            frequency: Some(250.0),
-            variables: names(&["actual_q"]),
-        });
-        assert!(matches!(
-            r.packets[0],
-            Packet::SetupOutputsAnswer {
-                recipe_id: Some(2),
-                ..
-            }
-        ));
+        let r = s.handle(Packet::SetupOutputs { frequency: Some(501.0), variables: names(&["timestamp"]) });
+        assert!(matches!(r.packets[0], Packet::SetupOutputsAnswer { recipe_id: Some(0), .. }));
+        let r = s.handle(Packet::SetupOutputs { frequency: Some(500.0), variables: names(&["timestamp"]) });
+        assert!(matches!(r.packets[0], Packet::SetupOutputsAnswer { recipe_id: Some(1), .. }));
+        let r = s.handle(Packet::SetupOutputs { frequency: Some(250.0), variables: names(&["actual_q"]) });
+        assert!(matches!(r.packets[0], Packet::SetupOutputsAnswer { recipe_id: Some(2), .. }));
         assert_eq!(s.output().unwrap().recipe.id(), 2);
     }
 
     #[test]
     fn cb3_limits() {
         let mut s = ServerSession::new(Arc::new(UrModel::cb3()), InputRegistry::new());
-        s.handle(Packet::RequestProtocolVersion {
-            version: PROTOCOL_V2,
-        });
-        let r = s.handle(Packet::SetupOutputs {
-            frequency: Some(500.0),
-            variables: names(&["timestamp"]),
-        });
-        assert!(matches!(
-            r.packets[0],
-            Packet::SetupOutputsAnswer {
-                recipe_id: Some(0),
-                ..
-            }
-        ));
-        let r = s.handle(Packet::SetupOutputs {
-            frequency: Some(125.0),
-            variables: names(&["ft_raw_wrench"]),
-        });
-        assert!(
-            matches!(&r.packets[0], Packet::SetupOutputsAnswer { types, .. } if types[0] == FieldType::NotFound)
-        );
-        assert_eq!(
-            s.handle(Packet::GetUrControlVersion).packets[0],
-            Packet::UrControlVersion(ControllerVersion::new(3, 15, 8, 0))
-        );
+        s.handle(Packet::RequestProtocolVersion { version: PROTOCOL_V2 });
+        let r = s.handle(Packet::SetupOutputs { frequency: Some(500.0), variables: names(&["timestamp"]) });
+        assert!(matches!(r.packets[0], Packet::SetupOutputsAnswer { recipe_id: Some(0), .. }));
+        let r = s.handle(Packet::SetupOutputs { frequency: Some(125.0), variables: names(&["ft_raw_wrench"]) });
+        assert!(matches!(&r.packets[0], Packet::SetupOutputsAnswer { types, .. } if types[0] == FieldType::NotFound));
+        assert_eq!(s.handle(Packet::GetUrControlVersion).packets[0], Packet::UrControlVersion(ControllerVersion::new(3, 15, 8, 0)));
     }
 
     #[test]
@@ -1006,46 +776,19 @@ mod tests {
         let reg = InputRegistry::new();
         let mut a = session(&reg);
         let mut b = session(&reg);
-        let r = a.handle(Packet::SetupInputs {
-            variables: names(&["input_int_register_0", "input_double_register_1"]),
-        });
-        assert!(matches!(
-            r.packets[0],
-            Packet::SetupInputsAnswer { recipe_id: 1, .. }
-        ));
+        let r = a.handle(Packet::SetupInputs { variables: names(&["input_int_register_0", "input_double_register_1"]) });
+        assert!(matches!(r.packets[0], Packet::SetupInputsAnswer { recipe_id: 1, .. }));
         // Same session may reuse its inputs in another recipe.
-        let r = a.handle(Packet::SetupInputs {
-            variables: names(&["input_int_register_0"]),
-        });
-        assert!(matches!(
-            r.packets[0],
-            Packet::SetupInputsAnswer { recipe_id: 2, .. }
-        ));
-        let r = b.handle(Packet::SetupInputs {
-            variables: names(&["input_int_register_1", "input_int_register_0", "bogus"]),
-        });
-        assert_eq!(
-            r.packets[0],
-            Packet::SetupInputsAnswer {
-                recipe_id: 0,
-                types: vec![
-                    FieldType::Type(RtdeType::Int32),
-                    FieldType::InUse,
-                    FieldType::NotFound
-                ]
-            }
-        );
+        let r = a.handle(Packet::SetupInputs { variables: names(&["input_int_register_0"]) });
+        assert!(matches!(r.packets[0], Packet::SetupInputsAnswer { recipe_id: 2, .. }));
+        let r = b.handle(Packet::SetupInputs { variables: names(&["input_int_register_1", "input_int_register_0", "bogus"]) });
+        assert_eq!(r.packets[0], Packet::SetupInputsAnswer { recipe_id: 0, types: vec![FieldType::Type(RtdeType::Int32), FieldType::InUse, FieldType::NotFound] });
         // Whole recipe refused: nothing claimed for b.
         assert!(!reg.is_claimed("input_int_register_1"));
         drop(a);
         assert!(reg.claimed().is_empty());
-        let r = b.handle(Packet::SetupInputs {
-            variables: names(&["input_int_register_0"]),
-        });
-        assert!(matches!(
-            r.packets[0],
-            Packet::SetupInputsAnswer { recipe_id: 1, .. }
-        ));
+        let r = b.handle(Packet::SetupInputs { variables: names(&["input_int_register_0"]) });
+        assert!(matches!(r.packets[0], Packet::SetupInputsAnswer { recipe_id: 1, .. }));
     }
 
     #[test]
@@ -1054,14 +797,8 @@ mod tests {
         let mut s = session(&reg);
         let r = s.handle(Packet::Start);
         assert_eq!(r.packets[0], Packet::StartAnswer { accepted: false });
-        s.handle(Packet::SetupOutputs {
-            frequency: Some(125.0),
-            variables: names(&["timestamp", "robot_mode"]),
-        });
-        assert_eq!(
-            s.handle(Packet::Start).packets[0],
-            Packet::StartAnswer { accepted: true }
-        );
+        s.handle(Packet::SetupOutputs { frequency: Some(125.0), variables: names(&["timestamp", "robot_mode"]) });
+        assert_eq!(s.handle(Packet::Start).packets[0], Packet::StartAnswer { accepted: true });
         let mut store = VariableStore::idle_robot();
         store.set("timestamp", Value::Double(2.5));
         let mut out = Vec::new();
@@ -1075,23 +812,13 @@ mod tests {
         let recipe = s.output().unwrap().recipe.clone();
         let (p, n) = crate::packet::decode(Direction::ServerToClient, &out).unwrap();
         assert_eq!(n, recipe.packet_len());
-        let Packet::DataPackage { recipe_id, data } = p else {
-            panic!()
-        };
-        assert_eq!(
-            recipe.decode_package(recipe_id, &data).unwrap(),
-            [Value::Double(2.5), Value::Int32(7)]
-        );
+        let Packet::DataPackage { recipe_id, data } = p else { panic!() };
+        assert_eq!(recipe.decode_package(recipe_id, &data).unwrap(), [Value::Double(2.5), Value::Int32(7)]);
         // Odd frequency: 300 of 500.
         s.handle(Packet::Pause);
-        s.handle(Packet::SetupOutputs {
-            frequency: Some(300.0),
-            variables: names(&["timestamp"]),
-        });
+        s.handle(Packet::SetupOutputs { frequency: Some(300.0), variables: names(&["timestamp"]) });
         s.handle(Packet::Start);
-        let sent = (0..500)
-            .filter(|_| s.on_controller_tick(&store, &mut out).unwrap())
-            .count();
+        let sent = (0..500).filter(|_| s.on_controller_tick(&store, &mut out).unwrap()).count();
         assert!((299..=301).contains(&sent), "{sent}");
     }
 
@@ -1099,39 +826,16 @@ mod tests {
     fn inputs_applied_only_when_started() {
         let reg = InputRegistry::new();
         let mut s = session(&reg);
-        s.handle(Packet::SetupInputs {
-            variables: names(&["input_double_register_0"]),
-        });
+        s.handle(Packet::SetupInputs { variables: names(&["input_double_register_0"]) });
         let r = s.input_recipe(1).unwrap().clone();
         let p = r.to_packet(&[Value::Double(4.0)]).unwrap();
-        assert_eq!(
-            s.handle(p.clone()).event,
-            Some(SessionEvent::InputsIgnored { recipe_id: 1 })
-        );
+        assert_eq!(s.handle(p.clone()).event, Some(SessionEvent::InputsIgnored { recipe_id: 1 }));
         s.handle(Packet::Start);
-        assert_eq!(
-            s.handle(p).event,
-            Some(SessionEvent::Inputs {
-                recipe_id: 1,
-                values: vec![("input_double_register_0".into(), Value::Double(4.0))]
-            })
-        );
-        let bad = Packet::DataPackage {
-            recipe_id: 1,
-            data: vec![0; 7],
-        };
-        assert!(matches!(
-            s.handle(bad).event,
-            Some(SessionEvent::Refused(_))
-        ));
-        let bad = Packet::DataPackage {
-            recipe_id: 9,
-            data: vec![],
-        };
-        assert!(matches!(
-            s.handle(bad).event,
-            Some(SessionEvent::Refused(_))
-        ));
+        assert_eq!(s.handle(p).event, Some(SessionEvent::Inputs { recipe_id: 1, values: vec![("input_double_register_0".into(), Value::Double(4.0))] }));
+        let bad = Packet::DataPackage { recipe_id: 1, data: vec![0; 7] };
+        assert!(matches!(s.handle(bad).event, Some(SessionEvent::Refused(_))));
+        let bad = Packet::DataPackage { recipe_id: 9, data: vec![] };
+        assert!(matches!(s.handle(bad).event, Some(SessionEvent::Refused(_))));
     }
 
     #[test]
@@ -1147,18 +851,9 @@ mod tests {
         assert_eq!(ev.len(), 2);
         let mut r = FrameReader::new(Direction::ServerToClient);
         r.push(&out);
-        assert_eq!(
-            r.next_packet().unwrap(),
-            Some(Packet::ProtocolVersionAnswer { accepted: true })
-        );
-        assert!(matches!(
-            r.next_packet().unwrap(),
-            Some(Packet::TextMessage(_))
-        ));
-        assert!(matches!(
-            r.next_packet().unwrap(),
-            Some(Packet::UrControlVersion(_))
-        ));
+        assert_eq!(r.next_packet().unwrap(), Some(Packet::ProtocolVersionAnswer { accepted: true }));
+        assert!(matches!(r.next_packet().unwrap(), Some(Packet::TextMessage(_))));
+        assert!(matches!(r.next_packet().unwrap(), Some(Packet::UrControlVersion(_))));
         assert!(s.handle_bytes(&[0, 0, 0], &mut out).is_err());
     }
 }

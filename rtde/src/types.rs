@@ -204,18 +204,10 @@ impl Value {
             Value::UInt64(v) => out.extend_from_slice(&v.to_be_bytes()),
             Value::Int32(v) => out.extend_from_slice(&v.to_be_bytes()),
             Value::Double(v) => out.extend_from_slice(&v.to_be_bytes()),
-            Value::Vector3D(v) => v
-                .iter()
-                .for_each(|x| out.extend_from_slice(&x.to_be_bytes())),
-            Value::Vector6D(v) => v
-                .iter()
-                .for_each(|x| out.extend_from_slice(&x.to_be_bytes())),
-            Value::Vector6Int32(v) => v
-                .iter()
-                .for_each(|x| out.extend_from_slice(&x.to_be_bytes())),
-            Value::Vector6UInt32(v) => v
-                .iter()
-                .for_each(|x| out.extend_from_slice(&x.to_be_bytes())),
+            Value::Vector3D(v) => v.iter().for_each(|x| out.extend_from_slice(&x.to_be_bytes())),
+            Value::Vector6D(v) => v.iter().for_each(|x| out.extend_from_slice(&x.to_be_bytes())),
+            Value::Vector6Int32(v) => v.iter().for_each(|x| out.extend_from_slice(&x.to_be_bytes())),
+            Value::Vector6UInt32(v) => v.iter().for_each(|x| out.extend_from_slice(&x.to_be_bytes())),
         }
     }
 
@@ -223,38 +215,22 @@ impl Value {
     /// value and the bytes it took. `field` names the variable in errors.
     pub fn decode(ty: RtdeType, buf: &[u8], field: &str) -> Result<(Value, usize), RtdeError> {
         let n = ty.size();
-        let b = buf.get(..n).ok_or_else(|| RtdeError::BadField {
-            field: field.to_owned(),
-            reason: format!("{} needs {} bytes, {} left", ty, n, buf.len()),
-        })?;
+        let b = buf.get(..n).ok_or_else(|| RtdeError::BadField { field: field.to_owned(), reason: format!("{} needs {} bytes, {} left", ty, n, buf.len()) })?;
         let v = match ty {
             RtdeType::Bool => match b[0] {
                 0 => Value::Bool(false),
                 1 => Value::Bool(true),
-                x => {
-                    return Err(RtdeError::BadField {
-                        field: field.to_owned(),
-                        reason: format!("BOOL byte must be 0 or 1, got {x}"),
-                    })
-                }
+                x => return Err(RtdeError::BadField { field: field.to_owned(), reason: format!("BOOL byte must be 0 or 1, got {x}") }),
             },
             RtdeType::UInt8 => Value::UInt8(b[0]),
             RtdeType::UInt32 => Value::UInt32(be_u32(b)),
             RtdeType::UInt64 => Value::UInt64(be_u64(b)),
             RtdeType::Int32 => Value::Int32(be_u32(b) as i32),
             RtdeType::Double => Value::Double(f64::from_bits(be_u64(b))),
-            RtdeType::Vector3D => {
-                Value::Vector3D(std::array::from_fn(|i| f64::from_bits(be_u64(&b[i * 8..]))))
-            }
-            RtdeType::Vector6D => {
-                Value::Vector6D(std::array::from_fn(|i| f64::from_bits(be_u64(&b[i * 8..]))))
-            }
-            RtdeType::Vector6Int32 => {
-                Value::Vector6Int32(std::array::from_fn(|i| be_u32(&b[i * 4..]) as i32))
-            }
-            RtdeType::Vector6UInt32 => {
-                Value::Vector6UInt32(std::array::from_fn(|i| be_u32(&b[i * 4..])))
-            }
+            RtdeType::Vector3D => Value::Vector3D(std::array::from_fn(|i| f64::from_bits(be_u64(&b[i * 8..])))),
+            RtdeType::Vector6D => Value::Vector6D(std::array::from_fn(|i| f64::from_bits(be_u64(&b[i * 8..])))),
+            RtdeType::Vector6Int32 => Value::Vector6Int32(std::array::from_fn(|i| be_u32(&b[i * 4..]) as i32)),
+            RtdeType::Vector6UInt32 => Value::Vector6UInt32(std::array::from_fn(|i| be_u32(&b[i * 4..]))),
         };
         Ok((v, n))
     }
@@ -317,10 +293,7 @@ mod tests {
         }
         assert_eq!(FieldType::parse("NOT_FOUND"), FieldType::NotFound);
         assert_eq!(FieldType::parse("IN_USE"), FieldType::InUse);
-        assert_eq!(
-            FieldType::parse("STRING"),
-            FieldType::Other("STRING".into())
-        );
+        assert_eq!(FieldType::parse("STRING"), FieldType::Other("STRING".into()));
     }
 
     #[test]
@@ -348,10 +321,7 @@ mod tests {
     #[test]
     fn bool_must_be_zero_or_one() {
         assert!(Value::decode(RtdeType::Bool, &[2], "x").is_err());
-        assert_eq!(
-            Value::decode(RtdeType::Bool, &[1], "x").unwrap().0,
-            Value::Bool(true)
-        );
+        assert_eq!(Value::decode(RtdeType::Bool, &[1], "x").unwrap().0, Value::Bool(true));
         assert!(Value::decode(RtdeType::Vector6D, &[0; 47], "x").is_err());
     }
 }

@@ -22,19 +22,11 @@ pub struct VariableInfo {
 }
 
 const fn v(name: &'static str, ty: RtdeType) -> VariableInfo {
-    VariableInfo {
-        name,
-        ty,
-        e_series_only: false,
-    }
+    VariableInfo { name, ty, e_series_only: false }
 }
 
 const fn e(name: &'static str, ty: RtdeType) -> VariableInfo {
-    VariableInfo {
-        name,
-        ty,
-        e_series_only: true,
-    }
+    VariableInfo { name, ty, e_series_only: true }
 }
 
 /// Controller → client variables with fixed names (registers are matched
@@ -173,11 +165,7 @@ pub fn output_info(name: &str) -> Option<VariableInfo> {
         return Some(*i);
     }
     let ty = register_type(name, "output_").or_else(|| register_type(name, "input_"))?;
-    Some(VariableInfo {
-        name: "",
-        ty,
-        e_series_only: false,
-    })
+    Some(VariableInfo { name: "", ty, e_series_only: false })
 }
 
 /// Full information on an input (writable) variable.
@@ -186,11 +174,7 @@ pub fn input_info(name: &str) -> Option<VariableInfo> {
         return Some(*i);
     }
     let ty = register_type(name, "input_")?;
-    Some(VariableInfo {
-        name: "",
-        ty,
-        e_series_only: false,
-    })
+    Some(VariableInfo { name: "", ty, e_series_only: false })
 }
 
 /// Type of an output variable a client may ask for in `SETUP_OUTPUTS`
@@ -283,58 +267,23 @@ mod tests {
     #[test]
     fn brief_variables() {
         assert_eq!(variable_type("timestamp"), Some(Double));
-        for n in [
-            "actual_q",
-            "actual_qd",
-            "target_q",
-            "target_qd",
-            "actual_current",
-            "target_moment",
-        ] {
+        for n in ["actual_q", "actual_qd", "target_q", "target_qd", "actual_current", "target_moment"] {
             assert_eq!(variable_type(n), Some(Vector6D), "{n}");
         }
         assert_eq!(variable_type("robot_mode"), Some(Int32));
         assert_eq!(variable_type("safety_mode"), Some(Int32));
         assert_eq!(variable_type("runtime_state"), Some(UInt32));
         assert_eq!(variable_type("input_bit_registers0_to_31"), Some(UInt32));
-        assert_eq!(
-            input_variable_type("input_bit_registers0_to_31"),
-            Some(UInt32)
-        );
+        assert_eq!(input_variable_type("input_bit_registers0_to_31"), Some(UInt32));
         for i in 0..48 {
-            assert_eq!(
-                variable_type(&format!("output_int_register_{i}")),
-                Some(Int32)
-            );
-            assert_eq!(
-                variable_type(&format!("output_double_register_{i}")),
-                Some(Double)
-            );
-            assert_eq!(
-                variable_type(&format!("input_double_register_{i}")),
-                Some(Double)
-            );
-            assert_eq!(
-                input_variable_type(&format!("input_int_register_{i}")),
-                Some(Int32)
-            );
-            assert_eq!(
-                input_variable_type(&format!("input_double_register_{i}")),
-                Some(Double)
-            );
-            assert_eq!(
-                input_variable_type(&format!("output_int_register_{i}")),
-                None
-            );
+            assert_eq!(variable_type(&format!("output_int_register_{i}")), Some(Int32));
+            assert_eq!(variable_type(&format!("output_double_register_{i}")), Some(Double));
+            assert_eq!(variable_type(&format!("input_double_register_{i}")), Some(Double));
+            assert_eq!(input_variable_type(&format!("input_int_register_{i}")), Some(Int32));
+            assert_eq!(input_variable_type(&format!("input_double_register_{i}")), Some(Double));
+            assert_eq!(input_variable_type(&format!("output_int_register_{i}")), None);
         }
-        for bad in [
-            "output_int_register_48",
-            "output_int_register_01",
-            "output_int_register_",
-            "output_int_register_+1",
-            "bogus",
-            "",
-        ] {
+        for bad in ["output_int_register_48", "output_int_register_01", "output_int_register_", "output_int_register_+1", "bogus", ""] {
             assert_eq!(variable_type(bad), None, "{bad}");
         }
         assert_eq!(variable_type("output_bit_register_64"), Some(Bool));

@@ -28,17 +28,7 @@ fn valid_stream() -> Vec<u8> {
 
 /// Random bytes biased towards plausible headers.
 fn framed_garbage() -> impl Strategy<Value = Vec<u8>> {
-    let ty = prop_oneof![
-        Just(b'V'),
-        Just(b'v'),
-        Just(b'M'),
-        Just(b'U'),
-        Just(b'O'),
-        Just(b'I'),
-        Just(b'S'),
-        Just(b'P'),
-        any::<u8>()
-    ];
+    let ty = prop_oneof![Just(b'V'), Just(b'v'), Just(b'M'), Just(b'U'), Just(b'O'), Just(b'I'), Just(b'S'), Just(b'P'), any::<u8>()];
     (0u16..80, ty, proptest::collection::vec(any::<u8>(), 0..90)).prop_map(|(size, ty, body)| {
         let mut v = size.to_be_bytes().to_vec();
         v.push(ty);
@@ -103,9 +93,7 @@ proptest! {
 fn oversized_and_extreme_inputs() {
     // Declared size 65535 but only a little data: Incomplete, no panic.
     let mut b = vec![0xff, 0xff, b'U', 1, 2, 3];
-    assert!(
-        matches!(decode(Direction::ServerToClient, &b), Err(RtdeError::Incomplete { needed }) if needed == 65535 - 6)
-    );
+    assert!(matches!(decode(Direction::ServerToClient, &b), Err(RtdeError::Incomplete { needed }) if needed == 65535 - 6));
     // Full 65535-byte data package, with a megabyte of junk after it.
     b.resize(65535, 0xaa);
     b.extend(std::iter::repeat_n(0x55, 1 << 20));
@@ -115,10 +103,7 @@ fn oversized_and_extreme_inputs() {
     // Every size below 3.
     for s in 0..3u16 {
         let h = [s.to_be_bytes()[0], s.to_be_bytes()[1], b'S'];
-        assert!(matches!(
-            decode(Direction::ClientToServer, &h),
-            Err(RtdeError::SizeTooSmall { .. })
-        ));
+        assert!(matches!(decode(Direction::ClientToServer, &h), Err(RtdeError::SizeTooSmall { .. })));
     }
     // Every type byte, every direction, empty payload.
     for ty in 0..=255u8 {
@@ -137,18 +122,8 @@ fn frame_reader_garbage_policy() {
     // malformed payload with a sane size: skipped, stream goes on
     r.push(&[0, 6, b'S', 1, 2, 3]);
     r.push(&good);
-    assert!(matches!(
-        r.next_packet(),
-        Err(RtdeError::Malformed {
-            packet: "START",
-            field: "end",
-            ..
-        })
-    ));
-    assert_eq!(
-        r.next_packet().unwrap(),
-        Some(Packet::StartAnswer { accepted: true })
-    );
+    assert!(matches!(r.next_packet(), Err(RtdeError::Malformed { packet: "START", field: "end", .. })));
+    assert_eq!(r.next_packet().unwrap(), Some(Packet::StartAnswer { accepted: true }));
     // size 0: framing lost until reset
     r.push(&[0, 0]);
     r.push(&good);
@@ -157,8 +132,5 @@ fn frame_reader_garbage_policy() {
     assert!(matches!(r.next_packet(), Err(RtdeError::FramingLost)));
     r.reset();
     r.push(&good);
-    assert_eq!(
-        r.next_packet().unwrap(),
-        Some(Packet::StartAnswer { accepted: true })
-    );
+    assert_eq!(r.next_packet().unwrap(), Some(Packet::StartAnswer { accepted: true }));
 }

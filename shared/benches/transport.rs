@@ -15,9 +15,7 @@ use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use rbfst_shared::samples::state_flags;
-use rbfst_shared::transport::{
-    ControllerEndpoint, EndpointConfig, PlantEndpoint, ServiceNames, WaitMode,
-};
+use rbfst_shared::transport::{ControllerEndpoint, EndpointConfig, PlantEndpoint, ServiceNames, WaitMode};
 
 const WAIT: Duration = Duration::from_secs(20);
 
@@ -28,10 +26,7 @@ fn names(tag: &str) -> ServiceNames {
 }
 
 fn config(mode: WaitMode) -> EndpointConfig {
-    EndpointConfig {
-        wait_mode: mode,
-        ..EndpointConfig::default()
-    }
+    EndpointConfig { wait_mode: mode, ..EndpointConfig::default() }
 }
 
 fn bench_samples(c: &mut Criterion) {
@@ -47,9 +42,7 @@ fn bench_samples(c: &mut Criterion) {
     group.bench_function("state: loan+write+send+notify+receive", |b| {
         b.iter(|| {
             tick += 1;
-            plant
-                .publish_state(tick, 1_000_000, black_box(&q), black_box(&qd), 0)
-                .unwrap();
+            plant.publish_state(tick, 1_000_000, black_box(&q), black_box(&qd), 0).unwrap();
             black_box(ctrl.try_recv_latest_state().unwrap().unwrap());
         })
     });
@@ -60,8 +53,7 @@ fn bench_samples(c: &mut Criterion) {
     let tau = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0];
     group.bench_function("torque: loan+write+send+notify+receive", |b| {
         b.iter(|| {
-            ctrl.publish_torque(black_box(&header), black_box(&tau), 0, 0)
-                .unwrap();
+            ctrl.publish_torque(black_box(&header), black_box(&tau), 0, 0).unwrap();
             black_box(plant.try_recv_latest_torque().unwrap().unwrap());
         })
     });
@@ -121,10 +113,7 @@ fn bench_samples(c: &mut Criterion) {
 
 fn bench_pingpong(c: &mut Criterion) {
     let mut group = c.benchmark_group("pingpong");
-    for (label, mode) in [
-        ("busy_poll", WaitMode::BusyPoll),
-        ("event", WaitMode::Event),
-    ] {
+    for (label, mode) in [("busy_poll", WaitMode::BusyPoll), ("event", WaitMode::Event)] {
         let n = names(label);
         let n2 = n.clone();
         let echo = std::thread::spawn(move || {
@@ -155,9 +144,7 @@ fn bench_pingpong(c: &mut Criterion) {
                 black_box(plant.wait_torque(stamp.seq, WAIT).unwrap().unwrap());
             })
         });
-        let stamp = plant
-            .publish_state(tick, 1_000_000, &q, &q, state_flags::END_OF_RUN)
-            .unwrap();
+        let stamp = plant.publish_state(tick, 1_000_000, &q, &q, state_flags::END_OF_RUN).unwrap();
         plant.wait_torque(stamp.seq, WAIT).unwrap().unwrap();
         echo.join().unwrap();
     }

@@ -49,12 +49,8 @@ struct Pong {
 
 const _: () = assert!(core::mem::size_of::<Ping>() == 144);
 const _: () = assert!(core::mem::size_of::<Pong>() == 152);
-const _: () = assert!(
-    core::mem::size_of::<Ping>() == core::mem::size_of::<rbfst_shared::samples::StateSample>()
-);
-const _: () = assert!(
-    core::mem::size_of::<Pong>() == core::mem::size_of::<rbfst_shared::samples::TorqueSample>()
-);
+const _: () = assert!(core::mem::size_of::<Ping>() == core::mem::size_of::<rbfst_shared::samples::StateSample>());
+const _: () = assert!(core::mem::size_of::<Pong>() == core::mem::size_of::<rbfst_shared::samples::TorqueSample>());
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Wait {
@@ -76,13 +72,7 @@ fn usage() -> ! {
 }
 
 fn parse_args() -> Args {
-    let mut a = Args {
-        wait: Wait::Event,
-        iterations: 20_000,
-        warmup: 1_000,
-        prefix: format!("rbfst-pingpong/{}", std::process::id()),
-        child: false,
-    };
+    let mut a = Args { wait: Wait::Event, iterations: 20_000, warmup: 1_000, prefix: format!("rbfst-pingpong/{}", std::process::id()), child: false };
     let mut it = std::env::args().skip(1);
     while let Some(arg) = it.next() {
         let mut val = || it.next().unwrap_or_else(|| usage());
@@ -106,18 +96,12 @@ fn parse_args() -> Args {
 }
 
 fn now_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
-struct Side<
-    Tx: ZeroCopySend + core::fmt::Debug + 'static,
-    Rx: ZeroCopySend + core::fmt::Debug + 'static,
-> {
+struct Side<Tx: ZeroCopySend + core::fmt::Debug + 'static, Rx: ZeroCopySend + core::fmt::Debug + 'static> {
     publisher: Publisher<S, Tx, ()>,
     notifier: Notifier<S>,
     subscriber: Subscriber<S, Rx, ()>,
@@ -127,38 +111,17 @@ struct Side<
     _node: Node<S>,
 }
 
-fn open<Tx, Rx>(
-    prefix: &str,
-    tx: &str,
-    rx: &str,
-) -> Result<Side<Tx, Rx>, Box<dyn std::error::Error>>
+fn open<Tx, Rx>(prefix: &str, tx: &str, rx: &str) -> Result<Side<Tx, Rx>, Box<dyn std::error::Error>>
 where
     Tx: ZeroCopySend + core::fmt::Debug + 'static,
     Rx: ZeroCopySend + core::fmt::Debug + 'static,
 {
-    let node = NodeBuilder::new()
-        .config(rbfst_shared::transport::ipc_config()?)
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<S>()?;
+    let node = NodeBuilder::new().config(rbfst_shared::transport::ipc_config()?).signal_handling_mode(SignalHandlingMode::Disabled).create::<S>()?;
     let name = |s: &str| ServiceName::new(&format!("{prefix}/{s}"));
-    let tx_service = node
-        .service_builder(&name(tx)?)
-        .publish_subscribe::<Tx>()
-        .subscriber_max_buffer_size(4)
-        .open_or_create()?;
-    let rx_service = node
-        .service_builder(&name(rx)?)
-        .publish_subscribe::<Rx>()
-        .subscriber_max_buffer_size(4)
-        .open_or_create()?;
-    let tx_event = node
-        .service_builder(&name(&format!("{tx}/event"))?)
-        .event()
-        .open_or_create()?;
-    let rx_event = node
-        .service_builder(&name(&format!("{rx}/event"))?)
-        .event()
-        .open_or_create()?;
+    let tx_service = node.service_builder(&name(tx)?).publish_subscribe::<Tx>().subscriber_max_buffer_size(4).open_or_create()?;
+    let rx_service = node.service_builder(&name(rx)?).publish_subscribe::<Rx>().subscriber_max_buffer_size(4).open_or_create()?;
+    let tx_event = node.service_builder(&name(&format!("{tx}/event"))?).event().open_or_create()?;
+    let rx_event = node.service_builder(&name(&format!("{rx}/event"))?).event().open_or_create()?;
     Ok(Side {
         publisher: tx_service.publisher_builder().create()?,
         notifier: tx_event.notifier_builder().create()?,
@@ -170,15 +133,11 @@ where
     })
 }
 
-impl<Tx: ZeroCopySend + core::fmt::Debug + Copy, Rx: ZeroCopySend + core::fmt::Debug + Copy>
-    Side<Tx, Rx>
-{
+impl<Tx: ZeroCopySend + core::fmt::Debug + Copy, Rx: ZeroCopySend + core::fmt::Debug + Copy> Side<Tx, Rx> {
     fn wait_peer(&self, timeout: Duration) -> bool {
         let start = Instant::now();
         while start.elapsed() < timeout {
-            if self.tx_service.dynamic_config().number_of_subscribers() >= 1
-                && self.rx_service.dynamic_config().number_of_publishers() >= 1
-            {
+            if self.tx_service.dynamic_config().number_of_subscribers() >= 1 && self.rx_service.dynamic_config().number_of_publishers() >= 1 {
                 return true;
             }
             std::thread::sleep(Duration::from_millis(1));
@@ -207,9 +166,7 @@ impl<Tx: ZeroCopySend + core::fmt::Debug + Copy, Rx: ZeroCopySend + core::fmt::D
             }
             match wait {
                 Wait::Event => {
-                    self.listener
-                        .timed_wait(|_| {}, timeout - elapsed)
-                        .expect("wait");
+                    self.listener.timed_wait(|_| {}, timeout - elapsed).expect("wait");
                 }
                 Wait::Busy => core::hint::spin_loop(),
             }
@@ -233,13 +190,7 @@ fn child(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
         if ping.stop != 0 {
             return Ok(());
         }
-        side.send(
-            Pong {
-                seq: ping.seq,
-                data: [0.0; 18],
-            },
-            args.wait,
-        );
+        side.send(Pong { seq: ping.seq, data: [0.0; 18] }, args.wait);
     }
 }
 
@@ -248,9 +199,7 @@ fn spawn_child(args: &Args) -> std::io::Result<Child> {
         Wait::Event => "event",
         Wait::Busy => "busy",
     };
-    Command::new(std::env::current_exe()?)
-        .args(["--child", "--wait", wait, "--prefix", &args.prefix])
-        .spawn()
+    Command::new(std::env::current_exe()?).args(["--child", "--wait", wait, "--prefix", &args.prefix]).spawn()
 }
 
 fn parent(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
@@ -264,17 +213,8 @@ fn parent(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
     let total = args.warmup + args.iterations;
     for seq in 0..total {
         let t0 = now_ns();
-        side.send(
-            Ping {
-                seq,
-                stop: 0,
-                data: [seq as f64; 16],
-            },
-            args.wait,
-        );
-        let pong = side
-            .recv(args.wait, Duration::from_secs(10))
-            .ok_or("no pong within 10 s")?;
+        side.send(Ping { seq, stop: 0, data: [seq as f64; 16] }, args.wait);
+        let pong = side.recv(args.wait, Duration::from_secs(10)).ok_or("no pong within 10 s")?;
         let rtt = now_ns() - t0;
         if pong.seq != seq {
             return Err(format!("pong answers {} instead of {seq}", pong.seq).into());
@@ -283,14 +223,7 @@ fn parent(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
             hist.record(rtt.max(1))?;
         }
     }
-    side.send(
-        Ping {
-            seq: total,
-            stop: 1,
-            data: [0.0; 16],
-        },
-        args.wait,
-    );
+    side.send(Ping { seq: total, stop: 1, data: [0.0; 16] }, args.wait);
     child.wait()?;
 
     let us = |ns: u64| ns as f64 / 1000.0;
@@ -318,11 +251,7 @@ fn parent(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
 fn main() {
     iceoryx2::prelude::set_log_level_from_env_or(LogLevel::Error);
     let args = parse_args();
-    let result = if args.child {
-        child(&args)
-    } else {
-        parent(&args)
-    };
+    let result = if args.child { child(&args) } else { parent(&args) };
     if let Err(e) = result {
         eprintln!("pingpong: {e}");
         std::process::exit(1);

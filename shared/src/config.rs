@@ -529,7 +529,7 @@ impl Checker<'_> {
             substeps,
             safe_damping_nms,
             brake_delay_s: match p.brake_delay_s {
-                Some(x) if x == 0.0 => 0.0,
+                Some(0.0) => 0.0,
                 Some(x) => self.seconds("plant.brake_delay_s", x, MAX_BRAKE_DELAY_S)?,
                 None => dp.brake_delay_s,
             },
@@ -539,14 +539,7 @@ impl Checker<'_> {
         let r = &raw.rt;
         let ncpu = core_affinity::get_core_ids().map_or(1, |v| v.len()).max(1) as i64;
         let cpu = |key: &str, v: Option<i64>| -> Result<Option<usize>, ConfigError> {
-            v.map(|c| {
-                if (0..ncpu).contains(&c) {
-                    Ok(c as usize)
-                } else {
-                    Err(self.bad(key, c, format!("this machine has CPUs 0 to {}", ncpu - 1)))
-                }
-            })
-            .transpose()
+            v.map(|c| if (0..ncpu).contains(&c) { Ok(c as usize) } else { Err(self.bad(key, c, format!("this machine has CPUs 0 to {}", ncpu - 1))) }).transpose()
         };
         let prio = |key: &str, v: Option<i64>, dflt: i32| -> Result<i32, ConfigError> { v.map(|p| self.int(key, p, 1, 99).map(|p| p as i32)).unwrap_or(Ok(dflt)) };
         let rt = RtConfig {

@@ -121,10 +121,7 @@ impl IpcHome {
     /// The directories iceoryx2 keeps its files in: the root, its `nodes` and `services`.
     pub fn directories(&self) -> Vec<PathBuf> {
         let g = &self.config.global;
-        [g.root_path().to_string(), g.node_dir().to_string(), g.service_dir().to_string()]
-            .into_iter()
-            .map(PathBuf::from)
-            .collect()
+        [g.root_path().to_string(), g.node_dir().to_string(), g.service_dir().to_string()].into_iter().map(PathBuf::from).collect()
     }
     /// The prefix file in the root.
     pub fn prefix_file(&self) -> PathBuf {
@@ -173,8 +170,7 @@ pub fn choose_root() -> Result<PathBuf, IpcFilesError> {
         return Ok(dir);
     }
     if let Some(xdg) = std::env::var_os("XDG_RUNTIME_DIR").map(PathBuf::from) {
-        let private = std::fs::symlink_metadata(&xdg)
-            .is_ok_and(|m| m.is_dir() && m.uid() == uid && m.mode() & 0o077 == 0);
+        let private = std::fs::symlink_metadata(&xdg).is_ok_and(|m| m.is_dir() && m.uid() == uid && m.mode() & 0o077 == 0);
         let dir = xdg.join("rbfst");
         if private && xdg.is_absolute() && dir.as_os_str().len() <= MAX_ROOT_LEN {
             return Ok(dir);
@@ -184,10 +180,7 @@ pub fn choose_root() -> Result<PathBuf, IpcFilesError> {
 }
 
 fn fix_for(dir: &Path) -> String {
-    format!(
-        "remove it (`sudo rm -rf {}`) or set {IPC_DIR_ENV} to a directory of your own",
-        dir.display()
-    )
+    format!("remove it (`sudo rm -rf {}`) or set {IPC_DIR_ENV} to a directory of your own", dir.display())
 }
 
 /// Creates `dir` 0700 if missing, then checks that it is a real directory of this user and
@@ -198,20 +191,9 @@ pub fn ensure_private_dir(dir: &Path) -> Result<(), IpcFilesError> {
     match std::fs::DirBuilder::new().mode(0o700).create(dir) {
         Ok(()) => {}
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
-        Err(e) => {
-            return Err(IpcFilesError::Create {
-                path: dir.display().to_string(),
-                detail: e.to_string(),
-                fix: format!("set {IPC_DIR_ENV} to a directory you can create"),
-            })
-        }
+        Err(e) => return Err(IpcFilesError::Create { path: dir.display().to_string(), detail: e.to_string(), fix: format!("set {IPC_DIR_ENV} to a directory you can create") }),
     }
-    let bad = |detail: String| IpcFilesError::Directory {
-        path: dir.display().to_string(),
-        detail,
-        uid,
-        fix: fix_for(dir),
-    };
+    let bad = |detail: String| IpcFilesError::Directory { path: dir.display().to_string(), detail, uid, fix: fix_for(dir) };
     let m = std::fs::symlink_metadata(dir).map_err(|e| bad(format!("cannot be inspected ({e})")))?;
     if m.file_type().is_symlink() {
         return Err(bad("it is a symbolic link".into()));
@@ -224,8 +206,7 @@ pub fn ensure_private_dir(dir: &Path) -> Result<(), IpcFilesError> {
         return Err(bad(format!("it belongs to uid {} (mode {mode:04o})", m.uid())));
     }
     if mode & 0o077 != 0 {
-        std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700))
-            .map_err(|e| bad(format!("mode {mode:04o} is open to other users and chmod 0700 failed ({e})")))?;
+        std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700)).map_err(|e| bad(format!("mode {mode:04o} is open to other users and chmod 0700 failed ({e})")))?;
     }
     Ok(())
 }
@@ -245,10 +226,7 @@ fn setup_home(root: &Path) -> Result<IpcHome, IpcFilesError> {
             Ok(()) => return Ok(home),
         }
     }
-    Err(IpcFilesError::PrefixFile {
-        path: root.join(PREFIX_FILE).display().to_string(),
-        detail: "every prefix drawn meets another user's file in /dev/shm".into(),
-    })
+    Err(IpcFilesError::PrefixFile { path: root.join(PREFIX_FILE).display().to_string(), detail: "every prefix drawn meets another user's file in /dev/shm".into() })
 }
 
 fn home_at(root: &Path, prefix: String) -> Result<IpcHome, IpcFilesError> {
@@ -257,15 +235,10 @@ fn home_at(root: &Path, prefix: String) -> Result<IpcHome, IpcFilesError> {
     if !root_str.ends_with('/') {
         root_str.push('/');
     }
-    let bad_name = |detail: String| IpcFilesError::Create {
-        path: root.display().to_string(),
-        detail,
-        fix: format!("set {IPC_DIR_ENV} to a plain absolute path"),
-    };
+    let bad_name = |detail: String| IpcFilesError::Create { path: root.display().to_string(), detail, fix: format!("set {IPC_DIR_ENV} to a plain absolute path") };
     let iox_root = IoxPath::new(root_str.as_bytes()).map_err(|e| bad_name(format!("not an iceoryx2 path: {e:?}")))?;
     config.global.set_root_path(&iox_root);
-    config.global.prefix =
-        FileName::new(prefix.as_bytes()).map_err(|e| bad_name(format!("prefix {prefix:?} is no file name: {e:?}")))?;
+    config.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| bad_name(format!("prefix {prefix:?} is no file name: {e:?}")))?;
     Ok(IpcHome { root: root.to_path_buf(), prefix, config })
 }
 
@@ -317,19 +290,12 @@ fn random_token() -> Result<u32, std::io::Error> {
 fn read_or_draw_prefix(root: &Path) -> Result<String, IpcFilesError> {
     let uid = euid();
     let file = root.join(PREFIX_FILE);
-    let refuse = |detail: String| IpcFilesError::PrefixFile {
-        path: file.display().to_string(),
-        detail,
-    };
+    let refuse = |detail: String| IpcFilesError::PrefixFile { path: file.display().to_string(), detail };
     for _ in 0..3 {
         match std::fs::symlink_metadata(&file) {
             Ok(m) => {
                 if !m.is_file() || m.uid() != uid {
-                    return Err(refuse(format!(
-                        "it is not a regular file of uid {uid} (owner uid {}, mode {:04o})",
-                        m.uid(),
-                        m.mode() & 0o7777
-                    )));
+                    return Err(refuse(format!("it is not a regular file of uid {uid} (owner uid {}, mode {:04o})", m.uid(), m.mode() & 0o7777)));
                 }
                 let text = std::fs::read_to_string(&file).map_err(|e| refuse(e.to_string()))?;
                 if valid_prefix(text.trim_end(), uid) {
@@ -380,12 +346,7 @@ pub fn check_shm(home: &IpcHome, shm: &Path) -> Result<(), IpcFilesError> {
         }
         let Ok(m) = std::fs::symlink_metadata(e.path()) else { continue };
         if m.uid() != uid {
-            return Err(IpcFilesError::ForeignShm {
-                path: e.path().display().to_string(),
-                owner: m.uid(),
-                mode: m.mode() & 0o7777,
-                prefix_file: home.prefix_file().display().to_string(),
-            });
+            return Err(IpcFilesError::ForeignShm { path: e.path().display().to_string(), owner: m.uid(), mode: m.mode() & 0o7777, prefix_file: home.prefix_file().display().to_string() });
         }
     }
     Ok(())
@@ -470,9 +431,7 @@ pub fn cleanup_dead_nodes() -> Result<CleanupReport, IpcFilesError> {
         }
         CallbackProgression::Continue
     })
-    .map_err(|e| IpcFilesError::Cleanup {
-        detail: format!("Node::list failed: {e:?}"),
-    })?;
+    .map_err(|e| IpcFilesError::Cleanup { detail: format!("Node::list failed: {e:?}") })?;
     Ok(report)
 }
 
@@ -514,9 +473,7 @@ pub fn list_nodes() -> Result<Vec<NodeInfo>, IpcFilesError> {
         out.push(NodeInfo { pid, liveness, name });
         CallbackProgression::Continue
     })
-    .map_err(|e| IpcFilesError::Cleanup {
-        detail: format!("Node::list failed: {e:?}"),
-    })?;
+    .map_err(|e| IpcFilesError::Cleanup { detail: format!("Node::list failed: {e:?}") })?;
     Ok(out)
 }
 

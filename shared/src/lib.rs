@@ -1,17 +1,17 @@
 //! Shared by the rbfst processes and tools: the samples exchanged over iceoryx2, service
 //! names, configuration, scenario building (trajectories, RBF centres) and tracking metrics.
-pub mod samples;
-pub mod transport;
+pub mod config;
 pub mod ipc_files;
-pub mod outputs;
-pub mod plant_config;
-pub mod scenario;
 pub mod kmeans;
 pub mod metrics;
-pub mod rt;
-pub mod config;
+pub mod outputs;
 pub mod peer;
+pub mod plant_config;
 pub mod replay;
+pub mod rt;
+pub mod samples;
+pub mod scenario;
+pub mod transport;
 
 /// `eprintln!` in one `write(2)`: the line is formatted first, then written whole. `std`'s
 /// `eprintln!` writes the unbuffered stderr piece by piece, so lines of the plant and the

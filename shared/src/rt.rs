@@ -131,13 +131,7 @@ impl Percentiles {
             return Self::default();
         }
         let us = |v: u64| v as f64 / 1000.0;
-        Percentiles {
-            p50: us(h.value_at_quantile(0.5)),
-            p90: us(h.value_at_quantile(0.9)),
-            p99: us(h.value_at_quantile(0.99)),
-            p999: us(h.value_at_quantile(0.999)),
-            max: us(h.max()),
-        }
+        Percentiles { p50: us(h.value_at_quantile(0.5)), p90: us(h.value_at_quantile(0.9)), p99: us(h.value_at_quantile(0.99)), p999: us(h.value_at_quantile(0.999)), max: us(h.max()) }
     }
 }
 

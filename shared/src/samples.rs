@@ -52,8 +52,7 @@ pub mod state_flags {
     /// and exit.
     pub const END_OF_RUN: u32 = 1 << 5;
     /// Every flag defined above.
-    pub const ALL: u32 =
-        SAFE_STATE | SIMULATED | FAULT_INJECTED | LOCKSTEP | DEADLINE_MISSED | END_OF_RUN;
+    pub const ALL: u32 = SAFE_STATE | SIMULATED | FAULT_INJECTED | LOCKSTEP | DEADLINE_MISSED | END_OF_RUN;
 }
 
 /// Status flags of a [`TorqueSample`] (`TorqueSample::flags`, a bit set).
@@ -74,13 +73,7 @@ pub mod torque_flags {
     /// States were skipped: the controller answered the newest one, older ones were dropped.
     pub const STATES_SKIPPED: u32 = 1 << 6;
     /// Every flag defined above.
-    pub const ALL: u32 = FAULT_NONFINITE_STATE
-        | FAULT_OUT_OF_RANGE
-        | FAULT_STALE
-        | SATURATED
-        | SAFE_TORQUE
-        | FAULT_NONFINITE_OUTPUT
-        | STATES_SKIPPED;
+    pub const ALL: u32 = FAULT_NONFINITE_STATE | FAULT_OUT_OF_RANGE | FAULT_STALE | SATURATED | SAFE_TORQUE | FAULT_NONFINITE_OUTPUT | STATES_SKIPPED;
 }
 
 /// Common header of every sample.
@@ -194,33 +187,16 @@ pub enum SampleError {
 impl SampleHeader {
     /// A header of this build's layout.
     pub const fn new(kind: u32, seq: u64, t_ns: u64) -> Self {
-        Self {
-            layout_version: LAYOUT_VERSION,
-            kind,
-            seq,
-            t_ns,
-        }
+        Self { layout_version: LAYOUT_VERSION, kind, seq, t_ns }
     }
 
     /// Checks `layout_version` and `kind`. Real-time safe.
-    pub const fn validate(
-        &self,
-        expected_kind: u32,
-        sample: &'static str,
-    ) -> Result<(), SampleError> {
+    pub const fn validate(&self, expected_kind: u32, sample: &'static str) -> Result<(), SampleError> {
         if self.layout_version != LAYOUT_VERSION {
-            return Err(SampleError::LayoutVersion {
-                sample,
-                found: self.layout_version,
-                expected: LAYOUT_VERSION,
-            });
+            return Err(SampleError::LayoutVersion { sample, found: self.layout_version, expected: LAYOUT_VERSION });
         }
         if self.kind != expected_kind {
-            return Err(SampleError::Kind {
-                sample,
-                found: self.kind,
-                expected: expected_kind,
-            });
+            return Err(SampleError::Kind { sample, found: self.kind, expected: expected_kind });
         }
         Ok(())
     }
@@ -229,15 +205,7 @@ impl SampleHeader {
 impl StateSample {
     /// An all-zero state of this build's layout (seq 0, tick 0, q = qd = 0, no flags).
     pub const fn zeroed() -> Self {
-        Self {
-            header: SampleHeader::new(KIND_STATE, 0, 0),
-            tick: 0,
-            period_ns: 0,
-            q: [0.0; JOINTS],
-            qd: [0.0; JOINTS],
-            flags: 0,
-            sender_pid: 0,
-        }
+        Self { header: SampleHeader::new(KIND_STATE, 0, 0), tick: 0, period_ns: 0, q: [0.0; JOINTS], qd: [0.0; JOINTS], flags: 0, sender_pid: 0 }
     }
 
     /// Checks that the sample was written with this build's layout and is a state sample.
@@ -265,16 +233,7 @@ impl StateSample {
 impl TorqueSample {
     /// An all-zero torque of this build's layout.
     pub const fn zeroed() -> Self {
-        Self {
-            header: SampleHeader::new(KIND_TORQUE, 0, 0),
-            tau: [0.0; JOINTS],
-            flags: 0,
-            sender_pid: 0,
-            compute_ns: 0,
-            state_t_ns: 0,
-            s: [0.0; JOINTS],
-            weight_norm: 0.0,
-        }
+        Self { header: SampleHeader::new(KIND_TORQUE, 0, 0), tau: [0.0; JOINTS], flags: 0, sender_pid: 0, compute_ns: 0, state_t_ns: 0, s: [0.0; JOINTS], weight_norm: 0.0 }
     }
 
     /// Checks that the sample was written with this build's layout and is a torque sample.
@@ -309,14 +268,7 @@ mod tests {
         let mut s = StateSample::zeroed();
         s.header.layout_version = 99;
         let e = s.validate().unwrap_err();
-        assert_eq!(
-            e,
-            SampleError::LayoutVersion {
-                sample: "StateSample",
-                found: 99,
-                expected: LAYOUT_VERSION
-            }
-        );
+        assert_eq!(e, SampleError::LayoutVersion { sample: "StateSample", found: 99, expected: LAYOUT_VERSION });
         let msg = e.to_string();
         assert!(msg.contains("header.layout_version"), "{msg}");
         assert!(msg.contains("99"), "{msg}");
@@ -340,13 +292,7 @@ mod tests {
     #[test]
     fn type_names_are_stable() {
         // iceoryx2 compares these (with size and alignment) when a port opens a service.
-        assert_eq!(
-            unsafe { <StateSample as ZeroCopySend>::type_name() },
-            "rbfst::StateSample"
-        );
-        assert_eq!(
-            unsafe { <TorqueSample as ZeroCopySend>::type_name() },
-            "rbfst::TorqueSample"
-        );
+        assert_eq!(unsafe { <StateSample as ZeroCopySend>::type_name() }, "rbfst::StateSample");
+        assert_eq!(unsafe { <TorqueSample as ZeroCopySend>::type_name() }, "rbfst::TorqueSample");
     }
 }

@@ -4,7 +4,7 @@
 
 use crate::kmeans;
 use rbfst_controller::rbf::RBF_INPUTS;
-use rbfst_controller::{ControllerKind, Gains, JointVec, Model, Quintic, RbfNetwork, Reference, SlidingModeController, Sinusoid, Trajectory, NJ};
+use rbfst_controller::{ControllerKind, Gains, JointVec, Model, Quintic, RbfNetwork, Reference, Sinusoid, SlidingModeController, Trajectory, NJ};
 use thiserror::Error;
 
 /// Number of RBF nodes the binaries are built with (the paper's N = 120).

@@ -49,11 +49,10 @@
 //! ([`SignalHandlingMode::Disabled`]): the binaries handle SIGINT/SIGTERM themselves; a wait
 //! interrupted by a signal returns [`TransportError::Interrupted`].
 
-pub use crate::ipc_files::{
-    cleanup_dead_nodes, close_global_counter, ipc_config, ipc_home, list_nodes, private_tmp_dir,
-    remove_hung_service, CleanupReport, IpcFilesError, IpcHome, NodeInfo, NodeLiveness,
-};
 use crate::ipc_files::{check_home, UmaskGuard};
+pub use crate::ipc_files::{
+    cleanup_dead_nodes, close_global_counter, ipc_config, ipc_home, list_nodes, private_tmp_dir, remove_hung_service, CleanupReport, IpcFilesError, IpcHome, NodeInfo, NodeLiveness,
+};
 
 /// The directories iceoryx2 keeps this user's files in (the root, its `nodes` and `services`);
 /// empty when the home cannot be set up. Not RT-safe.
@@ -73,22 +72,13 @@ use iceoryx2::port::notifier::{Notifier, NotifierNotifyError};
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::{LoanError, ReceiveError, SendError};
-use iceoryx2::prelude::{
-    BackpressureStrategy, FileDescriptorBased, LogLevel, NodeName,
-    PortFactory, ServiceName, SignalHandlingMode, ZeroCopySend,
-};
+use iceoryx2::prelude::{BackpressureStrategy, FileDescriptorBased, LogLevel, NodeName, PortFactory, ServiceName, SignalHandlingMode, ZeroCopySend};
 use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
-use iceoryx2::service::builder::publish_subscribe::{
-    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
-};
+use iceoryx2::service::builder::publish_subscribe::{PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError};
 use iceoryx2::service::port_factory::event::PortFactory as EventService;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubService;
 
-
-use crate::samples::{
-    SampleError, SampleHeader, StateSample, TorqueSample, JOINTS, KIND_STATE, KIND_TORQUE,
-    LAYOUT_VERSION,
-};
+use crate::samples::{SampleError, SampleHeader, StateSample, TorqueSample, JOINTS, KIND_STATE, KIND_TORQUE, LAYOUT_VERSION};
 
 /// The iceoryx2 service flavour used throughout: [`RtIpc`], inter-process, single-threaded
 /// ports, allocation-free per sample.
@@ -128,22 +118,18 @@ mod rt_ipc {
     impl iceoryx2::service::Service for RtIpc {
         type StaticStorage = iceoryx2_cal::static_storage::recommended::Ipc;
         type ConfigSerializer = iceoryx2_cal::serialize::recommended::Recommended;
-        type PersistentDynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
-            iceoryx2_cal::dynamic_storage::recommended::PersistentIpc<T>;
+        type PersistentDynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> = iceoryx2_cal::dynamic_storage::recommended::PersistentIpc<T>;
         type Bag = iceoryx2_cal::bag::recommended::Recommended;
-        type DynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
-            iceoryx2_cal::dynamic_storage::recommended::Ipc<T>;
+        type DynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> = iceoryx2_cal::dynamic_storage::recommended::Ipc<T>;
         type ServiceNameHasher = iceoryx2_cal::hash::recommended::Recommended;
         type SharedMemory = iceoryx2_cal::shared_memory::recommended::Ipc<PoolAllocator>;
-        type ResizableSharedMemory =
-            iceoryx2_cal::resizable_shared_memory::recommended::Ipc<PoolAllocator>;
+        type ResizableSharedMemory = iceoryx2_cal::resizable_shared_memory::recommended::Ipc<PoolAllocator>;
         type Connection = iceoryx2_cal::zero_copy_connection::recommended::Ipc;
         type Event = iceoryx2_cal::event::recommended::Ipc;
         type Monitoring = iceoryx2_cal::monitoring::recommended::Ipc;
         type Reactor = iceoryx2_cal::reactor::recommended::Ipc;
         type ArcThreadSafetyPolicy<T: Send + Debug + Abandonable> = PoolRc<T>;
-        type BlackboardMgmt<KeyType: Send + Sync + Debug + ZeroCopySend + 'static> =
-            iceoryx2_cal::dynamic_storage::recommended::Ipc<KeyType>;
+        type BlackboardMgmt<KeyType: Send + Sync + Debug + ZeroCopySend + 'static> = iceoryx2_cal::dynamic_storage::recommended::Ipc<KeyType>;
         type BlackboardPayload = iceoryx2_cal::shared_memory::recommended::Ipc<BumpAllocator>;
         type UniqueId = iceoryx2::unique_id_generator::unique_system_id::UniqueSystemId;
     }
@@ -167,14 +153,8 @@ mod rt_ipc {
 
     impl FreeList {
         const fn new() -> Self {
-            const EMPTY: Bin = Bin {
-                layout: None,
-                len: 0,
-                blocks: [core::ptr::null_mut(); SLOTS],
-            };
-            Self {
-                bins: [EMPTY; BINS],
-            }
+            const EMPTY: Bin = Bin { layout: None, len: 0, blocks: [core::ptr::null_mut(); SLOTS] };
+            Self { bins: [EMPTY; BINS] }
         }
 
         fn take(&mut self, layout: Layout) -> Option<*mut u8> {
@@ -227,10 +207,7 @@ mod rt_ipc {
     }
 
     fn take_block(layout: Layout) -> *mut u8 {
-        let recycled = FREE
-            .try_with(|f| f.try_borrow_mut().ok().and_then(|mut f| f.take(layout)))
-            .ok()
-            .flatten();
+        let recycled = FREE.try_with(|f| f.try_borrow_mut().ok().and_then(|mut f| f.take(layout))).ok().flatten();
         match recycled {
             Some(p) => p,
             // SAFETY: `layout` has a non-zero size (it holds at least the counter).
@@ -239,9 +216,7 @@ mod rt_ipc {
     }
 
     fn give_block(ptr: *mut u8, layout: Layout) {
-        let kept = FREE
-            .try_with(|f| f.try_borrow_mut().is_ok_and(|mut f| f.put(ptr, layout)))
-            .unwrap_or(false);
+        let kept = FREE.try_with(|f| f.try_borrow_mut().is_ok_and(|mut f| f.put(ptr, layout))).unwrap_or(false);
         if !kept {
             // SAFETY: `ptr` came from `take_block(layout)`.
             unsafe { std::alloc::dealloc(ptr, layout) };
@@ -272,9 +247,7 @@ mod rt_ipc {
 
     impl<T: Send + Debug + Abandonable> Debug for PoolRc<T> {
         fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-            f.debug_struct("PoolRc")
-                .field("value", &self.inner().value)
-                .finish()
+            f.debug_struct("PoolRc").field("value", &self.inner().value).finish()
         }
     }
 
@@ -282,10 +255,7 @@ mod rt_ipc {
         fn clone(&self) -> Self {
             let s = &self.inner().strong;
             s.set(s.get() + 1);
-            Self {
-                ptr: self.ptr,
-                _not_send: PhantomData,
-            }
+            Self { ptr: self.ptr, _not_send: PhantomData }
         }
     }
 
@@ -346,22 +316,12 @@ mod rt_ipc {
                 return Err(ArcSyncPolicyCreationError::InsufficientResources);
             };
             // SAFETY: a fresh or recycled block of Inner<T>'s layout, not aliased.
-            unsafe {
-                ptr.as_ptr().write(Inner {
-                    strong: Cell::new(1),
-                    value,
-                })
-            };
-            Ok(Self {
-                ptr,
-                _not_send: PhantomData,
-            })
+            unsafe { ptr.as_ptr().write(Inner { strong: Cell::new(1), value }) };
+            Ok(Self { ptr, _not_send: PhantomData })
         }
 
         fn lock(&self) -> Self::LockGuard<'_> {
-            PoolRcGuard {
-                value: &self.inner().value,
-            }
+            PoolRcGuard { value: &self.inner().value }
         }
     }
 
@@ -435,21 +395,15 @@ pub const MAX_SUBSCRIBERS: usize = 4;
 const EVENT_ID_MAX: usize = 1;
 /// Poll interval of the handshake.
 const HANDSHAKE_POLL: Duration = Duration::from_micros(500);
-/// How long one dead node's cleanup may wait for another process already cleaning it.
 
 /// `CLOCK_MONOTONIC` now, ns. The time base of every `t_ns` in the samples. **RT-safe**
 /// (a vDSO call, no allocation).
 pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
     // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
     let rc = unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     debug_assert_eq!(rc, 0);
-    (ts.tv_sec as u64)
-        .wrapping_mul(1_000_000_000)
-        .wrapping_add(ts.tv_nsec as u64)
+    (ts.tv_sec as u64).wrapping_mul(1_000_000_000).wrapping_add(ts.tv_nsec as u64)
 }
 
 /// Errors of the transport. The variants raised on the hot path (`Loan`, `Send`, `Receive`,
@@ -604,23 +558,15 @@ impl ServiceNames {
     /// Names under `prefix`. The prefix must be 1 to [`MAX_PREFIX_LEN`] bytes of ASCII letters,
     /// digits, `_`, `-`, `.` and `/`, must not start or end with `/` and must not contain `//`.
     pub fn new(prefix: &str) -> Result<Self, TransportError> {
-        let invalid = |reason| TransportError::InvalidPrefix {
-            prefix: prefix.to_owned(),
-            reason,
-        };
+        let invalid = |reason| TransportError::InvalidPrefix { prefix: prefix.to_owned(), reason };
         if prefix.is_empty() {
             return Err(invalid("it is empty"));
         }
         if prefix.len() > MAX_PREFIX_LEN {
             return Err(invalid("it is longer than 200 bytes"));
         }
-        if !prefix
-            .bytes()
-            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.' | b'/'))
-        {
-            return Err(invalid(
-                "only ASCII letters, digits, '_', '-', '.' and '/' are allowed",
-            ));
+        if !prefix.bytes().all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.' | b'/')) {
+            return Err(invalid("only ASCII letters, digits, '_', '-', '.' and '/' are allowed"));
         }
         if prefix.starts_with('/') || prefix.ends_with('/') {
             return Err(invalid("it must not start or end with '/'"));
@@ -687,11 +633,7 @@ pub struct EndpointConfig {
 
 impl Default for EndpointConfig {
     fn default() -> Self {
-        Self {
-            wait_mode: WaitMode::Event,
-            cleanup_dead_nodes: true,
-            log_level: LogLevel::Error,
-        }
+        Self { wait_mode: WaitMode::Event, cleanup_dead_nodes: true, log_level: LogLevel::Error }
     }
 }
 
@@ -716,10 +658,7 @@ pub fn init_iceoryx_logging(level: LogLevel) {
 /// Creates this process's node in this user's iceoryx2 home ([`ipc_home`]): the home checked
 /// (no foreign or open directory, no foreign file under the prefix), dead nodes cleaned up,
 /// the node created under umask 077, the global node counter closed to other users.
-fn create_node(
-    name: &'static str,
-    config: &EndpointConfig,
-) -> Result<(Node<Ipc>, CleanupReport), TransportError> {
+fn create_node(name: &'static str, config: &EndpointConfig) -> Result<(Node<Ipc>, CleanupReport), TransportError> {
     init_iceoryx_logging(config.log_level);
     let home = ipc_home()?;
     check_home(home)?;
@@ -727,33 +666,17 @@ fn create_node(
     let report = if config.cleanup_dead_nodes {
         // Listing races with other processes creating and removing nodes; a failed listing is
         // not fatal (iceoryx2's node creation runs its own dead-node cleanup as well).
-        cleanup_dead_nodes()
-            .or_else(|_| cleanup_dead_nodes())
-            .unwrap_or(CleanupReport {
-                removed: 0,
-                failed: 1,
-            })
+        cleanup_dead_nodes().or_else(|_| cleanup_dead_nodes()).unwrap_or(CleanupReport { removed: 0, failed: 1 })
     } else {
         CleanupReport::default()
     };
-    let node_name = NodeName::new(name).map_err(|e| TransportError::Node {
-        name,
-        detail: format!("{e:?}"),
-    })?;
+    let node_name = NodeName::new(name).map_err(|e| TransportError::Node { name, detail: format!("{e:?}") })?;
     let node = NodeBuilder::new()
         .name(&node_name)
         .config(home.config())
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Ipc>()
-        .map_err(|e| TransportError::Node {
-            name,
-            detail: format!(
-                "{e:?} (iceoryx2 files of uid {} in {} and /dev/shm/{}*)",
-                unsafe_euid(),
-                home.root().display(),
-                home.prefix()
-            ),
-        })?;
+        .map_err(|e| TransportError::Node { name, detail: format!("{e:?} (iceoryx2 files of uid {} in {} and /dev/shm/{}*)", unsafe_euid(), home.root().display(), home.prefix()) })?;
     close_global_counter(home);
     Ok((node, report))
 }
@@ -764,20 +687,13 @@ fn unsafe_euid() -> u32 {
 }
 
 fn service_name(name: &str) -> Result<ServiceName, TransportError> {
-    ServiceName::new(name).map_err(|e| TransportError::Service {
-        service: name.to_owned(),
-        detail: format!("invalid service name: {e:?}"),
-    })
+    ServiceName::new(name).map_err(|e| TransportError::Service { service: name.to_owned(), detail: format!("invalid service name: {e:?}") })
 }
 
 /// Opens or creates a publish-subscribe service. Both endpoints call this with the same
 /// settings, so whichever starts first creates the service and the other opens it. A service
 /// left half-created by a killed process is removed and the open retried once.
-fn open_pubsub<T: core::fmt::Debug + ZeroCopySend>(
-    node: &Node<Ipc>,
-    name: &str,
-    sample: &'static str,
-) -> Result<PubSubService<Ipc, T, ()>, TransportError> {
+fn open_pubsub<T: core::fmt::Debug + ZeroCopySend>(node: &Node<Ipc>, name: &str, sample: &'static str) -> Result<PubSubService<Ipc, T, ()>, TransportError> {
     let attempt = || -> Result<PubSubService<Ipc, T, ()>, Result<TransportError, PublishSubscribeOpenOrCreateError>> {
         node.service_builder(&service_name(name).map_err(Ok)?)
             .publish_subscribe::<T>()
@@ -790,14 +706,7 @@ fn open_pubsub<T: core::fmt::Debug + ZeroCopySend>(
             .open_or_create()
             .map_err(Err)
     };
-    let hung = |e: &PublishSubscribeOpenOrCreateError| {
-        matches!(
-            e,
-            PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
-                PublishSubscribeOpenError::HangsInCreation
-            )
-        )
-    };
+    let hung = |e: &PublishSubscribeOpenOrCreateError| matches!(e, PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(PublishSubscribeOpenError::HangsInCreation));
     let mut result = attempt();
     if let Err(Err(e)) = &result {
         if hung(e) && remove_hung_service(name) > 0 {
@@ -806,28 +715,16 @@ fn open_pubsub<T: core::fmt::Debug + ZeroCopySend>(
     }
     result.map_err(|e| match e {
         Ok(t) => t,
-        Err(PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
-            PublishSubscribeOpenError::IncompatibleTypes,
-        )) => TransportError::IncompatibleService {
-            service: name.to_owned(),
-            sample,
-            size: core::mem::size_of::<T>(),
-            align: core::mem::align_of::<T>(),
-        },
-        Err(e) => TransportError::Service {
-            service: name.to_owned(),
-            detail: format!("{e:?}"),
-        },
+        Err(PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(PublishSubscribeOpenError::IncompatibleTypes)) => {
+            TransportError::IncompatibleService { service: name.to_owned(), sample, size: core::mem::size_of::<T>(), align: core::mem::align_of::<T>() }
+        }
+        Err(e) => TransportError::Service { service: name.to_owned(), detail: format!("{e:?}") },
     })
 }
 
 fn open_event(node: &Node<Ipc>, name: &str) -> Result<EventService<Ipc>, TransportError> {
     let attempt = || -> Result<EventService<Ipc>, Result<TransportError, EventOpenOrCreateError>> {
-        node.service_builder(&service_name(name).map_err(Ok)?)
-            .event()
-            .event_id_max_value(EVENT_ID_MAX)
-            .open_or_create()
-            .map_err(Err)
+        node.service_builder(&service_name(name).map_err(Ok)?).event().event_id_max_value(EVENT_ID_MAX).open_or_create().map_err(Err)
     };
     let mut result = attempt();
     if let Err(Err(EventOpenOrCreateError::EventOpenError(EventOpenError::HangsInCreation))) = &result {
@@ -837,19 +734,12 @@ fn open_event(node: &Node<Ipc>, name: &str) -> Result<EventService<Ipc>, Transpo
     }
     result.map_err(|e| match e {
         Ok(t) => t,
-        Err(e) => TransportError::Service {
-            service: name.to_owned(),
-            detail: format!("{e:?}"),
-        },
+        Err(e) => TransportError::Service { service: name.to_owned(), detail: format!("{e:?}") },
     })
 }
 
 fn port_err(service: &str, port: &'static str, e: impl core::fmt::Debug) -> TransportError {
-    TransportError::Port {
-        service: service.to_owned(),
-        port,
-        detail: format!("{e:?}"),
-    }
+    TransportError::Port { service: service.to_owned(), port, detail: format!("{e:?}") }
 }
 
 /// Samples that know how to validate themselves; private glue for [`Inbox`].
@@ -896,13 +786,7 @@ impl<T: Checked> Inbox<T> {
     fn drain_latest(&mut self, accept: impl Fn(&T) -> bool) -> Result<Option<T>, TransportError> {
         let mut latest: Option<T> = None;
         loop {
-            let sample = self
-                .subscriber
-                .receive()
-                .map_err(|error| TransportError::Receive {
-                    sample: T::NAME,
-                    error,
-                })?;
+            let sample = self.subscriber.receive().map_err(|error| TransportError::Receive { sample: T::NAME, error })?;
             let Some(sample) = sample else { break };
             let value: T = *sample.payload();
             drop(sample);
@@ -921,11 +805,7 @@ impl<T: Checked> Inbox<T> {
 
     /// Waits until a sample for which `accept` holds arrives, at most `timeout`; returns the
     /// newest such sample, or `None` on timeout. RT-safe; blocks (Event) or spins (BusyPoll).
-    fn wait_latest(
-        &mut self,
-        timeout: Duration,
-        accept: impl Fn(&T) -> bool + Copy,
-    ) -> Result<Option<T>, TransportError> {
+    fn wait_latest(&mut self, timeout: Duration, accept: impl Fn(&T) -> bool + Copy) -> Result<Option<T>, TransportError> {
         let start = Instant::now();
         loop {
             if let Some(v) = self.drain_latest(accept)? {
@@ -950,40 +830,23 @@ impl<T: Checked> Inbox<T> {
                     }
                     // SAFETY: the descriptor lives as long as the listener.
                     let fd = unsafe { self.listener.file_descriptor().native_handle() };
-                    let mut pfd = libc::pollfd {
-                        fd,
-                        events: libc::POLLIN,
-                        revents: 0,
-                    };
-                    let ts = libc::timespec {
-                        tv_sec: remaining.as_secs() as libc::time_t,
-                        tv_nsec: remaining.subsec_nanos() as libc::c_long,
-                    };
+                    let mut pfd = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
+                    let ts = libc::timespec { tv_sec: remaining.as_secs() as libc::time_t, tv_nsec: remaining.subsec_nanos() as libc::c_long };
                     // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
                     let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, core::ptr::null()) };
                     if r < 0 {
                         if std::io::Error::last_os_error().raw_os_error() == Some(libc::EINTR) {
                             return Err(TransportError::Interrupted { event: self.event });
                         }
-                        return Err(TransportError::Wait {
-                            event: self.event,
-                            error: ListenerWaitError::InternalFailure,
-                        });
+                        return Err(TransportError::Wait { event: self.event, error: ListenerWaitError::InternalFailure });
                     }
                     if r > 0 {
                         // Drain the notifications; a stale one (its sample already taken)
                         // just loops.
-                        self.listener
-                            .try_wait(|_| {})
-                            .map_err(|error| match error {
-                                ListenerWaitError::InterruptSignal => {
-                                    TransportError::Interrupted { event: self.event }
-                                }
-                                error => TransportError::Wait {
-                                    event: self.event,
-                                    error,
-                                },
-                            })?;
+                        self.listener.try_wait(|_| {}).map_err(|error| match error {
+                            ListenerWaitError::InterruptSignal => TransportError::Interrupted { event: self.event },
+                            error => TransportError::Wait { event: self.event, error },
+                        })?;
                     }
                 }
                 WaitMode::BusyPoll => core::hint::spin_loop(),
@@ -1006,81 +869,38 @@ impl<T: Checked> Outbox<T> {
     /// # Safety
     /// `write` must initialise every byte-carrying field of `*T` (padding fields included).
     unsafe fn send_with(&self, write: impl FnOnce(*mut T)) -> Result<(), TransportError> {
-        let mut sample = self
-            .publisher
-            .loan_uninit()
-            .map_err(|error| TransportError::Loan {
-                sample: T::NAME,
-                error,
-            })?;
+        let mut sample = self.publisher.loan_uninit().map_err(|error| TransportError::Loan { sample: T::NAME, error })?;
         let slot: &mut MaybeUninit<T> = sample.payload_mut();
         write(slot.as_mut_ptr());
         // SAFETY: the caller guarantees that `write` initialised every field.
         let sample = unsafe { sample.assume_init() };
-        sample.send().map_err(|error| TransportError::Send {
-            sample: T::NAME,
-            error,
-        })?;
-        self.notifier
-            .notify()
-            .map_err(|error| TransportError::Notify {
-                event: self.event,
-                error,
-            })?;
+        sample.send().map_err(|error| TransportError::Send { sample: T::NAME, error })?;
+        self.notifier.notify().map_err(|error| TransportError::Notify { event: self.event, error })?;
         Ok(())
     }
 }
 
-fn publisher_for<T: Checked>(
-    service: &PubSubService<Ipc, T, ()>,
-    names: &ServiceNames,
-    name: &str,
-    role: &'static str,
-) -> Result<Publisher<Ipc, T, ()>, TransportError> {
-    service
-        .publisher_builder()
-        .backpressure_strategy(BackpressureStrategy::DiscardData)
-        .create()
-        .map_err(|e| match e {
-            PublisherCreateError::ExceedsMaxSupportedPublishers => TransportError::PrefixInUse {
-                prefix: names.prefix().to_owned(),
-                service: name.to_owned(),
-                role,
-            },
-            e => port_err(name, "publisher", e),
-        })
+fn publisher_for<T: Checked>(service: &PubSubService<Ipc, T, ()>, names: &ServiceNames, name: &str, role: &'static str) -> Result<Publisher<Ipc, T, ()>, TransportError> {
+    service.publisher_builder().backpressure_strategy(BackpressureStrategy::DiscardData).create().map_err(|e| match e {
+        PublisherCreateError::ExceedsMaxSupportedPublishers => TransportError::PrefixInUse { prefix: names.prefix().to_owned(), service: name.to_owned(), role },
+        e => port_err(name, "publisher", e),
+    })
 }
 
 /// Polls `ready` until it returns `None` (nothing missing) or `timeout` passes.
-fn handshake(
-    names: &ServiceNames,
-    peer: &'static str,
-    timeout: Duration,
-    mut missing: impl FnMut() -> Option<String>,
-) -> Result<(), TransportError> {
+fn handshake(names: &ServiceNames, peer: &'static str, timeout: Duration, mut missing: impl FnMut() -> Option<String>) -> Result<(), TransportError> {
     let start = Instant::now();
     loop {
         match missing() {
             None => return Ok(()),
-            Some(what) if start.elapsed() >= timeout => {
-                return Err(TransportError::HandshakeTimeout {
-                    prefix: names.prefix().to_owned(),
-                    peer,
-                    timeout,
-                    missing: what,
-                })
-            }
+            Some(what) if start.elapsed() >= timeout => return Err(TransportError::HandshakeTimeout { prefix: names.prefix().to_owned(), peer, timeout, missing: what }),
             Some(_) => std::thread::sleep(HANDSHAKE_POLL),
         }
     }
 }
 
 fn list_missing(items: &[(bool, &str)]) -> Option<String> {
-    let missing: Vec<&str> = items
-        .iter()
-        .filter(|(ok, _)| !ok)
-        .map(|(_, n)| *n)
-        .collect();
+    let missing: Vec<&str> = items.iter().filter(|(ok, _)| !ok).map(|(_, n)| *n).collect();
     if missing.is_empty() {
         None
     } else {
@@ -1117,33 +937,13 @@ impl PlantEndpoint {
         let torque_service = open_pubsub::<TorqueSample>(&node, names.torque(), "TorqueSample")?;
         let state_event = open_event(&node, names.state_event())?;
         let torque_event = open_event(&node, names.torque_event())?;
-        let notifier = state_event
-            .notifier_builder()
-            .create()
-            .map_err(|e| port_err(names.state_event(), "notifier", e))?;
-        let subscriber = torque_service
-            .subscriber_builder()
-            .buffer_size(SUBSCRIBER_BUFFER)
-            .create()
-            .map_err(|e| port_err(names.torque(), "subscriber", e))?;
-        let listener = torque_event
-            .listener_builder()
-            .create()
-            .map_err(|e| port_err(names.torque_event(), "listener", e))?;
+        let notifier = state_event.notifier_builder().create().map_err(|e| port_err(names.state_event(), "notifier", e))?;
+        let subscriber = torque_service.subscriber_builder().buffer_size(SUBSCRIBER_BUFFER).create().map_err(|e| port_err(names.torque(), "subscriber", e))?;
+        let listener = torque_event.listener_builder().create().map_err(|e| port_err(names.torque_event(), "listener", e))?;
         Ok(Self {
             names: names.clone(),
-            outbox: Outbox {
-                publisher,
-                notifier,
-                event: "state",
-            },
-            inbox: Inbox {
-                subscriber,
-                listener,
-                event: "torque",
-                mode: config.wait_mode,
-                skipped: 0,
-            },
+            outbox: Outbox { publisher, notifier, event: "state" },
+            inbox: Inbox { subscriber, listener, event: "torque", mode: config.wait_mode, skipped: 0 },
             next_seq: 0,
             pid: std::process::id(),
             cleanup,
@@ -1161,22 +961,10 @@ impl PlantEndpoint {
     pub fn wait_for_controller(&self, timeout: Duration) -> Result<(), TransportError> {
         handshake(&self.names, "controller", timeout, || {
             list_missing(&[
-                (
-                    self.state_service.dynamic_config().number_of_subscribers() >= 1,
-                    "state subscriber",
-                ),
-                (
-                    self.state_event.dynamic_config().number_of_listeners() >= 1,
-                    "state event listener",
-                ),
-                (
-                    self.torque_service.dynamic_config().number_of_publishers() >= 1,
-                    "torque publisher",
-                ),
-                (
-                    self.torque_event.dynamic_config().number_of_notifiers() >= 1,
-                    "torque event notifier",
-                ),
+                (self.state_service.dynamic_config().number_of_subscribers() >= 1, "state subscriber"),
+                (self.state_event.dynamic_config().number_of_listeners() >= 1, "state event listener"),
+                (self.torque_service.dynamic_config().number_of_publishers() >= 1, "torque publisher"),
+                (self.torque_event.dynamic_config().number_of_notifiers() >= 1, "torque event notifier"),
             ])
         })
     }
@@ -1190,26 +978,14 @@ impl PlantEndpoint {
     /// Publishes the state of tick `tick`, written in place into the shared-memory sample
     /// (zero-copy), stamped with `seq` (0, 1, 2, ... per call) and [`monotonic_ns`], then
     /// notifies the state event. Returns the stamp to match the answer. **RT-safe.**
-    pub fn publish_state(
-        &mut self,
-        tick: u64,
-        period_ns: u64,
-        q: &[f64; JOINTS],
-        qd: &[f64; JOINTS],
-        flags: u32,
-    ) -> Result<StateStamp, TransportError> {
+    pub fn publish_state(&mut self, tick: u64, period_ns: u64, q: &[f64; JOINTS], qd: &[f64; JOINTS], flags: u32) -> Result<StateStamp, TransportError> {
         let seq = self.next_seq;
         let pid = self.pid;
         let t_ns = monotonic_ns();
         // SAFETY: every field of StateSample is written below.
         unsafe {
             self.outbox.send_with(|p| {
-                addr_of_mut!((*p).header).write(SampleHeader {
-                    layout_version: LAYOUT_VERSION,
-                    kind: KIND_STATE,
-                    seq,
-                    t_ns,
-                });
+                addr_of_mut!((*p).header).write(SampleHeader { layout_version: LAYOUT_VERSION, kind: KIND_STATE, seq, t_ns });
                 addr_of_mut!((*p).tick).write(tick);
                 addr_of_mut!((*p).period_ns).write(period_ns);
                 addr_of_mut!((*p).q).write(*q);
@@ -1232,11 +1008,7 @@ impl PlantEndpoint {
     /// Blocking (lockstep): waits at most `timeout` for a torque answering a state with
     /// `seq >= min_seq`; torques answering older states are discarded. Returns `None` on
     /// timeout. **RT-safe** (blocks in the event listener or spins, per [`WaitMode`]).
-    pub fn wait_torque(
-        &mut self,
-        min_seq: u64,
-        timeout: Duration,
-    ) -> Result<Option<TorqueSample>, TransportError> {
+    pub fn wait_torque(&mut self, min_seq: u64, timeout: Duration) -> Result<Option<TorqueSample>, TransportError> {
         self.inbox.wait_latest(timeout, move |t| t.seq() >= min_seq)
     }
 
@@ -1289,33 +1061,13 @@ impl ControllerEndpoint {
         let state_service = open_pubsub::<StateSample>(&node, names.state(), "StateSample")?;
         let state_event = open_event(&node, names.state_event())?;
         let torque_event = open_event(&node, names.torque_event())?;
-        let notifier = torque_event
-            .notifier_builder()
-            .create()
-            .map_err(|e| port_err(names.torque_event(), "notifier", e))?;
-        let subscriber = state_service
-            .subscriber_builder()
-            .buffer_size(SUBSCRIBER_BUFFER)
-            .create()
-            .map_err(|e| port_err(names.state(), "subscriber", e))?;
-        let listener = state_event
-            .listener_builder()
-            .create()
-            .map_err(|e| port_err(names.state_event(), "listener", e))?;
+        let notifier = torque_event.notifier_builder().create().map_err(|e| port_err(names.torque_event(), "notifier", e))?;
+        let subscriber = state_service.subscriber_builder().buffer_size(SUBSCRIBER_BUFFER).create().map_err(|e| port_err(names.state(), "subscriber", e))?;
+        let listener = state_event.listener_builder().create().map_err(|e| port_err(names.state_event(), "listener", e))?;
         Ok(Self {
             names: names.clone(),
-            outbox: Outbox {
-                publisher,
-                notifier,
-                event: "torque",
-            },
-            inbox: Inbox {
-                subscriber,
-                listener,
-                event: "state",
-                mode: config.wait_mode,
-                skipped: 0,
-            },
+            outbox: Outbox { publisher, notifier, event: "torque" },
+            inbox: Inbox { subscriber, listener, event: "state", mode: config.wait_mode, skipped: 0 },
             pid: std::process::id(),
             cleanup,
             state_service,
@@ -1331,22 +1083,10 @@ impl ControllerEndpoint {
     pub fn wait_for_plant(&self, timeout: Duration) -> Result<(), TransportError> {
         handshake(&self.names, "plant", timeout, || {
             list_missing(&[
-                (
-                    self.state_service.dynamic_config().number_of_publishers() >= 1,
-                    "state publisher",
-                ),
-                (
-                    self.state_event.dynamic_config().number_of_notifiers() >= 1,
-                    "state event notifier",
-                ),
-                (
-                    self.torque_service.dynamic_config().number_of_subscribers() >= 1,
-                    "torque subscriber",
-                ),
-                (
-                    self.torque_event.dynamic_config().number_of_listeners() >= 1,
-                    "torque event listener",
-                ),
+                (self.state_service.dynamic_config().number_of_publishers() >= 1, "state publisher"),
+                (self.state_event.dynamic_config().number_of_notifiers() >= 1, "state event notifier"),
+                (self.torque_service.dynamic_config().number_of_subscribers() >= 1, "torque subscriber"),
+                (self.torque_event.dynamic_config().number_of_listeners() >= 1, "torque event listener"),
             ])
         })
     }
@@ -1373,28 +1113,14 @@ impl ControllerEndpoint {
     /// this sample's `seq`, its `t_ns` is echoed in `state_t_ns`), written in place into the
     /// shared-memory sample, stamped with [`monotonic_ns`], then notifies the torque event.
     /// Returns the stamp written. **RT-safe.**
-    pub fn publish_torque(
-        &mut self,
-        answers: &SampleHeader,
-        tau: &[f64; JOINTS],
-        flags: u32,
-        compute_ns: u64,
-    ) -> Result<u64, TransportError> {
+    pub fn publish_torque(&mut self, answers: &SampleHeader, tau: &[f64; JOINTS], flags: u32, compute_ns: u64) -> Result<u64, TransportError> {
         self.publish_torque_report(answers, tau, &[0.0; JOINTS], 0.0, flags, compute_ns)
     }
 
     /// [`ControllerEndpoint::publish_torque`] with the controller's report: the sliding
     /// variable s (rad/s) and ||W||_F, which the plant uses for its tracking metrics.
     /// Real-time safe.
-    pub fn publish_torque_report(
-        &mut self,
-        answers: &SampleHeader,
-        tau: &[f64; JOINTS],
-        s: &[f64; JOINTS],
-        weight_norm: f64,
-        flags: u32,
-        compute_ns: u64,
-    ) -> Result<u64, TransportError> {
+    pub fn publish_torque_report(&mut self, answers: &SampleHeader, tau: &[f64; JOINTS], s: &[f64; JOINTS], weight_norm: f64, flags: u32, compute_ns: u64) -> Result<u64, TransportError> {
         let seq = answers.seq;
         let pid = self.pid;
         let state_t_ns = answers.t_ns;
@@ -1402,12 +1128,7 @@ impl ControllerEndpoint {
         // SAFETY: every field of TorqueSample is written below.
         unsafe {
             self.outbox.send_with(|p| {
-                addr_of_mut!((*p).header).write(SampleHeader {
-                    layout_version: LAYOUT_VERSION,
-                    kind: KIND_TORQUE,
-                    seq,
-                    t_ns,
-                });
+                addr_of_mut!((*p).header).write(SampleHeader { layout_version: LAYOUT_VERSION, kind: KIND_TORQUE, seq, t_ns });
                 addr_of_mut!((*p).tau).write(*tau);
                 addr_of_mut!((*p).flags).write(flags);
                 addr_of_mut!((*p).sender_pid).write(pid);
@@ -1441,10 +1162,7 @@ impl ControllerEndpoint {
 /// (a foreign layout version, a wrong kind): publishes `sample` verbatim on the state service,
 /// bypassing the plant endpoint. Not RT-safe; not for production code.
 #[doc(hidden)]
-pub fn __publish_raw_state(
-    plant: &PlantEndpoint,
-    sample: &StateSample,
-) -> Result<(), TransportError> {
+pub fn __publish_raw_state(plant: &PlantEndpoint, sample: &StateSample) -> Result<(), TransportError> {
     let sample = *sample;
     // SAFETY: writes the whole sample.
     unsafe { plant.outbox.send_with(|p| p.write(sample)) }
@@ -1452,10 +1170,7 @@ pub fn __publish_raw_state(
 
 /// Raw counterpart of [`__publish_raw_state`] for the torque service.
 #[doc(hidden)]
-pub fn __publish_raw_torque(
-    controller: &ControllerEndpoint,
-    sample: &TorqueSample,
-) -> Result<(), TransportError> {
+pub fn __publish_raw_torque(controller: &ControllerEndpoint, sample: &TorqueSample) -> Result<(), TransportError> {
     let sample = *sample;
     // SAFETY: writes the whole sample.
     unsafe { controller.outbox.send_with(|p| p.write(sample)) }
@@ -1476,14 +1191,7 @@ mod tests {
 
     #[test]
     fn bad_prefixes_are_refused_with_reason() {
-        for (p, needle) in [
-            ("", "empty"),
-            ("a b", "only ASCII"),
-            ("/abs", "start or end"),
-            ("x/", "start or end"),
-            ("a//b", "empty segment"),
-            ("ä", "only ASCII"),
-        ] {
+        for (p, needle) in [("", "empty"), ("a b", "only ASCII"), ("/abs", "start or end"), ("x/", "start or end"), ("a//b", "empty segment"), ("ä", "only ASCII")] {
             let e = ServiceNames::new(p).unwrap_err();
             let msg = e.to_string();
             assert!(matches!(e, TransportError::InvalidPrefix { .. }), "{msg}");

@@ -134,7 +134,7 @@ fn quintic_centres_lie_in_a_plane() {
     let (c, w) = rbf_centres(&Quintic::<f64>::paper(), 120, 1e-3).unwrap();
     let arr: [[f64; 12]; 120] = c.try_into().unwrap();
     let net = rbfst_controller::RbfNetwork::new(arr, w).unwrap();
-    assert_eq!(net.rank(), 2);
+    assert_eq!(rbfst_kernels::subspace::SubspaceBasis::new(&net).rank(), 2);
 }
 
 /// A trajectory whose duration is given, and which must not be sampled when `panics`.

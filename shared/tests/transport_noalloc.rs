@@ -14,9 +14,7 @@ use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 use std::time::Duration;
 
 use rbfst_shared::samples::{state_flags, StateSample};
-use rbfst_shared::transport::{
-    monotonic_ns, ControllerEndpoint, EndpointConfig, PlantEndpoint, ServiceNames, WaitMode,
-};
+use rbfst_shared::transport::{monotonic_ns, ControllerEndpoint, EndpointConfig, PlantEndpoint, ServiceNames, WaitMode};
 
 // ---------------------------------------------------------------------------------------------
 // Counting allocator
@@ -93,18 +91,11 @@ const PERIOD_NS: u64 = 1_000_000;
 fn unique_names(tag: &str) -> ServiceNames {
     static COUNTER: AtomicU32 = AtomicU32::new(0);
     let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-    ServiceNames::new(&format!(
-        "rbfst-test/noalloc/{}-{n}-{tag}",
-        std::process::id()
-    ))
-    .unwrap()
+    ServiceNames::new(&format!("rbfst-test/noalloc/{}-{n}-{tag}", std::process::id())).unwrap()
 }
 
 fn config(mode: WaitMode) -> EndpointConfig {
-    EndpointConfig {
-        wait_mode: mode,
-        ..EndpointConfig::default()
-    }
+    EndpointConfig { wait_mode: mode, ..EndpointConfig::default() }
 }
 
 /// One controller cycle, as the controller binary runs it: wait for the state, compute (a PD
@@ -147,10 +138,7 @@ fn plant_rt_tick(p: &mut PlantEndpoint, k: u64, last: bool, polls: &mut u64) {
                 return;
             }
         }
-        assert!(
-            monotonic_ns() - start < WAIT.as_nanos() as u64,
-            "no torque for state {k}"
-        );
+        assert!(monotonic_ns() - start < WAIT.as_nanos() as u64, "no torque for state {k}");
         std::hint::spin_loop();
     }
 }
@@ -191,16 +179,10 @@ fn controller_side(mode: WaitMode, tag: &str) {
         }
         ended
     });
-    assert!(
-        ended,
-        "the last measured cycle answers the plant's END_OF_RUN state"
-    );
+    assert!(ended, "the last measured cycle answers the plant's END_OF_RUN state");
     plant.join().unwrap();
     eprintln!("controller loop ({mode:?}): {CYCLES} cycles, {allocs} allocations");
-    assert_eq!(
-        allocs, 0,
-        "controller loop ({mode:?}) allocated {allocs} times in {CYCLES} cycles"
-    );
+    assert_eq!(allocs, 0, "controller loop ({mode:?}) allocated {allocs} times in {CYCLES} cycles");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -251,10 +233,7 @@ fn plant_real_time_tick_allocates_nothing() {
     ctrl.join().unwrap();
     eprintln!("plant real-time tick: {CYCLES} ticks, {polls} polls, {allocs} allocations");
     assert!(polls >= CYCLES);
-    assert_eq!(
-        allocs, 0,
-        "plant tick allocated {allocs} times in {CYCLES} ticks"
-    );
+    assert_eq!(allocs, 0, "plant tick allocated {allocs} times in {CYCLES} ticks");
 }
 
 #[test]
@@ -274,10 +253,7 @@ fn plant_lockstep_cycle_allocates_nothing() {
         });
         ctrl.join().unwrap();
         eprintln!("plant lockstep ({mode:?}): {CYCLES} cycles, {allocs} allocations");
-        assert_eq!(
-            allocs, 0,
-            "plant lockstep ({mode:?}) allocated {allocs} times"
-        );
+        assert_eq!(allocs, 0, "plant lockstep ({mode:?}) allocated {allocs} times");
     }
 }
 
@@ -290,29 +266,14 @@ where
     use iceoryx2::prelude::*;
     rbfst_shared::transport::init_iceoryx_logging(LogLevel::Error);
     let names = unique_names(tag);
-    let node = NodeBuilder::new()
-        .config(rbfst_shared::transport::ipc_config().unwrap())
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<S>()
-        .unwrap();
-    let pubsub = node
-        .service_builder(&ServiceName::new(&format!("{}/raw", names.prefix())).unwrap())
-        .publish_subscribe::<StateSample>()
-        .open_or_create()
-        .unwrap();
-    let event = node
-        .service_builder(&ServiceName::new(&format!("{}/raw/event", names.prefix())).unwrap())
-        .event()
-        .open_or_create()
-        .unwrap();
+    let node = NodeBuilder::new().config(rbfst_shared::transport::ipc_config().unwrap()).signal_handling_mode(SignalHandlingMode::Disabled).create::<S>().unwrap();
+    let pubsub = node.service_builder(&ServiceName::new(&format!("{}/raw", names.prefix())).unwrap()).publish_subscribe::<StateSample>().open_or_create().unwrap();
+    let event = node.service_builder(&ServiceName::new(&format!("{}/raw/event", names.prefix())).unwrap()).event().open_or_create().unwrap();
     let publisher = pubsub.publisher_builder().create().unwrap();
     let subscriber = pubsub.subscriber_builder().create().unwrap();
     let notifier = event.notifier_builder().create().unwrap();
     let listener = event.listener_builder().create().unwrap();
-    let waitset = WaitSetBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<S>()
-        .unwrap();
+    let waitset = WaitSetBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<S>().unwrap();
     let _guard = waitset.attach_notification(&listener).unwrap();
 
     let send_one = || {
@@ -341,9 +302,7 @@ where
     row("Publisher::loan_uninit + drop", true, &mut || {
         drop(black_box(publisher.loan_uninit().unwrap()));
     });
-    row("loan_uninit + write + SampleMut::send", true, &mut || {
-        send_one()
-    });
+    row("loan_uninit + write + SampleMut::send", true, &mut || send_one());
     row("Publisher::send_copy", false, &mut || {
         publisher.send_copy(StateSample::zeroed()).unwrap();
     });
@@ -366,37 +325,27 @@ where
         listener.timed_wait(|_| {}, Duration::from_secs(1)).unwrap();
     });
     row("Listener::timed_wait (times out, 10 us)", true, &mut || {
-        listener
-            .timed_wait(|_| {}, Duration::from_micros(10))
-            .unwrap();
+        listener.timed_wait(|_| {}, Duration::from_micros(10)).unwrap();
     });
-    row(
-        "Listener::blocking_wait (event pending)",
-        false,
-        &mut || {
-            notifier.notify().unwrap();
-            listener.blocking_wait(|_| {}).unwrap();
-        },
-    );
+    row("Listener::blocking_wait (event pending)", false, &mut || {
+        notifier.notify().unwrap();
+        listener.blocking_wait(|_| {}).unwrap();
+    });
     row("dynamic_config().number_of_publishers", true, &mut || {
         black_box(pubsub.dynamic_config().number_of_publishers());
     });
-    row(
-        "WaitSet::wait_and_process_once_with_timeout",
-        false,
-        &mut || {
-            notifier.notify().unwrap();
-            waitset
-                .wait_and_process_once_with_timeout(
-                    |_| {
-                        listener.try_wait(|_| {}).unwrap();
-                        CallbackProgression::Continue
-                    },
-                    Duration::from_secs(1),
-                )
-                .unwrap();
-        },
-    );
+    row("WaitSet::wait_and_process_once_with_timeout", false, &mut || {
+        notifier.notify().unwrap();
+        waitset
+            .wait_and_process_once_with_timeout(
+                |_| {
+                    listener.try_wait(|_| {}).unwrap();
+                    CallbackProgression::Continue
+                },
+                Duration::from_secs(1),
+            )
+            .unwrap();
+    });
     row("std::time::Instant::now + monotonic_ns", true, &mut || {
         black_box(std::time::Instant::now());
         black_box(monotonic_ns());
@@ -420,10 +369,7 @@ fn survey_of_iceoryx2_calls() {
     }
     for (name, a, hot) in &rt {
         if *hot {
-            assert_eq!(
-                *a, 0,
-                "RtIpc: {name} allocated {a} times in {SURVEY_N} calls"
-            );
+            assert_eq!(*a, 0, "RtIpc: {name} allocated {a} times in {SURVEY_N} calls");
         }
     }
 }

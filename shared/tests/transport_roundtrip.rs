@@ -6,14 +6,8 @@ use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::Duration;
 
-use rbfst_shared::samples::{
-    state_flags, torque_flags, SampleError, StateSample, TorqueSample, KIND_STATE, KIND_TORQUE,
-    LAYOUT_VERSION,
-};
-use rbfst_shared::transport::{
-    __publish_raw_state, __publish_raw_torque, ControllerEndpoint, EndpointConfig, PlantEndpoint,
-    ServiceNames, TransportError, WaitMode,
-};
+use rbfst_shared::samples::{state_flags, torque_flags, SampleError, StateSample, TorqueSample, KIND_STATE, KIND_TORQUE, LAYOUT_VERSION};
+use rbfst_shared::transport::{__publish_raw_state, __publish_raw_torque, ControllerEndpoint, EndpointConfig, PlantEndpoint, ServiceNames, TransportError, WaitMode};
 
 /// Generous liveness bound of every wait: a failure to arrive at all, not a speed requirement.
 const WAIT: Duration = Duration::from_secs(20);
@@ -25,18 +19,11 @@ const CHILD_PREFIX: &str = "RBFST_TRANSPORT_TEST_CHILD_PREFIX";
 fn unique_names(tag: &str) -> ServiceNames {
     static COUNTER: AtomicU32 = AtomicU32::new(0);
     let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-    ServiceNames::new(&format!(
-        "rbfst-test/roundtrip/{}-{n}-{tag}",
-        std::process::id()
-    ))
-    .unwrap()
+    ServiceNames::new(&format!("rbfst-test/roundtrip/{}-{n}-{tag}", std::process::id())).unwrap()
 }
 
 fn config(mode: WaitMode) -> EndpointConfig {
-    EndpointConfig {
-        wait_mode: mode,
-        ..EndpointConfig::default()
-    }
+    EndpointConfig { wait_mode: mode, ..EndpointConfig::default() }
 }
 
 fn q_of(k: u64) -> [f64; 6] {
@@ -68,8 +55,7 @@ fn run_controller(names: &ServiceNames, mode: WaitMode) -> u64 {
         let t0 = rbfst_shared::transport::monotonic_ns();
         let tau = tau_of(&s);
         let compute = rbfst_shared::transport::monotonic_ns() - t0;
-        c.publish_torque(&s.header, &tau, torque_flags::SATURATED, compute)
-            .unwrap();
+        c.publish_torque(&s.header, &tau, torque_flags::SATURATED, compute).unwrap();
         answered += 1;
         if s.has(state_flags::END_OF_RUN) {
             return answered;
@@ -80,28 +66,15 @@ fn run_controller(names: &ServiceNames, mode: WaitMode) -> u64 {
 /// Lockstep plant: publishes `n` states (the last with END_OF_RUN) and checks every answer.
 fn run_plant_lockstep(plant: &mut PlantEndpoint, n: u64) {
     for k in 0..n {
-        let flags = state_flags::SIMULATED
-            | if k + 1 == n {
-                state_flags::END_OF_RUN
-            } else {
-                0
-            };
-        let stamp = plant
-            .publish_state(k, PERIOD_NS, &q_of(k), &qd_of(k), flags)
-            .unwrap();
+        let flags = state_flags::SIMULATED | if k + 1 == n { state_flags::END_OF_RUN } else { 0 };
+        let stamp = plant.publish_state(k, PERIOD_NS, &q_of(k), &qd_of(k), flags).unwrap();
         assert_eq!(stamp.seq, k, "seq counts publications from 0");
-        let t = plant
-            .wait_torque(stamp.seq, WAIT)
-            .unwrap()
-            .unwrap_or_else(|| panic!("no torque for state {k}"));
+        let t = plant.wait_torque(stamp.seq, WAIT).unwrap().unwrap_or_else(|| panic!("no torque for state {k}"));
         assert_eq!(t.header.seq, k, "torque answers the state it was asked for");
         assert_eq!(t.header.layout_version, LAYOUT_VERSION);
         assert_eq!(t.header.kind, KIND_TORQUE);
         assert_eq!(t.state_t_ns, stamp.t_ns, "the state stamp is echoed");
-        assert!(
-            t.header.t_ns >= stamp.t_ns,
-            "CLOCK_MONOTONIC is shared by both sides"
-        );
+        assert!(t.header.t_ns >= stamp.t_ns, "CLOCK_MONOTONIC is shared by both sides");
         assert!(t.has(torque_flags::SATURATED));
         let expected = {
             let mut s = StateSample::zeroed();
@@ -122,9 +95,7 @@ fn round_trip_one_thread() {
     plant.wait_for_controller(WAIT).unwrap();
     ctrl.wait_for_plant(WAIT).unwrap();
     for k in 0..200u64 {
-        let stamp = plant
-            .publish_state(k, PERIOD_NS, &q_of(k), &qd_of(k), state_flags::SIMULATED)
-            .unwrap();
+        let stamp = plant.publish_state(k, PERIOD_NS, &q_of(k), &qd_of(k), state_flags::SIMULATED).unwrap();
         let s = ctrl.wait_state(WAIT).unwrap().expect("state");
         assert_eq!(s.header.seq, stamp.seq);
         assert_eq!(s.header.t_ns, stamp.t_ns);
@@ -175,12 +146,7 @@ fn round_trip_two_processes() {
     let names = unique_names("processes");
     let mut plant = PlantEndpoint::create(&names, &config(WaitMode::Event)).unwrap();
     let mut child = Command::new(std::env::current_exe().unwrap())
-        .args([
-            "child_process_entry",
-            "--exact",
-            "--nocapture",
-            "--test-threads=1",
-        ])
+        .args(["child_process_entry", "--exact", "--nocapture", "--test-threads=1"])
         .env(CHILD_ROLE, "controller")
         .env(CHILD_PREFIX, names.prefix())
         .stdout(Stdio::null())
@@ -226,11 +192,7 @@ fn layout_version_mismatch_is_rejected_naming_the_field() {
     __publish_raw_state(&plant, &bad).unwrap();
     let err = ctrl.wait_state(WAIT).unwrap_err();
     match &err {
-        TransportError::InvalidSample(SampleError::LayoutVersion {
-            sample,
-            found,
-            expected,
-        }) => {
+        TransportError::InvalidSample(SampleError::LayoutVersion { sample, found, expected }) => {
             assert_eq!(*sample, "StateSample");
             assert_eq!(*found, LAYOUT_VERSION + 41);
             assert_eq!(*expected, LAYOUT_VERSION);
@@ -260,13 +222,8 @@ fn layout_version_mismatch_is_rejected_naming_the_field() {
     assert!(msg.contains("header.layout_version"), "{msg}");
 
     // A good sample afterwards still goes through.
-    let stamp = plant
-        .publish_state(1, PERIOD_NS, &q_of(1), &qd_of(1), 0)
-        .unwrap();
-    assert_eq!(
-        ctrl.wait_state(WAIT).unwrap().unwrap().header.seq,
-        stamp.seq
-    );
+    let stamp = plant.publish_state(1, PERIOD_NS, &q_of(1), &qd_of(1), 0).unwrap();
+    assert_eq!(ctrl.wait_state(WAIT).unwrap().unwrap().header.seq, stamp.seq);
 }
 
 #[test]
@@ -275,11 +232,7 @@ fn second_plant_and_second_controller_on_same_prefix_are_refused() {
     let _plant = PlantEndpoint::create(&names, &config(WaitMode::Event)).unwrap();
     let err = PlantEndpoint::create(&names, &config(WaitMode::Event)).unwrap_err();
     match &err {
-        TransportError::PrefixInUse {
-            prefix,
-            service,
-            role,
-        } => {
+        TransportError::PrefixInUse { prefix, service, role } => {
             assert_eq!(prefix, names.prefix());
             assert_eq!(service, names.state());
             assert_eq!(*role, "plant");
@@ -287,17 +240,11 @@ fn second_plant_and_second_controller_on_same_prefix_are_refused() {
         other => panic!("expected PrefixInUse, got {other:?}"),
     }
     let msg = err.to_string();
-    assert!(
-        msg.contains(names.prefix()) && msg.contains("in use"),
-        "{msg}"
-    );
+    assert!(msg.contains(names.prefix()) && msg.contains("in use"), "{msg}");
 
     let _ctrl = ControllerEndpoint::create(&names, &config(WaitMode::Event)).unwrap();
     let err = ControllerEndpoint::create(&names, &config(WaitMode::Event)).unwrap_err();
-    assert!(
-        matches!(&err, TransportError::PrefixInUse { role: "controller", service, .. } if service == names.torque()),
-        "{err:?}"
-    );
+    assert!(matches!(&err, TransportError::PrefixInUse { role: "controller", service, .. } if service == names.torque()), "{err:?}");
 
     // Once the first plant is gone, the prefix is free again.
     drop(_plant);
@@ -316,34 +263,16 @@ fn two_prefixes_side_by_side_do_not_see_each_other() {
     plant_b.wait_for_controller(WAIT).unwrap();
 
     for k in 0..50u64 {
-        plant_a
-            .publish_state(k, PERIOD_NS, &[1.0; 6], &[0.0; 6], 0)
-            .unwrap();
-        plant_b
-            .publish_state(k + 1000, PERIOD_NS, &[2.0; 6], &[0.0; 6], 0)
-            .unwrap();
+        plant_a.publish_state(k, PERIOD_NS, &[1.0; 6], &[0.0; 6], 0).unwrap();
+        plant_b.publish_state(k + 1000, PERIOD_NS, &[2.0; 6], &[0.0; 6], 0).unwrap();
         let sa = ctrl_a.wait_state(WAIT).unwrap().unwrap();
         let sb = ctrl_b.wait_state(WAIT).unwrap().unwrap();
         assert_eq!((sa.tick, sa.q), (k, [1.0; 6]));
         assert_eq!((sb.tick, sb.q), (k + 1000, [2.0; 6]));
         ctrl_a.publish_torque(&sa.header, &[10.0; 6], 0, 0).unwrap();
         ctrl_b.publish_torque(&sb.header, &[20.0; 6], 0, 0).unwrap();
-        assert_eq!(
-            plant_a
-                .wait_torque(sa.header.seq, WAIT)
-                .unwrap()
-                .unwrap()
-                .tau,
-            [10.0; 6]
-        );
-        assert_eq!(
-            plant_b
-                .wait_torque(sb.header.seq, WAIT)
-                .unwrap()
-                .unwrap()
-                .tau,
-            [20.0; 6]
-        );
+        assert_eq!(plant_a.wait_torque(sa.header.seq, WAIT).unwrap().unwrap().tau, [10.0; 6]);
+        assert_eq!(plant_b.wait_torque(sb.header.seq, WAIT).unwrap().unwrap().tau, [20.0; 6]);
     }
     // Nothing crossed over: no extra samples anywhere.
     assert_eq!(ctrl_a.try_recv_latest_state().unwrap(), None);
@@ -360,9 +289,7 @@ fn controller_gets_the_newest_state_and_counts_skipped_ones() {
     let mut ctrl = ControllerEndpoint::create(&names, &config(WaitMode::Event)).unwrap();
     plant.wait_for_controller(WAIT).unwrap();
     for k in 0..3u64 {
-        plant
-            .publish_state(k, PERIOD_NS, &q_of(k), &qd_of(k), 0)
-            .unwrap();
+        plant.publish_state(k, PERIOD_NS, &q_of(k), &qd_of(k), 0).unwrap();
     }
     let s = ctrl.wait_state(WAIT).unwrap().unwrap();
     assert_eq!(s.header.seq, 2);
@@ -383,29 +310,12 @@ fn controller_gets_the_newest_state_and_counts_skipped_ones() {
 fn waits_time_out_with_none_and_handshake_times_out_with_what_is_missing() {
     let names = unique_names("timeouts");
     let mut plant = PlantEndpoint::create(&names, &config(WaitMode::Event)).unwrap();
-    let err = plant
-        .wait_for_controller(Duration::from_millis(20))
-        .unwrap_err();
+    let err = plant.wait_for_controller(Duration::from_millis(20)).unwrap_err();
     let msg = err.to_string();
-    assert!(
-        matches!(
-            err,
-            TransportError::HandshakeTimeout {
-                peer: "controller",
-                ..
-            }
-        ),
-        "{msg}"
-    );
-    assert!(
-        msg.contains("state subscriber") && msg.contains("torque publisher"),
-        "{msg}"
-    );
+    assert!(matches!(err, TransportError::HandshakeTimeout { peer: "controller", .. }), "{msg}");
+    assert!(msg.contains("state subscriber") && msg.contains("torque publisher"), "{msg}");
     assert!(!plant.controller_connected());
-    assert_eq!(
-        plant.wait_torque(0, Duration::from_millis(5)).unwrap(),
-        None
-    );
+    assert_eq!(plant.wait_torque(0, Duration::from_millis(5)).unwrap(), None);
     assert_eq!(plant.try_recv_latest_torque().unwrap(), None);
 
     let mut ctrl = ControllerEndpoint::create(&names, &config(WaitMode::BusyPoll)).unwrap();
@@ -418,12 +328,7 @@ fn waits_time_out_with_none_and_handshake_times_out_with_what_is_missing() {
 fn a_killed_plant_leaves_nothing_that_blocks_the_next_one() {
     let names = unique_names("kill9");
     let mut child = Command::new(std::env::current_exe().unwrap())
-        .args([
-            "child_process_entry",
-            "--exact",
-            "--nocapture",
-            "--test-threads=1",
-        ])
+        .args(["child_process_entry", "--exact", "--nocapture", "--test-threads=1"])
         .env(CHILD_ROLE, "plant-then-hang")
         .env(CHILD_PREFIX, names.prefix())
         .stdout(Stdio::piped())
@@ -443,10 +348,7 @@ fn a_killed_plant_leaves_nothing_that_blocks_the_next_one() {
         assert!(ready, "child plant never got ready");
     }
     // The child's plant owns the state publisher: a second one is refused...
-    assert!(matches!(
-        PlantEndpoint::create(&names, &config(WaitMode::Event)),
-        Err(TransportError::PrefixInUse { .. })
-    ));
+    assert!(matches!(PlantEndpoint::create(&names, &config(WaitMode::Event)), Err(TransportError::PrefixInUse { .. })));
     // ... until it dies with SIGKILL, leaving its shared memory and registrations behind.
     child.kill().unwrap();
     child.wait().unwrap();
@@ -454,38 +356,23 @@ fn a_killed_plant_leaves_nothing_that_blocks_the_next_one() {
     // The next plant's start-up removes the dead node's stale resources and takes the prefix.
     let mut plant = PlantEndpoint::create(&names, &config(WaitMode::Event)).unwrap();
     let mut dead_left = 0;
-    iceoryx2::node::Node::<rbfst_shared::transport::Ipc>::list(
-        rbfst_shared::transport::ipc_config().unwrap(),
-        |state| {
-            if let iceoryx2::node::NodeState::Dead(view) = &state {
-                use iceoryx2::node::NodeView;
-                if view
-                    .details()
-                    .as_ref()
-                    .is_some_and(|d| d.process_id().value() == child_pid)
-                {
-                    dead_left += 1;
-                }
+    iceoryx2::node::Node::<rbfst_shared::transport::Ipc>::list(rbfst_shared::transport::ipc_config().unwrap(), |state| {
+        if let iceoryx2::node::NodeState::Dead(view) = &state {
+            use iceoryx2::node::NodeView;
+            if view.details().as_ref().is_some_and(|d| d.process_id().value() == child_pid) {
+                dead_left += 1;
             }
-            iceoryx2::prelude::CallbackProgression::Continue
-        },
-    )
+        }
+        iceoryx2::prelude::CallbackProgression::Continue
+    })
     .unwrap();
-    assert_eq!(
-        dead_left, 0,
-        "the killed child's node is still listed as dead"
-    );
+    assert_eq!(dead_left, 0, "the killed child's node is still listed as dead");
 
     // And the new plant works with a controller.
     let mut ctrl = ControllerEndpoint::create(&names, &config(WaitMode::Event)).unwrap();
     plant.wait_for_controller(WAIT).unwrap();
-    let stamp = plant
-        .publish_state(0, PERIOD_NS, &q_of(0), &qd_of(0), 0)
-        .unwrap();
-    assert_eq!(
-        ctrl.wait_state(WAIT).unwrap().unwrap().header.seq,
-        stamp.seq
-    );
+    let stamp = plant.publish_state(0, PERIOD_NS, &q_of(0), &qd_of(0), 0).unwrap();
+    assert_eq!(ctrl.wait_state(WAIT).unwrap().unwrap().header.seq, stamp.seq);
 }
 
 /// `RtIpc` differs from stock `ipc::Service` only in process-local bookkeeping: a tool built on
@@ -496,25 +383,11 @@ fn a_stock_ipc_subscriber_can_watch_the_state_service() {
     let names = unique_names("stock-monitor");
     let mut plant = PlantEndpoint::create(&names, &config(WaitMode::Event)).unwrap();
     // A tool of its own meets rbfst's services in this user's iceoryx2 home.
-    let node = NodeBuilder::new()
-        .config(rbfst_shared::transport::ipc_config().unwrap())
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .unwrap();
-    let service = node
-        .service_builder(&ServiceName::new(names.state()).unwrap())
-        .publish_subscribe::<StateSample>()
-        .open()
-        .unwrap();
+    let node = NodeBuilder::new().config(rbfst_shared::transport::ipc_config().unwrap()).signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap();
+    let service = node.service_builder(&ServiceName::new(names.state()).unwrap()).publish_subscribe::<StateSample>().open().unwrap();
     let monitor = service.subscriber_builder().create().unwrap();
-    let stamp = plant
-        .publish_state(5, PERIOD_NS, &q_of(5), &qd_of(5), 0)
-        .unwrap();
-    let s = *monitor
-        .receive()
-        .unwrap()
-        .expect("the monitor sees the state")
-        .payload();
+    let stamp = plant.publish_state(5, PERIOD_NS, &q_of(5), &qd_of(5), 0).unwrap();
+    let s = *monitor.receive().unwrap().expect("the monitor sees the state").payload();
     assert_eq!(s.header.seq, stamp.seq);
     assert_eq!(s.q, q_of(5));
     s.validate().unwrap();

@@ -66,7 +66,11 @@ fn a_config_file_reaches_both_processes() {
     }
     assert!(r["weight_norm_max"].as_f64().unwrap() <= 0.005, "W_max from the file binds");
     // A flag given on the command line overrides the file.
-    let o = run(Command::new(bin("rbfst")).args(["run", "--lockstep", "--no-rt", "--duration", "0.2", "--prefix", &prefix("cfgflag"), "--controller", "smc", "--summary"]).arg(&rs).arg("--config").arg(&f));
+    let o = run(Command::new(bin("rbfst"))
+        .args(["run", "--lockstep", "--no-rt", "--duration", "0.2", "--prefix", &prefix("cfgflag"), "--controller", "smc", "--summary"])
+        .arg(&rs)
+        .arg("--config")
+        .arg(&f));
     assert!(o.status.success());
     assert_eq!(json(&rs)["controller"], "smc");
 }
@@ -138,7 +142,9 @@ fn hostile_flags_are_refused_by_name_by_every_binary() {
         assert!(err.contains(needle), "rtde-bridge {flag} {value}: {err}");
         tried += 1;
     }
-    for (flag, value, needle) in [("--rate", "0", "--rate 0: must be a rate in (0, 100000] Hz"), ("--rate", "10", "--rate (loop.period_ns) = 100000000"), ("--duration", "-1", "--duration (scenario.duration_s) = -1")] {
+    for (flag, value, needle) in
+        [("--rate", "0", "--rate 0: must be a rate in (0, 100000] Hz"), ("--rate", "10", "--rate (loop.period_ns) = 100000000"), ("--duration", "-1", "--duration (scenario.duration_s) = -1")]
+    {
         let o = Command::new(bin("rbfst")).args(["latency", "--no-rt", flag, value]).output().unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "latency {flag} {value}: {err}");

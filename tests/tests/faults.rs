@@ -8,7 +8,18 @@ use std::process::Command;
 use std::time::Duration;
 
 const LIMITS: [f64; 6] = [330.0, 330.0, 150.0, 56.0, 56.0, 56.0];
-const FAULT_KEYS: [&str; 10] = ["deadline_misses", "safe_stops", "detect_periods_max", "controller_restarts", "nonfinite_states", "out_of_range_states", "stale_periods", "rejected_torques", "plant_diverged", "protective_stops"];
+const FAULT_KEYS: [&str; 10] = [
+    "deadline_misses",
+    "safe_stops",
+    "detect_periods_max",
+    "controller_restarts",
+    "nonfinite_states",
+    "out_of_range_states",
+    "stale_periods",
+    "rejected_torques",
+    "plant_diverged",
+    "protective_stops",
+];
 
 fn f(r: &[String], h: &HashMap<String, usize>, k: &str) -> f64 {
     r[h[k]].parse().unwrap_or_else(|_| panic!("column {k} = '{}'", r[h[k]]))
@@ -57,7 +68,8 @@ fn controller_killed_plant_goes_safe_restart_is_bumpless_and_motion_completes() 
     let first = run_.wait_line(Duration::from_secs(120), |l| l.contains("controller pid")).expect("rbfst run names the controller's pid");
     let killed: u32 = first.rsplit(' ').next().unwrap().parse().unwrap();
     // Mid-motion: 3 s into the 10 s quintic (the plant's status line says how far it is).
-    run_.wait_line(Duration::from_secs(120), |l| l.strip_prefix("plant: tick ").and_then(|r| r.split(',').next()).and_then(|n| n.parse::<u64>().ok()).is_some_and(|n| n >= 3000)).expect("the loop runs");
+    run_.wait_line(Duration::from_secs(120), |l| l.strip_prefix("plant: tick ").and_then(|r| r.split(',').next()).and_then(|n| n.parse::<u64>().ok()).is_some_and(|n| n >= 3000))
+        .expect("the loop runs");
     kill9(killed);
     let (status, err) = run_.finish();
     assert!(status.success(), "rbfst run completes after the restart:\n{err}");
@@ -200,12 +212,18 @@ fn plant_killed_controller_freezes_and_resumes_with_a_new_plant() {
 fn injected_faults_get_the_safe_torque_and_are_counted() {
     let p = prefix("inject");
     let (summary, trace) = (tmp("inject.json"), tmp("inject.csv"));
-    let o = run(Command::new(bin("rbfst"))
-        .args(["run", "--lockstep", "--no-rt", "--prefix", &p, "--summary"])
-        .arg(&summary)
-        .arg("--trace")
-        .arg(&trace)
-        .args(["--inject", "nan-state@2", "--inject", "inf-state@3:5", "--inject", "spike@4:3", "--inject", "stale@5:30", "--inject", "torque-drop@6:30"]));
+    let o = run(Command::new(bin("rbfst")).args(["run", "--lockstep", "--no-rt", "--prefix", &p, "--summary"]).arg(&summary).arg("--trace").arg(&trace).args([
+        "--inject",
+        "nan-state@2",
+        "--inject",
+        "inf-state@3:5",
+        "--inject",
+        "spike@4:3",
+        "--inject",
+        "stale@5:30",
+        "--inject",
+        "torque-drop@6:30",
+    ]));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
     for k in ["injecting nan-state at tick 2000", "injecting inf-state at tick 3000", "injecting spike at tick 4000", "injecting stale at tick 5000", "injecting torque-drop at tick 6000"] {

@@ -164,7 +164,15 @@ fn other_users_cannot_open_the_services() {
         std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode)).unwrap();
     }
     use std::os::unix::process::CommandExt;
-    let o = Command::new(&exe).args(["--prefix", &p, "--no-rt", "--no-pin", "--handshake-timeout", "3"]).uid(65534).gid(65534).env_remove("XDG_RUNTIME_DIR").env_remove("RBFST_IPC_DIR").current_dir("/").output().unwrap();
+    let o = Command::new(&exe)
+        .args(["--prefix", &p, "--no-rt", "--no-pin", "--handshake-timeout", "3"])
+        .uid(65534)
+        .gid(65534)
+        .env_remove("XDG_RUNTIME_DIR")
+        .env_remove("RBFST_IPC_DIR")
+        .current_dir("/")
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "nobody's controller must fail:\n{err}");
     assert!(err.contains("handshake") && err.contains("no plant connected"), "it never met the plant:\n{err}");

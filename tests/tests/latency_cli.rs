@@ -59,7 +59,12 @@ fn latency_reports_loop_floor_timer_and_compute() {
 
 #[test]
 fn latency_refuses_bad_settings() {
-    for (args, needle) in [(&["--rate", "0"][..], "--rate 0"), (&["--rate", "NaN"][..], "--rate NaN"), (&["--duration=-1"][..], "--duration (scenario.duration_s) = -1"), (&["--duration", "-1"][..], "--duration (scenario.duration_s) = -1")] {
+    for (args, needle) in [
+        (&["--rate", "0"][..], "--rate 0"),
+        (&["--rate", "NaN"][..], "--rate NaN"),
+        (&["--duration=-1"][..], "--duration (scenario.duration_s) = -1"),
+        (&["--duration", "-1"][..], "--duration (scenario.duration_s) = -1"),
+    ] {
         let o = Command::new(bin("rbfst")).arg("latency").args(args).output().expect("spawn");
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(!o.status.success(), "{args:?} accepted");

@@ -31,12 +31,7 @@ fn wait_log(p: &Proc, needle: &str, timeout: Duration) {
 fn run_via_rtde_tracks_the_point_to_point_motion() {
     let dir = tmpdir("run");
     let s = dir.join("summary.json");
-    let out = Command::new(bin("rbfst"))
-        .args(["run", "--via-rtde", "--duration", "3", "--no-rt", "--prefix", &prefix("run")])
-        .arg("--summary")
-        .arg(&s)
-        .output()
-        .unwrap();
+    let out = Command::new(bin("rbfst")).args(["run", "--via-rtde", "--duration", "3", "--no-rt", "--prefix", &prefix("run")]).arg("--summary").arg(&s).output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "rbfst run --via-rtde: {}\n{stdout}\n{}", out.status, String::from_utf8_lossy(&out.stderr));
     println!("{stdout}");
@@ -80,12 +75,7 @@ fn bridge_reconnects_when_the_robot_restarts() {
         &dir,
         false,
     );
-    let mut bridge = Proc::spawn(
-        "bridge",
-        Command::new(bin("rbfst")).args(["rtde-bridge", "--robot", &addr, "--prefix", &pre, "--no-rt"]).arg("--summary").arg(dir.join("bridge.json")),
-        &dir,
-        false,
-    );
+    let mut bridge = Proc::spawn("bridge", Command::new(bin("rbfst")).args(["rtde-bridge", "--robot", &addr, "--prefix", &pre, "--no-rt"]).arg("--summary").arg(dir.join("bridge.json")), &dir, false);
     wait_log(&p1, "torque control (direct_torque)", Duration::from_secs(60));
     std::thread::sleep(Duration::from_millis(700));
     // The robot goes away (the plant closes every socket on SIGTERM).

@@ -234,12 +234,7 @@ fn idle_and_slowloris_clients_cannot_lock_out_a_real_client() {
     let ip = "127.0.0.6";
     let addr = format!("{ip}:{}", free_port(ip));
     let summary = dir.join("plant.json");
-    let mut plant = Proc::spawn(
-        "plant",
-        Command::new(bin("plant")).args(["--rtde", &addr, "--handshake-timeout", "30", "--no-rt", "--no-pin", "--quiet", "--summary"]).arg(&summary),
-        &dir,
-        false,
-    );
+    let mut plant = Proc::spawn("plant", Command::new(bin("plant")).args(["--rtde", &addr, "--handshake-timeout", "30", "--no-rt", "--no-pin", "--quiet", "--summary"]).arg(&summary), &dir, false);
     wait_listening(&addr, Duration::from_secs(20));
     // Every slot taken by a client that connects and says nothing.
     let idle: Vec<TcpStream> = (0..16).map(|_| TcpStream::connect(&addr).unwrap()).collect();

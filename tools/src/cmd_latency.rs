@@ -15,13 +15,13 @@
 //! checks the targets of docs/latency.md, writes the JSON (`--json`) and the percentile plot
 //! (`--plot`, SVG + PNG).
 
-use rbfst_shared::eprintln_line as eprintln;
 use crate::cmd_run;
 use crate::latency::{self, ListenerWait, PlotLine, RtChoice};
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use hdrhistogram::Histogram;
 use plotters::style::RGBColor;
+use rbfst_shared::eprintln_line as eprintln;
 use rbfst_shared::rt::{Percentiles, STOP};
 use rbfst_shared::transport::WaitMode;
 use serde_json::{json, Value};
@@ -495,11 +495,7 @@ pub fn run(a: Args) -> Result<()> {
     println!("targets:");
     println!("  loop p50   <= 1.2 x (floor p50 + compute p50)     : {:.1} <= {:.1} µs  {}", loop_p.p50, p50_limit, verdict(t_p50));
     println!("  loop p99.9 <= 1.5 x (floor p99.9 + compute p99.9) : {:.1} <= {:.1} µs  {}", loop_p.p999, p999_limit, verdict(t_p999));
-    println!(
-        "  zero deadline misses{}: {misses}  {}",
-        if period_ns == 1_000_000 && a.duration >= 60.0 { " (1 kHz, 60 s)" } else { " (the target is for 1 kHz over 60 s)" },
-        verdict(t_miss)
-    );
+    println!("  zero deadline misses{}: {misses}  {}", if period_ns == 1_000_000 && a.duration >= 60.0 { " (1 kHz, 60 s)" } else { " (the target is for 1 kHz over 60 s)" }, verdict(t_miss));
 
     let result = json!({
         "settings": {

@@ -1,9 +1,9 @@
 //! `rbfst reproduce --out DIR`: every experiment of the paper (SPEC §6), with a progress bar
 //! on stderr. See `rbfst_tools::reproduce` for what is run and written.
 
-use rbfst_shared::eprintln_line as eprintln;
 use anyhow::{bail, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use rbfst_shared::eprintln_line as eprintln;
 use rbfst_tools::reproduce::{self, Progress};
 use std::path::PathBuf;
 use std::sync::OnceLock;

@@ -5,8 +5,8 @@
 //! controller when it dies; `--inject` passes fault injections to the plant; `--config`
 //! passes one TOML file with every parameter to both.
 
-use rbfst_shared::eprintln_line as eprintln;
 use anyhow::{bail, Context, Result};
+use rbfst_shared::eprintln_line as eprintln;
 use rbfst_shared::metrics::TrackingReport;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -363,7 +363,14 @@ pub fn run(mut a: Args, m: Option<&clap::ArgMatches>) -> Result<()> {
     rbfst_tools::table::print_tracking(&report);
     let p = |k: &str| -> String {
         let o = &v[k];
-        format!("p50 {:>8.2}  p90 {:>8.2}  p99 {:>8.2}  p99.9 {:>8.2}  max {:>8.2}", o["p50"].as_f64().unwrap_or(0.0), o["p90"].as_f64().unwrap_or(0.0), o["p99"].as_f64().unwrap_or(0.0), o["p999"].as_f64().unwrap_or(0.0), o["max"].as_f64().unwrap_or(0.0))
+        format!(
+            "p50 {:>8.2}  p90 {:>8.2}  p99 {:>8.2}  p99.9 {:>8.2}  max {:>8.2}",
+            o["p50"].as_f64().unwrap_or(0.0),
+            o["p90"].as_f64().unwrap_or(0.0),
+            o["p99"].as_f64().unwrap_or(0.0),
+            o["p999"].as_f64().unwrap_or(0.0),
+            o["max"].as_f64().unwrap_or(0.0)
+        )
     };
     println!("loop ({}, {} wait): {} cycles, {} deadline misses", if a.lockstep { "lockstep" } else { "real time" }, if a.busy_poll { "busy" } else { "event" }, v["cycles"], v["deadline_misses"]);
     println!("  latency  [µs]  {}", p("latency_us"));

@@ -1,11 +1,11 @@
 //! `rbfst sim`: the experiment in one process (SPEC §6).
 
-use rbfst_shared::eprintln_line as eprintln;
-use rbfst_tools::sim::{simulate, SimConfig};
 use anyhow::{bail, Context, Result};
-use rbfst_shared::replay::RunSchedule;
 use rbfst_controller::Trajectory as _;
+use rbfst_shared::eprintln_line as eprintln;
+use rbfst_shared::replay::RunSchedule;
 use rbfst_shared::scenario::{controller_kind, DesiredTrajectory};
+use rbfst_tools::sim::{simulate, SimConfig};
 use std::path::PathBuf;
 
 /// Arguments of `rbfst sim`.
@@ -69,15 +69,15 @@ pub fn run(a: Args) -> Result<()> {
             bail!("--replay {}: the run's period is {} ns, the sim's {} ns", p.display(), s.period_ns, cfg.period_ns);
         }
         if s.ticks != cfg.steps() + 1 {
-            bail!("--replay {}: the run has {} ticks, this sim's trajectory {} ({} s): give the run's --trajectory, and a run of its whole duration", p.display(), s.ticks, cfg.steps() + 1, cfg.trajectory.duration());
+            bail!(
+                "--replay {}: the run has {} ticks, this sim's trajectory {} ({} s): give the run's --trajectory, and a run of its whole duration",
+                p.display(),
+                s.ticks,
+                cfg.steps() + 1,
+                cfg.trajectory.duration()
+            );
         }
-        eprintln!(
-            "rbfst sim: replaying {}: controller from tick {}, {} state(s) skipped, {} answer(s) too late for the plant",
-            p.display(),
-            s.first_tick,
-            s.skipped.count(),
-            s.unanswered.count()
-        );
+        eprintln!("rbfst sim: replaying {}: controller from tick {}, {} state(s) skipped, {} answer(s) too late for the plant", p.display(), s.first_tick, s.skipped.count(), s.unanswered.count());
         cfg.replay = Some(s);
     }
     let Some(integrator) = rbfst_plant::Integrator::from_name(&a.integrator) else {

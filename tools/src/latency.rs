@@ -15,7 +15,6 @@
 //! - histograms passed between processes as JSON, percentile curves and the percentile plot
 //!   (HdrHistogram style: x = percentile on a 1/(1-q) log axis), SVG and PNG.
 
-use rbfst_shared::eprintln_line as eprintln;
 use anyhow::{anyhow, bail, Context, Result};
 use hdrhistogram::Histogram;
 use iceoryx2::port::listener::Listener;
@@ -26,6 +25,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubService;
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use rbfst_shared::eprintln_line as eprintln;
 use rbfst_shared::rt::{self, now_ns, ns_histogram, sleep_until_ns, RtGrant, RtOptions};
 use rbfst_shared::samples::{StateSample, TorqueSample};
 use rbfst_shared::transport::{RtIpc, WaitMode};
@@ -178,11 +178,7 @@ where
     let tx_event = event(tx)?;
     let rx_event = event(rx)?;
     Ok(Side {
-        publisher: tx_service
-            .publisher_builder()
-            .backpressure_strategy(BackpressureStrategy::DiscardData)
-            .create()
-            .map_err(|e| anyhow!("publisher: {e:?}"))?,
+        publisher: tx_service.publisher_builder().backpressure_strategy(BackpressureStrategy::DiscardData).create().map_err(|e| anyhow!("publisher: {e:?}"))?,
         notifier: tx_event.notifier_builder().create().map_err(|e| anyhow!("notifier: {e:?}"))?,
         subscriber: rx_service.subscriber_builder().buffer_size(SUBSCRIBER_BUFFER).create().map_err(|e| anyhow!("subscriber: {e:?}"))?,
         listener: rx_event.listener_builder().create().map_err(|e| anyhow!("listener: {e:?}"))?,
@@ -546,12 +542,7 @@ where
     let ys = curves.iter().flat_map(|c| c.iter()).map(|p| p.1.max(0.01));
     let (ymin, ymax) = ys.fold((f64::INFINITY, 0.0f64), |(a, b), y| (a.min(y), b.max(y)));
     let (ymin, ymax) = if ymax > 0.0 { (10f64.powf(ymin.log10().floor()), 10f64.powf(ymax.log10().ceil())) } else { (0.1, 1000.0) };
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 24))
-        .margin(20)
-        .x_label_area_size(50)
-        .y_label_area_size(80)
-        .build_cartesian_2d(0f64..xmax, (ymin..ymax).log_scale())?;
+    let mut chart = ChartBuilder::on(&root).caption(title, ("sans-serif", 24)).margin(20).x_label_area_size(50).y_label_area_size(80).build_cartesian_2d(0f64..xmax, (ymin..ymax).log_scale())?;
     chart
         .configure_mesh()
         .x_labels(xmax as usize + 1)
@@ -566,18 +557,18 @@ where
         let style = ShapeStyle::from(l.color).stroke_width(3);
         let color = l.color;
         if l.dashed {
-            chart.draw_series(DashedLineSeries::new(c.iter().map(|p| (p.0, p.1.max(ymin))), 10, 6, style))?.label(l.label.clone()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], color.stroke_width(3)));
+            chart
+                .draw_series(DashedLineSeries::new(c.iter().map(|p| (p.0, p.1.max(ymin))), 10, 6, style))?
+                .label(l.label.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], color.stroke_width(3)));
         } else {
-            chart.draw_series(LineSeries::new(c.iter().map(|p| (p.0, p.1.max(ymin))), style))?.label(l.label.clone()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], color.stroke_width(3)));
+            chart
+                .draw_series(LineSeries::new(c.iter().map(|p| (p.0, p.1.max(ymin))), style))?
+                .label(l.label.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], color.stroke_width(3)));
         }
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 18))
-        .draw()?;
+    chart.configure_series_labels().position(SeriesLabelPosition::UpperLeft).background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(("sans-serif", 18)).draw()?;
     root.present()?;
     Ok(())
 }

@@ -1,9 +1,9 @@
 //! `rbfst`: run both processes, simulate in one process, reproduce the paper, inspect the
 //! dynamics, benchmark the loop. See SPEC §6 for the contract scripts rely on.
 
-use rbfst_shared::eprintln_line as eprintln;
 use anyhow::{Context, Result};
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
+use rbfst_shared::eprintln_line as eprintln;
 use std::path::PathBuf;
 
 mod bridge;
@@ -14,7 +14,6 @@ mod cmd_reproduce;
 mod cmd_run;
 mod cmd_sim;
 mod latency;
-
 
 #[derive(Parser)]
 #[command(name = "rbfst", version, about = "RBF + super-twisting sliding-mode control of a UR10: run, simulate, reproduce, inspect")]

@@ -141,9 +141,7 @@ fn save_both(
     }
     {
         let root = BitMapBackend::new(&png_path, size).into_drawing_area();
-        png(&root).map_err(to_err).with_context(|| {
-            format!("drawing {} (PNG text needs fontconfig and a TrueType font, e.g. Debian's fonts-dejavu-core)", png_path.display())
-        })?;
+        png(&root).map_err(to_err).with_context(|| format!("drawing {} (PNG text needs fontconfig and a TrueType font, e.g. Debian's fonts-dejavu-core)", png_path.display()))?;
         root.present().map_err(to_err).with_context(|| format!("writing {}", png_path.display()))?;
     }
     Ok(vec![svg_path, png_path])
@@ -279,11 +277,7 @@ where
 type Panel<'a> = (String, String, Vec<(Series<'a>, Vec<(f64, f64)>)>);
 
 /// Splits `root` into a title band, a legend band and the plot area; fills white.
-fn frame<DB: Backend>(
-    root: &DrawingArea<DB, Shift>,
-    title: &str,
-    legend: &[(String, RGBColor, LineKind)],
-) -> std::result::Result<DrawingArea<DB, Shift>, Box<dyn std::error::Error + Send + Sync>>
+fn frame<DB: Backend>(root: &DrawingArea<DB, Shift>, title: &str, legend: &[(String, RGBColor, LineKind)]) -> std::result::Result<DrawingArea<DB, Shift>, Box<dyn std::error::Error + Send + Sync>>
 where
     DB::ErrorType: 'static,
 {
@@ -487,13 +481,7 @@ where
 /// A per-joint grid of `signal` (e, |e| log, tau or s) for several runs, optionally over a
 /// time window (e.g. a zoom that shows chattering). Writes `dir/STEM.{svg,png}`.
 pub fn joint_grid(dir: &Path, stem: &str, title: &str, series: &[Series], signal: Signal, window: Option<(f64, f64)>) -> Result<Vec<PathBuf>> {
-    save_both(
-        dir,
-        stem,
-        GRID_SIZE,
-        |r| draw_joint_grid(r, title, series, signal, window),
-        |r| draw_joint_grid(r, title, series, signal, window),
-    )
+    save_both(dir, stem, GRID_SIZE, |r| draw_joint_grid(r, title, series, signal, window), |r| draw_joint_grid(r, title, series, signal, window))
 }
 
 /// One time-series panel per entry of `panels` (side by side), each with its own y range.
@@ -560,11 +548,7 @@ where
 pub fn weight_norm(dir: &Path, stem: &str, title: &str, series: &[Series], separate: bool) -> Result<Vec<PathBuf>> {
     let pts = |s: &Series| reduce_minmax(&s.trace.t, &s.trace.weight_norm, BUCKETS);
     let panels: Vec<Panel<'_>> = if separate {
-        series
-            .iter()
-            .enumerate()
-            .map(|(i, s)| (format!("({}) {}", (b'a' + i as u8) as char, display_name(s.label)), "||W||_F".to_string(), vec![(*s, pts(s))]))
-            .collect()
+        series.iter().enumerate().map(|(i, s)| (format!("({}) {}", (b'a' + i as u8) as char, display_name(s.label)), "||W||_F".to_string(), vec![(*s, pts(s))])).collect()
     } else {
         vec![("Frobenius norm of the RBF weights".to_string(), "||W||_F".to_string(), series.iter().map(|s| (*s, pts(s))).collect())]
     };
@@ -635,11 +619,8 @@ where
     };
     // 3-D view.
     {
-        let mut chart = ChartBuilder::on(&cells[0]).caption("3-D view (x, y, z in m)", (FONT, 22)).margin(20).build_cartesian_3d(
-            bounds[0].0..bounds[0].1,
-            bounds[2].0..bounds[2].1,
-            bounds[1].0..bounds[1].1,
-        )?;
+        let mut chart =
+            ChartBuilder::on(&cells[0]).caption("3-D view (x, y, z in m)", (FONT, 22)).margin(20).build_cartesian_3d(bounds[0].0..bounds[0].1, bounds[2].0..bounds[2].1, bounds[1].0..bounds[1].1)?;
         chart.with_projection(|mut pb| {
             pb.yaw = 0.7;
             pb.pitch = 0.35;
@@ -719,11 +700,7 @@ where
         }
     }
     let (a, b) = log_range(lo, hi);
-    let mut chart = ChartBuilder::on(&body)
-        .margin(20)
-        .x_label_area_size(50)
-        .y_label_area_size(100)
-        .build_cartesian_2d(0f64..NJ as f64, (a..b).log_scale())?;
+    let mut chart = ChartBuilder::on(&body).margin(20).x_label_area_size(50).y_label_area_size(100).build_cartesian_2d(0f64..NJ as f64, (a..b).log_scale())?;
     chart
         .configure_mesh()
         .disable_x_mesh()
@@ -760,13 +737,7 @@ where
 /// Per-joint grouped bars on a log axis (fig. 3: RMSE per joint for each disturbance
 /// amplitude), with an optional dashed threshold line. Writes `dir/STEM.{svg,png}`.
 pub fn joint_bars(dir: &Path, stem: &str, title: &str, y_desc: &str, groups: &[BarGroup], threshold: Option<(f64, &str)>) -> Result<Vec<PathBuf>> {
-    save_both(
-        dir,
-        stem,
-        SINGLE_SIZE,
-        |r| draw_joint_bars(r, title, y_desc, groups, threshold),
-        |r| draw_joint_bars(r, title, y_desc, groups, threshold),
-    )
+    save_both(dir, stem, SINGLE_SIZE, |r| draw_joint_bars(r, title, y_desc, groups, threshold), |r| draw_joint_bars(r, title, y_desc, groups, threshold))
 }
 
 fn draw_xy<DB: Backend>(root: &DrawingArea<DB, Shift>, title: &str, x_desc: &str, y_desc: &str, label: &str, points: &[(f64, f64)], reference: Option<(f64, &str)>) -> DrawResult
@@ -790,11 +761,7 @@ where
     }
     let pad = 0.06 * (x1 - x0);
     let top = if hi > 0.0 { hi * 1.35 } else { 1.0 };
-    let mut chart = ChartBuilder::on(&body)
-        .margin(20)
-        .x_label_area_size(50)
-        .y_label_area_size(110)
-        .build_cartesian_2d((x0 - pad)..(x1 + pad), 0.0..top)?;
+    let mut chart = ChartBuilder::on(&body).margin(20).x_label_area_size(50).y_label_area_size(110).build_cartesian_2d((x0 - pad)..(x1 + pad), 0.0..top)?;
     chart
         .configure_mesh()
         .x_desc(x_desc.to_string())
@@ -815,13 +782,7 @@ where
 /// A line with markers on a linear axis starting at 0 (fig. 4: mean RMSE against W_max),
 /// with an optional dashed reference level (the paper's value). Writes `dir/STEM.{svg,png}`.
 pub fn xy_markers(dir: &Path, stem: &str, title: &str, x_desc: &str, y_desc: &str, label: &str, points: &[(f64, f64)], reference: Option<(f64, &str)>) -> Result<Vec<PathBuf>> {
-    save_both(
-        dir,
-        stem,
-        SINGLE_SIZE,
-        |r| draw_xy(r, title, x_desc, y_desc, label, points, reference),
-        |r| draw_xy(r, title, x_desc, y_desc, label, points, reference),
-    )
+    save_both(dir, stem, SINGLE_SIZE, |r| draw_xy(r, title, x_desc, y_desc, label, points, reference), |r| draw_xy(r, title, x_desc, y_desc, label, points, reference))
 }
 
 /// The figures of one run (`rbfst sim --plots DIR`): joint errors, |e| on a log axis,
@@ -854,7 +815,17 @@ mod tests {
     #[test]
     fn minmax_keeps_extremes_in_order() {
         let t: Vec<f64> = (0..10_000).map(|k| k as f64).collect();
-        let y: Vec<f64> = (0..10_000).map(|k| if k == 4321 { 9.0 } else if k == 77 { -5.0 } else { (k % 7) as f64 * 0.1 }).collect();
+        let y: Vec<f64> = (0..10_000)
+            .map(|k| {
+                if k == 4321 {
+                    9.0
+                } else if k == 77 {
+                    -5.0
+                } else {
+                    (k % 7) as f64 * 0.1
+                }
+            })
+            .collect();
         let r = reduce_minmax(&t, &y, 100);
         assert!(r.len() <= 200);
         assert!(r.iter().any(|&(t, v)| t == 4321.0 && v == 9.0));

@@ -26,11 +26,8 @@ use std::time::{Duration, Instant};
 pub mod paper {
     /// Table 1, ITAE per joint J1..J6 and Sum: (controller, per joint, sum). The paper's
     /// scale (SPEC §4: the plain sum of t_k |e_k| at dt = 1 ms, without dt).
-    pub const TABLE1_ITAE: [(&str, [f64; 6], f64); 3] = [
-        ("rbf-stsmc", [0.0, 0.0, 0.2, 7.5, 82.6, 2.6], 93.0),
-        ("smc", [0.0, 0.0, 0.9, 25.8, 639.9, 3.5], 670.1),
-        ("rbf", [757.4, 425.4, 790.2, 11997.7, 12055.3, 7491.1], 33517.1),
-    ];
+    pub const TABLE1_ITAE: [(&str, [f64; 6], f64); 3] =
+        [("rbf-stsmc", [0.0, 0.0, 0.2, 7.5, 82.6, 2.6], 93.0), ("smc", [0.0, 0.0, 0.9, 25.8, 639.9, 3.5], 670.1), ("rbf", [757.4, 425.4, 790.2, 11997.7, 12055.3, 7491.1], 33517.1)];
     /// §4.2: total ITAE reduction of RBF-STSMC against SMC, %.
     pub const ITAE_REDUCTION_VS_SMC_PCT: f64 = 86.1;
     /// §4.2: ITAE reduction against SMC on joints 4 and 5, %.
@@ -38,11 +35,8 @@ pub mod paper {
     /// §4.2: total ITAE reduction against pure RBF, %.
     pub const ITAE_REDUCTION_VS_RBF_PCT: f64 = 99.7;
     /// Table 2, RMSE (rad) per joint on the sinusoid: (controller, per joint).
-    pub const TABLE2_RMSE: [(&str, [f64; 6]); 3] = [
-        ("rbf", [0.169, 0.191, 0.515, 9.592, 2.454, 12.989]),
-        ("smc", [0.000, 0.000, 0.000, 0.004, 0.016, 0.001]),
-        ("rbf-stsmc", [0.000, 0.000, 0.000, 0.000, 0.003, 0.000]),
-    ];
+    pub const TABLE2_RMSE: [(&str, [f64; 6]); 3] =
+        [("rbf", [0.169, 0.191, 0.515, 9.592, 2.454, 12.989]), ("smc", [0.000, 0.000, 0.000, 0.004, 0.016, 0.001]), ("rbf-stsmc", [0.000, 0.000, 0.000, 0.000, 0.003, 0.000])];
     /// §4.2 (Fig. 5a): pure RBF steady-state errors of joints 4, 5, 6, rad.
     pub const SS_RBF_J456: [f64; 3] = [0.7108, 0.8159, 0.4795];
     /// §4.2 (Fig. 5a): pure RBF maximum errors of joints 4, 5, 6, rad.
@@ -491,7 +485,8 @@ pub fn table_fig6(o: &Outcome) -> Result<Table> {
 
 /// Fig. 7's numbers: peak torque and chattering per joint.
 pub fn table_fig7(o: &Outcome) -> Result<Table> {
-    let mut t = per_joint_table(o, "fig7_torques", "Fig. 7 — peak |tau| and chattering (mean |tau_k - tau_k-1|) per joint, N m, quintic", "quintic", "peak |tau| [N m]", |r| r.joints.peak_torque, None)?;
+    let mut t =
+        per_joint_table(o, "fig7_torques", "Fig. 7 — peak |tau| and chattering (mean |tau_k - tau_k-1|) per joint, N m, quintic", "quintic", "peak |tau| [N m]", |r| r.joints.peak_torque, None)?;
     let c = per_joint_table(o, "", "", "quintic", "chattering [N m]", |r| r.joints.chattering, None)?;
     t.rows.extend(c.rows);
     let mut row = vec![Cell::text("limits"), Cell::text("|tau| max [N m]")];
@@ -516,7 +511,8 @@ pub fn table_fig8_fig9(o: &Outcome) -> Result<Table> {
 
 /// Fig. 3: RBF-STSMC RMSE per joint for each disturbance amplitude.
 pub fn table_fig3(o: &Outcome) -> Result<Table> {
-    let mut t = Table::new("fig3_disturbance_rmse", "Fig. 3 — RBF-STSMC RMSE (rad) per joint against the disturbance amplitude A, quintic", header_joints(&["A [N m]", "run"], &["max", "below 0.005 rad"]));
+    let mut t =
+        Table::new("fig3_disturbance_rmse", "Fig. 3 — RBF-STSMC RMSE (rad) per joint against the disturbance amplitude A, quintic", header_joints(&["A [N m]", "run"], &["max", "below 0.005 rad"]));
     for p in &o.plan.disturbance {
         let r = &o.get(&p.run_id)?.report;
         let mut row = vec![Cell::fix(p.value, 1), Cell::text(p.run_id.clone())];
@@ -743,13 +739,33 @@ pub fn write_figures(o: &Outcome, dir: &Path, jobs: usize, progress: &(dyn Fn(Pr
         .collect::<Result<_>>()?;
     figs.push((
         "fig3_disturbance_rmse".into(),
-        Box::new(move || plots::joint_bars(dir, "fig3_disturbance_rmse", "Fig. 3: RBF-STSMC RMSE per joint against the disturbance amplitude (quintic)", "RMSE [rad]", &groups, Some((paper::DISTURBANCE_RMSE_BOUND, "0.005 rad (paper's bound)")))),
+        Box::new(move || {
+            plots::joint_bars(
+                dir,
+                "fig3_disturbance_rmse",
+                "Fig. 3: RBF-STSMC RMSE per joint against the disturbance amplitude (quintic)",
+                "RMSE [rad]",
+                &groups,
+                Some((paper::DISTURBANCE_RMSE_BOUND, "0.005 rad (paper's bound)")),
+            )
+        }),
     ));
     // Fig. 4.
     let pts: Vec<(f64, f64)> = o.plan.wmax.iter().map(|p| Ok((p.value, mean(&o.get(&p.run_id)?.report.joints.rmse)))).collect::<Result<_>>()?;
     figs.push((
         "fig4_wmax_mean_rmse".into(),
-        Box::new(move || plots::xy_markers(dir, "fig4_wmax_mean_rmse", "Fig. 4: RBF-STSMC mean RMSE against W_max (quintic)", "W_max", "mean RMSE over the joints [rad]", "RBF-STSMC (ours)", &pts, Some((paper::WMAX_MEAN_RMSE, "paper: 0.00054 rad")))),
+        Box::new(move || {
+            plots::xy_markers(
+                dir,
+                "fig4_wmax_mean_rmse",
+                "Fig. 4: RBF-STSMC mean RMSE against W_max (quintic)",
+                "W_max",
+                "mean RMSE over the joints [rad]",
+                "RBF-STSMC (ours)",
+                &pts,
+                Some((paper::WMAX_MEAN_RMSE, "paper: 0.00054 rad")),
+            )
+        }),
     ));
     // A joint grid of `kinds` on `traj`.
     let grid = |stem: String, title: String, traj: &'static str, kinds: Vec<ControllerKind>, signal: Signal, window: Option<(f64, f64)>| -> Result<(String, Draw)> {
@@ -759,7 +775,14 @@ pub fn write_figures(o: &Outcome, dir: &Path, jobs: usize, progress: &(dyn Fn(Pr
     };
     // Fig. 5: one grid per controller (the paper's a, b, c; d is the ablation), and all on a log axis.
     for (letter, kind) in [('a', Rbf), ('b', Smc), ('c', RbfStsmc), ('d', Stsmc)] {
-        figs.push(grid(format!("fig5{letter}_errors_{}", kind.name()), format!("Fig. 5{letter}: joint tracking errors e = q - q_d, {} (quintic)", dn(kind)), "quintic", vec![kind], Signal::Error, None)?);
+        figs.push(grid(
+            format!("fig5{letter}_errors_{}", kind.name()),
+            format!("Fig. 5{letter}: joint tracking errors e = q - q_d, {} (quintic)", dn(kind)),
+            "quintic",
+            vec![kind],
+            Signal::Error,
+            None,
+        )?);
     }
     let all = vec![Rbf, Smc, RbfStsmc, Stsmc];
     figs.push(grid("fig5_abs_errors_log".into(), "Fig. 5: |e| per joint, all controllers (quintic; log axis, max envelope)".into(), "quintic", all.clone(), Signal::AbsErrorLog, None)?);
@@ -767,7 +790,14 @@ pub fn write_figures(o: &Outcome, dir: &Path, jobs: usize, progress: &(dyn Fn(Pr
     figs.push(grid("fig6_sliding".into(), "Fig. 6: sliding variables s = de + Lambda e (quintic)".into(), "quintic", vec![Smc, RbfStsmc, Stsmc], Signal::Sliding, None)?);
     // Fig. 7.
     figs.push(grid("fig7_torques".into(), "Fig. 7: commanded joint torques (quintic)".into(), "quintic", vec![Smc, Rbf, RbfStsmc, Stsmc], Signal::Torque, None)?);
-    figs.push(grid("fig7_torques_zoom".into(), "Fig. 7 (zoom, t = 5.00-5.05 s): SMC's chattering against the super-twisting torques".into(), "quintic", vec![Smc, RbfStsmc, Stsmc], Signal::Torque, Some((5.0, 5.05)))?);
+    figs.push(grid(
+        "fig7_torques_zoom".into(),
+        "Fig. 7 (zoom, t = 5.00-5.05 s): SMC's chattering against the super-twisting torques".into(),
+        "quintic",
+        vec![Smc, RbfStsmc, Stsmc],
+        Signal::Torque,
+        Some((5.0, 5.05)),
+    )?);
     // Fig. 8.
     let w8 = series_of(o, "quintic", &[Rbf, RbfStsmc])?;
     figs.push(("fig8_weight_norm".into(), Box::new(move || plots::weight_norm(dir, "fig8_weight_norm", "Fig. 8: Frobenius norm of the RBF weights (quintic)", &w8, true))));
@@ -1177,7 +1207,11 @@ pub fn report_markdown(o: &Outcome, tables: &[Table], figures: &[String]) -> Res
         {
             let ts = settle_time(&tr_rbf.t, &tr_rbf.weight_norm);
             let end = tr_rbf.t.last().copied().unwrap_or(0.0);
-            if ts > 0.8 * end { format!("still changing at the end of the run: within 2 % of its final value only from t = {ts:.1} s") } else { format!("within 2 % of its final value from t = {ts:.1} s on") }
+            if ts > 0.8 * end {
+                format!("still changing at the end of the run: within 2 % of its final value only from t = {ts:.1} s")
+            } else {
+                format!("within 2 % of its final value from t = {ts:.1} s on")
+            }
         },
         c / b
     );
@@ -1232,15 +1266,7 @@ pub fn report_markdown(o: &Outcome, tables: &[Table], figures: &[String]) -> Res
             DesiredTrajectory::Sine(_) => "sine",
             DesiredTrajectory::Table(_) => "csv",
         };
-        let _ = writeln!(
-            w,
-            "| {} | {} | {traj} | {} | {} | `runs/{}.json` |",
-            spec.id,
-            dn(spec.cfg.kind),
-            spec.cfg.plant.disturbance_amplitude_nm,
-            spec.cfg.gains.w_max,
-            spec.id
-        );
+        let _ = writeln!(w, "| {} | {} | {traj} | {} | {} | `runs/{}.json` |", spec.id, dn(spec.cfg.kind), spec.cfg.plant.disturbance_amplitude_nm, spec.cfg.gains.w_max, spec.id);
     }
     let _ = writeln!(w, "\nSweep points equal to the default scenario (A = 0.5 N m, W_max = 200) are the run `{base_id}` itself.");
     let _ = writeln!(w, "\n## Changelog\n\n{CHANGELOG}");

@@ -27,7 +27,6 @@ use rbfst_tools::sim::{simulate, SimConfig, SimResult};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Mutex, OnceLock};
 
-
 /// The runs, by index.
 const Q_RBFSTSMC: usize = 0;
 const Q_SMC: usize = 1;

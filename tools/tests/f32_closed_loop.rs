@@ -14,10 +14,7 @@ use std::sync::OnceLock;
 
 use rbfst_controller::controller::Report;
 use rbfst_controller::rbf::RBF_INPUTS;
-use rbfst_controller::{
-    ControllerKind, Gains, JointController, JointVec, Model, RbfNetwork, Reference,
-    SlidingModeController, State, Torque,
-};
+use rbfst_controller::{ControllerKind, Gains, JointController, JointVec, Model, RbfNetwork, Reference, SlidingModeController, State, Torque};
 use rbfst_shared::metrics::TrackingReport;
 use rbfst_shared::scenario::{rbf_centres, DesiredTrajectory, RBF_NODES};
 use rbfst_tools::sim::{simulate_with, SimConfig};
@@ -33,41 +30,15 @@ fn to64(v: &JointVec<f32>) -> JointVec<f64> {
 }
 fn widen(o: &Torque<f32>) -> Torque<f64> {
     let r = &o.report;
-    Torque {
-        tau: to64(&o.tau),
-        report: Report {
-            s: to64(&r.s),
-            e: to64(&r.e),
-            weight_norm: r.weight_norm as f64,
-            saturated_mask: r.saturated_mask,
-            flags: r.flags,
-        },
-    }
+    Torque { tau: to64(&o.tau), report: Report { s: to64(&r.s), e: to64(&r.e), weight_norm: r.weight_norm as f64, saturated_mask: r.saturated_mask, flags: r.flags } }
 }
 
 impl JointController<f64> for F32Loop {
     fn activate(&mut self, t: f64, s: &State<f64>) {
-        self.0.activate(
-            t as f32,
-            &State {
-                q: to32(&s.q),
-                qd: to32(&s.qd),
-            },
-        );
+        self.0.activate(t as f32, &State { q: to32(&s.q), qd: to32(&s.qd) });
     }
     fn step(&mut self, t: f64, s: &State<f64>, r: &Reference<f64>) -> Torque<f64> {
-        let o = self.0.step(
-            t as f32,
-            &State {
-                q: to32(&s.q),
-                qd: to32(&s.qd),
-            },
-            &Reference {
-                q: to32(&r.q),
-                qd: to32(&r.qd),
-                qdd: to32(&r.qdd),
-            },
-        );
+        let o = self.0.step(t as f32, &State { q: to32(&s.q), qd: to32(&s.qd) }, &Reference { q: to32(&r.q), qd: to32(&r.qd), qdd: to32(&r.qdd) });
         widen(&o)
     }
     fn deactivate(&mut self) -> Torque<f64> {
@@ -86,42 +57,18 @@ fn cfg(kind: ControllerKind) -> SimConfig {
     SimConfig::paper(kind, DesiredTrajectory::from_name("quintic").unwrap())
 }
 
-fn run(
-    kind: ControllerKind,
-    f32_core: bool,
-    centres: &[[f64; RBF_INPUTS]; RBF_NODES],
-    width: f64,
-) -> TrackingReport {
+fn run(kind: ControllerKind, f32_core: bool, centres: &[[f64; RBF_INPUTS]; RBF_NODES], width: f64) -> TrackingReport {
     let c = cfg(kind);
     let res = if f32_core {
         let rbf = RbfNetwork::new(centres.map(|r| r.map(|x| x as f32)), width as f32).unwrap();
-        let mut ctrl = F32Loop(
-            SlidingModeController::new(
-                kind,
-                Model::<f64>::ur10().cast::<f32>(),
-                &Gains::default(),
-                rbf,
-            )
-            .unwrap(),
-        );
+        let mut ctrl = F32Loop(SlidingModeController::new(kind, Model::<f64>::ur10().cast::<f32>(), &Gains::default(), rbf).unwrap());
         simulate_with(&c, &mut ctrl, false)
     } else {
         let rbf = RbfNetwork::new(*centres, width).unwrap();
-        let mut ctrl = SlidingModeController::<f64, RBF_NODES>::new(
-            kind,
-            Model::ur10(),
-            &Gains::default(),
-            rbf,
-        )
-        .unwrap();
+        let mut ctrl = SlidingModeController::<f64, RBF_NODES>::new(kind, Model::ur10(), &Gains::default(), rbf).unwrap();
         simulate_with(&c, &mut ctrl, false)
     };
-    assert_eq!(
-        res.plant_failures,
-        0,
-        "{} f32={f32_core}: plant integration failed",
-        kind.name()
-    );
+    assert_eq!(res.plant_failures, 0, "{} f32={f32_core}: plant integration failed", kind.name());
     res.report
 }
 
@@ -129,8 +76,7 @@ fn runs() -> &'static Runs {
     static R: OnceLock<Runs> = OnceLock::new();
     R.get_or_init(|| {
         let c = cfg(ControllerKind::RbfStsmc);
-        let (centres, width) =
-            rbf_centres(&c.trajectory, RBF_NODES, c.period_ns as f64 / 1e9).unwrap();
+        let (centres, width) = rbf_centres(&c.trajectory, RBF_NODES, c.period_ns as f64 / 1e9).unwrap();
         let centres: [[f64; RBF_INPUTS]; RBF_NODES] = centres.try_into().unwrap();
         let (cr, w) = (&centres, width);
         // Two at a time: the machines this runs on have two cores.
@@ -144,18 +90,8 @@ fn runs() -> &'static Runs {
             let b = run(ControllerKind::Smc, true, cr, w);
             (a.join().unwrap(), b)
         });
-        let r = Runs {
-            stsmc64,
-            stsmc32,
-            smc64,
-            smc32,
-        };
-        for (name, x) in [
-            ("rbf-stsmc f64", &r.stsmc64),
-            ("rbf-stsmc f32", &r.stsmc32),
-            ("smc f64", &r.smc64),
-            ("smc f32", &r.smc32),
-        ] {
+        let r = Runs { stsmc64, stsmc32, smc64, smc32 };
+        for (name, x) in [("rbf-stsmc f64", &r.stsmc64), ("rbf-stsmc f32", &r.stsmc32), ("smc f64", &r.smc64), ("smc f32", &r.smc32)] {
             let j = &x.joints;
             eprintln!(
                 "{name:14} rmse {}\n{:14} ss   {}\n{:14} itae {} (sum {:.4e})\n{:14} chat {}",
@@ -175,13 +111,7 @@ fn runs() -> &'static Runs {
 
 /// `[1.234e-4, ...]`.
 fn e6(v: &[f64; 6]) -> String {
-    format!(
-        "[{}]",
-        v.iter()
-            .map(|x| format!("{x:.3e}"))
-            .collect::<Vec<_>>()
-            .join(", ")
-    )
+    format!("[{}]", v.iter().map(|x| format!("{x:.3e}")).collect::<Vec<_>>().join(", "))
 }
 
 fn itae_sum(r: &TrackingReport) -> f64 {
@@ -193,11 +123,7 @@ fn itae_sum(r: &TrackingReport) -> f64 {
 fn close(name: &str, f32v: &[f64; 6], f64v: &[f64; 6], rel: f64, abs: f64) {
     for i in 0..6 {
         let (a, b) = (f32v[i], f64v[i]);
-        assert!(
-            (a - b).abs() <= rel * b.abs() + abs,
-            "{name}[{i}]: f32 {a:.6e} vs f64 {b:.6e} (|diff| {:.3e} > {rel} * |f64| + {abs:e})",
-            (a - b).abs()
-        );
+        assert!((a - b).abs() <= rel * b.abs() + abs, "{name}[{i}]: f32 {a:.6e} vs f64 {b:.6e} (|diff| {:.3e} > {rel} * |f64| + {abs:e})", (a - b).abs());
     }
 }
 
@@ -211,32 +137,16 @@ fn f32_core_tracks_like_the_f64_core() {
     // the errors near the f32 resolution: up to 1.5 % plus the floor). Measured on the
     // default scenario: ITAE sum f64 1.2646e-3, f32 1.2634e-3 rad s^2.
     close("rmse", &a.rmse, &b.rmse, 0.01, 1e-7);
-    close(
-        "max_abs_error",
-        &a.max_abs_error,
-        &b.max_abs_error,
-        0.01,
-        1e-7,
-    );
+    close("max_abs_error", &a.max_abs_error, &b.max_abs_error, 0.01, 1e-7);
     close("ss_abs_error", &a.ss_abs_error, &b.ss_abs_error, 0.05, 1e-7);
     close("itae", &a.itae, &b.itae, 0.05, 2e-7);
     // Same for the SMC baseline in f32 vs f64.
     let (a, b) = (&r.smc32.joints, &r.smc64.joints);
     close("smc rmse", &a.rmse, &b.rmse, 0.01, 1e-7);
-    close(
-        "smc ss_abs_error",
-        &a.ss_abs_error,
-        &b.ss_abs_error,
-        0.05,
-        1e-7,
-    );
+    close("smc ss_abs_error", &a.ss_abs_error, &b.ss_abs_error, 0.05, 1e-7);
     close("smc itae", &a.itae, &b.itae, 0.05, 2e-7);
     // ||W||_F stays within W_max in f32 too (claim 4's invariant).
-    assert!(
-        r.stsmc32.weight_norm_max <= 200.0,
-        "||W||_F = {} > W_max",
-        r.stsmc32.weight_norm_max
-    );
+    assert!(r.stsmc32.weight_norm_max <= 200.0, "||W||_F = {} > W_max", r.stsmc32.weight_norm_max);
 }
 
 #[test]
@@ -244,19 +154,8 @@ fn f32_core_meets_claim_1_itae_reduction_vs_smc() {
     let r = runs();
     let red32 = 1.0 - itae_sum(&r.stsmc32) / itae_sum(&r.smc32);
     let red64 = 1.0 - itae_sum(&r.stsmc64) / itae_sum(&r.smc64);
-    eprintln!(
-        "ITAE reduction vs SMC: f32 {:.2} %, f64 {:.2} %",
-        100.0 * red32,
-        100.0 * red64
-    );
-    assert!(
-        red32 >= 0.86,
-        "f32: ITAE sum RBF-STSMC {:.4e} vs SMC {:.4e}: reduction {:.2} % < 86 % (f64: {:.2} %)",
-        itae_sum(&r.stsmc32),
-        itae_sum(&r.smc32),
-        100.0 * red32,
-        100.0 * red64
-    );
+    eprintln!("ITAE reduction vs SMC: f32 {:.2} %, f64 {:.2} %", 100.0 * red32, 100.0 * red64);
+    assert!(red32 >= 0.86, "f32: ITAE sum RBF-STSMC {:.4e} vs SMC {:.4e}: reduction {:.2} % < 86 % (f64: {:.2} %)", itae_sum(&r.stsmc32), itae_sum(&r.smc32), 100.0 * red32, 100.0 * red64);
 }
 
 #[test]
@@ -264,10 +163,5 @@ fn f32_core_meets_claim_2_steady_state_error() {
     let r = runs();
     let ss = &r.stsmc32.joints.ss_abs_error;
     let ok = ss.iter().filter(|&&e| e < 1e-3).count();
-    assert!(
-        ok >= 5,
-        "f32: steady-state |e| below 1e-3 rad on {ok} of 6 joints: {} (f64: {})",
-        e6(ss),
-        e6(&r.stsmc64.joints.ss_abs_error)
-    );
+    assert!(ok >= 5, "f32: steady-state |e| below 1e-3 rad on {ok} of 6 joints: {} (f64: {})", e6(ss), e6(&r.stsmc64.joints.ss_abs_error));
 }

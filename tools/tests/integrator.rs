@@ -21,7 +21,6 @@ use rbfst_shared::metrics::TrackingReport;
 use rbfst_shared::scenario::{build_controller, DesiredTrajectory};
 use rbfst_tools::sim::{simulate_with, SimConfig};
 
-
 struct Runs {
     name: &'static str,
     candidate: TrackingReport,

@@ -98,14 +98,7 @@ pub const EXP_POLY_F64: [f64; 12] = [
 
 /// `q(r)` of `exp(r) = 1 + r q(r)` on |r| <= ln2/2, degree 5, from a Chebyshev fit of
 /// `(e^r - 1) / r` (relative error of the fit 4e-9, a fifteenth of an f32 ulp).
-pub const EXP_Q_F32: [f32; 6] = [
-    1.000_000_010_771_570_1,
-    0.500_000_001_345_772_7,
-    0.166_665_052_604_081_2,
-    0.041_666_465_006_040_05,
-    0.008_369_148_490_856_347,
-    0.001_393_364_103_198_670_1,
-];
+pub const EXP_Q_F32: [f32; 6] = [1.000_000_010_771_570_1, 0.500_000_001_345_772_7, 0.166_665_052_604_081_2, 0.041_666_465_006_040_05, 0.008_369_148_490_856_347, 0.001_393_364_103_198_670_1];
 
 /// The constants of the f64 `exp_nonpositive` and [`exp_f64_in_range`] (also read by the AVX2 kernel).
 pub mod f64_exp {
@@ -164,4 +157,3 @@ pub fn adapt_rows_and_output_loop<T: Real, const N: usize>(rows: &mut [[T; NJ]; 
     }
     out
 }
-

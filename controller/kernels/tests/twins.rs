@@ -110,7 +110,35 @@ fn weight_sweep_kernel_equals_the_portable_loop_to_the_bit() {
 /// refuse, and random angles over [-9 pi/4, 9 pi/4] and beyond.
 fn angles(seed: u64, n: usize) -> Vec<f64> {
     use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
-    let mut out = vec![0.0, -0.0, 1e-300, -1e-300, f64::MIN_POSITIVE, 5e-324, 1e-9, -1e-9, 1.0536712127723509e-8, FRAC_PI_4, -FRAC_PI_4, FRAC_PI_2, -FRAC_PI_2, PI, -PI, 1.5 * PI, -1.5 * PI, 2.0 * PI, -2.0 * PI, 2.25 * PI, -2.25 * PI, 2.3 * PI, 10.0, -1e6, f64::NAN, f64::INFINITY, -f64::INFINITY];
+    let mut out = vec![
+        0.0,
+        -0.0,
+        1e-300,
+        -1e-300,
+        f64::MIN_POSITIVE,
+        5e-324,
+        1e-9,
+        -1e-9,
+        1.0536712127723509e-8,
+        FRAC_PI_4,
+        -FRAC_PI_4,
+        FRAC_PI_2,
+        -FRAC_PI_2,
+        PI,
+        -PI,
+        1.5 * PI,
+        -1.5 * PI,
+        2.0 * PI,
+        -2.0 * PI,
+        2.25 * PI,
+        -2.25 * PI,
+        2.3 * PI,
+        10.0,
+        -1e6,
+        f64::NAN,
+        f64::INFINITY,
+        -f64::INFINITY,
+    ];
     // Doubles around libm's thresholds on the high word (both signs).
     for hi in [0x3e46_a09eu64, 0x3fe9_21fb, 0x4002_d97c, 0x400f_6a7a, 0x4015_fdbc, 0x401c_463b, 0x3ff9_21fb, 0x4009_21fb, 0x4012_d97c, 0x4019_21fb] {
         for d in [-1i64, 0, 1] {
@@ -234,7 +262,15 @@ fn f32_unrolled_dynamics_equal_the_reference_to_the_bit() {
     let abam = AbaModel::new(&model);
     let (mut wa, mut wb) = (AbaWorkspace::new(), AbaWorkspace::new());
     let (mut ra, mut rb) = (Workspace::new(), Workspace::new());
-    let canon32 = |x: f32| if x.is_nan() { u32::MAX } else if x == 0.0 { 0 } else { x.to_bits() };
+    let canon32 = |x: f32| {
+        if x.is_nan() {
+            u32::MAX
+        } else if x == 0.0 {
+            0
+        } else {
+            x.to_bits()
+        }
+    };
     for k in 0..2000 {
         let x = k as f64 * 0.37;
         let q = JointVec::from_fn(|i, _| ((x + i as f64).sin() * 6.0) as f32);

@@ -5,14 +5,14 @@
 //! trajectory), a status line each second and the summary at the end. `--config FILE` takes
 //! every parameter from a TOML file (flags override it).
 
-use rbfst_shared::eprintln_line as eprintln;
 use anyhow::{Context, Result};
 use clap::Parser;
 use rbfst_controller_process::{control_loop, CycleRecord, LoopCounters, LoopExit, LoopOptions, LoopState, RecordKind};
 use rbfst_shared::config::{Overrides, RunConfig};
+use rbfst_shared::eprintln_line as eprintln;
 use rbfst_shared::peer::PeerWatch;
-use rbfst_shared::rt::{self, ns_histogram, Percentiles, RtOptions};
 use rbfst_shared::replay::TickRanges;
+use rbfst_shared::rt::{self, ns_histogram, Percentiles, RtOptions};
 use rbfst_shared::scenario::{build_controller, build_controller_from_centres, rbf_centres_cached, uses_rbf, DesiredTrajectory, RBF_NODES};
 use rbfst_shared::transport::{ControllerEndpoint, EndpointConfig, ServiceNames, WaitMode, DEFAULT_PREFIX};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -300,7 +300,14 @@ fn run() -> Result<()> {
     ep.wait_for_plant(Duration::from_secs_f64(cfg.timing.handshake_timeout_s)).context("waiting for the plant")?;
     let mut counters = LoopCounters::default();
     let mut ls = LoopState::default();
-    let opt = LoopOptions { gap_ns: (gains.dt_max_s * 1e9) as u64, rejoin_s, rejoin_acc: cfg.controller.rejoin_acc_rad_s2, rejoin_above_s: cfg.controller.rejoin_above_s, lambda: gains.lambda, watch: Some(&watch) };
+    let opt = LoopOptions {
+        gap_ns: (gains.dt_max_s * 1e9) as u64,
+        rejoin_s,
+        rejoin_acc: cfg.controller.rejoin_acc_rad_s2,
+        rejoin_above_s: cfg.controller.rejoin_above_s,
+        lambda: gains.lambda,
+        watch: Some(&watch),
+    };
     let exit = control_loop(&mut ep, &mut ctrl, &traj, &mut prod, &mut counters, &rt::STOP, None, &mut ls, &opt);
     finished.store(true, Ordering::Release);
     watch.stop();

@@ -7,18 +7,18 @@
 //! thread turns the loop's records into statistics, the fault messages, the tracking metrics,
 //! a status line each second, an optional CSV trace and the summary JSON (with its `faults`).
 
-use rbfst_shared::eprintln_line as eprintln;
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use rbfst_controller::{JointVec, Trajectory};
 use rbfst_plant::rt::{plant_loop, FaultKind, Injection, LoopSettings, TickRecord};
 use rbfst_plant::Plant;
 use rbfst_shared::config::{Overrides, RunConfig};
-use rbfst_shared::outputs::{check_output_file, write_or_fallback};
+use rbfst_shared::eprintln_line as eprintln;
 use rbfst_shared::metrics::TrackingMetrics;
+use rbfst_shared::outputs::{check_output_file, write_or_fallback};
 use rbfst_shared::peer::PeerWatch;
-use rbfst_shared::rt::{self, ns_histogram, Percentiles, RtOptions};
 use rbfst_shared::replay::TickRanges;
+use rbfst_shared::rt::{self, ns_histogram, Percentiles, RtOptions};
 use rbfst_shared::scenario::DesiredTrajectory;
 use rbfst_shared::transport::{EndpointConfig, PlantEndpoint, ServiceNames, WaitMode, DEFAULT_PREFIX};
 use std::io::Write;
@@ -181,8 +181,21 @@ fn run() -> Result<()> {
     let duration_arg = cfg.scenario.duration_s;
     if let Some(addr) = a.rtde.clone() {
         return rtde_server::run(rtde_server::Options {
-            addr, model: a.rtde_model, trajectory, controller: controller_name, duration: duration_arg, miss_limit, disturbance: Some(cfg.plant.disturbance_amplitude_nm),
-            handshake_timeout, summary: a.summary, trace: a.trace, quiet: a.quiet, cpu: cpu_arg, no_pin, no_rt, priority,
+            addr,
+            model: a.rtde_model,
+            trajectory,
+            controller: controller_name,
+            duration: duration_arg,
+            miss_limit,
+            disturbance: Some(cfg.plant.disturbance_amplitude_nm),
+            handshake_timeout,
+            summary: a.summary,
+            trace: a.trace,
+            quiet: a.quiet,
+            cpu: cpu_arg,
+            no_pin,
+            no_rt,
+            priority,
             protective_stop_at: a.rtde_protective_stop_at,
         });
     }
@@ -365,15 +378,8 @@ fn run() -> Result<()> {
     // loaded machine. Spawned before the RT setup (unpinned).
     let (watch, watch_thread) = PeerWatch::spawn("plant-watch", fifo.map(|p| (p + 1).min(99)))?;
     let grant = rt::setup_realtime("plant", &RtOptions { cpu, fifo_priority: fifo, mlockall: !no_rt, cpu_dma_latency: !no_rt });
-    let settings = LoopSettings {
-        period_ns,
-        last_tick,
-        lockstep,
-        miss_limit,
-        lockstep_timeout_s: 10.0,
-        injections: injections.iter().map(|i| i.ticks(period_ns)).collect(),
-        watch: Some(watch.clone()),
-    };
+    let settings =
+        LoopSettings { period_ns, last_tick, lockstep, miss_limit, lockstep_timeout_s: 10.0, injections: injections.iter().map(|i| i.ticks(period_ns)).collect(), watch: Some(watch.clone()) };
     let outcome = plant_loop(&mut ep, &mut plant, &settings, &mut prod, &rt::STOP);
     finished.store(true, Ordering::Release);
     watch.stop();
@@ -414,10 +420,14 @@ fn run() -> Result<()> {
     m.insert("controller_pids".into(), ev.controller_pids.into());
     m.insert(
         "injections".into(),
-        injections.iter().map(|i| {
-            let t = i.ticks(period_ns);
-            serde_json::json!({"kind": i.kind.name(), "start_tick": t.start, "end_tick": t.end})
-        }).collect::<Vec<_>>().into(),
+        injections
+            .iter()
+            .map(|i| {
+                let t = i.ticks(period_ns);
+                serde_json::json!({"kind": i.kind.name(), "start_tick": t.start, "end_tick": t.end})
+            })
+            .collect::<Vec<_>>()
+            .into(),
     );
     m.insert("period_ns".into(), period_ns.into());
     m.insert("lockstep".into(), lockstep.into());

@@ -14,28 +14,13 @@ pub fn client_packets() -> Vec<Packet> {
     vec![
         Packet::RequestProtocolVersion { version: 2 },
         Packet::GetUrControlVersion,
-        Packet::SetupOutputs {
-            frequency: Some(500.0),
-            variables: names(&["timestamp", "actual_q", "robot_mode"]),
-        },
-        Packet::SetupOutputs {
-            frequency: Some(125.0),
-            variables: vec![],
-        },
-        Packet::SetupInputs {
-            variables: names(&["input_double_register_24", "input_int_register_24"]),
-        },
+        Packet::SetupOutputs { frequency: Some(500.0), variables: names(&["timestamp", "actual_q", "robot_mode"]) },
+        Packet::SetupOutputs { frequency: Some(125.0), variables: vec![] },
+        Packet::SetupInputs { variables: names(&["input_double_register_24", "input_int_register_24"]) },
         Packet::Start,
         Packet::Pause,
-        Packet::TextMessage(TextMessage {
-            level: MessageLevel::Info,
-            message: "hello from the bridge".into(),
-            source: "rbfst".into(),
-        }),
-        Packet::DataPackage {
-            recipe_id: 1,
-            data: vec![0x40, 0x09, 0x21, 0xfb, 0x54, 0x44, 0x2d, 0x18],
-        },
+        Packet::TextMessage(TextMessage { level: MessageLevel::Info, message: "hello from the bridge".into(), source: "rbfst".into() }),
+        Packet::DataPackage { recipe_id: 1, data: vec![0x40, 0x09, 0x21, 0xfb, 0x54, 0x44, 0x2d, 0x18] },
     ]
 }
 
@@ -45,48 +30,19 @@ pub fn server_packets() -> Vec<Packet> {
         Packet::ProtocolVersionAnswer { accepted: true },
         Packet::ProtocolVersionAnswer { accepted: false },
         Packet::UrControlVersion(ControllerVersion::new(5, 23, 0, 12345)),
-        Packet::SetupOutputsAnswer {
-            recipe_id: Some(1),
-            types: vec![
-                FieldType::Type(RtdeType::Double),
-                FieldType::Type(RtdeType::Vector6D),
-                FieldType::NotFound,
-            ],
-        },
-        Packet::SetupInputsAnswer {
-            recipe_id: 0,
-            types: vec![
-                FieldType::InUse,
-                FieldType::Type(RtdeType::Int32),
-                FieldType::Other("STRING".into()),
-            ],
-        },
+        Packet::SetupOutputsAnswer { recipe_id: Some(1), types: vec![FieldType::Type(RtdeType::Double), FieldType::Type(RtdeType::Vector6D), FieldType::NotFound] },
+        Packet::SetupInputsAnswer { recipe_id: 0, types: vec![FieldType::InUse, FieldType::Type(RtdeType::Int32), FieldType::Other("STRING".into())] },
         Packet::StartAnswer { accepted: true },
         Packet::PauseAnswer { accepted: true },
-        Packet::TextMessage(TextMessage {
-            level: MessageLevel::Warning,
-            message: "RTDE: frequency too high".into(),
-            source: "RTDE".into(),
-        }),
-        Packet::TextMessage(TextMessage {
-            level: MessageLevel::Other(9),
-            message: String::new(),
-            source: String::new(),
-        }),
-        Packet::DataPackage {
-            recipe_id: 7,
-            data: (0..=255).collect(),
-        },
+        Packet::TextMessage(TextMessage { level: MessageLevel::Warning, message: "RTDE: frequency too high".into(), source: "RTDE".into() }),
+        Packet::TextMessage(TextMessage { level: MessageLevel::Other(9), message: String::new(), source: String::new() }),
+        Packet::DataPackage { recipe_id: 7, data: (0..=255).collect() },
     ]
 }
 
 /// A recipe with one field of every type, and matching values.
 pub fn all_types_recipe() -> (Recipe, Vec<Value>) {
-    let fields: Vec<(String, RtdeType)> = RtdeType::ALL
-        .iter()
-        .enumerate()
-        .map(|(i, t)| (format!("f{i}_{t}"), *t))
-        .collect();
+    let fields: Vec<(String, RtdeType)> = RtdeType::ALL.iter().enumerate().map(|(i, t)| (format!("f{i}_{t}"), *t)).collect();
     let values = vec![
         Value::Bool(true),
         Value::UInt8(0xab),

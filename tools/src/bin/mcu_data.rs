@@ -18,22 +18,17 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{ensure, Context, Result};
 use clap::{Parser, Subcommand};
+use rbfst_controller::rbf::RBF_INPUTS;
+use rbfst_controller::{ControllerKind, Gains, JointController, JointVec, Model, RbfNetwork, Reference, SlidingModeController, State, Torque, NJ};
 use rbfst_kernels::subspace::SubspaceBasis;
 use rbfst_kernels::Tuned;
-use rbfst_controller::rbf::RBF_INPUTS;
-use rbfst_controller::{
-    ControllerKind, Gains, JointController, JointVec, Model, RbfNetwork, Reference,
-    SlidingModeController, State, Torque, NJ,
-};
 use rbfst_shared::scenario::{rbf_centres, DesiredTrajectory, RBF_NODES};
 use rbfst_tools::sim::{simulate_with, SimConfig};
 
 type Mcu = SlidingModeController<f32, RBF_NODES, Tuned>;
 
 #[derive(Parser)]
-#[command(
-    about = "Host side of tools/mcu/run-qemu: record samples for the firmware, check its output"
-)]
+#[command(about = "Host side of tools/mcu/run-qemu: record samples for the firmware, check its output")]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -89,11 +84,7 @@ enum Cmd {
         #[arg(long, default_value_t = 32768)]
         max_ram: u64,
         /// Targets whose failure makes the exit status 1 (all are reported either way).
-        #[arg(
-            long,
-            value_delimiter = ',',
-            default_value = "torques,flags,basis,text,ram,time"
-        )]
+        #[arg(long, value_delimiter = ',', default_value = "torques,flags,basis,text,ram,time")]
         gate: Vec<String>,
         /// The output of `profile` (run-qemu --profile): then the time target is also checked
         /// on the worst step's Cortex-M4 TRM cycles, and the JSON reports them.
@@ -137,27 +128,10 @@ struct F32Loop {
 impl JointController<f64> for F32Loop {
     fn activate(&mut self, t: f64, s: &State<f64>) {
         self.k = 0;
-        self.inner.activate(
-            t as f32,
-            &State {
-                q: to32(&s.q),
-                qd: to32(&s.qd),
-            },
-        );
+        self.inner.activate(t as f32, &State { q: to32(&s.q), qd: to32(&s.qd) });
     }
     fn step(&mut self, t: f64, s: &State<f64>, r: &Reference<f64>) -> Torque<f64> {
-        let sample = Sample {
-            t: t as f32,
-            state: State {
-                q: to32(&s.q),
-                qd: to32(&s.qd),
-            },
-            r: Reference {
-                q: to32(&r.q),
-                qd: to32(&r.qd),
-                qdd: to32(&r.qdd),
-            },
-        };
+        let sample = Sample { t: t as f32, state: State { q: to32(&s.q), qd: to32(&s.qd) }, r: Reference { q: to32(&r.q), qd: to32(&r.qd), qdd: to32(&r.qdd) } };
         if self.window.contains(&self.k) {
             self.samples.push(sample);
         }
@@ -171,28 +145,14 @@ impl JointController<f64> for F32Loop {
 
 fn widen(o: &Torque<f32>) -> Torque<f64> {
     let r = &o.report;
-    Torque {
-        tau: to64(&o.tau),
-        report: rbfst_controller::controller::Report {
-            s: to64(&r.s),
-            e: to64(&r.e),
-            weight_norm: r.weight_norm as f64,
-            saturated_mask: r.saturated_mask,
-            flags: r.flags,
-        },
-    }
+    Torque { tau: to64(&o.tau), report: rbfst_controller::controller::Report { s: to64(&r.s), e: to64(&r.e), weight_norm: r.weight_norm as f64, saturated_mask: r.saturated_mask, flags: r.flags } }
 }
 
 /// The f32 controller of the firmware: nominal model cast to f32, paper's gains, the host's
 /// k-means centres cast to f32.
 fn mcu_controller(centres: &[[f32; RBF_INPUTS]; RBF_NODES], width: f32) -> Result<Mcu> {
     let rbf = RbfNetwork::new(*centres, width)?;
-    Ok(SlidingModeController::new(
-        ControllerKind::RbfStsmc,
-        Model::<f64>::ur10().cast::<f32>(),
-        &Gains::default(),
-        rbf,
-    )?)
+    Ok(SlidingModeController::new(ControllerKind::RbfStsmc, Model::<f64>::ur10().cast::<f32>(), &Gains::default(), rbf)?)
 }
 
 /// The nominal model cast to f32, flattened in the order the firmware reads it
@@ -227,38 +187,16 @@ fn hex_row(out: &mut String, xs: impl IntoIterator<Item = f32>) {
 }
 
 fn gen(start: u64, steps: usize, data: &Path, expected: &Path, trajectory: &str) -> Result<()> {
-    let cfg = SimConfig::paper(
-        ControllerKind::RbfStsmc,
-        DesiredTrajectory::from_name(trajectory)?,
-    );
-    ensure!(
-        steps > 0 && start + steps as u64 <= cfg.steps() + 1,
-        "window {start}..{} outside the run's {} steps",
-        start + steps as u64,
-        cfg.steps() + 1
-    );
+    let cfg = SimConfig::paper(ControllerKind::RbfStsmc, DesiredTrajectory::from_name(trajectory)?);
+    ensure!(steps > 0 && start + steps as u64 <= cfg.steps() + 1, "window {start}..{} outside the run's {} steps", start + steps as u64, cfg.steps() + 1);
     let dt = cfg.period_ns as f64 / 1e9;
     let (c64, w64) = rbf_centres(&cfg.trajectory, RBF_NODES, dt)?;
-    let centres: [[f32; RBF_INPUTS]; RBF_NODES] =
-        core::array::from_fn(|j| c64[j].map(|x| x as f32));
+    let centres: [[f32; RBF_INPUTS]; RBF_NODES] = core::array::from_fn(|j| c64[j].map(|x| x as f32));
     let width = w64 as f32;
     {
         let net = SubspaceBasis::new(&RbfNetwork::new(centres, width)?);
-        let moved = net
-            .centres()
-            .iter()
-            .zip(centres.iter())
-            .map(|(a, b)| {
-                (0..RBF_INPUTS)
-                    .map(|k| (a[k] as f64 - b[k] as f64).powi(2))
-                    .sum::<f64>()
-                    .sqrt()
-            })
-            .fold(0.0, f64::max);
-        let scale = centres
-            .iter()
-            .map(|c| c.iter().map(|&x| (x as f64).powi(2)).sum::<f64>().sqrt())
-            .fold(0.0, f64::max);
+        let moved = net.centres().iter().zip(centres.iter()).map(|(a, b)| (0..RBF_INPUTS).map(|k| (a[k] as f64 - b[k] as f64).powi(2)).sum::<f64>().sqrt()).fold(0.0, f64::max);
+        let scale = centres.iter().map(|c| c.iter().map(|&x| (x as f64).powi(2)).sum::<f64>().sqrt()).fold(0.0, f64::max);
         eprintln!(
             "mcu_data: {trajectory}: basis rank r = {} of {RBF_INPUTS}; centres moved by the projection onto their subspace: max {moved:.3e} = {:.3} eps max ||c_j||",
             net.rank(),
@@ -267,23 +205,10 @@ fn gen(start: u64, steps: usize, data: &Path, expected: &Path, trajectory: &str)
     }
 
     // The host f32 closed loop: its states are the samples.
-    let mut lp = F32Loop {
-        inner: mcu_controller(&centres, width)?,
-        k: 0,
-        window: start..start + steps as u64,
-        samples: Vec::new(),
-    };
+    let mut lp = F32Loop { inner: mcu_controller(&centres, width)?, k: 0, window: start..start + steps as u64, samples: Vec::new() };
     let res = simulate_with(&cfg, &mut lp, false);
-    ensure!(
-        res.plant_failures == 0,
-        "plant integration failed {} times",
-        res.plant_failures
-    );
-    ensure!(
-        lp.samples.len() == steps,
-        "recorded {} samples, wanted {steps}",
-        lp.samples.len()
-    );
+    ensure!(res.plant_failures == 0, "plant integration failed {} times", res.plant_failures);
+    ensure!(lp.samples.len() == steps, "recorded {} samples, wanted {steps}", lp.samples.len());
 
     // The host f32 core on those samples, activated at the first one (as the firmware is).
     let mut host = mcu_controller(&centres, width)?;
@@ -324,16 +249,8 @@ fn gen(start: u64, steps: usize, data: &Path, expected: &Path, trajectory: &str)
     src.push_str("// Do not edit. f32 values as their IEEE-754 bits, so that host and MCU see the same numbers.\n");
     src.push_str("// Scenario: paper's plant, quintic trajectory, RBF-STSMC in f32 on the host (tools/src/bin/mcu_data.rs).\n\n");
     let _ = writeln!(src, "/// First recorded control step (t = START_STEP ms).\npub const START_STEP: u32 = {start};");
-    let _ = writeln!(
-        src,
-        "/// RBF width b (f32 bits).\npub const WIDTH_BITS: u32 = 0x{:08x};",
-        width.to_bits()
-    );
-    let _ = writeln!(
-        src,
-        "/// Length of [`MODEL_BITS`].\npub const MODEL_LEN: usize = {};",
-        model.len()
-    );
+    let _ = writeln!(src, "/// RBF width b (f32 bits).\npub const WIDTH_BITS: u32 = 0x{:08x};", width.to_bits());
+    let _ = writeln!(src, "/// Length of [`MODEL_BITS`].\npub const MODEL_LEN: usize = {};", model.len());
     src.push_str("/// Nominal UR10 model (armature 0.1) cast to f32 on the host; layout in main.rs `model_from_bits`.\n");
     let _ = write!(src, "pub static MODEL_BITS: [u32; MODEL_LEN] = ");
     hex_row(&mut src, model.iter().copied());
@@ -346,19 +263,10 @@ fn gen(start: u64, steps: usize, data: &Path, expected: &Path, trajectory: &str)
     }
     src.push_str("];\n");
     let _ = writeln!(src, "/// Samples: t, q[6], qd[6], q_d[6], qd_d[6], qdd_d[6] (f32 bits). Test data: kept out of .rodata.");
-    let _ = writeln!(
-        src,
-        "#[link_section = \".rbfst_samples\"]\npub static SAMPLES: [[u32; {}]; {steps}] = [",
-        1 + 5 * NJ
-    );
+    let _ = writeln!(src, "#[link_section = \".rbfst_samples\"]\npub static SAMPLES: [[u32; {}]; {steps}] = [", 1 + 5 * NJ);
     for s in &lp.samples {
         src.push_str("    ");
-        let v = core::iter::once(s.t)
-            .chain(s.state.q.iter().copied())
-            .chain(s.state.qd.iter().copied())
-            .chain(s.r.q.iter().copied())
-            .chain(s.r.qd.iter().copied())
-            .chain(s.r.qdd.iter().copied());
+        let v = core::iter::once(s.t).chain(s.state.q.iter().copied()).chain(s.state.qd.iter().copied()).chain(s.r.q.iter().copied()).chain(s.r.qd.iter().copied()).chain(s.r.qdd.iter().copied());
         hex_row(&mut src, v);
         src.push_str(",\n");
     }
@@ -375,12 +283,7 @@ fn gen(start: u64, steps: usize, data: &Path, expected: &Path, trajectory: &str)
         std::fs::write(data, &src).with_context(|| format!("writing {}", data.display()))?;
     }
     std::fs::write(expected, exp).with_context(|| format!("writing {}", expected.display()))?;
-    eprintln!(
-        "mcu_data: {steps} samples from step {start} (t = {:.3} s) -> {}, expected torques -> {}",
-        start as f64 * dt,
-        data.display(),
-        expected.display()
-    );
+    eprintln!("mcu_data: {steps} samples from step {start} (t = {:.3} s) -> {}, expected torques -> {}", start as f64 * dt, data.display(), expected.display());
     Ok(())
 }
 
@@ -420,11 +323,7 @@ fn parse_steps(text: &str, with_ticks: bool) -> Result<Vec<StepLine>> {
         ensure!(f.len() == base + NJ, "bad step line '{l}'");
         let k: usize = f[1].parse()?;
         ensure!(k == v.len(), "step {k} out of order");
-        let ticks = if with_ticks {
-            Some(f[3].parse()?)
-        } else {
-            None
-        };
+        let ticks = if with_ticks { Some(f[3].parse()?) } else { None };
         let mut tau = [0f32; NJ];
         for i in 0..NJ {
             tau[i] = f32::from_bits(parse_hex(f[base + i])?);
@@ -435,42 +334,22 @@ fn parse_steps(text: &str, with_ticks: bool) -> Result<Vec<StepLine>> {
 }
 
 fn line_nums(text: &str, tag: &str) -> Option<Vec<u64>> {
-    text.lines()
-        .find(|l| l.split_whitespace().next() == Some(tag))
-        .map(|l| {
-            l.split_whitespace()
-                .skip(1)
-                .filter_map(|x| x.parse().ok())
-                .collect()
-        })
+    text.lines().find(|l| l.split_whitespace().next() == Some(tag)).map(|l| l.split_whitespace().skip(1).filter_map(|x| x.parse().ok()).collect())
 }
 
 /// Sizes of the allocated sections of a 32-bit little-endian ELF: (name, flags, size).
 fn elf_sections(bytes: &[u8]) -> Result<Vec<(String, u32, u64)>> {
-    ensure!(
-        bytes.len() > 52 && &bytes[..4] == b"\x7fELF" && bytes[4] == 1 && bytes[5] == 1,
-        "not a 32-bit little-endian ELF"
-    );
+    ensure!(bytes.len() > 52 && &bytes[..4] == b"\x7fELF" && bytes[4] == 1 && bytes[5] == 1, "not a 32-bit little-endian ELF");
     let u16_at = |o: usize| u16::from_le_bytes([bytes[o], bytes[o + 1]]) as usize;
-    let u32_at = |o: usize| {
-        u32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]) as usize
-    };
-    let (shoff, shentsize, shnum, shstrndx) =
-        (u32_at(0x20), u16_at(0x2e), u16_at(0x30), u16_at(0x32));
-    ensure!(
-        shoff + shnum * shentsize <= bytes.len() && shstrndx < shnum,
-        "truncated ELF"
-    );
+    let u32_at = |o: usize| u32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]) as usize;
+    let (shoff, shentsize, shnum, shstrndx) = (u32_at(0x20), u16_at(0x2e), u16_at(0x30), u16_at(0x32));
+    ensure!(shoff + shnum * shentsize <= bytes.len() && shstrndx < shnum, "truncated ELF");
     let sh = |i: usize, f: usize| u32_at(shoff + i * shentsize + f);
     let stroff = sh(shstrndx, 16);
     let mut out = Vec::new();
     for i in 0..shnum {
         let name_off = stroff + sh(i, 0);
-        let end = bytes[name_off..]
-            .iter()
-            .position(|&b| b == 0)
-            .map(|p| name_off + p)
-            .unwrap_or(name_off);
+        let end = bytes[name_off..].iter().position(|&b| b == 0).map(|p| name_off + p).unwrap_or(name_off);
         let name = String::from_utf8_lossy(&bytes[name_off..end]).into_owned();
         out.push((name, sh(i, 8) as u32, sh(i, 20) as u64));
     }
@@ -482,35 +361,13 @@ const SHF_ALLOC: u32 = 2;
 
 // The report joins every measured quantity of one run; each is its own argument.
 #[allow(clippy::too_many_arguments)]
-fn report(
-    expected: &Path,
-    log: &Path,
-    elf: &Path,
-    rel: f64,
-    cpi: f64,
-    mhz: f64,
-    max_us: f64,
-    max_text: u64,
-    max_ram: u64,
-    gate: &[String],
-    profile: Option<&Path>,
-) -> Result<bool> {
-    let exp_text = std::fs::read_to_string(expected)
-        .with_context(|| format!("reading {}", expected.display()))?;
-    let log_text =
-        std::fs::read_to_string(log).with_context(|| format!("reading {}", log.display()))?;
+fn report(expected: &Path, log: &Path, elf: &Path, rel: f64, cpi: f64, mhz: f64, max_us: f64, max_text: u64, max_ram: u64, gate: &[String], profile: Option<&Path>) -> Result<bool> {
+    let exp_text = std::fs::read_to_string(expected).with_context(|| format!("reading {}", expected.display()))?;
+    let log_text = std::fs::read_to_string(log).with_context(|| format!("reading {}", log.display()))?;
     let exp = parse_steps(&exp_text, false)?;
     let got = parse_steps(&log_text, true)?;
-    ensure!(
-        log_text.lines().any(|l| l.trim() == "end"),
-        "the firmware did not finish (no 'end' line)"
-    );
-    ensure!(
-        !exp.is_empty() && got.len() == exp.len(),
-        "firmware printed {} steps, expected {}",
-        got.len(),
-        exp.len()
-    );
+    ensure!(log_text.lines().any(|l| l.trim() == "end"), "the firmware did not finish (no 'end' line)");
+    ensure!(!exp.is_empty() && got.len() == exp.len(), "firmware printed {} steps, expected {}", got.len(), exp.len());
 
     let (mut max_abs, mut max_rel, mut flag_mismatch) = (0f64, 0f64, 0usize);
     for ((ef, _, et), (gf, _, gt)) in exp.iter().zip(&got) {
@@ -519,11 +376,7 @@ fn report(
         }
         for i in 0..NJ {
             let (a, b) = (gt[i] as f64, et[i] as f64);
-            let d = if a.is_finite() && b.is_finite() {
-                (a - b).abs()
-            } else {
-                f64::INFINITY
-            };
+            let d = if a.is_finite() && b.is_finite() { (a - b).abs() } else { f64::INFINITY };
             max_abs = max_abs.max(d);
             max_rel = max_rel.max(d / b.abs().max(1.0));
         }
@@ -539,10 +392,7 @@ fn report(
     ensure!(calib.len() == 3 && calib[1] > 0, "bad calib line");
     let insn_per_tick = calib[0] as f64 / calib[1] as f64;
     let overhead = calib[2] as f64;
-    let insns: Vec<f64> = got
-        .iter()
-        .map(|(_, t, _)| (t.unwrap_or(0) as f64 - overhead).max(0.0) * insn_per_tick)
-        .collect();
+    let insns: Vec<f64> = got.iter().map(|(_, t, _)| (t.unwrap_or(0) as f64 - overhead).max(0.0) * insn_per_tick).collect();
     let insn_max = insns.iter().copied().fold(0.0, f64::max);
     let insn_mean = insns.iter().sum::<f64>() / insns.len() as f64;
     let stack = line_nums(&log_text, "stack").context("no stack line")?;
@@ -551,12 +401,7 @@ fn report(
 
     let bytes = std::fs::read(elf).with_context(|| format!("reading {}", elf.display()))?;
     let secs = elf_sections(&bytes)?;
-    let sum = |pred: &dyn Fn(&str, u32) -> bool| {
-        secs.iter()
-            .filter(|(n, f, _)| pred(n, *f))
-            .map(|s| s.2)
-            .sum::<u64>()
-    };
+    let sum = |pred: &dyn Fn(&str, u32) -> bool| secs.iter().filter(|(n, f, _)| pred(n, *f)).map(|s| s.2).sum::<u64>();
     let text = sum(&|n, f| f & SHF_ALLOC != 0 && f & SHF_WRITE == 0 && n != ".rbfst_samples");
     let samples = sum(&|n, _| n == ".rbfst_samples");
     let data = sum(&|n, _| n == ".data");
@@ -582,9 +427,7 @@ fn report(
     let mut failed: Vec<&str> = Vec::new();
     if max_rel > rel {
         failed.push("torques");
-        fails.push(format!(
-            "torques differ from the host f32 core: max |a-b|/max(|b|,1) = {max_rel:.3e} > {rel:e}"
-        ));
+        fails.push(format!("torques differ from the host f32 core: max |a-b|/max(|b|,1) = {max_rel:.3e} > {rel:e}"));
     }
     if probe_mismatch > 0 {
         failed.push("basis");
@@ -617,41 +460,17 @@ fn report(
         ("text_bytes", serde_json::json!(text)),
         ("ram_bytes", serde_json::json!(ram)),
         ("stack_bytes", serde_json::json!(stack[0])),
-        (
-            "instructions_per_step",
-            serde_json::json!(insn_max.round() as u64),
-        ),
-        (
-            "est_us_at_168mhz",
-            serde_json::json!((est_us * 10.0).round() / 10.0),
-        ),
+        ("instructions_per_step", serde_json::json!(insn_max.round() as u64)),
+        ("est_us_at_168mhz", serde_json::json!((est_us * 10.0).round() / 10.0)),
         ("cpi_assumed", serde_json::json!(cpi)),
-        (
-            "est_us_at_168mhz_cpi_1_0_to_1_5",
-            serde_json::json!([
-                (insn_max / mhz * 10.0).round() / 10.0,
-                (insn_max * 1.5 / mhz * 10.0).round() / 10.0
-            ]),
-        ),
-        (
-            "cycles_per_step_trm",
-            serde_json::json!(trm_cycles.map(|c| c.round() as u64)),
-        ),
-        (
-            "est_us_at_168mhz_trm",
-            serde_json::json!(trm_cycles.map(|c| (c / mhz * 10.0).round() / 10.0)),
-        ),
-        (
-            "instructions_per_step_mean",
-            serde_json::json!(insn_mean.round() as u64),
-        ),
+        ("est_us_at_168mhz_cpi_1_0_to_1_5", serde_json::json!([(insn_max / mhz * 10.0).round() / 10.0, (insn_max * 1.5 / mhz * 10.0).round() / 10.0])),
+        ("cycles_per_step_trm", serde_json::json!(trm_cycles.map(|c| c.round() as u64))),
+        ("est_us_at_168mhz_trm", serde_json::json!(trm_cycles.map(|c| (c / mhz * 10.0).round() / 10.0))),
+        ("instructions_per_step_mean", serde_json::json!(insn_mean.round() as u64)),
         ("stack_step_bytes", serde_json::json!(stack_step[0])),
         ("data_bytes", serde_json::json!(data)),
         ("bss_bytes", serde_json::json!(bss)),
-        (
-            "controller_bytes",
-            serde_json::json!(header.get(3).copied().unwrap_or(0)),
-        ),
+        ("controller_bytes", serde_json::json!(header.get(3).copied().unwrap_or(0))),
         ("sample_data_bytes", serde_json::json!(samples)),
         ("flag_mismatches", serde_json::json!(flag_mismatch)),
         ("basis_probes", serde_json::json!(exp_probes.len())),
@@ -659,14 +478,7 @@ fn report(
         ("failed", serde_json::json!(failed)),
         ("pass", serde_json::json!(fails.is_empty())),
     ];
-    let json = format!(
-        "{{{}}}",
-        fields
-            .iter()
-            .map(|(k, v)| format!("\"{k}\":{v}"))
-            .collect::<Vec<_>>()
-            .join(",")
-    );
+    let json = format!("{{{}}}", fields.iter().map(|(k, v)| format!("\"{k}\":{v}")).collect::<Vec<_>>().join(","));
     println!("{json}");
     let mut gated = 0;
     for (name, f) in failed.iter().zip(&fails) {
@@ -685,9 +497,7 @@ fn report(
 /// Function symbols of the ELF: (start, size, name), sorted.
 fn elf_functions(bytes: &[u8]) -> Result<Vec<(u32, u32, String)>> {
     let u16_at = |o: usize| u16::from_le_bytes([bytes[o], bytes[o + 1]]) as usize;
-    let u32_at = |o: usize| {
-        u32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]) as usize
-    };
+    let u32_at = |o: usize| u32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]) as usize;
     let (shoff, shentsize, shnum) = (u32_at(0x20), u16_at(0x2e), u16_at(0x30));
     let sh = |i: usize, f: usize| u32_at(shoff + i * shentsize + f);
     let mut out = Vec::new();
@@ -703,16 +513,8 @@ fn elf_functions(bytes: &[u8]) -> Result<Vec<(u32, u32, String)>> {
                 continue; // STT_FUNC
             }
             let n0 = stroff + name;
-            let end = bytes[n0..]
-                .iter()
-                .position(|&b| b == 0)
-                .map(|p| n0 + p)
-                .unwrap_or(n0);
-            out.push((
-                (value as u32) & !1,
-                sz as u32,
-                String::from_utf8_lossy(&bytes[n0..end]).into_owned(),
-            ));
+            let end = bytes[n0..].iter().position(|&b| b == 0).map(|p| n0 + p).unwrap_or(n0);
+            out.push(((value as u32) & !1, sz as u32, String::from_utf8_lossy(&bytes[n0..end]).into_owned()));
         }
     }
     out.sort();
@@ -731,16 +533,11 @@ fn m4_cycles(mnemonic: &str, ops: &str) -> (&'static str, f64) {
         "vmla" | "vmls" | "vnmla" | "vnmls" => ("fp mac", 3.0),
         "vfma" | "vfms" | "vfnma" | "vfnms" => ("fp fused mac", 3.0),
         "vldr" | "vstr" => ("fp load/store", 2.0),
-        "vpush" | "vpop" | "vldmia" | "vstmia" | "vldmdb" | "vstmdb" | "vldm" | "vstm" => {
-            ("fp load/store multiple", 1.0 + regs())
-        }
+        "vpush" | "vpop" | "vldmia" | "vstmia" | "vldmdb" | "vstmdb" | "vldm" | "vstm" => ("fp load/store multiple", 1.0 + regs()),
         "vmov" | "vmrs" | "vmsr" => ("fp move", 1.0),
         _ if m.starts_with('v') => ("fp arithmetic", 1.0),
-        "ldr" | "ldrb" | "ldrh" | "ldrsb" | "ldrsh" | "ldrd" | "str" | "strb" | "strh" | "strd"
-        | "ldrex" | "strex" => ("load/store", 2.0),
-        "push" | "pop" | "ldm" | "stm" | "ldmia" | "stmia" | "ldmdb" | "stmdb" => {
-            ("load/store multiple", 1.0 + regs())
-        }
+        "ldr" | "ldrb" | "ldrh" | "ldrsb" | "ldrsh" | "ldrd" | "str" | "strb" | "strh" | "strd" | "ldrex" | "strex" => ("load/store", 2.0),
+        "push" | "pop" | "ldm" | "stm" | "ldmia" | "stmia" | "ldmdb" | "stmdb" => ("load/store multiple", 1.0 + regs()),
         "b" | "bl" | "blx" | "bx" | "cbz" | "cbnz" | "tbb" | "tbh" => ("branch", 3.0),
         _ if m.starts_with('b') && m.len() == 3 => ("conditional branch", 2.0),
         "sdiv" | "udiv" => ("integer divide", 6.0),
@@ -765,10 +562,7 @@ fn profile(elf: &Path, log: &Path) -> Result<()> {
     // PC -> (mnemonic, operands) from the in_asm blocks; counts from the exec lines.
     // Streamed: the log of a whole run is large (it can be a FIFO).
     use std::io::BufRead as _;
-    let reader = std::io::BufReader::with_capacity(
-        1 << 20,
-        std::fs::File::open(log).with_context(|| format!("opening {}", log.display()))?,
-    );
+    let reader = std::io::BufReader::with_capacity(1 << 20, std::fs::File::open(log).with_context(|| format!("opening {}", log.display()))?);
     let mut insn: HashMap<u32, (String, String)> = HashMap::new();
     let mut count: HashMap<u32, u64> = HashMap::new();
     let (mut on, mut windows, mut last_pc) = (false, 0u64, u32::MAX);
@@ -786,9 +580,7 @@ fn profile(elf: &Path, log: &Path) -> Result<()> {
                 continue;
             };
             // Encoding: one or two groups of 4 hex digits, then mnemonic and operands.
-            let mut it = dis
-                .split_whitespace()
-                .skip_while(|t| t.len() == 4 && t.chars().all(|c| c.is_ascii_hexdigit()));
+            let mut it = dis.split_whitespace().skip_while(|t| t.len() == 4 && t.chars().all(|c| c.is_ascii_hexdigit()));
             let (Some(m), ops) = (it.next(), it.collect::<Vec<_>>().join(" ")) else {
                 continue;
             };
@@ -799,11 +591,7 @@ fn profile(elf: &Path, log: &Path) -> Result<()> {
             }
             insn.insert(pc, (m.to_string(), ops));
         } else if l.starts_with("Trace") {
-            let Some(pc) = l
-                .split('/')
-                .nth(1)
-                .and_then(|x| u32::from_str_radix(x, 16).ok())
-            else {
+            let Some(pc) = l.split('/').nth(1).and_then(|x| u32::from_str_radix(x, 16).ok()) else {
                 continue;
             };
             // Under -icount a block can be logged and then abandoned (budget expired, or an
@@ -838,10 +626,7 @@ fn profile(elf: &Path, log: &Path) -> Result<()> {
     let mut cycles = 0.0;
     for (&pc, &c) in &count {
         *per_fn.entry(rustc_demangle_lite(func_of(pc))).or_default() += c;
-        let (m, ops) = insn
-            .get(&pc)
-            .map(|(a, b)| (a.as_str(), b.as_str()))
-            .unwrap_or(("?", ""));
+        let (m, ops) = insn.get(&pc).map(|(a, b)| (a.as_str(), b.as_str())).unwrap_or(("?", ""));
         let (class, cyc) = m4_cycles(m, ops);
         let e = per_class.entry(class).or_default();
         e.0 += c;
@@ -896,13 +681,7 @@ fn rustc_demangle_lite(s: &str) -> String {
         }
         let p = &rest[d..d + n];
         if !(p.starts_with('h') && p.len() == 17) {
-            parts.push(
-                p.replace("$LT$", "<")
-                    .replace("$GT$", ">")
-                    .replace("$u20$", " ")
-                    .replace("$C$", ",")
-                    .replace("..", "::"),
-            );
+            parts.push(p.replace("$LT$", "<").replace("$GT$", ">").replace("$u20$", " ").replace("$C$", ",").replace("..", "::"));
         }
         rest = &rest[d + n..];
     }
@@ -912,28 +691,10 @@ fn rustc_demangle_lite(s: &str) -> String {
 fn main() {
     let cli = Cli::parse();
     let r = match cli.cmd {
-        Cmd::Gen {
-            start,
-            steps,
-            data,
-            expected,
-            trajectory,
-        } => gen(start, steps, &data, &expected, &trajectory).map(|_| true),
-        Cmd::Report {
-            expected,
-            log,
-            elf,
-            rel,
-            cpi,
-            mhz,
-            max_us,
-            max_text,
-            max_ram,
-            gate,
-            profile,
-        } => report(
-            &expected, &log, &elf, rel, cpi, mhz, max_us, max_text, max_ram, &gate, profile.as_deref(),
-        ),
+        Cmd::Gen { start, steps, data, expected, trajectory } => gen(start, steps, &data, &expected, &trajectory).map(|_| true),
+        Cmd::Report { expected, log, elf, rel, cpi, mhz, max_us, max_text, max_ram, gate, profile } => {
+            report(&expected, &log, &elf, rel, cpi, mhz, max_us, max_text, max_ram, &gate, profile.as_deref())
+        }
         Cmd::Profile { elf, log } => profile(&elf, &log).map(|_| true),
     };
     match r {
