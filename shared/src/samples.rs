@@ -20,9 +20,8 @@
 //! allocates, locks, or logs.
 
 use iceoryx2::prelude::ZeroCopySend;
-
-/// Number of joints of the UR10.
-pub const JOINTS: usize = 6;
+/// The joint count: the core's one name for it.
+pub use rbfst_controller::NJ;
 
 /// Version of the in-memory layout of the samples in this module. Bump it whenever a field of
 /// [`SampleHeader`], [`StateSample`] or [`TorqueSample`] changes meaning, type, or position.
@@ -106,9 +105,9 @@ pub struct StateSample {
     /// Plant period, ns (default 1 000 000 = 1 ms).
     pub period_ns: u64,
     /// Joint positions q, rad.
-    pub q: [f64; JOINTS],
+    pub q: [f64; NJ],
     /// Joint velocities qd, rad/s.
-    pub qd: [f64; JOINTS],
+    pub qd: [f64; NJ],
     /// Status bits, see [`state_flags`].
     pub flags: u32,
     /// Process id of the plant that wrote the sample (dimensionless; 0 when unknown). The
@@ -125,7 +124,7 @@ pub struct TorqueSample {
     /// controller's send time stamp.
     pub header: SampleHeader,
     /// Commanded joint torques tau, N m.
-    pub tau: [f64; JOINTS],
+    pub tau: [f64; NJ],
     /// Status bits, see [`torque_flags`].
     pub flags: u32,
     /// Process id of the controller that wrote the sample (dimensionless; 0 when unknown). The
@@ -138,7 +137,7 @@ pub struct TorqueSample {
     /// compute the cycle latency `now - state_t_ns` without keeping a table of its own.
     pub state_t_ns: u64,
     /// Sliding variable s of eq. (4) at the state answered, rad/s (for the plant's metrics).
-    pub s: [f64; JOINTS],
+    pub s: [f64; NJ],
     /// ||W||_F of the RBF weights after this step (0 for laws without RBF).
     pub weight_norm: f64,
 }
@@ -205,7 +204,7 @@ impl SampleHeader {
 impl StateSample {
     /// An all-zero state of this build's layout (seq 0, tick 0, q = qd = 0, no flags).
     pub const fn zeroed() -> Self {
-        Self { header: SampleHeader::new(KIND_STATE, 0, 0), tick: 0, period_ns: 0, q: [0.0; JOINTS], qd: [0.0; JOINTS], flags: 0, sender_pid: 0 }
+        Self { header: SampleHeader::new(KIND_STATE, 0, 0), tick: 0, period_ns: 0, q: [0.0; NJ], qd: [0.0; NJ], flags: 0, sender_pid: 0 }
     }
 
     /// Checks that the sample was written with this build's layout and is a state sample.
@@ -233,7 +232,7 @@ impl StateSample {
 impl TorqueSample {
     /// An all-zero torque of this build's layout.
     pub const fn zeroed() -> Self {
-        Self { header: SampleHeader::new(KIND_TORQUE, 0, 0), tau: [0.0; JOINTS], flags: 0, sender_pid: 0, compute_ns: 0, state_t_ns: 0, s: [0.0; JOINTS], weight_norm: 0.0 }
+        Self { header: SampleHeader::new(KIND_TORQUE, 0, 0), tau: [0.0; NJ], flags: 0, sender_pid: 0, compute_ns: 0, state_t_ns: 0, s: [0.0; NJ], weight_norm: 0.0 }
     }
 
     /// Checks that the sample was written with this build's layout and is a torque sample.

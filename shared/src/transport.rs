@@ -78,7 +78,7 @@ use iceoryx2::service::builder::publish_subscribe::{PublishSubscribeOpenError, P
 use iceoryx2::service::port_factory::event::PortFactory as EventService;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubService;
 
-use crate::samples::{SampleError, SampleHeader, StateSample, TorqueSample, JOINTS, KIND_STATE, KIND_TORQUE, LAYOUT_VERSION};
+use crate::samples::{SampleError, SampleHeader, StateSample, TorqueSample, KIND_STATE, KIND_TORQUE, LAYOUT_VERSION, NJ};
 
 /// The iceoryx2 service flavour used throughout: [`RtIpc`], inter-process, single-threaded
 /// ports, allocation-free per sample.
@@ -978,7 +978,7 @@ impl PlantEndpoint {
     /// Publishes the state of tick `tick`, written in place into the shared-memory sample
     /// (zero-copy), stamped with `seq` (0, 1, 2, ... per call) and [`monotonic_ns`], then
     /// notifies the state event. Returns the stamp to match the answer. **RT-safe.**
-    pub fn publish_state(&mut self, tick: u64, period_ns: u64, q: &[f64; JOINTS], qd: &[f64; JOINTS], flags: u32) -> Result<StateStamp, TransportError> {
+    pub fn publish_state(&mut self, tick: u64, period_ns: u64, q: &[f64; NJ], qd: &[f64; NJ], flags: u32) -> Result<StateStamp, TransportError> {
         let seq = self.next_seq;
         let pid = self.pid;
         let t_ns = monotonic_ns();
@@ -1113,14 +1113,14 @@ impl ControllerEndpoint {
     /// this sample's `seq`, its `t_ns` is echoed in `state_t_ns`), written in place into the
     /// shared-memory sample, stamped with [`monotonic_ns`], then notifies the torque event.
     /// Returns the stamp written. **RT-safe.**
-    pub fn publish_torque(&mut self, answers: &SampleHeader, tau: &[f64; JOINTS], flags: u32, compute_ns: u64) -> Result<u64, TransportError> {
-        self.publish_torque_report(answers, tau, &[0.0; JOINTS], 0.0, flags, compute_ns)
+    pub fn publish_torque(&mut self, answers: &SampleHeader, tau: &[f64; NJ], flags: u32, compute_ns: u64) -> Result<u64, TransportError> {
+        self.publish_torque_report(answers, tau, &[0.0; NJ], 0.0, flags, compute_ns)
     }
 
     /// [`ControllerEndpoint::publish_torque`] with the controller's report: the sliding
     /// variable s (rad/s) and ||W||_F, which the plant uses for its tracking metrics.
     /// Real-time safe.
-    pub fn publish_torque_report(&mut self, answers: &SampleHeader, tau: &[f64; JOINTS], s: &[f64; JOINTS], weight_norm: f64, flags: u32, compute_ns: u64) -> Result<u64, TransportError> {
+    pub fn publish_torque_report(&mut self, answers: &SampleHeader, tau: &[f64; NJ], s: &[f64; NJ], weight_norm: f64, flags: u32, compute_ns: u64) -> Result<u64, TransportError> {
         let seq = answers.seq;
         let pid = self.pid;
         let state_t_ns = answers.t_ns;
