@@ -354,16 +354,7 @@ pub fn run_via_rtde(a: &crate::cmd_run::Args) -> Result<()> {
     let _ = std::fs::remove_dir_all(&dir);
     let report: rbfst_shared::metrics::TrackingReport = serde_json::from_value(v.clone()).context("plant summary")?;
     rbfst_tools::table::print_tracking(&report);
-    let p = |o: &serde_json::Value| -> String {
-        format!(
-            "p50 {:>8.2}  p90 {:>8.2}  p99 {:>8.2}  p99.9 {:>8.2}  max {:>8.2}",
-            o["p50"].as_f64().unwrap_or(0.0),
-            o["p90"].as_f64().unwrap_or(0.0),
-            o["p99"].as_f64().unwrap_or(0.0),
-            o["p999"].as_f64().unwrap_or(0.0),
-            o["max"].as_f64().unwrap_or(0.0)
-        )
-    };
+    let p = rbfst_tools::table::percentiles_line;
     println!("loop (RTDE over TCP, {} Hz): {} cycles, {} deadline misses, {} watchdog stops", 1e9 / period_ns as f64, v["cycles"], v["deadline_misses"], v["faults"]["safe_stops"]);
     println!("  latency incl. TCP [µs]  {}", p(&v["latency_us"]));
     println!("  bridge answer     [µs]  {}", p(&bridge["answer_us"]));

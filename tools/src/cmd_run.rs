@@ -361,17 +361,7 @@ pub fn run(mut a: Args, m: Option<&clap::ArgMatches>) -> Result<()> {
     let v = run_processes(&a, &summary_path)?;
     let report: TrackingReport = serde_json::from_value(v.clone()).context("plant summary")?;
     rbfst_tools::table::print_tracking(&report);
-    let p = |k: &str| -> String {
-        let o = &v[k];
-        format!(
-            "p50 {:>8.2}  p90 {:>8.2}  p99 {:>8.2}  p99.9 {:>8.2}  max {:>8.2}",
-            o["p50"].as_f64().unwrap_or(0.0),
-            o["p90"].as_f64().unwrap_or(0.0),
-            o["p99"].as_f64().unwrap_or(0.0),
-            o["p999"].as_f64().unwrap_or(0.0),
-            o["max"].as_f64().unwrap_or(0.0)
-        )
-    };
+    let p = |k: &str| rbfst_tools::table::percentiles_line(&v[k]);
     println!("loop ({}, {} wait): {} cycles, {} deadline misses", if a.lockstep { "lockstep" } else { "real time" }, if a.busy_poll { "busy" } else { "event" }, v["cycles"], v["deadline_misses"]);
     println!("  latency  [µs]  {}", p("latency_us"));
     println!("  compute  [µs]  {}", p("compute_us"));

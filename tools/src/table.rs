@@ -32,3 +32,10 @@ pub fn print_tracking(r: &TrackingReport) {
         r.joints.itae_paper_scale.iter().sum::<f64>()
     );
 }
+
+/// One line of a summary's percentiles object (`{"p50", "p90", "p99", "p999", "max"}`), for the
+/// loop statistics that `rbfst run` and `rbfst run --via-rtde` print.
+pub fn percentiles_line(o: &serde_json::Value) -> String {
+    let g = |k: &str| o[k].as_f64().unwrap_or(0.0);
+    format!("p50 {:>8.2}  p90 {:>8.2}  p99 {:>8.2}  p99.9 {:>8.2}  max {:>8.2}", g("p50"), g("p90"), g("p99"), g("p999"), g("max"))
+}
