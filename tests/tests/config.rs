@@ -156,6 +156,8 @@ fn hostile_flags_are_refused_by_name_by_every_binary() {
         (vec!["run", "--no-rt", "--summary", "/nonexistent/dir/s.json"], "--summary /nonexistent/dir/s.json: the directory /nonexistent/dir does not exist"),
         (vec!["run", "--no-rt", "--trace", "/proc/x.csv"], "--trace /proc/x.csv: cannot be written"),
         (vec!["latency", "--no-rt", "--json", "/nonexistent/l.json"], "--json /nonexistent/l.json"),
+        (vec!["sim", "--json", "/nonexistent/s.json"], "--json /nonexistent/s.json: the directory /nonexistent does not exist"),
+        (vec!["sim", "--plots", "/proc/rbfst-plots"], "--plots /proc/rbfst-plots: cannot be created"),
     ] {
         let o = Command::new(bin("rbfst")).args(&args).output().unwrap();
         let err = String::from_utf8_lossy(&o.stderr);

@@ -93,12 +93,21 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(w) = a.w_max {
         cfg.gains.w_max = w;
     }
+    // Output paths are checked before the run: a finished run is never lost to them.
+    if let Some(p) = a.json.as_deref().filter(|p| p.as_os_str() != "-") {
+        rbfst_shared::outputs::check_output_file("--json", p)?;
+    }
+    if let Some(dir) = a.plots.as_deref() {
+        rbfst_shared::outputs::check_output_dir("--plots", dir)?;
+    }
     let res = simulate(&cfg, a.plots.is_some())?;
     rbfst_tools::table::print_tracking(&res.report);
     let json = serde_json::to_string_pretty(&res.report)?;
     match a.json.as_deref() {
         Some(p) if p.as_os_str() == "-" => println!("{json}"),
-        Some(p) => std::fs::write(p, json + "\n").with_context(|| format!("writing {}", p.display()))?,
+        Some(p) => {
+            rbfst_shared::outputs::write_or_fallback("--json", p, &(json + "\n"))?;
+        }
         None => {}
     }
     if let (Some(dir), Some(tr)) = (a.plots.as_deref(), res.trace.as_ref()) {
