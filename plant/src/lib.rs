@@ -9,7 +9,7 @@
 
 use rbfst_controller::aba::{AbaModel, AbaWorkspace};
 use rbfst_controller::{JointVec, Kernels, Model, ReferenceKernels, Vec3, NJ};
-pub use rbfst_shared::plant_config::{Friction, Integrator, Perturbation, PlantConfig};
+pub use rbfst_scenario::plant_config::{Friction, Integrator, Perturbation, PlantConfig};
 
 pub mod fastmath;
 

@@ -12,11 +12,11 @@
 use crate::limits::{check_joint_limits, LimitViolation};
 use crate::Plant;
 use rbfst_controller::{JointVec, NJ};
-use rbfst_shared::peer::PeerWatch;
-use rbfst_shared::rt::{now_ns, sleep_until_ns};
-use rbfst_shared::samples::{state_flags, torque_flags, TorqueSample};
-use rbfst_shared::scenario::tick_time_s;
-use rbfst_shared::transport::PlantEndpoint;
+use rbfst_ipc::peer::PeerWatch;
+use rbfst_ipc::rt::{now_ns, sleep_until_ns};
+use rbfst_ipc::transport::PlantEndpoint;
+use rbfst_scenario::scenario::tick_time_s;
+use rbfst_wire::samples::{state_flags, torque_flags, TorqueSample};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;

@@ -57,15 +57,15 @@
 
 use anyhow::{bail, Context, Result};
 use rbfst_controller::{dynamics, JointVec, Mat3, Model, Trajectory, Workspace, NJ, TORQUE_LIMITS_NM};
+use rbfst_ipc::rt::{self, now_ns, ns_histogram, sleep_until_ns, Percentiles, RtOptions};
 use rbfst_plant::limits::{check_joint_limits, LimitViolation};
 use rbfst_plant::{Plant, PlantConfig};
 use rbfst_rtde::{
     encode_versioned, ControllerModel, Direction, FrameReader, InputRegistry, MessageLevel, Packet, RtdeError, ServerSession, SessionEvent, TextMessage, UrModel, Value, VariableStore, PROTOCOL_V1,
 };
-use rbfst_shared::eprintln_line as eprintln;
-use rbfst_shared::metrics::TrackingMetrics;
-use rbfst_shared::rt::{self, now_ns, ns_histogram, sleep_until_ns, Percentiles, RtOptions};
-use rbfst_shared::scenario::{tick_time_s, DesiredTrajectory};
+use rbfst_scenario::metrics::TrackingMetrics;
+use rbfst_scenario::scenario::{tick_time_s, DesiredTrajectory};
+use rbfst_wire::eprintln_line as eprintln;
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::os::fd::AsRawFd;

@@ -78,7 +78,7 @@ fn a_config_file_reaches_both_processes() {
 /// Hostile values on the command line (issue 23, classes 1, 2 and 9): each binary refuses them
 /// before anything starts, with exit code 2 and a message naming the flag, the value and the
 /// accepted range; none panics. The same values in a file are refused by the same check
-/// (`shared/src/config.rs`, `every_field_is_checked_once_for_file_and_command_line`).
+/// (`shared/scenario/src/config.rs`, `every_field_is_checked_once_for_file_and_command_line`).
 #[test]
 fn hostile_flags_are_refused_by_name_by_every_binary() {
     let cases: [(&str, &str, &str); 8] = [

@@ -129,7 +129,7 @@ fn controller_killed_plant_goes_safe_restart_is_bumpless_and_motion_completes() 
     }
     assert!(s["ee_final_error_m"].as_f64().unwrap() < 1e-3);
     // The dead controller's iceoryx2 node and resources are gone.
-    let nodes = rbfst_shared::transport::list_nodes().unwrap();
+    let nodes = rbfst_ipc::ipc_files::list_nodes().unwrap();
     assert!(!nodes.iter().any(|n| n.pid == Some(killed)), "the killed controller's node was cleaned up: {nodes:?}");
 }
 
@@ -297,7 +297,7 @@ fn stale_states_in_real_time_freeze_the_controller() {
 /// held, and after the miss limit the plant goes safe.
 #[test]
 fn plant_refuses_nonfinite_and_over_limit_torques() {
-    use rbfst_shared::transport::{ControllerEndpoint, EndpointConfig, ServiceNames};
+    use rbfst_ipc::transport::{ControllerEndpoint, EndpointConfig, ServiceNames};
     let p = prefix("rogue");
     let names = ServiceNames::new(&p).unwrap();
     let mut ep = ControllerEndpoint::create(&names, &EndpointConfig::default()).unwrap();
@@ -312,7 +312,7 @@ fn plant_refuses_nonfinite_and_over_limit_torques() {
     let mut bad = 0u64;
     loop {
         let Some(s) = ep.wait_state(Duration::from_secs(20)).unwrap() else { panic!("no state") };
-        if s.flags & rbfst_shared::samples::state_flags::END_OF_RUN != 0 {
+        if s.flags & rbfst_wire::samples::state_flags::END_OF_RUN != 0 {
             break;
         }
         // Ticks 100..120: NaN, 200..210: 1000 N m, 210..220: 1e300 N m on the shoulder;
@@ -449,7 +449,7 @@ fn a_stalled_controller_misses_are_listed_and_attributed() {
 /// counts it in `faults.protective_stops`, names the joint, and exits non-zero.
 #[test]
 fn a_joint_beyond_its_speed_limit_makes_a_protective_stop() {
-    use rbfst_shared::transport::{ControllerEndpoint, EndpointConfig, ServiceNames};
+    use rbfst_ipc::transport::{ControllerEndpoint, EndpointConfig, ServiceNames};
     let p = prefix("limit");
     let names = ServiceNames::new(&p).unwrap();
     let mut ep = ControllerEndpoint::create(&names, &EndpointConfig::default()).unwrap();
@@ -461,7 +461,7 @@ fn a_joint_beyond_its_speed_limit_makes_a_protective_stop() {
     let mut peak = 0.0f64;
     loop {
         let Some(s) = ep.wait_state(Duration::from_secs(20)).unwrap() else { panic!("no state") };
-        if s.flags & rbfst_shared::samples::state_flags::END_OF_RUN != 0 {
+        if s.flags & rbfst_wire::samples::state_flags::END_OF_RUN != 0 {
             break;
         }
         peak = peak.max(s.qd[5].abs());

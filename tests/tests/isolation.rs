@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 fn wait_node(pid: u32) {
     let t0 = Instant::now();
     while t0.elapsed() < Duration::from_secs(120) {
-        if rbfst_shared::transport::list_nodes().unwrap().iter().any(|n| n.pid == Some(pid) && n.liveness == rbfst_shared::transport::NodeLiveness::Alive) {
+        if rbfst_ipc::ipc_files::list_nodes().unwrap().iter().any(|n| n.pid == Some(pid) && n.liveness == rbfst_ipc::ipc_files::NodeLiveness::Alive) {
             return;
         }
         std::thread::sleep(Duration::from_millis(20));
@@ -73,7 +73,7 @@ fn a_killed_plant_does_not_block_its_prefix() {
 fn a_service_left_half_created_is_repaired() {
     use std::os::unix::fs::PermissionsExt;
     let p = prefix("hung");
-    let dir = rbfst_shared::transport::ipc_directories()[2].clone();
+    let dir = rbfst_ipc::ipc_files::ipc_directories()[2].clone();
     let want = format!("service_name = \"{p}/torque\"");
     let mut pd = Command::new(bin("plant"));
     pd.args(["--prefix", &p, "--no-rt", "--no-pin", "--handshake-timeout", "3"]);
@@ -123,10 +123,10 @@ fn other_users_cannot_open_the_services() {
     pa.args(["--prefix", &p, "--no-rt", "--no-pin", "--lockstep", "--duration", "0.3", "--handshake-timeout", "300", "--summary"]).arg(&sa);
     let plant = Logged::spawn(&mut pa);
     wait_node(plant.child.id());
-    let home = rbfst_shared::transport::ipc_home().unwrap();
+    let home = rbfst_ipc::ipc_files::ipc_home().unwrap();
     // Every file and directory iceoryx2 keeps: no write bit for group or others.
     let mut offenders = Vec::new();
-    let mut scan = rbfst_shared::transport::ipc_directories();
+    let mut scan = rbfst_ipc::ipc_files::ipc_directories();
     while let Some(d) = scan.pop() {
         let Ok(rd) = std::fs::read_dir(&d) else { continue };
         for e in rd.flatten() {

@@ -3,7 +3,7 @@
 //! Each case runs in an iceoryx2 home of its own (`RBFST_IPC_DIR`), so the count before and
 //! after is exact whatever else runs on the machine.
 
-use rbfst_shared::ipc_files::home_files_at;
+use rbfst_ipc::ipc_files::home_files_at;
 use rbfst_tests::{bin, kill9, Logged};
 use std::path::PathBuf;
 use std::process::Command;

@@ -74,7 +74,7 @@ fn realtime_run_reproduces_sim_with_one_sample_delay() {
         // tick after it).
         assert!(misses == unanswered || misses + 1 == unanswered, "{misses} misses, {unanswered} unanswered ticks");
         eprintln!("real-time run {attempt} had {misses} deadline misses on this machine (jitter max {} µs)", r["jitter_us"]["max"]);
-        match rbfst_shared::replay::RunSchedule::from_summary(&r) {
+        match rbfst_scenario::replay::RunSchedule::from_summary(&r) {
             Ok(_) => {
                 let rp = sim(&["--replay", rs.to_str().unwrap()], &tmp(&format!("rt_replay_{attempt}.json")));
                 assert_same_tracking(&r, &rp, "real-time run with misses vs sim --replay of it");

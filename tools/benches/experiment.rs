@@ -19,8 +19,8 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use rbfst_controller::{ControllerKind, JointController, JointVec, State, Trajectory};
 use rbfst_controller::{Model, RbfNetwork, ReferenceKernels, SlidingModeController};
 use rbfst_plant::{Integrator, Plant, PlantConfig};
-use rbfst_shared::scenario::{build_controller, tick_time_s, DesiredTrajectory};
-use rbfst_shared::scenario::{rbf_centres, RBF_NODES};
+use rbfst_scenario::scenario::{build_controller, tick_time_s, DesiredTrajectory};
+use rbfst_scenario::scenario::{rbf_centres, RBF_NODES};
 use rbfst_tools::sim::{simulate_on, simulate_with, SimConfig};
 use std::hint::black_box;
 

@@ -17,7 +17,7 @@
 
 use rbfst_controller::{ControllerKind, JointController, JointVec, State, Trajectory};
 use rbfst_plant::Plant;
-use rbfst_shared::scenario::{build_controller_from_centres, rbf_centres_cached, tick_time_s, DesiredTrajectory, HostController, RBF_NODES};
+use rbfst_scenario::scenario::{build_controller_from_centres, rbf_centres_cached, tick_time_s, DesiredTrajectory, HostController, RBF_NODES};
 use rbfst_tools::sim::{simulate_with, SimConfig, SimResult};
 use std::hint::black_box;
 

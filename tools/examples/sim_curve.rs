@@ -12,7 +12,7 @@
 //! the centres and of the loop.
 
 use rbfst_controller::{ControllerKind, Model, RbfNetwork, SlidingModeController};
-use rbfst_shared::scenario::{controller_kind, rbf_centres, uses_rbf, DesiredTrajectory, KMEANS_SAMPLE_MIN_S};
+use rbfst_scenario::scenario::{controller_kind, rbf_centres, uses_rbf, DesiredTrajectory, KMEANS_SAMPLE_MIN_S};
 use rbfst_tools::sim::{simulate_with, SimConfig};
 use std::time::Instant;
 

@@ -35,12 +35,12 @@
 
 use anyhow::{bail, Context, Result};
 use rbfst_controller::{dynamics, JointVec, Model, Workspace, NJ};
+use rbfst_ipc::rt::{self, ns_histogram, Percentiles, RtOptions};
+use rbfst_ipc::transport::{monotonic_ns, EndpointConfig, PlantEndpoint, ServiceNames, StateStamp, WaitMode};
 use rbfst_rtde::{ClientConfig, ControllerVersion, RtdeClient, RtdeError, Value, RTDE_PORT};
-use rbfst_shared::eprintln_line as eprintln;
-use rbfst_shared::rt::{self, ns_histogram, Percentiles, RtOptions};
-use rbfst_shared::samples::state_flags;
-use rbfst_shared::transport::{monotonic_ns, EndpointConfig, PlantEndpoint, ServiceNames, StateStamp, WaitMode};
 use rbfst_tools::envelope::{self, Command, Envelope, Limits, Phase, Settings, StopReason};
+use rbfst_wire::eprintln_line as eprintln;
+use rbfst_wire::samples::state_flags;
 use std::io::Write as _;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};

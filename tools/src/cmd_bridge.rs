@@ -3,9 +3,9 @@
 
 use crate::bridge::{self, Gravity};
 use anyhow::{Context, Result};
-use rbfst_shared::eprintln_line as eprintln;
-use rbfst_shared::rt::RtOptions;
+use rbfst_ipc::rt::RtOptions;
 use rbfst_tools::envelope;
+use rbfst_wire::eprintln_line as eprintln;
 use std::path::PathBuf;
 
 /// Arguments of `rbfst rtde-bridge`.
@@ -91,7 +91,7 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<()> {
-    rbfst_shared::rt::install_stop_handler();
+    rbfst_ipc::rt::install_stop_handler();
     let (host, port) = bridge::parse_robot(&a.robot)?;
     let speeds = envelope::parse_joint_speeds(a.max_joint_speed.as_deref())?;
     let boxed = a.workspace_box.as_deref().map(envelope::parse_workspace_box).transpose()?;
@@ -105,7 +105,7 @@ pub fn run(a: Args) -> Result<()> {
     // Checked before the run: outputs that cannot be written are found out now.
     for (flag, path) in [("--summary", &a.summary), ("--torque-log", &a.torque_log)] {
         if let Some(p) = path {
-            rbfst_shared::outputs::check_output_file(flag, p)?;
+            rbfst_scenario::outputs::check_output_file(flag, p)?;
         }
     }
     let fifo = if a.no_rt || a.busy_poll { None } else { Some(a.priority) };
@@ -210,7 +210,7 @@ fn describe(s: std::process::ExitStatus) -> String {
 /// of delay (the timing of the two-process loops, without their transport), over `duration`.
 fn reference_rmse(controller: &str, trajectory: &str, period_ns: u64, duration: f64) -> Result<[f64; 6]> {
     use rbfst_controller::{JointController, JointVec, State, Trajectory};
-    use rbfst_shared::scenario::{build_controller, controller_kind, tick_time_s, DesiredTrajectory};
+    use rbfst_scenario::scenario::{build_controller, controller_kind, tick_time_s, DesiredTrajectory};
     let traj = DesiredTrajectory::from_name(trajectory)?;
     let dt = period_ns as f64 / 1e9;
     let mut ctrl = build_controller(controller_kind(controller)?, &rbfst_controller::Gains::default(), &traj, dt)?;
@@ -218,7 +218,7 @@ fn reference_rmse(controller: &str, trajectory: &str, period_ns: u64, duration: 
     cfg.substeps = (cfg.substeps as u64 * period_ns).div_ceil(1_000_000).max(1) as u32;
     let mut plant = rbfst_plant::Plant::new(cfg, traj.start());
     let n = (duration / dt).round() as u64;
-    let mut metrics = rbfst_shared::metrics::TrackingMetrics::new(n as f64 * dt, dt);
+    let mut metrics = rbfst_scenario::metrics::TrackingMetrics::new(n as f64 * dt, dt);
     ctrl.activate(0.0, &State { q: plant.q, qd: plant.qd });
     let mut pending = JointVec::zeros();
     for k in 0..=n {
@@ -247,7 +247,7 @@ pub fn run_via_rtde(a: &crate::cmd_run::Args) -> Result<()> {
     let addr = format!("127.0.0.1:{port}");
     let prefix = a.prefix.clone().unwrap_or_else(|| format!("rbfst_rtde_{}", std::process::id()));
     // In this user's private iceoryx2 home, not under a /tmp name another user could plant.
-    let dir = rbfst_shared::transport::private_tmp_dir()?.join(format!("rbfst-rtde-run-{}", std::process::id()));
+    let dir = rbfst_ipc::ipc_files::private_tmp_dir()?.join(format!("rbfst-rtde-run-{}", std::process::id()));
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let (plant_json, bridge_json, ctrl_json) = (dir.join("plant.json"), dir.join("bridge.json"), dir.join("controller.json"));
     let period_ns: u64 = 2_000_000; // the e-Series controller's 500 Hz
@@ -292,9 +292,9 @@ pub fn run_via_rtde(a: &crate::cmd_run::Args) -> Result<()> {
     kids.0.push(("plant", pc.spawn().with_context(|| format!("starting {}", plant_bin.display()))?));
     kids.0.push(("controller", cc.spawn().with_context(|| format!("starting {}", ctrl_bin.display()))?));
     kids.0.push(("bridge", bc.spawn().with_context(|| format!("starting {} rtde-bridge", me.display()))?));
-    rbfst_shared::rt::install_stop_handler();
+    rbfst_ipc::rt::install_stop_handler();
     loop {
-        if rbfst_shared::rt::STOP.load(std::sync::atomic::Ordering::SeqCst) {
+        if rbfst_ipc::rt::STOP.load(std::sync::atomic::Ordering::SeqCst) {
             drop(kids);
             bail!("interrupted: the three processes were stopped");
         }
@@ -328,7 +328,7 @@ pub fn run_via_rtde(a: &crate::cmd_run::Args) -> Result<()> {
     let mut v = read(&plant_json)?;
     let bridge = read(&bridge_json).unwrap_or(serde_json::Value::Null);
     let ctrl = read(&ctrl_json).unwrap_or(serde_json::Value::Null);
-    let duration = a.duration.unwrap_or_else(|| rbfst_shared::scenario::DesiredTrajectory::from_name(&a.trajectory).map(|t| rbfst_controller::Trajectory::duration(&t)).unwrap_or(10.0));
+    let duration = a.duration.unwrap_or_else(|| rbfst_scenario::scenario::DesiredTrajectory::from_name(&a.trajectory).map(|t| rbfst_controller::Trajectory::duration(&t)).unwrap_or(10.0));
     let sim_direct = reference_rmse(&a.controller, &a.trajectory, 1_000_000, duration)?;
     let sim_rtde = reference_rmse(&a.controller, &a.trajectory, period_ns, duration)?;
     {
@@ -352,7 +352,7 @@ pub fn run_via_rtde(a: &crate::cmd_run::Args) -> Result<()> {
         std::fs::write(p, serde_json::to_string_pretty(&v)? + "\n").with_context(|| format!("writing {}", p.display()))?;
     }
     let _ = std::fs::remove_dir_all(&dir);
-    let report: rbfst_shared::metrics::TrackingReport = serde_json::from_value(v.clone()).context("plant summary")?;
+    let report: rbfst_scenario::metrics::TrackingReport = serde_json::from_value(v.clone()).context("plant summary")?;
     rbfst_tools::table::print_tracking(&report);
     let p = rbfst_tools::table::percentiles_line;
     println!("loop (RTDE over TCP, {} Hz): {} cycles, {} deadline misses, {} watchdog stops", 1e9 / period_ns as f64, v["cycles"], v["deadline_misses"], v["faults"]["safe_stops"]);

@@ -21,9 +21,9 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 use hdrhistogram::Histogram;
 use plotters::style::RGBColor;
-use rbfst_shared::eprintln_line as eprintln;
-use rbfst_shared::rt::{Percentiles, STOP};
-use rbfst_shared::transport::WaitMode;
+use rbfst_ipc::rt::{Percentiles, STOP};
+use rbfst_ipc::transport::WaitMode;
+use rbfst_wire::eprintln_line as eprintln;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -157,7 +157,7 @@ pub struct PeerArgs {
 
 /// `rbfst latency-peer`.
 pub fn run_peer(a: PeerArgs) -> Result<()> {
-    rbfst_shared::rt::install_stop_handler();
+    rbfst_ipc::rt::install_stop_handler();
     let c = RtChoice { pin: !a.no_pin && !a.no_rt, plant_cpu: a.plant_cpu, controller_cpu: a.controller_cpu, rt: !a.no_rt, wait: a.wait.mode() };
     let out = match a.role {
         Role::FloorPlant => {
@@ -338,19 +338,19 @@ pub fn run(a: Args) -> Result<()> {
         bail!("--rate {}: must be a rate in (0, 100000] Hz", a.rate);
     }
     // The same checks as a run's, once: the period the rate gives, the duration, the CPUs.
-    let mut o = rbfst_shared::config::Overrides::new();
+    let mut o = rbfst_scenario::config::Overrides::new();
     o.opt_u64("loop.period_ns", "--rate", Some((1e9 / a.rate).round() as u64))
         .opt("scenario.duration_s", "--duration", Some(a.duration))
         .opt("scenario.controller", "--controller", Some(a.controller.clone()))
         .opt_u64("rt.plant_cpu", "--plant-cpu", a.plant_cpu.map(|c| c as u64))
         .opt_u64("rt.controller_cpu", "--controller-cpu", a.controller_cpu.map(|c| c as u64));
-    rbfst_shared::config::RunConfig::resolve(None, &o)?;
+    rbfst_scenario::config::RunConfig::resolve(None, &o)?;
     for (flag, path) in [("--json", &a.json), ("--plot", &a.plot)] {
         if let Some(p) = path {
-            rbfst_shared::outputs::check_output_file(flag, p)?;
+            rbfst_scenario::outputs::check_output_file(flag, p)?;
         }
     }
-    rbfst_shared::rt::install_stop_handler();
+    rbfst_ipc::rt::install_stop_handler();
     let period_ns = (1e9 / a.rate).round() as u64;
     let pinned = !a.no_pin && !a.no_rt;
     let rt = !a.no_rt;
@@ -370,7 +370,7 @@ pub fn run(a: Args) -> Result<()> {
             }
         }
     };
-    let tmp = rbfst_shared::transport::private_tmp_dir()?.join(format!("rbfst-latency-{}", std::process::id()));
+    let tmp = rbfst_ipc::ipc_files::private_tmp_dir()?.join(format!("rbfst-latency-{}", std::process::id()));
     std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
     let load_start = loadavg();
     let pid = std::process::id();

@@ -3,8 +3,8 @@
 
 use anyhow::{bail, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use rbfst_shared::eprintln_line as eprintln;
 use rbfst_tools::reproduce::{self, Progress};
+use rbfst_wire::eprintln_line as eprintln;
 use std::path::PathBuf;
 use std::sync::OnceLock;
 

@@ -6,8 +6,8 @@
 //! passes one TOML file with every parameter to both.
 
 use anyhow::{bail, Context, Result};
-use rbfst_shared::eprintln_line as eprintln;
-use rbfst_shared::metrics::TrackingReport;
+use rbfst_scenario::metrics::TrackingReport;
+use rbfst_wire::eprintln_line as eprintln;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
@@ -85,9 +85,9 @@ impl Args {
     /// The command line's values as overrides of the configuration (`m`: this subcommand's
     /// matches, to tell a flag given from a default; without them every value counts as
     /// given).
-    pub fn overrides(&self, m: Option<&clap::ArgMatches>) -> rbfst_shared::config::Overrides {
+    pub fn overrides(&self, m: Option<&clap::ArgMatches>) -> rbfst_scenario::config::Overrides {
         let given = |id: &str| m.is_none_or(|m| m.value_source(id) == Some(clap::parser::ValueSource::CommandLine));
-        let mut o = rbfst_shared::config::Overrides::new();
+        let mut o = rbfst_scenario::config::Overrides::new();
         o.opt("prefix", "--prefix", self.prefix.clone())
             .opt("scenario.controller", "--controller", given("controller").then(|| self.controller.clone()))
             .opt("scenario.trajectory", "--trajectory", given("trajectory").then(|| self.trajectory.clone()))
@@ -106,7 +106,7 @@ impl Args {
     /// Checks the command line and the `--config` file together, once (the same checks for a
     /// flag and for a key), and takes from the file every value not given on the command line.
     pub fn resolve_config(&mut self, m: Option<&clap::ArgMatches>) -> Result<()> {
-        let c = rbfst_shared::config::RunConfig::resolve(self.config.as_deref(), &self.overrides(m))?;
+        let c = rbfst_scenario::config::RunConfig::resolve(self.config.as_deref(), &self.overrides(m))?;
         self.controller = c.scenario.controller.name().to_string();
         self.trajectory = c.scenario.trajectory.clone();
         self.duration = c.scenario.duration_s;
@@ -181,11 +181,11 @@ struct LeftoverCleanup;
 
 impl Drop for LeftoverCleanup {
     fn drop(&mut self) {
-        use rbfst_shared::transport::{cleanup_dead_nodes, ipc_home, list_nodes, NodeLiveness};
+        use rbfst_ipc::ipc_files::{cleanup_dead_nodes, ipc_home, list_nodes, NodeLiveness};
         let _ = cleanup_dead_nodes();
         let alive = list_nodes().map(|n| n.iter().any(|n| n.liveness == NodeLiveness::Alive)).unwrap_or(true);
         if let (false, Ok(home)) = (alive, ipc_home()) {
-            rbfst_shared::ipc_files::remove_global_counter(home);
+            rbfst_ipc::ipc_files::remove_global_counter(home);
         }
     }
 }
@@ -228,7 +228,7 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
     }
     // The first controller computes the RBF centres and leaves them here; a restarted one
     // reads them back (the same bits) and starts in milliseconds instead of seconds.
-    let private = rbfst_shared::transport::private_tmp_dir()?;
+    let private = rbfst_ipc::ipc_files::private_tmp_dir()?;
     let centres = TempFile(private.join(format!("rbfst-run-{}-{}-centres.json", std::process::id(), prefix.replace('/', "_"))));
     cc.arg("--centres-cache").arg(&centres.0);
     // The controller's own summary, embedded in the run's as `controller_process` (its
@@ -265,10 +265,10 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
     kids.controller = Some(cc.spawn().with_context(|| format!("starting {}", ctrl_bin.display()))?);
     kids.plant = Some(pc.spawn().with_context(|| format!("starting {}", plant_bin.display()))?);
     eprintln!("rbfst run: prefix {prefix}, plant pid {}, controller pid {}", kids.plant.as_ref().unwrap().id(), kids.controller.as_ref().unwrap().id());
-    rbfst_shared::rt::install_stop_handler();
+    rbfst_ipc::rt::install_stop_handler();
     let mut restarts = 0u32;
     loop {
-        if rbfst_shared::rt::STOP.load(std::sync::atomic::Ordering::SeqCst) {
+        if rbfst_ipc::rt::STOP.load(std::sync::atomic::Ordering::SeqCst) {
             drop(kids);
             bail!("interrupted: both processes stopped");
         }
@@ -335,7 +335,7 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
         match (serde_json::from_str::<serde_json::Value>(&text), v.as_object_mut()) {
             (Ok(c), Some(m)) => {
                 m.insert("controller_process".into(), c);
-                rbfst_shared::outputs::write_or_fallback("--summary", summary_path, &(serde_json::to_string_pretty(&v)? + "\n"))?;
+                rbfst_scenario::outputs::write_or_fallback("--summary", summary_path, &(serde_json::to_string_pretty(&v)? + "\n"))?;
             }
             (Err(e), _) => eprintln!("rbfst run: the controller's summary {} is not JSON ({e}); left out of the run's", ctrl_summary.0.display()),
             _ => {}
@@ -348,13 +348,13 @@ pub fn run(mut a: Args, m: Option<&clap::ArgMatches>) -> Result<()> {
     a.resolve_config(m)?;
     for (flag, path) in [("--summary", &a.summary), ("--trace", &a.trace)] {
         if let Some(p) = path {
-            rbfst_shared::outputs::check_output_file(flag, p)?;
+            rbfst_scenario::outputs::check_output_file(flag, p)?;
         }
     }
     if a.via_rtde {
         return crate::cmd_bridge::run_via_rtde(&a);
     }
-    let tmp = rbfst_shared::transport::private_tmp_dir()?.join(format!("rbfst-run-{}.json", std::process::id()));
+    let tmp = rbfst_ipc::ipc_files::private_tmp_dir()?.join(format!("rbfst-run-{}.json", std::process::id()));
     let summary_path = a.summary.clone().unwrap_or(tmp.clone());
     // Removed on every way out (an interrupted or failed run too) when no --summary was asked.
     let _tmp = a.summary.is_none().then(|| TempFile(tmp.clone()));

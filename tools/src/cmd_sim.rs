@@ -2,10 +2,10 @@
 
 use anyhow::{bail, Context, Result};
 use rbfst_controller::Trajectory as _;
-use rbfst_shared::eprintln_line as eprintln;
-use rbfst_shared::replay::RunSchedule;
-use rbfst_shared::scenario::{controller_kind, DesiredTrajectory};
+use rbfst_scenario::replay::RunSchedule;
+use rbfst_scenario::scenario::{controller_kind, DesiredTrajectory};
 use rbfst_tools::sim::{simulate, SimConfig};
+use rbfst_wire::eprintln_line as eprintln;
 use std::path::PathBuf;
 
 /// Arguments of `rbfst sim`.
@@ -95,10 +95,10 @@ pub fn run(a: Args) -> Result<()> {
     }
     // Output paths are checked before the run: a finished run is never lost to them.
     if let Some(p) = a.json.as_deref().filter(|p| p.as_os_str() != "-") {
-        rbfst_shared::outputs::check_output_file("--json", p)?;
+        rbfst_scenario::outputs::check_output_file("--json", p)?;
     }
     if let Some(dir) = a.plots.as_deref() {
-        rbfst_shared::outputs::check_output_dir("--plots", dir)?;
+        rbfst_scenario::outputs::check_output_dir("--plots", dir)?;
     }
     let res = simulate(&cfg, a.plots.is_some())?;
     rbfst_tools::table::print_tracking(&res.report);
@@ -106,7 +106,7 @@ pub fn run(a: Args) -> Result<()> {
     match a.json.as_deref() {
         Some(p) if p.as_os_str() == "-" => println!("{json}"),
         Some(p) => {
-            rbfst_shared::outputs::write_or_fallback("--json", p, &(json + "\n"))?;
+            rbfst_scenario::outputs::write_or_fallback("--json", p, &(json + "\n"))?;
         }
         None => {}
     }

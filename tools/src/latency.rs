@@ -22,13 +22,12 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubService;
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use rbfst_shared::eprintln_line as eprintln;
-use rbfst_shared::rt::{self, now_ns, ns_histogram, sleep_until_ns, RtGrant, RtOptions};
-use rbfst_shared::samples::{StateSample, TorqueSample};
-use rbfst_shared::transport::{RtIpc, WaitMode};
+use rbfst_ipc::rt::{self, now_ns, ns_histogram, sleep_until_ns, RtGrant, RtOptions};
+use rbfst_ipc::transport::{create_node, Channel, EndpointConfig, RtIpc, WaitMode};
+use rbfst_wire::eprintln_line as eprintln;
+use rbfst_wire::samples::{StateSample, TorqueSample};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::Ordering;
@@ -60,10 +59,6 @@ const _: () = assert!(core::mem::align_of::<Ping>() == core::mem::align_of::<Sta
 const _: () = assert!(core::mem::size_of::<Pong>() == core::mem::size_of::<TorqueSample>());
 const _: () = assert!(core::mem::align_of::<Pong>() == core::mem::align_of::<TorqueSample>());
 
-/// Settings the service builders of `rbfst_shared::transport` use (kept identical here so the
-/// floor pays for the same shared-memory layout).
-const SUBSCRIBER_BUFFER: usize = 4;
-const MAX_SUBSCRIBERS: usize = 4;
 /// The controller's wait timeout (controller/process: `WAIT`).
 const PEER_WAIT: Duration = Duration::from_millis(50);
 
@@ -106,7 +101,7 @@ pub fn setup_as_controller(who: &str, c: RtChoice) -> RtGrant {
 pub enum ListenerWait {
     /// ppoll(2) on the listener's socket with the time left (an hrtimer timeout), then
     /// `Listener::try_wait` to consume the notifications when it became readable: the wait of
-    /// `rbfst_shared::transport` (the default).
+    /// `rbfst_ipc::transport` (the default).
     #[default]
     Poll,
     /// iceoryx2 0.10's `Listener::timed_wait` for every wait: a blocking `recvfrom` under
@@ -130,29 +125,17 @@ pub fn wait_readable(listener: &Listener<S>, timeout: Duration) -> Result<bool> 
     Ok(r > 0)
 }
 
-/// One side of the ping-pong: a publisher + notifier out, a subscriber + listener in.
+/// One side of the ping-pong: a publisher + notifier out, a subscriber + listener in, on two
+/// [`Channel`]s built by the transport's own code (same node set-up, same service settings).
 struct Side<Tx: ZeroCopySend + core::fmt::Debug + 'static, Rx: ZeroCopySend + core::fmt::Debug + 'static> {
     publisher: Publisher<S, Tx, ()>,
     notifier: Notifier<S>,
     subscriber: Subscriber<S, Rx, ()>,
     listener: Listener<S>,
-    tx_service: PubSubService<S, Tx, ()>,
-    rx_service: PubSubService<S, Rx, ()>,
+    tx: Channel<Tx>,
+    rx: Channel<Rx>,
     listener_wait: ListenerWait,
     _node: Node<S>,
-}
-
-fn pubsub<T: ZeroCopySend + core::fmt::Debug + 'static>(node: &Node<S>, name: &str) -> Result<PubSubService<S, T, ()>> {
-    node.service_builder(&ServiceName::new(name).map_err(|e| anyhow!("service name {name}: {e:?}"))?)
-        .publish_subscribe::<T>()
-        .max_publishers(1)
-        .max_subscribers(MAX_SUBSCRIBERS)
-        .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
-        .subscriber_max_borrowed_samples(2)
-        .history_size(0)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| anyhow!("opening service {name}: {e:?}"))
 }
 
 fn open_side<Tx, Rx>(prefix: &str, tx: &str, rx: &str, listener_wait: ListenerWait) -> Result<Side<Tx, Rx>>
@@ -160,38 +143,15 @@ where
     Tx: ZeroCopySend + core::fmt::Debug + 'static,
     Rx: ZeroCopySend + core::fmt::Debug + 'static,
 {
-    rbfst_shared::transport::init_iceoryx_logging(LogLevel::Error);
-    let _ = rbfst_shared::transport::cleanup_dead_nodes();
-    let config = rbfst_shared::transport::ipc_config().map_err(|e| anyhow!("{e}"))?;
-    let node = NodeBuilder::new().config(config).signal_handling_mode(SignalHandlingMode::Disabled).create::<S>().map_err(|e| anyhow!("iceoryx2 node: {e:?}"))?;
-    rbfst_shared::transport::ipc_home().map(rbfst_shared::transport::close_global_counter).ok();
-    let tx_service = pubsub::<Tx>(&node, &format!("{prefix}/{tx}"))?;
-    let rx_service = pubsub::<Rx>(&node, &format!("{prefix}/{rx}"))?;
-    let event = |s: &str| -> Result<_> {
-        let name = format!("{prefix}/{s}/event");
-        node.service_builder(&ServiceName::new(&name).map_err(|e| anyhow!("service name {name}: {e:?}"))?)
-            .event()
-            .event_id_max_value(1)
-            .open_or_create()
-            .map_err(|e| anyhow!("opening event {name}: {e:?}"))
-    };
-    let tx_event = event(tx)?;
-    let rx_event = event(rx)?;
-    Ok(Side {
-        publisher: tx_service.publisher_builder().backpressure_strategy(BackpressureStrategy::DiscardData).create().map_err(|e| anyhow!("publisher: {e:?}"))?,
-        notifier: tx_event.notifier_builder().create().map_err(|e| anyhow!("notifier: {e:?}"))?,
-        subscriber: rx_service.subscriber_builder().buffer_size(SUBSCRIBER_BUFFER).create().map_err(|e| anyhow!("subscriber: {e:?}"))?,
-        listener: rx_event.listener_builder().create().map_err(|e| anyhow!("listener: {e:?}"))?,
-        tx_service,
-        rx_service,
-        listener_wait,
-        _node: node,
-    })
+    let (node, _) = create_node("rbfst-latency", &EndpointConfig::default())?;
+    let tx = Channel::<Tx>::open(&node, &format!("{prefix}/{tx}"), &format!("{prefix}/{tx}/event"), "Ping")?;
+    let rx = Channel::<Rx>::open(&node, &format!("{prefix}/{rx}"), &format!("{prefix}/{rx}/event"), "Pong")?;
+    Ok(Side { publisher: tx.publisher(prefix, "latency floor")?, notifier: tx.notifier()?, subscriber: rx.subscriber()?, listener: rx.listener()?, tx, rx, listener_wait, _node: node })
 }
 
 impl<Tx: ZeroCopySend + core::fmt::Debug + Copy, Rx: ZeroCopySend + core::fmt::Debug + Copy> Side<Tx, Rx> {
     fn peer_connected(&self) -> bool {
-        self.tx_service.dynamic_config().number_of_subscribers() >= 1 && self.rx_service.dynamic_config().number_of_publishers() >= 1
+        self.tx.ports().subscribers >= 1 && self.rx.ports().publishers >= 1
     }
 
     fn wait_peer(&self, timeout: Duration) -> Result<()> {
@@ -344,7 +304,7 @@ pub fn floor_controller(prefix: &str, c: RtChoice, lw: ListenerWait) -> Result<u
                 answered += 1;
             }
             None => {
-                if side.rx_service.dynamic_config().number_of_publishers() == 0 {
+                if side.rx.ports().publishers == 0 {
                     return Ok(answered);
                 }
             }
@@ -512,7 +472,7 @@ pub fn curve(h: &Histogram<u64>) -> Vec<(f64, f64)> {
 
 /// A coarse curve through five percentiles only (when no histogram is available): p50, p90,
 /// p99, p99.9 and the maximum at x = log10(count).
-pub fn curve_from_percentiles(p: &rbfst_shared::rt::Percentiles, count: u64) -> Vec<(f64, f64)> {
+pub fn curve_from_percentiles(p: &rbfst_ipc::rt::Percentiles, count: u64) -> Vec<(f64, f64)> {
     let xmax = (count.max(2) as f64).log10().max(3.0);
     vec![(std::f64::consts::LOG10_2, p.p50), (1.0, p.p90), (2.0, p.p99), (3.0, p.p999), (xmax, p.max)]
 }

@@ -3,7 +3,7 @@
 
 use anyhow::{Context, Result};
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
-use rbfst_shared::eprintln_line as eprintln;
+use rbfst_wire::eprintln_line as eprintln;
 use std::path::PathBuf;
 
 mod bridge;

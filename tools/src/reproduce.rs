@@ -14,8 +14,8 @@ use crate::plots::{self, BarGroup, Series, Signal};
 use crate::sim::{simulate, SimConfig, SimResult, Trace};
 use anyhow::{anyhow, Context, Result};
 use rbfst_controller::{ControllerKind, Model, Trajectory, Workspace, NJ};
-use rbfst_shared::metrics::TrackingReport;
-use rbfst_shared::scenario::{DesiredTrajectory, KMEANS_SEED, RBF_NODES};
+use rbfst_scenario::metrics::TrackingReport;
+use rbfst_scenario::scenario::{DesiredTrajectory, KMEANS_SEED, RBF_NODES};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -1274,7 +1274,7 @@ pub fn report_markdown(o: &Outcome, tables: &[Table], figures: &[String]) -> Res
 }
 
 /// What changed in this report's numbers, newest first (REPORT.md's last section).
-pub const CHANGELOG: &str = "- The RBF centres come from rbfst's own k-means (`rbfst_shared::kmeans`: k-means++ from the same seed, Lloyd's \
+pub const CHANGELOG: &str = "- The RBF centres come from rbfst's own k-means (`rbfst_scenario::kmeans`: k-means++ from the same seed, Lloyd's \
 iterations with Hamerly's bounds to a fixed point, every sum in one written order: the same bits on every machine) instead of \
 linfa-clustering's, which took 95 % of `rbfst sim` (docs/performance.md). Both reach the same k-means objective on the \
 quintic's 10 001 samples (0.78845 against 0.78848) but not the same local optimum, so the RBF-STSMC and RBF numbers moved in \

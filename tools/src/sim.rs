@@ -9,9 +9,9 @@
 use rbfst_controller::{ControllerKind, Gains, JointController, JointVec, State, Trajectory, NJ};
 use rbfst_kernels::Tuned;
 use rbfst_plant::{Plant, PlantConfig};
-use rbfst_shared::metrics::{TrackingMetrics, TrackingReport};
-use rbfst_shared::replay::RunSchedule;
-use rbfst_shared::scenario::{build_controller, tick_time_s, DesiredTrajectory, ScenarioError};
+use rbfst_scenario::metrics::{TrackingMetrics, TrackingReport};
+use rbfst_scenario::replay::RunSchedule;
+use rbfst_scenario::scenario::{build_controller, tick_time_s, DesiredTrajectory, ScenarioError};
 
 /// Everything that defines one simulated experiment.
 #[derive(Clone, Debug)]

@@ -1,6 +1,6 @@
 //! Human-readable tables on stdout.
 
-use rbfst_shared::metrics::TrackingReport;
+use rbfst_scenario::metrics::TrackingReport;
 
 fn row(name: &str, v: &[f64; 6], fmt: fn(f64) -> String) {
     let cells: Vec<String> = v.iter().map(|&x| fmt(x)).collect();

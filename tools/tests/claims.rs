@@ -21,8 +21,8 @@
 //! The ten simulations run once, on two threads (`std::thread::scope`), shared by all tests.
 
 use rbfst_controller::{ControllerKind, NJ, TORQUE_LIMITS_NM};
-use rbfst_shared::metrics::TrackingReport;
-use rbfst_shared::scenario::DesiredTrajectory;
+use rbfst_scenario::metrics::TrackingReport;
+use rbfst_scenario::scenario::DesiredTrajectory;
 use rbfst_tools::sim::{simulate, SimConfig, SimResult};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Mutex, OnceLock};

@@ -15,8 +15,8 @@ use std::sync::OnceLock;
 use rbfst_controller::controller::Report;
 use rbfst_controller::rbf::RBF_INPUTS;
 use rbfst_controller::{ControllerKind, Gains, JointController, JointVec, Model, RbfNetwork, Reference, SlidingModeController, State, Torque};
-use rbfst_shared::metrics::TrackingReport;
-use rbfst_shared::scenario::{rbf_centres, DesiredTrajectory, RBF_NODES};
+use rbfst_scenario::metrics::TrackingReport;
+use rbfst_scenario::scenario::{rbf_centres, DesiredTrajectory, RBF_NODES};
 use rbfst_tools::sim::{simulate_with, SimConfig};
 
 /// Runs an f32 controller in the f64 host loop.

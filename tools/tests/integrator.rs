@@ -17,8 +17,8 @@
 
 use rbfst_controller::{ControllerKind, Trajectory, NJ};
 use rbfst_plant::Integrator;
-use rbfst_shared::metrics::TrackingReport;
-use rbfst_shared::scenario::{build_controller, DesiredTrajectory};
+use rbfst_scenario::metrics::TrackingReport;
+use rbfst_scenario::scenario::{build_controller, DesiredTrajectory};
 use rbfst_tools::sim::{simulate_with, SimConfig};
 
 struct Runs {

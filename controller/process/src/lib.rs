@@ -25,10 +25,10 @@
 
 use rbfst_controller::controller::flags as core_flags;
 use rbfst_controller::{JointController, JointVec, Reference, SlidingModeController, State, Trajectory, NJ};
-use rbfst_shared::peer::PeerWatch;
-use rbfst_shared::samples::{state_flags, torque_flags};
-use rbfst_shared::scenario::tick_time_s;
-use rbfst_shared::transport::{monotonic_ns, ControllerEndpoint, TransportError};
+use rbfst_ipc::peer::PeerWatch;
+use rbfst_ipc::transport::{monotonic_ns, ControllerEndpoint, ReceiveError};
+use rbfst_scenario::scenario::tick_time_s;
+use rbfst_wire::samples::{state_flags, torque_flags};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
@@ -341,7 +341,7 @@ pub fn control_loop<C: JointController<f64> + Integrators, T: Trajectory<f64> + 
                 push(stats, counters, rec);
                 continue;
             }
-            Err(TransportError::Interrupted { .. }) => continue,
+            Err(ReceiveError::Interrupted { .. }) => continue,
             Err(_) => {
                 counters.transport_errors += 1;
                 continue;

@@ -8,13 +8,13 @@
 use anyhow::{Context, Result};
 use clap::Parser;
 use rbfst_controller_process::{control_loop, CycleRecord, LoopCounters, LoopExit, LoopOptions, LoopState, RecordKind};
-use rbfst_shared::config::{Overrides, RunConfig};
-use rbfst_shared::eprintln_line as eprintln;
-use rbfst_shared::peer::PeerWatch;
-use rbfst_shared::replay::TickRanges;
-use rbfst_shared::rt::{self, ns_histogram, Percentiles, RtOptions};
-use rbfst_shared::scenario::{build_controller, build_controller_from_centres, rbf_centres_cached, uses_rbf, DesiredTrajectory, RBF_NODES};
-use rbfst_shared::transport::{ControllerEndpoint, EndpointConfig, ServiceNames, WaitMode, DEFAULT_PREFIX};
+use rbfst_ipc::peer::PeerWatch;
+use rbfst_ipc::rt::{self, ns_histogram, Percentiles, RtOptions};
+use rbfst_ipc::transport::{ControllerEndpoint, EndpointConfig, ServiceNames, WaitMode, DEFAULT_PREFIX};
+use rbfst_scenario::config::{Overrides, RunConfig};
+use rbfst_scenario::replay::TickRanges;
+use rbfst_scenario::scenario::{build_controller, build_controller_from_centres, rbf_centres_cached, uses_rbf, DesiredTrajectory, RBF_NODES};
+use rbfst_wire::eprintln_line as eprintln;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -103,7 +103,7 @@ fn run() -> Result<()> {
     rt::install_stop_handler();
     let cfg = RunConfig::resolve(a.config.as_deref(), &overrides(&a))?;
     if let Some(p) = &a.summary {
-        rbfst_shared::outputs::check_output_file("--summary", p)?;
+        rbfst_scenario::outputs::check_output_file("--summary", p)?;
     }
     let kind = cfg.scenario.controller;
     let trajectory = cfg.scenario.trajectory.clone();
@@ -340,7 +340,7 @@ fn run() -> Result<()> {
         "wait": if busy_poll { "busy" } else { "event" },
     });
     if let Some(p) = &a.summary {
-        rbfst_shared::outputs::write_or_fallback("--summary", p, &(serde_json::to_string_pretty(&summary)? + "\n"))?;
+        rbfst_scenario::outputs::write_or_fallback("--summary", p, &(serde_json::to_string_pretty(&summary)? + "\n"))?;
     }
     if !a.quiet {
         eprintln!("controller: {exit:?} after {} cycles; compute p50 {:.2} µs p99 {:.2} µs", counters.cycles, compute.p50, compute.p99);

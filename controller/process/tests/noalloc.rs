@@ -5,58 +5,15 @@
 
 use rbfst_controller::{ControllerKind, Gains, JointController, Quintic, Trajectory};
 use rbfst_controller_process::{control_loop, CycleRecord, LoopCounters, LoopExit, LoopOptions, LoopState};
-use rbfst_shared::samples::state_flags;
-use rbfst_shared::scenario::build_controller;
-use rbfst_shared::transport::{ControllerEndpoint, EndpointConfig, PlantEndpoint, ServiceNames, WaitMode};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+use rbfst_ipc::transport::{ControllerEndpoint, EndpointConfig, PlantEndpoint, ServiceNames, WaitMode};
+use rbfst_scenario::scenario::build_controller;
+use rbfst_test_support::alloc::{measure, CountingAlloc};
+use rbfst_wire::samples::state_flags;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-struct CountingAlloc;
-
-thread_local! {
-    static MEASURING: Cell<bool> = const { Cell::new(false) };
-    static ALLOCS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn note() {
-    let _ = MEASURING.try_with(|m| {
-        if m.get() {
-            let _ = ALLOCS.try_with(|a| a.set(a.get() + 1));
-        }
-    });
-}
-
-unsafe impl GlobalAlloc for CountingAlloc {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn alloc_zeroed(&self, l: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc_zeroed(l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        note();
-        unsafe { System.realloc(p, l, n) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-}
-
 #[global_allocator]
 static GLOBAL: CountingAlloc = CountingAlloc;
-
-/// Allocations this thread makes inside `f`.
-fn measure<R>(f: impl FnOnce() -> R) -> (R, u64) {
-    ALLOCS.with(|a| a.set(0));
-    MEASURING.with(|m| m.set(true));
-    let r = f();
-    MEASURING.with(|m| m.set(false));
-    (r, ALLOCS.with(|a| a.get()))
-}
 
 fn prefix(tag: &str) -> String {
     format!("noalloc_{tag}_{}", std::process::id())

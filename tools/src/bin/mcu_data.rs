@@ -22,7 +22,7 @@ use rbfst_controller::rbf::RBF_INPUTS;
 use rbfst_controller::{ControllerKind, Gains, JointController, JointVec, Model, RbfNetwork, Reference, SlidingModeController, State, Torque, NJ};
 use rbfst_kernels::subspace::SubspaceBasis;
 use rbfst_kernels::Tuned;
-use rbfst_shared::scenario::{rbf_centres, DesiredTrajectory, RBF_NODES};
+use rbfst_scenario::scenario::{rbf_centres, DesiredTrajectory, RBF_NODES};
 use rbfst_tools::sim::{simulate_with, SimConfig};
 
 type Mcu = SlidingModeController<f32, RBF_NODES, Tuned>;

@@ -6,7 +6,7 @@
 //!   answers it with a torque, the plant waits for the answer; with `WaitMode::BusyPoll` and
 //!   with `WaitMode::Event` on both sides.
 //!
-//! `cargo bench -p rbfst-shared --bench transport`. The two-process floor is
+//! `cargo bench -p rbfst-ipc --bench transport`. The two-process floor is
 //! `examples/pingpong.rs`.
 
 use std::hint::black_box;
@@ -14,8 +14,8 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use rbfst_shared::samples::state_flags;
-use rbfst_shared::transport::{ControllerEndpoint, EndpointConfig, PlantEndpoint, ServiceNames, WaitMode};
+use rbfst_ipc::transport::{ControllerEndpoint, EndpointConfig, PlantEndpoint, ServiceNames, WaitMode};
+use rbfst_wire::samples::state_flags;
 
 const WAIT: Duration = Duration::from_secs(20);
 

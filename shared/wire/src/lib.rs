@@ -1,17 +1,8 @@
-//! Shared by the rbfst processes and tools: the samples exchanged over iceoryx2, service
-//! names, configuration, scenario building (trajectories, RBF centres) and tracking metrics.
-pub mod config;
-pub mod ipc_files;
-pub mod kmeans;
-pub mod metrics;
-pub mod outputs;
-pub mod peer;
-pub mod plant_config;
-pub mod replay;
-pub mod rt;
+//! What the rbfst plant and controller exchange: the `#[repr(C)]` samples with their layout
+//! version and flags, and the names of the services that carry them. Depends on nothing heavy
+//! (no iceoryx2 runtime, no configuration), so any tool that reads or writes samples can use it.
+pub mod names;
 pub mod samples;
-pub mod scenario;
-pub mod transport;
 
 /// `eprintln!` in one `write(2)`: the line is formatted first, then written whole. `std`'s
 /// `eprintln!` writes the unbuffered stderr piece by piece, so lines of the plant and the

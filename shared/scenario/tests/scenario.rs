@@ -2,7 +2,7 @@
 //! k-means RBF centres (deterministic, width = mean pairwise distance).
 
 use rbfst_controller::{Quintic, Trajectory};
-use rbfst_shared::scenario::{rbf_centres, DesiredTrajectory, TableTrajectory};
+use rbfst_scenario::scenario::{rbf_centres, DesiredTrajectory, TableTrajectory};
 
 #[test]
 fn csv_trajectory_interpolates_and_differentiates() {
@@ -85,7 +85,7 @@ fn kmeans_centres_are_deterministic_and_width_is_mean_distance() {
 /// bits until the workspace enabled its `float_roundtrip` feature.)
 #[test]
 fn cached_centres_equal_computed_ones_to_the_bit() {
-    use rbfst_shared::scenario::rbf_centres_cached;
+    use rbfst_scenario::scenario::rbf_centres_cached;
     let q = Quintic::<f64>::paper();
     let dir = std::env::temp_dir().join(format!("rbfst-centres-cache-test-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -157,7 +157,7 @@ impl Trajectory<f64> for Probe {
 #[test]
 fn smc_and_stsmc_compute_no_centres() {
     use rbfst_controller::{ControllerKind, Gains};
-    use rbfst_shared::scenario::build_controller;
+    use rbfst_scenario::scenario::build_controller;
     let never = Probe { duration: 10.0, panics: true };
     for kind in [ControllerKind::Smc, ControllerKind::Stsmc] {
         assert!(build_controller(kind, &Gains::default(), &never, 1e-3).is_ok(), "{kind:?}");
@@ -183,8 +183,8 @@ fn hostile_durations_and_steps_are_refused_or_bounded() {
         assert!(e.contains("sample period") && e.contains("> 0 s"), "{dt}: {e}");
     }
     // A day-long trajectory: at most KMEANS_MAX_SAMPLES + 1 samples, whatever dt.
-    let pts = rbfst_shared::scenario::kmeans_data(&Probe { duration: 86_400.0, panics: false }, 1e-6).unwrap();
-    assert_eq!(pts.len(), rbfst_shared::scenario::KMEANS_MAX_SAMPLES + 1);
+    let pts = rbfst_scenario::scenario::kmeans_data(&Probe { duration: 86_400.0, panics: false }, 1e-6).unwrap();
+    assert_eq!(pts.len(), rbfst_scenario::scenario::KMEANS_MAX_SAMPLES + 1);
     // A constant trajectory has too few distinct states for 120 centres: an error, no panic.
     let flat = TableTrajectory::from_csv("flat.csv", &(row("0") + &row("1"))).unwrap();
     let e = rbf_centres(&flat, 120, 1e-3).unwrap_err().to_string();

@@ -6,8 +6,8 @@ use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::Duration;
 
-use rbfst_shared::samples::{state_flags, torque_flags, SampleError, StateSample, TorqueSample, KIND_STATE, KIND_TORQUE, LAYOUT_VERSION};
-use rbfst_shared::transport::{__publish_raw_state, __publish_raw_torque, ControllerEndpoint, EndpointConfig, PlantEndpoint, ServiceNames, TransportError, WaitMode};
+use rbfst_ipc::transport::{ControllerEndpoint, CreateError, EndpointConfig, HandshakeError, PlantEndpoint, ReceiveError, ServiceNames, WaitMode};
+use rbfst_wire::samples::{state_flags, torque_flags, SampleError, StateSample, TorqueSample, KIND_STATE, KIND_TORQUE, LAYOUT_VERSION};
 
 /// Generous liveness bound of every wait: a failure to arrive at all, not a speed requirement.
 const WAIT: Duration = Duration::from_secs(20);
@@ -52,9 +52,9 @@ fn run_controller(names: &ServiceNames, mode: WaitMode) -> u64 {
             }
             continue;
         };
-        let t0 = rbfst_shared::transport::monotonic_ns();
+        let t0 = rbfst_ipc::transport::monotonic_ns();
         let tau = tau_of(&s);
-        let compute = rbfst_shared::transport::monotonic_ns() - t0;
+        let compute = rbfst_ipc::transport::monotonic_ns() - t0;
         c.publish_torque(&s.header, &tau, torque_flags::SATURATED, compute).unwrap();
         answered += 1;
         if s.has(state_flags::END_OF_RUN) {
@@ -189,10 +189,10 @@ fn layout_version_mismatch_is_rejected_naming_the_field() {
 
     let mut bad = StateSample::zeroed();
     bad.header.layout_version = LAYOUT_VERSION + 41;
-    __publish_raw_state(&plant, &bad).unwrap();
+    plant.__publish_raw(&bad).unwrap();
     let err = ctrl.wait_state(WAIT).unwrap_err();
     match &err {
-        TransportError::InvalidSample(SampleError::LayoutVersion { sample, found, expected }) => {
+        ReceiveError::InvalidSample(SampleError::LayoutVersion { sample, found, expected }) => {
             assert_eq!(*sample, "StateSample");
             assert_eq!(*found, LAYOUT_VERSION + 41);
             assert_eq!(*expected, LAYOUT_VERSION);
@@ -207,7 +207,7 @@ fn layout_version_mismatch_is_rejected_naming_the_field() {
     // tag inside the right type is caught by validate().
     let mut wrong_kind = StateSample::zeroed();
     wrong_kind.header.kind = KIND_TORQUE;
-    __publish_raw_state(&plant, &wrong_kind).unwrap();
+    plant.__publish_raw(&wrong_kind).unwrap();
     let msg = ctrl.wait_state(WAIT).unwrap_err().to_string();
     assert!(msg.contains("header.kind"), "{msg}");
     assert!(msg.contains(&format!("{KIND_TORQUE:#010x}")), "{msg}");
@@ -215,7 +215,7 @@ fn layout_version_mismatch_is_rejected_naming_the_field() {
     // The plant side validates too.
     let mut bad_torque = TorqueSample::zeroed();
     bad_torque.header.layout_version = 0;
-    __publish_raw_torque(&ctrl, &bad_torque).unwrap();
+    ctrl.__publish_raw(&bad_torque).unwrap();
     let mut plant = plant;
     let msg = plant.try_recv_latest_torque().unwrap_err().to_string();
     assert!(msg.contains("TorqueSample"), "{msg}");
@@ -232,7 +232,7 @@ fn second_plant_and_second_controller_on_same_prefix_are_refused() {
     let _plant = PlantEndpoint::create(&names, &config(WaitMode::Event)).unwrap();
     let err = PlantEndpoint::create(&names, &config(WaitMode::Event)).unwrap_err();
     match &err {
-        TransportError::PrefixInUse { prefix, service, role } => {
+        CreateError::PrefixInUse { prefix, service, role } => {
             assert_eq!(prefix, names.prefix());
             assert_eq!(service, names.state());
             assert_eq!(*role, "plant");
@@ -244,7 +244,7 @@ fn second_plant_and_second_controller_on_same_prefix_are_refused() {
 
     let _ctrl = ControllerEndpoint::create(&names, &config(WaitMode::Event)).unwrap();
     let err = ControllerEndpoint::create(&names, &config(WaitMode::Event)).unwrap_err();
-    assert!(matches!(&err, TransportError::PrefixInUse { role: "controller", service, .. } if service == names.torque()), "{err:?}");
+    assert!(matches!(&err, CreateError::PrefixInUse { role: "controller", service, .. } if service == names.torque()), "{err:?}");
 
     // Once the first plant is gone, the prefix is free again.
     drop(_plant);
@@ -312,7 +312,7 @@ fn waits_time_out_with_none_and_handshake_times_out_with_what_is_missing() {
     let mut plant = PlantEndpoint::create(&names, &config(WaitMode::Event)).unwrap();
     let err = plant.wait_for_controller(Duration::from_millis(20)).unwrap_err();
     let msg = err.to_string();
-    assert!(matches!(err, TransportError::HandshakeTimeout { peer: "controller", .. }), "{msg}");
+    assert!(matches!(err, HandshakeError::TimedOut { peer: "controller", .. }), "{msg}");
     assert!(msg.contains("state subscriber") && msg.contains("torque publisher"), "{msg}");
     assert!(!plant.controller_connected());
     assert_eq!(plant.wait_torque(0, Duration::from_millis(5)).unwrap(), None);
@@ -348,7 +348,7 @@ fn a_killed_plant_leaves_nothing_that_blocks_the_next_one() {
         assert!(ready, "child plant never got ready");
     }
     // The child's plant owns the state publisher: a second one is refused...
-    assert!(matches!(PlantEndpoint::create(&names, &config(WaitMode::Event)), Err(TransportError::PrefixInUse { .. })));
+    assert!(matches!(PlantEndpoint::create(&names, &config(WaitMode::Event)), Err(CreateError::PrefixInUse { .. })));
     // ... until it dies with SIGKILL, leaving its shared memory and registrations behind.
     child.kill().unwrap();
     child.wait().unwrap();
@@ -356,7 +356,7 @@ fn a_killed_plant_leaves_nothing_that_blocks_the_next_one() {
     // The next plant's start-up removes the dead node's stale resources and takes the prefix.
     let mut plant = PlantEndpoint::create(&names, &config(WaitMode::Event)).unwrap();
     let mut dead_left = 0;
-    iceoryx2::node::Node::<rbfst_shared::transport::Ipc>::list(rbfst_shared::transport::ipc_config().unwrap(), |state| {
+    iceoryx2::node::Node::<rbfst_ipc::transport::Ipc>::list(rbfst_ipc::ipc_files::ipc_config().unwrap(), |state| {
         if let iceoryx2::node::NodeState::Dead(view) = &state {
             use iceoryx2::node::NodeView;
             if view.details().as_ref().is_some_and(|d| d.process_id().value() == child_pid) {
@@ -383,7 +383,7 @@ fn a_stock_ipc_subscriber_can_watch_the_state_service() {
     let names = unique_names("stock-monitor");
     let mut plant = PlantEndpoint::create(&names, &config(WaitMode::Event)).unwrap();
     // A tool of its own meets rbfst's services in this user's iceoryx2 home.
-    let node = NodeBuilder::new().config(rbfst_shared::transport::ipc_config().unwrap()).signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap();
+    let node = NodeBuilder::new().config(rbfst_ipc::ipc_files::ipc_config().unwrap()).signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap();
     let service = node.service_builder(&ServiceName::new(names.state()).unwrap()).publish_subscribe::<StateSample>().open().unwrap();
     let monitor = service.subscriber_builder().create().unwrap();
     let stamp = plant.publish_state(5, PERIOD_NS, &q_of(5), &qd_of(5), 0).unwrap();

@@ -83,7 +83,7 @@ pub fn write_or_fallback(flag: &str, path: &Path, contents: &str) -> Result<Writ
         Ok(()) => Ok(Written::AtPath),
         Err(e) => {
             let why = e.to_string();
-            crate::eprintln_line!("{flag} {}: writing failed ({why}); the contents follow on standard output", path.display());
+            rbfst_wire::eprintln_line!("{flag} {}: writing failed ({why}); the contents follow on standard output", path.display());
             let mut out = std::io::stdout().lock();
             out.write_all(contents.as_bytes()).and_then(|()| out.flush()).map_err(|e2| refuse(flag, path, format!("writing failed ({why}), and so did standard output ({e2})")))?;
             Ok(Written::Stdout(why))

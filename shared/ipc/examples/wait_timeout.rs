@@ -12,14 +12,14 @@
 //! process may have it (run as root), as the plant does.
 //!
 //! ```text
-//! cargo run --release -p rbfst-shared --example wait_timeout -- --timeout-us 800 --iterations 500
+//! cargo run --release -p rbfst-ipc --example wait_timeout -- --timeout-us 800 --iterations 500
 //! ```
 
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
-use rbfst_shared::rt::{self, ns_histogram, Percentiles, RtOptions};
-use rbfst_shared::transport::{EndpointConfig, PlantEndpoint, RtIpc, ServiceNames};
+use rbfst_ipc::rt::{self, ns_histogram, Percentiles, RtOptions};
+use rbfst_ipc::transport::{EndpointConfig, PlantEndpoint, RtIpc, ServiceNames};
 
 fn arg(name: &str, default: u64) -> u64 {
     let args: Vec<String> = std::env::args().collect();
@@ -40,13 +40,13 @@ fn show(label: &str, h: &hdrhistogram::Histogram<u64>) {
 fn main() {
     let timeout = Duration::from_micros(arg("--timeout-us", 800));
     let n = arg("--iterations", 500);
-    rbfst_shared::transport::init_iceoryx_logging(LogLevel::Error);
+    rbfst_ipc::transport::init_iceoryx_logging(LogLevel::Error);
     let grant = rt::setup_realtime("wait_timeout", &RtOptions { cpu: None, fifo_priority: Some(85), mlockall: true, cpu_dma_latency: true });
     eprintln!("wait_timeout: {grant:?}");
     let prefix = format!("rbfst_wait_timeout_{}", std::process::id());
 
     // Stock iceoryx2: a listener nobody notifies.
-    let node = NodeBuilder::new().config(rbfst_shared::transport::ipc_config().expect("iceoryx2 home")).signal_handling_mode(SignalHandlingMode::Disabled).create::<RtIpc>().expect("node");
+    let node = NodeBuilder::new().config(rbfst_ipc::ipc_files::ipc_config().expect("iceoryx2 home")).signal_handling_mode(SignalHandlingMode::Disabled).create::<RtIpc>().expect("node");
     let event = node.service_builder(&ServiceName::new(&format!("{prefix}/raw/event")).unwrap()).event().open_or_create().expect("event service");
     let listener = event.listener_builder().create().expect("listener");
     let mut raw = ns_histogram();

@@ -2,7 +2,7 @@
 //! SO_RCVTIMEO, which blocks forever (iceoryx2 0.10 truncates the timeout to whole µs).
 //! The wait must come back (here: within a generous 30 s hang detector, not a timing bound).
 
-use rbfst_shared::transport::{ControllerEndpoint, EndpointConfig, PlantEndpoint, ServiceNames};
+use rbfst_ipc::transport::{ControllerEndpoint, EndpointConfig, PlantEndpoint, ServiceNames};
 use std::time::Duration;
 
 #[test]

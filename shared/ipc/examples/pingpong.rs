@@ -10,8 +10,8 @@
 //! in 0.10), or a spin on `receive` for `--wait busy`.
 //!
 //! ```text
-//! cargo run --release -p rbfst-shared --example pingpong -- --wait event --iterations 100000
-//! cargo run --release -p rbfst-shared --example pingpong -- --wait busy --iterations 100000
+//! cargo run --release -p rbfst-ipc --example pingpong -- --wait event --iterations 100000
+//! cargo run --release -p rbfst-ipc --example pingpong -- --wait busy --iterations 100000
 //! ```
 //!
 //! Options: `--wait event|busy` (default event), `--iterations N` (default 20000),
@@ -49,8 +49,8 @@ struct Pong {
 
 const _: () = assert!(core::mem::size_of::<Ping>() == 144);
 const _: () = assert!(core::mem::size_of::<Pong>() == 152);
-const _: () = assert!(core::mem::size_of::<Ping>() == core::mem::size_of::<rbfst_shared::samples::StateSample>());
-const _: () = assert!(core::mem::size_of::<Pong>() == core::mem::size_of::<rbfst_shared::samples::TorqueSample>());
+const _: () = assert!(core::mem::size_of::<Ping>() == core::mem::size_of::<rbfst_wire::samples::StateSample>());
+const _: () = assert!(core::mem::size_of::<Pong>() == core::mem::size_of::<rbfst_wire::samples::TorqueSample>());
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Wait {
@@ -116,7 +116,7 @@ where
     Tx: ZeroCopySend + core::fmt::Debug + 'static,
     Rx: ZeroCopySend + core::fmt::Debug + 'static,
 {
-    let node = NodeBuilder::new().config(rbfst_shared::transport::ipc_config()?).signal_handling_mode(SignalHandlingMode::Disabled).create::<S>()?;
+    let node = NodeBuilder::new().config(rbfst_ipc::ipc_files::ipc_config()?).signal_handling_mode(SignalHandlingMode::Disabled).create::<S>()?;
     let name = |s: &str| ServiceName::new(&format!("{prefix}/{s}"));
     let tx_service = node.service_builder(&name(tx)?).publish_subscribe::<Tx>().subscriber_max_buffer_size(4).open_or_create()?;
     let rx_service = node.service_builder(&name(rx)?).publish_subscribe::<Rx>().subscriber_max_buffer_size(4).open_or_create()?;

@@ -526,6 +526,12 @@ impl Drop for UmaskGuard {
     }
 }
 
+/// The directories iceoryx2 keeps this user's files in (the root, its `nodes` and `services`);
+/// empty when the home cannot be set up. Not RT-safe.
+pub fn ipc_directories() -> Vec<PathBuf> {
+    ipc_home().map(IpcHome::directories).unwrap_or_default()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -8,18 +8,19 @@
 //!
 //! Each sample starts with a [`SampleHeader`]. The receiving side calls
 //! [`StateSample::validate`] / [`TorqueSample::validate`] (the endpoints in
-//! [`crate::transport`] do it for every sample they hand out), which rejects a sample written by a
+//! `rbfst_ipc::transport` do it for every sample they hand out), which rejects a sample written by a
 //! build with another layout, or a sample of the wrong kind, with a [`SampleError`] that names the
 //! field and the value found.
 //!
 //! Units: angles in rad, angular velocities in rad/s, torques in N m, times in ns.
 //! All timestamps (`t_ns`) are `CLOCK_MONOTONIC` readings of the sender, so they can be compared
-//! across the two processes on the same machine (see [`crate::transport::monotonic_ns`]).
+//! across the two processes on the same machine (see `rbfst_ipc::transport::monotonic_ns`).
 //!
 //! Real-time: everything in this module is `const` or plain arithmetic on the stack; nothing
 //! allocates, locks, or logs.
 
-use iceoryx2::prelude::ZeroCopySend;
+use iceoryx2_bb_derive_macros::ZeroCopySend;
+use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 /// The joint count: the core's one name for it.
 pub use rbfst_controller::NJ;
 
@@ -161,7 +162,7 @@ pub enum SampleError {
     /// `header.layout_version` differs from this build's [`LAYOUT_VERSION`].
     #[error(
         "{sample}: field `header.layout_version` is {found}, this build expects {expected} \
-         (plant and controller were built from different versions of rbfst-shared)"
+         (plant and controller were built from different versions of rbfst-wire)"
     )]
     LayoutVersion {
         /// Which sample type was being validated ("StateSample" or "TorqueSample").

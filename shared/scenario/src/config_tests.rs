@@ -12,7 +12,7 @@ fn empty_file_is_the_default() {
 
 #[test]
 fn the_checked_in_default_is_the_compiled_default() {
-    let p = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/default.toml");
+    let p = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/default.toml");
     let c = RunConfig::load(Path::new(p)).unwrap();
     assert_eq!(c, RunConfig::default(), "config/default.toml drifted from RunConfig::default()");
 }

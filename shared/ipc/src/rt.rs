@@ -85,7 +85,7 @@ pub fn setup_realtime(who: &str, opts: &RtOptions) -> RtGrant {
         }
     }
     for r in &g.refusals {
-        crate::eprintln_line!("{r}");
+        rbfst_wire::eprintln_line!("{r}");
     }
     g
 }

@@ -14,8 +14,8 @@
 
 use crate::plant_config::{Friction, Perturbation, PlantConfig};
 use crate::scenario::{controller_kind, DesiredTrajectory, RBF_NODES};
-use crate::transport::ServiceNames;
 use rbfst_controller::{ControllerKind, Gains, ParamError, NJ};
+use rbfst_wire::names::ServiceNames;
 use serde::Deserialize;
 use std::path::Path;
 
@@ -436,7 +436,7 @@ impl Checker<'_> {
                 return Err(self.bad(
                     "controller.rbf_nodes",
                     n,
-                    format!("this build supports N = {RBF_NODES} only (N is a const generic of the core: set RBF_NODES in shared/src/scenario.rs and rebuild for another size)"),
+                    format!("this build supports N = {RBF_NODES} only (N is a const generic of the core: set RBF_NODES in shared/scenario/src/scenario.rs and rebuild for another size)"),
                 ))
             }
             _ => RBF_NODES,

@@ -7,77 +7,16 @@
 //! only the thread inside a measured section counts, so the other tests of this binary, running
 //! in parallel, cannot add to it.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+use rbfst_test_support::alloc::{measure, unmeasured, CountingAlloc};
 use std::hint::black_box;
-use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::Duration;
 
-use rbfst_shared::samples::{state_flags, StateSample};
-use rbfst_shared::transport::{monotonic_ns, ControllerEndpoint, EndpointConfig, PlantEndpoint, ServiceNames, WaitMode};
-
-// ---------------------------------------------------------------------------------------------
-// Counting allocator
-// ---------------------------------------------------------------------------------------------
-
-struct CountingAlloc;
-
-thread_local! {
-    /// True while this thread is inside a measured section.
-    static MEASURING: Cell<bool> = const { Cell::new(false) };
-    /// Allocations (alloc, alloc_zeroed, realloc) made by this thread while measuring.
-    static ALLOCS: Cell<u64> = const { Cell::new(0) };
-}
-
-/// Allocations seen while measuring, by any thread (for the report only).
-static TOTAL_MEASURED_ALLOCS: AtomicU64 = AtomicU64::new(0);
-
-fn note_alloc() {
-    let _ = MEASURING.try_with(|m| {
-        if m.get() {
-            let _ = ALLOCS.try_with(|a| a.set(a.get() + 1));
-            TOTAL_MEASURED_ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-    });
-}
-
-unsafe impl GlobalAlloc for CountingAlloc {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note_alloc();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        note_alloc();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note_alloc();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
+use rbfst_ipc::transport::{monotonic_ns, ControllerEndpoint, EndpointConfig, PlantEndpoint, ServiceNames, WaitMode};
+use rbfst_wire::samples::{state_flags, StateSample};
 
 #[global_allocator]
 static GLOBAL: CountingAlloc = CountingAlloc;
-
-/// Runs `f` with this thread's counter on; returns its result and the allocations it made.
-fn measure<R>(f: impl FnOnce() -> R) -> (R, u64) {
-    ALLOCS.with(|a| a.set(0));
-    MEASURING.with(|m| m.set(true));
-    let r = f();
-    MEASURING.with(|m| m.set(false));
-    (r, ALLOCS.with(|a| a.get()))
-}
-
-/// Runs `f` with this thread's counter off (inside a measured section).
-fn unmeasured<R>(f: impl FnOnce() -> R) -> R {
-    let was = MEASURING.with(|m| m.replace(false));
-    let r = f();
-    MEASURING.with(|m| m.set(was));
-    r
-}
 
 // ---------------------------------------------------------------------------------------------
 // Helpers
@@ -264,9 +203,9 @@ where
     iceoryx2::port::listener::Listener<S>: iceoryx2::prelude::SynchronousMultiplexing,
 {
     use iceoryx2::prelude::*;
-    rbfst_shared::transport::init_iceoryx_logging(LogLevel::Error);
+    rbfst_ipc::transport::init_iceoryx_logging(LogLevel::Error);
     let names = unique_names(tag);
-    let node = NodeBuilder::new().config(rbfst_shared::transport::ipc_config().unwrap()).signal_handling_mode(SignalHandlingMode::Disabled).create::<S>().unwrap();
+    let node = NodeBuilder::new().config(rbfst_ipc::ipc_files::ipc_config().unwrap()).signal_handling_mode(SignalHandlingMode::Disabled).create::<S>().unwrap();
     let pubsub = node.service_builder(&ServiceName::new(&format!("{}/raw", names.prefix())).unwrap()).publish_subscribe::<StateSample>().open_or_create().unwrap();
     let event = node.service_builder(&ServiceName::new(&format!("{}/raw/event", names.prefix())).unwrap()).event().open_or_create().unwrap();
     let publisher = pubsub.publisher_builder().create().unwrap();
@@ -362,7 +301,7 @@ const SURVEY_N: u64 = 200;
 #[test]
 fn survey_of_iceoryx2_calls() {
     let stock = survey::<iceoryx2::service::ipc::Service>("survey-ipc");
-    let rt = survey::<rbfst_shared::transport::RtIpc>("survey-rtipc");
+    let rt = survey::<rbfst_ipc::transport::RtIpc>("survey-rtipc");
     eprintln!("allocations per {SURVEY_N} calls after warm-up:   ipc::Service   RtIpc");
     for ((name, a_stock, _), (_, a_rt, _)) in stock.iter().zip(&rt) {
         eprintln!("  {name:<46} {a_stock:>8} {a_rt:>8}");

@@ -1,0 +1,158 @@
+//! The two halves of an endpoint: the [`Inbox`] (a subscriber and the listener of its event
+//! service: drain to the newest sample, or wait for one by ppoll or a bounded spin) and the
+//! [`Outbox`] (a publisher and its notifier: loan, write in place, send, notify).
+
+use core::mem::MaybeUninit;
+use core::time::Duration;
+use std::time::Instant;
+
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::{FileDescriptorBased, ZeroCopySend};
+use rbfst_wire::samples::{SampleError, StateSample, TorqueSample};
+
+use super::error::{PublishError, ReceiveError};
+use super::{Ipc, WaitMode};
+
+/// A sample the transport carries: `repr(C)`, `Copy`, and able to validate itself.
+pub trait Checked: Copy + core::fmt::Debug + ZeroCopySend + 'static {
+    /// Its type name in messages ("StateSample").
+    const NAME: &'static str;
+    /// Rejects a sample of another layout version or kind.
+    fn check(&self) -> Result<(), SampleError>;
+    /// `header.seq`.
+    fn seq(&self) -> u64;
+}
+
+impl Checked for StateSample {
+    const NAME: &'static str = "StateSample";
+    fn check(&self) -> Result<(), SampleError> {
+        self.validate()
+    }
+    fn seq(&self) -> u64 {
+        self.header.seq
+    }
+}
+
+impl Checked for TorqueSample {
+    const NAME: &'static str = "TorqueSample";
+    fn check(&self) -> Result<(), SampleError> {
+        self.validate()
+    }
+    fn seq(&self) -> u64 {
+        self.header.seq
+    }
+}
+
+/// Receiving half: a subscriber plus the listener of the matching event service.
+#[derive(Debug)]
+pub(super) struct Inbox<T: Checked> {
+    pub(super) subscriber: Subscriber<Ipc, T, ()>,
+    pub(super) listener: Listener<Ipc>,
+    pub(super) event: &'static str,
+    pub(super) mode: WaitMode,
+    /// Samples received but not handed out (older than a newer one, or not accepted).
+    pub(super) skipped: u64,
+}
+
+impl<T: Checked> Inbox<T> {
+    /// Drains the subscriber; returns the newest sample for which `accept` holds. Every other
+    /// received sample counts as skipped. RT-safe.
+    pub(super) fn drain_latest(&mut self, accept: impl Fn(&T) -> bool) -> Result<Option<T>, ReceiveError> {
+        let mut latest: Option<T> = None;
+        loop {
+            let sample = self.subscriber.receive().map_err(|error| ReceiveError::Receive { sample: T::NAME, error })?;
+            let Some(sample) = sample else { break };
+            let value: T = *sample.payload();
+            drop(sample);
+            value.check()?;
+            if accept(&value) {
+                if latest.is_some() {
+                    self.skipped += 1;
+                }
+                latest = Some(value);
+            } else {
+                self.skipped += 1;
+            }
+        }
+        Ok(latest)
+    }
+
+    /// Waits until a sample for which `accept` holds arrives, at most `timeout`; returns the
+    /// newest such sample, or `None` on timeout. RT-safe; blocks (Event) or spins (BusyPoll).
+    pub(super) fn wait_latest(&mut self, timeout: Duration, accept: impl Fn(&T) -> bool + Copy) -> Result<Option<T>, ReceiveError> {
+        let start = Instant::now();
+        loop {
+            if let Some(v) = self.drain_latest(accept)? {
+                return Ok(Some(v));
+            }
+            let elapsed = start.elapsed();
+            if elapsed >= timeout {
+                return Ok(None);
+            }
+            match self.mode {
+                WaitMode::Event => {
+                    // Sleep in ppoll(2) on the listener's socket until a notification arrives
+                    // or the remaining time passes, then drain the notifications without
+                    // blocking. Not `Listener::timed_wait`: it blocks in recvfrom with
+                    // SO_RCVTIMEO, which the kernel counts in jiffies — on this machine
+                    // (HZ = 250) any timeout below 8 ms waits 8 to 12 ms, so a plant waiting
+                    // 0.8 ms for a torque that does not come stalled for 8 ms (and a zero
+                    // timeout blocks forever). ppoll's hrtimer keeps the microsecond.
+                    let remaining = timeout - elapsed;
+                    if remaining < Duration::from_micros(1) {
+                        return Ok(None);
+                    }
+                    // SAFETY: the descriptor lives as long as the listener.
+                    let fd = unsafe { self.listener.file_descriptor().native_handle() };
+                    let mut pfd = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
+                    let ts = libc::timespec { tv_sec: remaining.as_secs() as libc::time_t, tv_nsec: remaining.subsec_nanos() as libc::c_long };
+                    // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+                    let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, core::ptr::null()) };
+                    if r < 0 {
+                        if std::io::Error::last_os_error().raw_os_error() == Some(libc::EINTR) {
+                            return Err(ReceiveError::Interrupted { event: self.event });
+                        }
+                        return Err(ReceiveError::Wait { event: self.event, error: ListenerWaitError::InternalFailure });
+                    }
+                    if r > 0 {
+                        // Drain the notifications; a stale one (its sample already taken)
+                        // just loops.
+                        self.listener.try_wait(|_| {}).map_err(|error| match error {
+                            ListenerWaitError::InterruptSignal => ReceiveError::Interrupted { event: self.event },
+                            error => ReceiveError::Wait { event: self.event, error },
+                        })?;
+                    }
+                }
+                WaitMode::BusyPoll => core::hint::spin_loop(),
+            }
+        }
+    }
+}
+
+/// Sending half: a publisher plus the notifier of the matching event service.
+#[derive(Debug)]
+pub(super) struct Outbox<T: Checked> {
+    pub(super) publisher: Publisher<Ipc, T, ()>,
+    pub(super) notifier: Notifier<Ipc>,
+    pub(super) event: &'static str,
+}
+
+impl<T: Checked> Outbox<T> {
+    /// Loans a sample, lets `write` initialise every field in place, sends, notifies. RT-safe.
+    ///
+    /// # Safety
+    /// `write` must initialise every byte-carrying field of `*T` (padding fields included).
+    pub(super) unsafe fn send_with(&self, write: impl FnOnce(*mut T)) -> Result<(), PublishError> {
+        let mut sample = self.publisher.loan_uninit().map_err(|error| PublishError::Loan { sample: T::NAME, error })?;
+        let slot: &mut MaybeUninit<T> = sample.payload_mut();
+        write(slot.as_mut_ptr());
+        // SAFETY: the caller guarantees that `write` initialised every field.
+        let sample = unsafe { sample.assume_init() };
+        sample.send().map_err(|error| PublishError::Send { sample: T::NAME, error })?;
+        self.notifier.notify().map_err(|error| PublishError::Notify { event: self.event, error })?;
+        Ok(())
+    }
+}
