@@ -147,9 +147,9 @@ pub struct Model<T: Real> {
 
 /// URDF roll-pitch-yaw to a rotation matrix: `R = Rz(yaw) * Ry(pitch) * Rx(roll)`.
 pub fn rpy_to_rotation<T: Real>(rpy: [f64; 3]) -> Mat3<T> {
-    let (sr, cr) = (T::of_f64(rpy[0]).sin(), T::of_f64(rpy[0]).cos());
-    let (sp, cp) = (T::of_f64(rpy[1]).sin(), T::of_f64(rpy[1]).cos());
-    let (sy, cy) = (T::of_f64(rpy[2]).sin(), T::of_f64(rpy[2]).cos());
+    let (sr, cr) = T::of_f64(rpy[0]).sin_cos_();
+    let (sp, cp) = T::of_f64(rpy[1]).sin_cos_();
+    let (sy, cy) = T::of_f64(rpy[2]).sin_cos_();
     Mat3::new(cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr, sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr, -sp, cp * sr, cp * cr)
 }
 

@@ -107,7 +107,7 @@ impl<T: Real> Trajectory<T> for Sinusoid<T> {
         let mut r = Reference::at_rest(self.q0);
         for i in 0..NJ {
             let w = T::two_pi() * self.frequency_hz[i];
-            let (s, c) = ((w * t).sin(), (w * t).cos());
+            let (s, c) = (w * t).sin_cos_();
             r.q[i] += self.amplitude[i] * (T::one() - c);
             r.qd[i] = self.amplitude[i] * w * s;
             r.qdd[i] = self.amplitude[i] * w * w * c;

@@ -249,6 +249,32 @@ impl Trajectory<f64> for DesiredTrajectory {
     }
 }
 
+/// The part of a desired trajectory a run covers: its first `until_s` seconds (the run's
+/// `--duration`, `scenario.duration_s`), or all of it. The RBF centres are clustered over
+/// this part only, so a long CSV run for 10 s costs the k-means of 10 s, and a run of the
+/// trajectory's whole length (the default) clusters exactly what it did before.
+#[derive(Clone, Copy)]
+pub struct RunSpan<'a> {
+    trajectory: &'a dyn Trajectory<f64>,
+    until_s: f64,
+}
+
+impl<'a> RunSpan<'a> {
+    /// The first `until_s` seconds of `trajectory` (`None` or a longer span: all of it).
+    pub fn new(trajectory: &'a dyn Trajectory<f64>, until_s: Option<f64>) -> Self {
+        Self { trajectory, until_s: until_s.unwrap_or(f64::INFINITY) }
+    }
+}
+
+impl Trajectory<f64> for RunSpan<'_> {
+    fn sample(&self, t: f64) -> Reference<f64> {
+        self.trajectory.sample(t)
+    }
+    fn duration(&self) -> f64 {
+        self.trajectory.duration().min(self.until_s)
+    }
+}
+
 /// Parses a controller name (`rbf-stsmc`, `smc`, `rbf`, `stsmc`).
 pub fn controller_kind(name: &str) -> Result<ControllerKind, ScenarioError> {
     ControllerKind::from_name(name).ok_or_else(|| ScenarioError::Unknown { what: "controller", value: name.to_string(), expected: "rbf-stsmc, smc, rbf, stsmc" })

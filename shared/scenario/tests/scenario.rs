@@ -115,12 +115,13 @@ fn bits_hash(c: &[[f64; 12]], width: f64) -> u64 {
 }
 
 /// The centres are the same bits on every machine: k-means++ from a fixed seed, Lloyd with
-/// Hamerly's bounds, every sum in one written order, no FMA, no threads. These hashes were
+/// Hamerly's bounds, every sum in one written order, no FMA, no threads, and the sinusoid's
+/// sin/cos through libm (the core's `Real::sin_cos_`), never the platform's libm. These hashes were
 /// computed on the project's x86-64 VM; any other machine (or a change of the algorithm, which
 /// changes REPORT.md's numbers: say so in its changelog) must give the same.
 #[test]
 fn kmeans_centres_are_the_same_bits_on_every_machine() {
-    for (name, want) in [("quintic", 0xaa0d00b83a42b641u64), ("sine", 0x9f6b8a46334d1df4u64)] {
+    for (name, want) in [("quintic", 0xaa0d00b83a42b641u64), ("sine", 0xa3dc0acaebcdfb20u64)] {
         let traj = DesiredTrajectory::from_name(name).unwrap();
         let (c, w) = rbf_centres(&traj, 120, 1e-3).unwrap();
         assert_eq!(bits_hash(&c, w), want, "{name}: centres hash 0x{:016x}", bits_hash(&c, w));
@@ -189,4 +190,37 @@ fn hostile_durations_and_steps_are_refused_or_bounded() {
     let flat = TableTrajectory::from_csv("flat.csv", &(row("0") + &row("1"))).unwrap();
     let e = rbf_centres(&flat, 120, 1e-3).unwrap_err().to_string();
     assert!(e.contains("distinct states"), "{e}");
+}
+
+/// A long trajectory run for less than its length is clustered over the part the run covers:
+/// the samples stop at the run's duration (a trajectory that panics past it is never sampled
+/// there), the centres are those of the trajectory cut at that time, and a run of the whole
+/// length (or longer, or `None`) clusters exactly the whole trajectory.
+#[test]
+fn the_centres_cover_the_run_not_the_whole_file() {
+    use rbfst_scenario::scenario::{kmeans_data, RunSpan};
+    /// The quintic looped over `duration`, panicking if sampled after `stop`.
+    struct Guarded {
+        duration: f64,
+        stop: f64,
+    }
+    impl Trajectory<f64> for Guarded {
+        fn sample(&self, t: f64) -> rbfst_controller::Reference<f64> {
+            assert!(t <= self.stop, "sampled at t = {t} past the run's end {}", self.stop);
+            Quintic::<f64>::paper().sample(t % 10.0)
+        }
+        fn duration(&self) -> f64 {
+            self.duration
+        }
+    }
+    let long = Guarded { duration: 80_000.0, stop: 10.0 };
+    let span = RunSpan::new(&long, Some(10.0));
+    assert_eq!(kmeans_data(&span, 1e-3).unwrap().len(), 10_001);
+    let cut = Guarded { duration: 10.0, stop: 10.0 };
+    assert_eq!(rbf_centres(&span, 120, 1e-3).unwrap(), rbf_centres(&cut, 120, 1e-3).unwrap());
+    let q = Quintic::<f64>::paper();
+    let whole = rbf_centres(&q, 120, 1e-3).unwrap();
+    for until in [None, Some(10.0), Some(1e6)] {
+        assert_eq!(rbf_centres(&RunSpan::new(&q, until), 120, 1e-3).unwrap(), whole, "{until:?}");
+    }
 }
