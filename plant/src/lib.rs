@@ -228,6 +228,7 @@ fn shifted_sin_cos(sc: &SinCos, q: &JointVec<f64>, q_new: &JointVec<f64>) -> Sin
 
 pub mod limits;
 pub mod rt;
+pub mod supervisor;
 
 #[cfg(test)]
 mod tests {

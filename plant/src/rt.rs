@@ -10,6 +10,7 @@
 //! engage (every joint held at rest where it is) until a valid torque arrives again.
 
 use crate::limits::{check_joint_limits, LimitViolation};
+use crate::supervisor::{Answer, Cause, Command, Latch, Supervisor, SupervisorParams};
 use crate::Plant;
 use rbfst_controller::{JointVec, NJ};
 use rbfst_shared::peer::PeerWatch;
@@ -293,250 +294,315 @@ fn corrupt(q: &mut [f64; 6], qd: &mut [f64; 6], mask: u8) {
     }
 }
 
-/// Runs the loop. Real-time safe: no allocation, no I/O besides the iceoryx2 calls and the
-/// absolute-deadline sleep; records go through `out` (wait-free push), the controller's
-/// liveness is one atomic load.
-pub fn plant_loop<K: rbfst_controller::Kernels<f64>>(ep: &mut PlantEndpoint, plant: &mut Plant<K>, set: &LoopSettings, out: &mut rtrb::Producer<TickRecord>, stop: &AtomicBool) -> LoopOutcome {
-    let dt = set.period_ns as f64 / 1e9;
-    let limits = plant.config().torque_limits_nm;
-    let brake_ticks = (plant.config().brake_delay_s / dt).round() as u64;
-    let corrupting = FaultKind::NanState.bit() | FaultKind::InfState.bit() | FaultKind::Spike.bit();
-    let mut res = LoopOutcome::default();
-    let mut held = JointVec::<f64>::zeros();
-    let mut consecutive = 0u32;
-    let mut safe = false;
-    let mut safe_since = 0u64;
-    let mut controller_pid = 0u32;
-    // The answer to the previous tick's state, if it has arrived.
-    let mut prev_answer: Option<TorqueSample> = None;
-    // The previous tick's published state (seq, stamp, q), if it was published.
-    let mut prev_pub: Option<(u64, u64)> = None;
-    let mut prev_q = [0.0; 6];
-    let dead = |pid: u32| set.watch.as_ref().is_some_and(|w| w.is_dead(pid));
-    let start = now_ns() + 2 * set.period_ns;
-    for k in 0..=set.last_tick {
-        if stop.load(Ordering::Relaxed) {
-            res.stopped = true;
-            break;
+/// The loop's state between ticks (the supervisor, the controller's identity, the previous
+/// tick's publication and answer) and the outcome so far.
+struct Ticker<'a> {
+    set: &'a LoopSettings,
+    limits: [f64; NJ],
+    dt: f64,
+    /// CLOCK_MONOTONIC ns of tick 0's deadline.
+    start: u64,
+    sup: Supervisor,
+    res: LoopOutcome,
+    controller_pid: u32,
+    /// The answer to the previous tick's state, if it has arrived.
+    prev_answer: Option<TorqueSample>,
+    /// The previous tick's published state (seq, stamp), if it was published.
+    prev_pub: Option<(u64, u64)>,
+    prev_q: [f64; 6],
+}
+
+/// The state published at one tick.
+#[derive(Clone, Copy)]
+struct Published {
+    seq: u64,
+    t_ns: u64,
+}
+
+impl<'a> Ticker<'a> {
+    fn new<K: rbfst_controller::Kernels<f64>>(plant: &Plant<K>, set: &'a LoopSettings) -> Self {
+        let dt = set.period_ns as f64 / 1e9;
+        let brake_ticks = (plant.config().brake_delay_s / dt).round() as u64;
+        let sup = Supervisor::new(SupervisorParams { miss_limit: set.miss_limit, brake_ticks, resume_from_damping: true, start_braked: false });
+        Ticker {
+            set,
+            limits: plant.config().torque_limits_nm,
+            dt,
+            start: now_ns() + 2 * set.period_ns,
+            sup,
+            res: LoopOutcome::default(),
+            controller_pid: 0,
+            prev_answer: None,
+            prev_pub: None,
+            prev_q: [0.0; 6],
         }
+    }
+
+    fn dead(&self, pid: u32) -> bool {
+        self.set.watch.as_ref().is_some_and(|w| w.is_dead(pid))
+    }
+
+    /// One tick: read the state (publish it), supervise the answer, write the torque, integrate.
+    /// `None`: lockstep gave up waiting (the record is pushed, the run ends).
+    fn tick<K: rbfst_controller::Kernels<f64>>(&mut self, ep: &mut PlantEndpoint, plant: &mut Plant<K>, out: &mut rtrb::Producer<TickRecord>, k: u64) -> Option<TickRecord> {
+        let (mut rec, published) = self.read(ep, plant, k);
+        let answer = match self.collect(ep, out, &mut rec, published, k) {
+            Ok(a) => a,
+            Err(()) => {
+                let _ = out.push(rec);
+                return None;
+            }
+        };
+        if let Some(answer) = answer {
+            self.supervise(&mut rec, answer, k);
+        }
+        let cmd = self.sup.command(k, false);
+        rec.safe = self.sup.is_safe();
+        rec.braked = cmd == Command::Brakes;
+        let tau = match cmd {
+            Command::Torque(tau) => tau,
+            Command::Damping | Command::Brakes => plant.safe_torque(),
+        };
+        if let (false, Some(p)) = (self.set.lockstep, published) {
+            self.wait_for_answer(ep, &mut rec, p, k);
+        }
+        self.integrate(plant, &mut rec, cmd, &tau, k);
+        self.res.ticks += 1;
+        self.prev_q = rec.q;
+        self.prev_pub = published.map(|p| (p.seq, p.t_ns));
+        Some(rec)
+    }
+
+    /// Wakes at tick k's deadline (not in lockstep), publishes the state (corrupted under an
+    /// injection, none when stale) and checks the arm's own limits (a protective stop, latched
+    /// like a UR's).
+    fn read<K: rbfst_controller::Kernels<f64>>(&mut self, ep: &mut PlantEndpoint, plant: &Plant<K>, k: u64) -> (TickRecord, Option<Published>) {
+        let set = self.set;
         let q: [f64; 6] = plant.q.into();
         let qd: [f64; 6] = plant.qd.into();
-        let mut rec = TickRecord { tick: k, t: tick_time_s(k, set.period_ns), q, qd, controller_pid, ..TickRecord::default() };
+        let mut rec = TickRecord { tick: k, t: tick_time_s(k, set.period_ns), q, qd, controller_pid: self.controller_pid, ..TickRecord::default() };
         if !set.lockstep {
-            let deadline = start + k * set.period_ns;
+            let deadline = self.start + k * set.period_ns;
             sleep_until_ns(deadline);
             rec.lateness_ns = now_ns().saturating_sub(deadline);
         }
         let mask = injected_at(&set.injections, k);
         rec.injected = mask;
-        let mut stamp = None;
+        let mut published = None;
         if mask & FaultKind::Stale.bit() == 0 {
             let mut flags = state_flags::SIMULATED;
-            if safe {
+            if self.sup.is_safe() {
                 flags |= state_flags::SAFE_STATE;
             }
             if set.lockstep {
                 flags |= state_flags::LOCKSTEP;
             }
             let (mut qp, mut qdp) = (q, qd);
-            if mask & corrupting != 0 {
+            if mask & CORRUPTING != 0 {
                 corrupt(&mut qp, &mut qdp, mask);
                 flags |= state_flags::FAULT_INJECTED;
             }
             match ep.publish_state(k, set.period_ns, &qp, &qdp, flags) {
-                Ok(s) => stamp = Some(s),
+                Ok(s) => published = Some(Published { seq: s.seq, t_ns: s.t_ns }),
                 Err(_) => rec.publish_failed = true,
             }
         }
-        rec.published = stamp.is_some();
-        // The arm's own safety limits: a protective stop, latched like a UR's.
-        if res.protective_stop.is_none() {
+        rec.published = published.is_some();
+        if self.res.protective_stop.is_none() {
             if let Some(v) = check_joint_limits(&plant.q, &plant.qd) {
-                res.protective_stop = Some((k, v));
-                if !safe {
-                    safe = true;
-                    safe_since = k;
-                    rec.entered_safe = true;
-                    res.safe_stops += 1;
-                }
+                self.res.protective_stop = Some((k, v));
+                rec.entered_safe |= self.sup.latch(k, Latch::ProtectiveStop).is_some();
             }
         }
-        if stamp.is_none() {
-            res.stale_periods += 1;
+        if published.is_none() {
+            self.res.stale_periods += 1;
         }
+        (rec, published)
+    }
 
-        // The torque candidate for [t_k, t_k+1), and whether an answer was due.
-        let (candidate, due, evaluate);
-        if set.lockstep {
-            // Wait for the answer to this very state and apply it over [t_k, t_k+1).
-            match stamp {
-                Some(st) => {
-                    let mut got = None;
-                    let t0 = now_ns();
-                    let limit = (set.lockstep_timeout_s * 1e9) as u64;
-                    loop {
-                        let left = limit.saturating_sub(now_ns() - t0);
-                        if left == 0 {
-                            break;
-                        }
-                        let chunk = Duration::from_nanos(left.min(20_000_000));
-                        if let Ok(Some(t)) = ep.wait_torque(st.seq, chunk) {
-                            if t.header.seq == st.seq {
-                                got = Some(t);
-                                break;
-                            }
-                        }
-                        if dead(controller_pid) {
-                            res.lockstep_controller_died = true;
-                            break;
-                        }
-                    }
-                    match got {
-                        Some(t) => {
-                            fill_answer(&mut rec, &t, st.t_ns, &mut res, &limits);
-                            candidate = Some(t);
-                        }
-                        None => {
-                            res.lockstep_timeout = true;
-                            let _ = out.push(rec);
-                            break;
-                        }
-                    }
-                    due = true;
+    /// The answer that decides the torque over [t_k, t_k+1): in lockstep the answer to this
+    /// very state (waited for), otherwise the one to the previous state. `Ok(None)`: nothing to
+    /// supervise (tick 0); `Err`: lockstep gave up.
+    fn collect(&mut self, ep: &mut PlantEndpoint, out: &mut rtrb::Producer<TickRecord>, rec: &mut TickRecord, published: Option<Published>, k: u64) -> Result<Option<Answer>, ()> {
+        let (candidate, due) = if self.set.lockstep {
+            match published {
+                Some(p) => {
+                    let t = self.lockstep_wait(ep, p).ok_or(())?;
+                    fill_answer(rec, &t, p.t_ns, &mut self.res, &self.limits);
+                    (Some(t), true)
                 }
-                None => {
-                    candidate = None;
-                    due = false;
-                }
+                None => (None, false),
             }
-            evaluate = true;
         } else {
-            // A late answer to the previous state that arrived after our wait ended.
-            if let (Some((pseq, pstamp)), None) = (prev_pub, prev_answer.as_ref()) {
-                if let Ok(Some(t)) = ep.try_recv_latest_torque() {
-                    if t.header.seq == pseq {
-                        let mut late = TickRecord { tick: k - 1, t: tick_time_s(k - 1, set.period_ns), q: prev_q, late_answer: true, ..TickRecord::default() };
-                        fill_answer(&mut late, &t, pstamp, &mut res, &limits);
-                        if out.push(late).is_err() {
-                            res.records_dropped += 1;
-                        }
-                        prev_answer = Some(t);
-                    }
+            self.take_late_answer(ep, out, k);
+            if k == 0 {
+                return Ok(None);
+            }
+            (self.prev_answer.take(), self.prev_pub.is_some())
+        };
+        Ok(Some(self.classify(rec, candidate, due)))
+    }
+
+    /// Lockstep: waits (in 20 ms chunks, watching the controller's liveness) for the answer to
+    /// the state `p`, up to `lockstep_timeout_s`.
+    fn lockstep_wait(&mut self, ep: &mut PlantEndpoint, p: Published) -> Option<TorqueSample> {
+        let t0 = now_ns();
+        let limit = (self.set.lockstep_timeout_s * 1e9) as u64;
+        loop {
+            let left = limit.saturating_sub(now_ns() - t0);
+            if left == 0 {
+                break;
+            }
+            let chunk = Duration::from_nanos(left.min(20_000_000));
+            if let Ok(Some(t)) = ep.wait_torque(p.seq, chunk) {
+                if t.header.seq == p.seq {
+                    return Some(t);
                 }
             }
-            candidate = prev_answer.take();
-            due = prev_pub.is_some();
-            evaluate = k > 0;
-        }
-        if evaluate {
-            match candidate {
-                Some(_) if mask & FaultKind::TorqueDrop.bit() != 0 => {
-                    rec.dropped = true;
-                    res.rejected_torques += 1;
-                    consecutive += 1;
-                }
-                Some(t) if !acceptable(&t, &limits) => {
-                    rec.rejected = true;
-                    res.rejected_torques += 1;
-                    consecutive += 1;
-                }
-                Some(t) => {
-                    held = JointVec::from(t.tau);
-                    consecutive = 0;
-                    if t.sender_pid != controller_pid {
-                        if controller_pid != 0 {
-                            rec.new_controller = true;
-                            res.controller_restarts += 1;
-                        }
-                        controller_pid = t.sender_pid;
-                        if let Some(w) = &set.watch {
-                            w.watch(controller_pid);
-                        }
-                    }
-                    rec.controller_pid = controller_pid;
-                    if safe && !res.diverged && res.protective_stop.is_none() {
-                        safe = false;
-                        rec.left_safe = true;
-                    }
-                }
-                None => {
-                    if due {
-                        rec.missed = true;
-                        res.misses += 1;
-                    }
-                    consecutive += 1;
-                }
-            }
-            if !safe && consecutive > 0 {
-                // No torque: ask the watch thread whether the controller is exiting (it
-                // answers within microseconds; seen at the next tick at the latest).
-                if let Some(w) = &set.watch {
-                    w.suspect();
-                }
-                let died = dead(controller_pid);
-                if died || consecutive >= set.miss_limit {
-                    safe = true;
-                    safe_since = k;
-                    rec.entered_safe = true;
-                    rec.controller_dead = died;
-                    rec.detect_periods = consecutive;
-                    res.safe_stops += 1;
-                    res.detect_periods_max = res.detect_periods_max.max(consecutive as u64);
-                }
+            if self.dead(self.controller_pid) {
+                self.res.lockstep_controller_died = true;
+                break;
             }
         }
-        rec.safe = safe;
-        // A diverged plant halts: brakes at once, and it never leaves the safe state.
-        let braked = safe && (res.diverged || k - safe_since >= brake_ticks);
-        rec.braked = braked;
-        let tau = if safe { plant.safe_torque() } else { held };
-        if let (false, Some(st)) = (set.lockstep, stamp) {
-            // Wait for the answer to this tick's state first (its arrival time is the cycle
-            // latency), until a fifth of a period before the next deadline, which leaves the
-            // integration below its time; on the last tick wait a few periods for the metrics.
-            let next = start + (k + 1) * set.period_ns;
-            let until = if k < set.last_tick { next - set.period_ns / 5 } else { next + 4 * set.period_ns };
-            let now = now_ns();
-            if now < until {
-                if let Ok(Some(t)) = ep.wait_torque(st.seq, Duration::from_nanos(until - now)) {
-                    if t.header.seq == st.seq {
-                        fill_answer(&mut rec, &t, st.t_ns, &mut res, &limits);
-                        prev_answer = Some(t);
+        self.res.lockstep_timeout = true;
+        None
+    }
+
+    /// A late answer to the previous state that arrived after that tick's wait ended: applied
+    /// now (no miss), recorded as a `late_answer` record.
+    fn take_late_answer(&mut self, ep: &mut PlantEndpoint, out: &mut rtrb::Producer<TickRecord>, k: u64) {
+        let (Some((pseq, pstamp)), None) = (self.prev_pub, self.prev_answer.as_ref()) else { return };
+        if let Ok(Some(t)) = ep.try_recv_latest_torque() {
+            if t.header.seq == pseq {
+                let mut late = TickRecord { tick: k - 1, t: tick_time_s(k - 1, self.set.period_ns), q: self.prev_q, late_answer: true, ..TickRecord::default() };
+                fill_answer(&mut late, &t, pstamp, &mut self.res, &self.limits);
+                if out.push(late).is_err() {
+                    self.res.records_dropped += 1;
+                }
+                self.prev_answer = Some(t);
+            }
+        }
+    }
+
+    /// The candidate torque as the supervisor's input: dropped by an injection, refused, valid
+    /// (a new controller's first answer starts watching its pid) or missing.
+    fn classify(&mut self, rec: &mut TickRecord, candidate: Option<TorqueSample>, due: bool) -> Answer {
+        match candidate {
+            Some(_) if rec.injected & FaultKind::TorqueDrop.bit() != 0 => {
+                rec.dropped = true;
+                Answer::Rejected
+            }
+            Some(t) if !acceptable(&t, &self.limits) => {
+                rec.rejected = true;
+                Answer::Rejected
+            }
+            Some(t) => {
+                if t.sender_pid != self.controller_pid {
+                    if self.controller_pid != 0 {
+                        rec.new_controller = true;
+                        self.res.controller_restarts += 1;
                     }
+                    self.controller_pid = t.sender_pid;
+                    if let Some(w) = &self.set.watch {
+                        w.watch(self.controller_pid);
+                    }
+                }
+                rec.controller_pid = self.controller_pid;
+                Answer::Valid(JointVec::from(t.tau))
+            }
+            None => Answer::Missing { due },
+        }
+    }
+
+    /// The supervisor's step; on a tick without a torque it asks the watch thread whether the
+    /// controller is exiting (it answers within microseconds; seen at the next tick at the latest).
+    fn supervise(&mut self, rec: &mut TickRecord, answer: Answer, k: u64) {
+        let (set, pid) = (self.set, self.controller_pid);
+        let tr = self.sup.supervise(k, answer, || {
+            if let Some(w) = &set.watch {
+                w.suspect();
+            }
+            set.watch.as_ref().is_some_and(|w| w.is_dead(pid))
+        });
+        rec.missed = tr.missed;
+        rec.left_safe = tr.left_safe;
+        if let Some(cause) = tr.entered {
+            rec.entered_safe = true;
+            rec.controller_dead = cause == Cause::PeerDead;
+            rec.detect_periods = tr.detect_periods;
+        }
+    }
+
+    /// Waits for the answer to this tick's state (its arrival time is the cycle latency), until
+    /// a fifth of a period before the next deadline, which leaves the integration below its
+    /// time; on the last tick a few periods for the metrics.
+    fn wait_for_answer(&mut self, ep: &mut PlantEndpoint, rec: &mut TickRecord, p: Published, k: u64) {
+        let period = self.set.period_ns;
+        let next = self.start + (k + 1) * period;
+        let until = if k < self.set.last_tick { next - period / 5 } else { next + 4 * period };
+        let now = now_ns();
+        if now < until {
+            if let Ok(Some(t)) = ep.wait_torque(p.seq, Duration::from_nanos(until - now)) {
+                if t.header.seq == p.seq {
+                    fill_answer(rec, &t, p.t_ns, &mut self.res, &self.limits);
+                    self.prev_answer = Some(t);
                 }
             }
         }
-        if k < set.last_tick {
-            if braked {
-                // Holding brakes: every joint at rest where it is.
-                plant.qd = JointVec::zeros();
-            } else {
-                // The torque that answered the previous state acts over [t_k, t_k+1).
-                rec.diverged = plant.step(&tau, rec.t, dt).diverged;
-                if rec.diverged && !res.diverged {
-                    res.diverged = true;
-                    res.diverged_tick = k;
-                    if !safe {
-                        safe = true;
-                        safe_since = k;
-                        rec.entered_safe = true;
-                        res.safe_stops += 1;
-                    }
-                }
-            }
+    }
+
+    /// Integrates over [t_k, t_k+1) under the command (brakes: every joint at rest where it
+    /// is); a divergence halts the plant (brakes from the next tick, never leaves).
+    fn integrate<K: rbfst_controller::Kernels<f64>>(&mut self, plant: &mut Plant<K>, rec: &mut TickRecord, cmd: Command, tau: &JointVec<f64>, k: u64) {
+        if k >= self.set.last_tick {
+            return;
         }
-        res.ticks += 1;
-        prev_q = rec.q;
-        prev_pub = stamp.map(|s| (s.seq, s.t_ns));
+        if cmd == Command::Brakes {
+            plant.qd = JointVec::zeros();
+            return;
+        }
+        rec.diverged = plant.step(tau, rec.t, self.dt).diverged;
+        if rec.diverged && !self.res.diverged {
+            self.res.diverged = true;
+            self.res.diverged_tick = k;
+            rec.entered_safe |= self.sup.latch(k, Latch::Diverged).is_some();
+        }
+    }
+
+    fn finish(mut self) -> LoopOutcome {
+        let c = self.sup.counters();
+        self.res.misses = c.misses;
+        self.res.rejected_torques = c.rejected_torques;
+        self.res.safe_stops = c.safe_stops;
+        self.res.detect_periods_max = c.detect_periods_max;
+        self.res
+    }
+}
+
+/// The injections that corrupt the published state.
+const CORRUPTING: u8 = (1 << FaultKind::NanState as u8) | (1 << FaultKind::InfState as u8) | (1 << FaultKind::Spike as u8);
+
+/// Runs the loop: per tick read the state, supervise, write the torque, integrate
+/// ([`Supervisor`]). Real-time safe: no allocation, no I/O besides the iceoryx2 calls and the
+/// absolute-deadline sleep; records go through `out` (wait-free push), the controller's
+/// liveness is one atomic load.
+pub fn plant_loop<K: rbfst_controller::Kernels<f64>>(ep: &mut PlantEndpoint, plant: &mut Plant<K>, set: &LoopSettings, out: &mut rtrb::Producer<TickRecord>, stop: &AtomicBool) -> LoopOutcome {
+    let mut ticker = Ticker::new(plant, set);
+    for k in 0..=set.last_tick {
+        if stop.load(Ordering::Relaxed) {
+            ticker.res.stopped = true;
+            break;
+        }
+        let Some(rec) = ticker.tick(ep, plant, out, k) else { break };
         if out.push(rec).is_err() {
-            res.records_dropped += 1;
+            ticker.res.records_dropped += 1;
         }
     }
     // Tell the controller the run is over.
     let q: [f64; 6] = plant.q.into();
     let qd: [f64; 6] = plant.qd.into();
     let _ = ep.publish_state(set.last_tick + 1, set.period_ns, &q, &qd, state_flags::END_OF_RUN);
-    res
+    ticker.finish()
 }
 
 fn fill_answer(rec: &mut TickRecord, t: &TorqueSample, state_t_ns: u64, res: &mut LoopOutcome, limits: &[f64; NJ]) {
