@@ -142,45 +142,41 @@ impl<K: Kernels<f64>> Plant<K> {
         }
     }
 
-    /// `substeps` steps of Kutta's third-order method (Kutta 1901; Hairer, Norsett & Wanner,
-    /// *Solving ODEs I*, Table II.1.1): with `y = (q, qd)`, `k1 = f(t, y)`,
-    /// `k2 = f(t + h/2, y + h/2 k1)`, `k3 = f(t + h, y - h k1 + 2h k2)`,
-    /// `y+ = y + h/6 (k1 + 4 k2 + k3)`.
+    /// `substeps` steps of Kutta's third-order method ([`RK3`]).
     fn step_rk3(&mut self, tau_cmd: &JointVec<f64>, t0: f64, dt: f64, substeps: u32) -> StepReport {
-        let (applied, saturated) = self.saturate(tau_cmd);
-        let h = dt / substeps as f64;
-        let (mut q, mut qd) = (self.q, self.qd);
-        for k in 0..substeps {
-            let t = t0 + k as f64 * h;
-            let sc = K::joint_sin_cos(&q);
-            let Some(k1a) = self.acceleration_sc(t, &sc, &qd, &applied) else { return self.diverged(applied, saturated) };
-            let (q2, qd2) = (q + qd * (h / 2.0), qd + k1a * (h / 2.0));
-            let Some(k2a) = self.acceleration_sc(t + h / 2.0, &shifted_sin_cos(&sc, &q, &q2), &qd2, &applied) else { return self.diverged(applied, saturated) };
-            let (q3, qd3) = (q + (qd2 * 2.0 - qd) * h, qd + (k2a * 2.0 - k1a) * h);
-            let Some(k3a) = self.acceleration_sc(t + h, &shifted_sin_cos(&sc, &q, &q3), &qd3, &applied) else { return self.diverged(applied, saturated) };
-            q += (qd + qd2 * 4.0 + qd3) * (h / 6.0);
-            qd += (k1a + k2a * 4.0 + k3a) * (h / 6.0);
-        }
-        self.accept(q, qd, applied, saturated)
+        self.step_tableau(&RK3, tau_cmd, t0, dt, substeps)
     }
 
-    /// `substeps` classical RK4 steps.
+    /// `substeps` classical RK4 steps ([`RK4`]).
     fn step_rk4(&mut self, tau_cmd: &JointVec<f64>, t0: f64, dt: f64, substeps: u32) -> StepReport {
+        self.step_tableau(&RK4, tau_cmd, t0, dt, substeps)
+    }
+
+    /// `substeps` steps of the explicit Runge-Kutta method `tab` on `y = (q, qd)`,
+    /// `y' = (qd, qdd(t, q, qd))`: stage i at `t + h / c_div_i`, `y_i = y + h / a_div_i
+    /// sum_j a_ij k_j`, then `y+ = y + h / b_div sum_j b_j k_j`. Real-time safe.
+    #[inline(always)]
+    fn step_tableau<const S: usize>(&mut self, tab: &Tableau<S>, tau_cmd: &JointVec<f64>, t0: f64, dt: f64, substeps: u32) -> StepReport {
         let (applied, saturated) = self.saturate(tau_cmd);
         let h = dt / substeps as f64;
         let (mut q, mut qd) = (self.q, self.qd);
         for k in 0..substeps {
             let t = t0 + k as f64 * h;
             let sc = K::joint_sin_cos(&q);
-            let Some(k1a) = self.acceleration_sc(t, &sc, &qd, &applied) else { return self.diverged(applied, saturated) };
-            let (q2, qd2) = (q + qd * (h / 2.0), qd + k1a * (h / 2.0));
-            let Some(k2a) = self.acceleration_sc(t + h / 2.0, &shifted_sin_cos(&sc, &q, &q2), &qd2, &applied) else { return self.diverged(applied, saturated) };
-            let (q3, qd3) = (q + qd2 * (h / 2.0), qd + k2a * (h / 2.0));
-            let Some(k3a) = self.acceleration_sc(t + h / 2.0, &shifted_sin_cos(&sc, &q, &q3), &qd3, &applied) else { return self.diverged(applied, saturated) };
-            let (q4, qd4) = (q + qd3 * h, qd + k3a * h);
-            let Some(k4a) = self.acceleration_sc(t + h, &shifted_sin_cos(&sc, &q, &q4), &qd4, &applied) else { return self.diverged(applied, saturated) };
-            q += (qd + qd2 * 2.0 + qd3 * 2.0 + qd4) * (h / 6.0);
-            qd += (k1a + k2a * 2.0 + k3a * 2.0 + k4a) * (h / 6.0);
+            // The stage derivatives: of q (the stage velocities) and of qd (the accelerations).
+            let mut kq = [JointVec::zeros(); S];
+            let mut kqd = [JointVec::zeros(); S];
+            kq[0] = qd;
+            let Some(a0) = self.acceleration_sc(t, &sc, &qd, &applied) else { return self.diverged(applied, saturated) };
+            kqd[0] = a0;
+            for i in 1..S {
+                let m = h / tab.a_div[i];
+                let (qi, qdi) = (q + combine(&tab.a[i][..i], &kq[..i]) * m, qd + combine(&tab.a[i][..i], &kqd[..i]) * m);
+                let Some(ai) = self.acceleration_sc(t + h / tab.c_div[i], &shifted_sin_cos(&sc, &q, &qi), &qdi, &applied) else { return self.diverged(applied, saturated) };
+                (kq[i], kqd[i]) = (qdi, ai);
+            }
+            q += combine(&tab.b, &kq) * (h / tab.b_div);
+            qd += combine(&tab.b, &kqd) * (h / tab.b_div);
         }
         self.accept(q, qd, applied, saturated)
     }
@@ -199,6 +195,37 @@ impl<K: Kernels<f64>> Plant<K> {
     fn diverged(&self, applied: JointVec<f64>, saturated: [bool; NJ]) -> StepReport {
         StepReport { applied_nm: applied, saturated, diverged: true }
     }
+}
+
+/// An explicit Runge-Kutta method's Butcher tableau, each row as small integer numerators over
+/// one divisor (`a_ij = a[i][j] / a_div[i]`, `c_i = 1 / c_div[i]`, `b_j = b[j] / b_div`), so
+/// that a step does the textbook formulas' operations, rounding included.
+struct Tableau<const S: usize> {
+    a: [[f64; S]; S],
+    a_div: [f64; S],
+    c_div: [f64; S],
+    b: [f64; S],
+    b_div: f64,
+}
+
+/// Kutta's third-order method (Kutta 1901; Hairer, Norsett & Wanner, *Solving ODEs I*,
+/// Table II.1.1): `k1 = f(t, y)`, `k2 = f(t + h/2, y + h/2 k1)`, `k3 = f(t + h, y - h k1 +
+/// 2h k2)`, `y+ = y + h/6 (k1 + 4 k2 + k3)`.
+const RK3: Tableau<3> = Tableau { a: [[0.0; 3], [1.0, 0.0, 0.0], [-1.0, 2.0, 0.0]], a_div: [1.0, 2.0, 1.0], c_div: [1.0, 2.0, 1.0], b: [1.0, 4.0, 1.0], b_div: 6.0 };
+
+/// The classical RK4: `k2 = f(t + h/2, y + h/2 k1)`, `k3 = f(t + h/2, y + h/2 k2)`,
+/// `k4 = f(t + h, y + h k3)`, `y+ = y + h/6 (k1 + 2 k2 + 2 k3 + k4)`.
+const RK4: Tableau<4> =
+    Tableau { a: [[0.0; 4], [1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]], a_div: [1.0, 2.0, 2.0, 1.0], c_div: [1.0, 2.0, 2.0, 1.0], b: [1.0, 2.0, 2.0, 1.0], b_div: 6.0 };
+
+/// `sum_j coeffs_j ks_j` over the non-zero coefficients, left to right (a unit coefficient
+/// multiplies by nothing): the same sums, in the same order, as the formulas written out.
+#[inline(always)]
+fn combine(coeffs: &[f64], ks: &[JointVec<f64>]) -> JointVec<f64> {
+    let term = |c: f64, k: &JointVec<f64>| if c == 1.0 { *k } else { *k * c };
+    let mut terms = coeffs.iter().zip(ks).filter(|(c, _)| **c != 0.0);
+    let Some((c0, k0)) = terms.next() else { return JointVec::zeros() };
+    terms.fold(term(*c0, k0), |acc, (c, k)| acc + term(*c, k))
 }
 
 /// `(sin q_i, cos q_i)` of every joint.
@@ -227,13 +254,59 @@ fn shifted_sin_cos(sc: &SinCos, q: &JointVec<f64>, q_new: &JointVec<f64>) -> Sin
 }
 
 pub mod limits;
-pub mod rt;
+pub mod summary;
 pub mod supervisor;
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use rbfst_controller::aba;
+
+    /// The tableau steps are the formulas written out, to the bit: RK3 and RK4 from random
+    /// states and torques, against the stages spelled out as the docs give them.
+    #[test]
+    fn tableau_steps_are_the_written_out_formulas_bit_for_bit() {
+        fn written_out(p: &mut Plant, tau: &JointVec<f64>, t: f64, h: f64, rk4: bool) -> (JointVec<f64>, JointVec<f64>) {
+            let (applied, _) = p.saturate(tau);
+            let (q, qd) = (p.q, p.qd);
+            let sc = ReferenceKernels::joint_sin_cos(&q);
+            let k1a = p.acceleration_sc(t, &sc, &qd, &applied).unwrap();
+            let (q2, qd2) = (q + qd * (h / 2.0), qd + k1a * (h / 2.0));
+            let k2a = p.acceleration_sc(t + h / 2.0, &shifted_sin_cos(&sc, &q, &q2), &qd2, &applied).unwrap();
+            if !rk4 {
+                let (q3, qd3) = (q + (qd2 * 2.0 - qd) * h, qd + (k2a * 2.0 - k1a) * h);
+                let k3a = p.acceleration_sc(t + h, &shifted_sin_cos(&sc, &q, &q3), &qd3, &applied).unwrap();
+                return (q + (qd + qd2 * 4.0 + qd3) * (h / 6.0), qd + (k1a + k2a * 4.0 + k3a) * (h / 6.0));
+            }
+            let (q3, qd3) = (q + qd2 * (h / 2.0), qd + k2a * (h / 2.0));
+            let k3a = p.acceleration_sc(t + h / 2.0, &shifted_sin_cos(&sc, &q, &q3), &qd3, &applied).unwrap();
+            let (q4, qd4) = (q + qd3 * h, qd + k3a * h);
+            let k4a = p.acceleration_sc(t + h, &shifted_sin_cos(&sc, &q, &q4), &qd4, &applied).unwrap();
+            (q + (qd + qd2 * 2.0 + qd3 * 2.0 + qd4) * (h / 6.0), qd + (k1a + k2a * 2.0 + k3a * 2.0 + k4a) * (h / 6.0))
+        }
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        let mut uniform = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for (integrator, rk4) in [(Integrator::Rk3, false), (Integrator::Rk4, true)] {
+            for _ in 0..200 {
+                let q0 = JointVec::from_fn(|_, _| 6.0 * uniform());
+                let mut p = Plant::new(PlantConfig::default().with_integrator(integrator), q0);
+                p.qd = JointVec::from_fn(|_, _| 4.0 * uniform());
+                let tau = JointVec::from_fn(|i, _| 100.0 * uniform() * [1.0, 1.0, 0.5, 0.1, 0.1, 0.1][i]);
+                let t = 10.0 * (uniform() + 0.5);
+                let want = written_out(&mut p, &tau, t, 1e-3, rk4);
+                let r = p.step_with(&tau, t, 1e-3, 1);
+                assert!(!r.diverged);
+                for i in 0..NJ {
+                    assert_eq!((p.q[i].to_bits(), p.qd[i].to_bits()), (want.0[i].to_bits(), want.1[i].to_bits()), "{integrator:?} joint {i}");
+                }
+            }
+        }
+    }
 
     /// The stage rotations by angle addition agree with libm's sincos of the stage angle to
     /// 2e-16 (absolute), over the joint range and every shift up to the fallback bound, and a

@@ -156,8 +156,13 @@ fn friction_and_saturation() {
     let t = rbfst_plant::friction_torque(&f, &qd);
     for i in 0..6 {
         let [c1, c2, c3, c4, c5] = f.coefficients[i];
-        let want = c1 + c2 * qd[i] + c3 / (1.0 + (-c4 * (qd[i] + c5)).exp());
+        // Bit for bit with the exp the code uses (libm's kernel inlined, fastmath::exp) ...
+        let want = c1 + c2 * qd[i] + c3 / (1.0 + rbfst_plant::fastmath::exp(-c4 * (qd[i] + c5)));
         assert_eq!(t[i], want);
+        // ... and within 4 ulp of the sum with std's exp (fastmath::exp is within 2 ulp of libm,
+        // the sum and the division add at most a rounding each).
+        let with_std = c1 + c2 * qd[i] + c3 / (1.0 + (-c4 * (qd[i] + c5)).exp());
+        assert!((t[i] - with_std).abs() <= 4.0 * f64::EPSILON * with_std.abs(), "joint {i}: {} vs std {with_std}", t[i]);
     }
     // Joint 1 at qd = 0.1: 1.064 - 0.1006 + 2.05 / (1 + exp(-7.946 * 0.082)).
     assert!((t[0] - (1.064 - 0.1006 + 2.05 / (1.0 + (-7.946f64 * 0.082).exp()))).abs() < 1e-15);

@@ -21,6 +21,36 @@ pub struct RtGrant {
     pub refusals: Vec<String>,
 }
 
+/// The real-time flags of the plant and the controller processes (`#[command(flatten)]`);
+/// the configuration's `rt.*` keys, which they override ([`RtArgs::overrides`]).
+#[derive(Clone, Debug, Default, clap::Args)]
+pub struct RtArgs {
+    /// Core to pin to (default: core 0 for the plant, the last core for the controller).
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// Do not pin.
+    #[arg(long)]
+    pub no_pin: bool,
+    /// Do not ask for SCHED_FIFO / mlockall.
+    #[arg(long)]
+    pub no_rt: bool,
+    /// SCHED_FIFO priority [default: 85 for the plant, 80 for the controller].
+    #[arg(long)]
+    pub priority: Option<i32>,
+}
+
+impl RtArgs {
+    /// Adds the flags given as overrides of `rt.enabled`, `rt.pin` and the process's own
+    /// `cpu_key` and `priority_key` (e.g. `rt.plant_cpu`, `rt.plant_priority`).
+    pub fn overrides(&self, o: &mut crate::config::Overrides, cpu_key: &'static str, priority_key: &'static str) {
+        o.opt_u64(cpu_key, "--cpu", self.cpu.map(|c| c as u64)).opt(priority_key, "--priority", self.priority.map(i64::from)).opt("rt.enabled", "--no-rt", self.no_rt.then_some(false)).opt(
+            "rt.pin",
+            "--no-pin",
+            self.no_pin.then_some(false),
+        );
+    }
+}
+
 /// Options of [`setup_realtime`].
 #[derive(Clone, Debug)]
 pub struct RtOptions {

@@ -26,7 +26,7 @@
 use rbfst_controller::controller::flags as core_flags;
 use rbfst_controller::{JointController, JointVec, Reference, SlidingModeController, State, Trajectory, NJ};
 use rbfst_shared::peer::PeerWatch;
-use rbfst_shared::samples::{state_flags, torque_flags};
+use rbfst_shared::samples::{state_flags, torque_flags, StateSample};
 use rbfst_shared::scenario::tick_time_s;
 use rbfst_shared::transport::{monotonic_ns, ControllerEndpoint, TransportError};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -301,11 +301,6 @@ pub fn control_loop<C: JointController<f64> + Integrators, T: Trajectory<f64> + 
 ) -> LoopExit {
     let mut done = 0u64;
     const WAIT: Duration = Duration::from_millis(5);
-    let push = |stats: &mut rtrb::Producer<CycleRecord>, counters: &mut LoopCounters, r: CycleRecord| {
-        if stats.push(r).is_err() {
-            counters.records_dropped += 1;
-        }
-    };
     loop {
         if stop.load(Ordering::Relaxed) {
             return LoopExit::Stopped;
@@ -313,133 +308,173 @@ pub fn control_loop<C: JointController<f64> + Integrators, T: Trajectory<f64> + 
         if max_cycles.is_some_and(|m| done >= m) {
             return LoopExit::Cycles;
         }
-        let sample = match ep.wait_state(WAIT) {
-            Ok(Some(s)) => s,
-            Ok(None) => {
-                counters.stale_periods += 1;
-                if ls.last_state_ns != 0 {
-                    ls.silent_ns = monotonic_ns().saturating_sub(ls.last_state_ns);
+        let rec = match ep.wait_state(WAIT) {
+            Ok(Some(sample)) => {
+                let t0 = monotonic_ns();
+                ls.last_state_ns = t0;
+                if sample.flags & state_flags::END_OF_RUN != 0 {
+                    return LoopExit::EndOfRun;
                 }
-                let mut rec = CycleRecord { kind: RecordKind::Stale, ..CycleRecord::default() };
-                if ls.active && !ls.in_gap && ls.silent_ns >= opt.gap_ns {
-                    // Plant silent: nothing is stepped, v and W stay as they are.
-                    ls.in_gap = true;
-                    counters.gaps += 1;
-                    let (v, weight_sum) = ctrl.integrator_state();
-                    rec = CycleRecord {
-                        kind: RecordKind::GapStart,
-                        tick: ls.last_tick,
-                        plant_pid: ls.plant_pid,
-                        weight_norm: ls.last_weight_norm,
-                        v,
-                        weight_sum,
-                        silent_ns: ls.silent_ns,
-                        plant_dead: opt.watch.is_some_and(|w| w.is_dead(ls.plant_pid)),
-                        ..CycleRecord::default()
-                    };
-                }
-                push(stats, counters, rec);
-                continue;
+                done += 1;
+                cycle(ep, ctrl, traj, counters, ls, opt, &sample, t0)
             }
+            Ok(None) => silence(ctrl, counters, ls, opt),
             Err(TransportError::Interrupted { .. }) => continue,
             Err(_) => {
                 counters.transport_errors += 1;
                 continue;
             }
         };
-        let t0 = monotonic_ns();
-        ls.last_state_ns = t0;
-        if sample.flags & state_flags::END_OF_RUN != 0 {
-            return LoopExit::EndOfRun;
+        if stats.push(rec).is_err() {
+            counters.records_dropped += 1;
         }
-        let gap_end = ls.in_gap;
-        let silent_ns = ls.silent_ns;
-        ls.in_gap = false;
-        ls.silent_ns = 0;
-        let new_plant = ls.plant_pid != 0 && sample.sender_pid != ls.plant_pid;
-        if new_plant {
-            counters.plant_restarts += 1;
-        }
-        ls.plant_pid = sample.sender_pid;
-        if let Some(w) = opt.watch {
-            w.watch(sample.sender_pid);
-        }
-        let t = tick_time_s(sample.tick, sample.period_ns);
-        let state = State { q: JointVec::from(sample.q), qd: JointVec::from(sample.qd) };
-        let activated = !ls.active;
-        if activated {
-            ctrl.activate(t, &state);
-            ls.active = true;
-            ls.t_hold = t;
-            ls.rejoin = None;
-        }
-        let plant_safe = sample.flags & state_flags::SAFE_STATE != 0;
-        let finite_state = sample.is_finite();
-        let mut rejoined = false;
-        let mut rejoin_len = 0.0;
-        if finite_state && (plant_safe || ((activated || gap_end) && off_reference(&state, &traj.sample(t), &opt.lambda, opt.rejoin_above_s))) {
-            let d = traj.sample(t);
-            let tt = Rejoin::duration(&state, &d, opt.rejoin_acc, opt.rejoin_s);
-            ls.rejoin = Some(Rejoin::new(t, &state, &traj.sample(t + tt), tt));
-            rejoin_len = tt;
-            counters.rejoins += 1;
-            rejoined = true;
-        }
-        let reference = match &ls.rejoin {
-            Some(r) if t < r.t1 && t >= r.t0 => r.sample(t),
-            _ => traj.sample(t),
-        };
-        // While the plant ignores our torques (safe state) the core's clock stands still:
-        // dt = 0, no integration, no wind-up.
-        let t_core = if plant_safe { ls.t_hold } else { t };
-        if plant_safe {
-            counters.frozen_cycles += 1;
-        } else {
-            ls.t_hold = t;
-        }
-        // After a gap: the integrators as they resume, before this step touches them.
-        let resumed = if gap_end { Some(ctrl.integrator_state()) } else { None };
-        let out = ctrl.step(t_core, &state, &reference);
-        let flags = sample_flags(out.report.flags);
-        if flags & torque_flags::FAULT_NONFINITE_STATE != 0 {
-            counters.nonfinite_states += 1;
-        }
-        if flags & torque_flags::FAULT_OUT_OF_RANGE != 0 {
-            counters.out_of_range_states += 1;
-        }
-        let tau: [f64; 6] = out.tau.into();
-        let s: [f64; 6] = out.report.s.into();
-        let compute_ns = monotonic_ns().saturating_sub(t0);
-        if ep.publish_torque_report(&sample.header, &tau, &s, out.report.weight_norm, flags, compute_ns).is_err() {
-            counters.transport_errors += 1;
-        }
-        counters.cycles += 1;
-        done += 1;
-        ls.last_tick = sample.tick;
-        ls.last_weight_norm = out.report.weight_norm;
-        let mut rec = CycleRecord {
-            kind: RecordKind::Cycle,
-            seq: sample.header.seq,
-            tick: sample.tick,
-            compute_ns,
-            wake_ns: t0.saturating_sub(sample.header.t_ns),
-            flags,
-            plant_pid: sample.sender_pid,
-            weight_norm: out.report.weight_norm,
-            gap_end,
-            silent_ns,
-            new_plant,
-            activated,
-            rejoined,
-            rejoin_s: rejoin_len,
-            plant_safe,
-            tau,
-            ..CycleRecord::default()
-        };
-        if let Some((v, sum)) = resumed {
-            (rec.v, rec.weight_sum) = (v, sum);
-            rec.integrated = out.report.flags & core_flags::INTEGRATION_SKIPPED == 0;
-        }
-        push(stats, counters, rec);
     }
+}
+
+/// A wait that timed out: counts a stale period and, once the silence reaches `gap_ns`
+/// after activation, reports the gap (nothing is stepped, v and W stay as they are).
+/// Real-time safe.
+fn silence<C: Integrators>(ctrl: &C, counters: &mut LoopCounters, ls: &mut LoopState, opt: &LoopOptions<'_>) -> CycleRecord {
+    counters.stale_periods += 1;
+    if ls.last_state_ns != 0 {
+        ls.silent_ns = monotonic_ns().saturating_sub(ls.last_state_ns);
+    }
+    if !(ls.active && !ls.in_gap && ls.silent_ns >= opt.gap_ns) {
+        return CycleRecord { kind: RecordKind::Stale, ..CycleRecord::default() };
+    }
+    ls.in_gap = true;
+    counters.gaps += 1;
+    let (v, weight_sum) = ctrl.integrator_state();
+    CycleRecord {
+        kind: RecordKind::GapStart,
+        tick: ls.last_tick,
+        plant_pid: ls.plant_pid,
+        weight_norm: ls.last_weight_norm,
+        v,
+        weight_sum,
+        silent_ns: ls.silent_ns,
+        plant_dead: opt.watch.is_some_and(|w| w.is_dead(ls.plant_pid)),
+        ..CycleRecord::default()
+    }
+}
+
+/// A state arrived: ends a gap, notices a new plant process (a restart) and watches it.
+/// Returns (gap ended, silence it ended in ns, new plant). Real-time safe.
+fn arrival(counters: &mut LoopCounters, ls: &mut LoopState, opt: &LoopOptions<'_>, sender_pid: u32) -> (bool, u64, bool) {
+    let (gap_end, silent_ns) = (ls.in_gap, ls.silent_ns);
+    ls.in_gap = false;
+    ls.silent_ns = 0;
+    let new_plant = ls.plant_pid != 0 && sender_pid != ls.plant_pid;
+    if new_plant {
+        counters.plant_restarts += 1;
+    }
+    ls.plant_pid = sender_pid;
+    if let Some(w) = opt.watch {
+        w.watch(sender_pid);
+    }
+    (gap_end, silent_ns, new_plant)
+}
+
+/// A rejoin blend from `state` at `t` when the plant is in its safe state, or when it is off
+/// the reference on activation or after a gap. Returns its length, s. Real-time safe.
+fn rejoin_if_off<T: Trajectory<f64> + ?Sized>(
+    traj: &T,
+    counters: &mut LoopCounters,
+    ls: &mut LoopState,
+    opt: &LoopOptions<'_>,
+    state: &State<f64>,
+    t: f64,
+    plant_safe: bool,
+    resync: bool,
+) -> Option<f64> {
+    if !(plant_safe || (resync && off_reference(state, &traj.sample(t), &opt.lambda, opt.rejoin_above_s))) {
+        return None;
+    }
+    let d = traj.sample(t);
+    let tt = Rejoin::duration(state, &d, opt.rejoin_acc, opt.rejoin_s);
+    ls.rejoin = Some(Rejoin::new(t, state, &traj.sample(t + tt), tt));
+    counters.rejoins += 1;
+    Some(tt)
+}
+
+/// One control cycle on `sample` (arrived at `t0`): activation, rejoin, the core's step (its
+/// clock frozen while the plant is safe), the torque published. Real-time safe after the
+/// first cycle.
+fn cycle<C: JointController<f64> + Integrators, T: Trajectory<f64> + ?Sized>(
+    ep: &mut ControllerEndpoint,
+    ctrl: &mut C,
+    traj: &T,
+    counters: &mut LoopCounters,
+    ls: &mut LoopState,
+    opt: &LoopOptions<'_>,
+    sample: &StateSample,
+    t0: u64,
+) -> CycleRecord {
+    let (gap_end, silent_ns, new_plant) = arrival(counters, ls, opt, sample.sender_pid);
+    let t = tick_time_s(sample.tick, sample.period_ns);
+    let state = State { q: JointVec::from(sample.q), qd: JointVec::from(sample.qd) };
+    let activated = !ls.active;
+    if activated {
+        ctrl.activate(t, &state);
+        ls.active = true;
+        ls.t_hold = t;
+        ls.rejoin = None;
+    }
+    let plant_safe = sample.flags & state_flags::SAFE_STATE != 0;
+    let rejoin = if sample.is_finite() { rejoin_if_off(traj, counters, ls, opt, &state, t, plant_safe, activated || gap_end) } else { None };
+    let reference = match &ls.rejoin {
+        Some(r) if t < r.t1 && t >= r.t0 => r.sample(t),
+        _ => traj.sample(t),
+    };
+    // While the plant ignores our torques (safe state) the core's clock stands still:
+    // dt = 0, no integration, no wind-up.
+    let t_core = if plant_safe { ls.t_hold } else { t };
+    if plant_safe {
+        counters.frozen_cycles += 1;
+    } else {
+        ls.t_hold = t;
+    }
+    // After a gap: the integrators as they resume, before this step touches them.
+    let resumed = if gap_end { Some(ctrl.integrator_state()) } else { None };
+    let out = ctrl.step(t_core, &state, &reference);
+    let flags = sample_flags(out.report.flags);
+    if flags & torque_flags::FAULT_NONFINITE_STATE != 0 {
+        counters.nonfinite_states += 1;
+    }
+    if flags & torque_flags::FAULT_OUT_OF_RANGE != 0 {
+        counters.out_of_range_states += 1;
+    }
+    let tau: [f64; 6] = out.tau.into();
+    let s: [f64; 6] = out.report.s.into();
+    let compute_ns = monotonic_ns().saturating_sub(t0);
+    if ep.publish_torque_report(&sample.header, &tau, &s, out.report.weight_norm, flags, compute_ns).is_err() {
+        counters.transport_errors += 1;
+    }
+    counters.cycles += 1;
+    ls.last_tick = sample.tick;
+    ls.last_weight_norm = out.report.weight_norm;
+    let mut rec = CycleRecord {
+        kind: RecordKind::Cycle,
+        seq: sample.header.seq,
+        tick: sample.tick,
+        compute_ns,
+        wake_ns: t0.saturating_sub(sample.header.t_ns),
+        flags,
+        plant_pid: sample.sender_pid,
+        weight_norm: out.report.weight_norm,
+        gap_end,
+        silent_ns,
+        new_plant,
+        activated,
+        rejoined: rejoin.is_some(),
+        rejoin_s: rejoin.unwrap_or(0.0),
+        plant_safe,
+        tau,
+        ..CycleRecord::default()
+    };
+    if let Some((v, sum)) = resumed {
+        (rec.v, rec.weight_sum) = (v, sum);
+        rec.integrated = out.report.flags & core_flags::INTEGRATION_SKIPPED == 0;
+    }
+    rec
 }

@@ -12,7 +12,7 @@ use rbfst_shared::config::{Overrides, RunConfig};
 use rbfst_shared::eprintln_line as eprintln;
 use rbfst_shared::peer::PeerWatch;
 use rbfst_shared::replay::TickRanges;
-use rbfst_shared::rt::{self, ns_histogram, Percentiles, RtOptions};
+use rbfst_shared::rt::{self, ns_histogram, Percentiles, RtArgs, RtOptions};
 use rbfst_shared::scenario::{build_controller, build_controller_from_centres, rbf_centres_cached, uses_rbf, DesiredTrajectory, RBF_NODES};
 use rbfst_shared::transport::{ControllerEndpoint, EndpointConfig, ServiceNames, WaitMode, DEFAULT_PREFIX};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -41,18 +41,8 @@ struct Args {
     /// Spin on the subscriber instead of blocking on the event.
     #[arg(long)]
     busy_poll: bool,
-    /// Core to pin to (default: the last core).
-    #[arg(long)]
-    cpu: Option<usize>,
-    /// Do not pin.
-    #[arg(long)]
-    no_pin: bool,
-    /// Do not ask for SCHED_FIFO / mlockall.
-    #[arg(long)]
-    no_rt: bool,
-    /// SCHED_FIFO priority [default: 80].
-    #[arg(long)]
-    priority: Option<i32>,
+    #[command(flatten)]
+    rt: RtArgs,
     /// Seconds to wait for the plant to appear [default: 30].
     #[arg(long)]
     handshake_timeout: Option<f64>,
@@ -90,11 +80,8 @@ fn overrides(a: &Args) -> Overrides {
         .opt("scenario.trajectory", "--trajectory", a.trajectory.clone())
         .opt_u64("loop.period_ns", "--period-ns", a.period_ns)
         .flag("loop.busy_poll", "--busy-poll", a.busy_poll)
-        .opt("loop.handshake_timeout_s", "--handshake-timeout", a.handshake_timeout)
-        .opt_u64("rt.controller_cpu", "--cpu", a.cpu.map(|c| c as u64))
-        .opt("rt.controller_priority", "--priority", a.priority.map(i64::from))
-        .opt("rt.enabled", "--no-rt", a.no_rt.then_some(false))
-        .opt("rt.pin", "--no-pin", a.no_pin.then_some(false));
+        .opt("loop.handshake_timeout_s", "--handshake-timeout", a.handshake_timeout);
+    a.rt.overrides(&mut o, "rt.controller_cpu", "rt.controller_priority");
     o
 }
 

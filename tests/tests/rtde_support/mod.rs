@@ -14,7 +14,7 @@ pub fn bin(name: &str) -> PathBuf {
     let exe = std::env::current_exe().expect("test executable");
     let dir = exe.parent().and_then(|d| d.parent()).expect("target dir");
     let p = dir.join(name);
-    assert!(p.is_file(), "{} not built: build the binaries first (cargo build -p rbfst-plant -p rbfst-tools -p rbfst-controller-process --bins)", p.display());
+    assert!(p.is_file(), "{} not built: build the binaries first (cargo build -p rbfst-plant-process -p rbfst-ur-emulator -p rbfst-tools -p rbfst-controller-process --bins)", p.display());
     p
 }
 

@@ -9,10 +9,10 @@
 //! The safe state: zero torque with joint damping; after `brake_delay_s` the holding brakes
 //! engage (every joint held at rest where it is) until a valid torque arrives again.
 
-use crate::limits::{check_joint_limits, LimitViolation};
-use crate::supervisor::{Answer, Cause, Command, Latch, Supervisor, SupervisorParams};
-use crate::Plant;
 use rbfst_controller::{JointVec, NJ};
+use rbfst_plant::limits::{check_joint_limits, LimitViolation};
+use rbfst_plant::supervisor::{Answer, Cause, Command, Latch, Supervisor, SupervisorParams};
+use rbfst_plant::Plant;
 use rbfst_shared::peer::PeerWatch;
 use rbfst_shared::rt::{now_ns, sleep_until_ns};
 use rbfst_shared::samples::{state_flags, torque_flags, TorqueSample};

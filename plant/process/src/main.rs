@@ -1,0 +1,271 @@
+//! `plant`: the simulated UR10 process. Ticks on absolute deadlines (clock_nanosleep,
+//! TIMER_ABSTIME) or in lockstep, publishes the state over iceoryx2, applies the torque that
+//! answers the previous state, counts deadline misses and enters the safe state after K
+//! consecutive ticks without an applicable torque, or at the first miss once the controller's
+//! process has exited (a pidfd watch thread). `--inject KIND@T[:MS]` injects faults;
+//! `--config FILE` takes every parameter from a TOML file (flags override it). A non-real-time
+//! thread turns the loop's records into statistics, the fault messages, the tracking metrics,
+//! a status line each second, an optional CSV trace and the summary JSON (with its `faults`).
+
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+use rbfst_controller::Trajectory;
+use rbfst_plant::summary::{write_summary, LoopSummary};
+use rbfst_plant::Plant;
+use rbfst_plant_process::rt::{plant_loop, Injection, LoopOutcome, LoopSettings, TickRecord};
+use rbfst_plant_process::stats::{self, StatsOutput, StatsSettings};
+use rbfst_shared::config::{Overrides, RunConfig};
+use rbfst_shared::eprintln_line as eprintln;
+use rbfst_shared::outputs::check_output_file;
+use rbfst_shared::peer::PeerWatch;
+use rbfst_shared::rt::{self, RtArgs, RtGrant, RtOptions};
+use rbfst_shared::scenario::DesiredTrajectory;
+use rbfst_shared::transport::{EndpointConfig, PlantEndpoint, ServiceNames, WaitMode, DEFAULT_PREFIX};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(name = "plant", version, about = "rbfst simulated UR10 plant process (iceoryx2)", allow_negative_numbers = true)]
+struct Args {
+    /// TOML file with every parameter (config/default.toml documents them); flags override it.
+    #[arg(long, value_name = "FILE")]
+    config: Option<std::path::PathBuf>,
+    /// Service prefix shared with the controller [default: rbfst].
+    #[arg(long)]
+    prefix: Option<String>,
+    /// quintic | sine | PATH.csv (the plant starts at rest at its first point) [default: quintic]
+    #[arg(long)]
+    trajectory: Option<String>,
+    /// Controller name, for the summary [default: rbf-stsmc].
+    #[arg(long)]
+    controller: Option<String>,
+    /// Tick period, ns [default: 1000000].
+    #[arg(long)]
+    period_ns: Option<u64>,
+    /// Run length, s (default: the trajectory's duration).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Wait for each torque, no deadlines (bit-exact with `rbfst sim`).
+    #[arg(long)]
+    lockstep: bool,
+    /// Consecutive ticks without an applicable torque before the safe state [default: 10].
+    #[arg(long)]
+    miss_limit: Option<u32>,
+    /// Disturbance amplitude, N m.
+    #[arg(long)]
+    disturbance: Option<f64>,
+    /// Inject a fault: KIND@T[:MS] with KIND nan-state | inf-state | spike | stale | torque-drop,
+    /// from simulated time T (s) for MS ms (default: one period for the state faults, 100 ms
+    /// for stale and torque-drop). Repeatable.
+    #[arg(long, value_name = "KIND@T[:MS]")]
+    inject: Vec<String>,
+    /// Spin instead of blocking while waiting for a torque.
+    #[arg(long)]
+    busy_poll: bool,
+    #[command(flatten)]
+    rt: RtArgs,
+    /// Seconds to wait for the controller to appear [default: 30].
+    #[arg(long)]
+    handshake_timeout: Option<f64>,
+    /// Summary JSON file.
+    #[arg(long)]
+    summary: Option<std::path::PathBuf>,
+    /// CSV trace of every tick.
+    #[arg(long)]
+    trace: Option<std::path::PathBuf>,
+    /// No status line each second.
+    #[arg(long)]
+    quiet: bool,
+    /// Serve RTDE on ADDR (e.g. 127.0.0.2:30004) as a UR controller instead of iceoryx2, and
+    /// emulate ur/rbfst_direct_torque.script (the period is the robot's: 2 ms or 8 ms).
+    #[arg(long, value_name = "ADDR")]
+    rtde: Option<String>,
+    /// The UR controller to emulate with --rtde: e-series (5.23, 500 Hz) | cb3 (3.15, 125 Hz).
+    #[arg(long, default_value = "e-series", requires = "rtde")]
+    rtde_model: String,
+    /// With --rtde: a protective stop at this run time, s (safety_mode 3 from then on, the arm
+    /// stops and holds, the registers are ignored): to test what a client does about it.
+    #[arg(long, value_name = "S", requires = "rtde")]
+    rtde_protective_stop_at: Option<f64>,
+}
+
+fn main() {
+    rt::lean_memory();
+    if let Err(e) = run() {
+        eprintln!("plant: error: {e:#}");
+        std::process::exit(2);
+    }
+}
+
+/// The command line's values as overrides of the configuration: one check for both.
+fn overrides(a: &Args) -> Overrides {
+    let mut o = Overrides::new();
+    o.opt("prefix", "--prefix", a.prefix.clone())
+        .opt("scenario.trajectory", "--trajectory", a.trajectory.clone())
+        .opt("scenario.controller", "--controller", a.controller.clone())
+        .opt("scenario.duration_s", "--duration", a.duration)
+        .opt_u64("loop.period_ns", "--period-ns", a.period_ns)
+        .opt_u64("loop.miss_limit", "--miss-limit", a.miss_limit.map(u64::from))
+        .flag("loop.lockstep", "--lockstep", a.lockstep)
+        .flag("loop.busy_poll", "--busy-poll", a.busy_poll)
+        .opt("loop.handshake_timeout_s", "--handshake-timeout", a.handshake_timeout)
+        .opt("plant.disturbance_amplitude_nm", "--disturbance", a.disturbance);
+    a.rt.overrides(&mut o, "rt.plant_cpu", "rt.plant_priority");
+    o
+}
+
+/// `--rtde ADDR`: the UR emulator (`ur-emulator`) with this command line's settings.
+fn emulator_options(a: &Args, cfg: &RunConfig, addr: String) -> rbfst_ur_emulator::Options {
+    let cli = rbfst_ur_emulator::Cli { addr, model: a.rtde_model.clone(), summary: a.summary.clone(), trace: a.trace.clone(), quiet: a.quiet, protective_stop_at: a.rtde_protective_stop_at };
+    rbfst_ur_emulator::Options::from_config(cfg, cli)
+}
+
+fn run() -> Result<()> {
+    let a = Args::parse();
+    rt::install_stop_handler();
+    let cfg = RunConfig::resolve(a.config.as_deref(), &overrides(&a))?;
+    // Output paths are checked before anything runs: a finished run is never lost to them.
+    if let Some(p) = &a.summary {
+        check_output_file("--summary", p)?;
+    }
+    if let Some(p) = &a.trace {
+        check_output_file("--trace", p)?;
+    }
+    if let Some(addr) = a.rtde.clone() {
+        return rbfst_ur_emulator::run(emulator_options(&a, &cfg, addr));
+    }
+    let injections = a.inject.iter().map(|s| Injection::parse(s)).collect::<Result<Vec<_>, _>>()?;
+    let traj = DesiredTrajectory::from_name(&cfg.scenario.trajectory)?;
+    let duration = cfg.scenario.duration_s.unwrap_or_else(|| traj.duration());
+    if !(duration.is_finite() && duration > 0.0) {
+        bail!("--duration {duration}: must be a positive number of seconds");
+    }
+    let (period_ns, busy_poll, no_rt) = (cfg.timing.period_ns, cfg.timing.busy_poll, !cfg.rt.enabled);
+    let dt = period_ns as f64 / 1e9;
+    let last_tick = (duration / dt).round() as u64;
+    let mut plant = Plant::<rbfst_kernels::Tuned>::with_kernels(cfg.plant.clone(), traj.start());
+    let prefix = cfg.prefix.clone().unwrap_or_else(|| DEFAULT_PREFIX.to_string());
+    let names = ServiceNames::new(&prefix)?;
+    let ecfg = EndpointConfig { wait_mode: if busy_poll { WaitMode::BusyPoll } else { WaitMode::Event }, ..EndpointConfig::default() };
+    let mut ep = PlantEndpoint::create(&names, &ecfg).with_context(|| format!("creating the plant endpoint under prefix '{prefix}'"))?;
+    ep.wait_for_controller(Duration::from_secs_f64(cfg.timing.handshake_timeout_s)).context("waiting for the controller")?;
+
+    let (mut prod, cons) = rtrb::RingBuffer::<TickRecord>::new(1 << 14);
+    let finished = Arc::new(AtomicBool::new(false));
+    let settings = StatsSettings { traj, duration_s: last_tick as f64 * dt, dt, brake_ms: cfg.plant.brake_delay_s * 1e3, trace: a.trace.clone(), quiet: a.quiet, fifo: !no_rt && !busy_poll };
+    let stats = stats::spawn(cons, finished.clone(), settings)?;
+    let ncpu = core_affinity::get_core_ids().map(|v| v.len()).unwrap_or(1);
+    let cpu = if cfg.rt.pin { Some(cfg.rt.plant_cpu.unwrap_or(0).min(ncpu.saturating_sub(1))) } else { None };
+    let fifo = if no_rt || busy_poll { None } else { Some(cfg.rt.plant_priority) };
+    // The controller's liveness (a pidfd per controller pid). The thread sleeps until the
+    // controller exits: under SCHED_FIFO one above the loop, so that it wakes at once on a
+    // loaded machine. Spawned before the RT setup (unpinned).
+    let (watch, watch_thread) = PeerWatch::spawn("plant-watch", fifo.map(|p| (p + 1).min(99)))?;
+    let grant = rt::setup_realtime("plant", &RtOptions { cpu, fifo_priority: fifo, mlockall: !no_rt, cpu_dma_latency: !no_rt });
+    let injection_ticks = injections.iter().map(|i| i.ticks(period_ns)).collect();
+    let settings =
+        LoopSettings { period_ns, last_tick, lockstep: cfg.timing.lockstep, miss_limit: cfg.timing.miss_limit, lockstep_timeout_s: 10.0, injections: injection_ticks, watch: Some(watch.clone()) };
+    let outcome = plant_loop(&mut ep, &mut plant, &settings, &mut prod, &rt::STOP);
+    finished.store(true, Ordering::Release);
+    watch.stop();
+    let _ = watch_thread.join();
+    let out = stats.join().map_err(|_| anyhow::anyhow!("statistics thread panicked"))??;
+    let controller = cfg.scenario.controller.name();
+    write_summary(a.summary.as_deref(), summary(&out, &outcome, &injections, &settings, busy_poll, &grant, controller)?)?;
+    exit_status(&outcome, period_ns)
+}
+
+/// The summary JSON: the shared keys ([`LoopSummary`]) and the iceoryx2 plant's own.
+fn summary(
+    out: &StatsOutput,
+    outcome: &LoopOutcome,
+    injections: &[Injection],
+    set: &LoopSettings,
+    busy_poll: bool,
+    grant: &RtGrant,
+    controller: &str,
+) -> Result<serde_json::Map<String, serde_json::Value>> {
+    // The fault counters, exactly these keys.
+    let faults = serde_json::json!({
+        "deadline_misses": outcome.misses,
+        "safe_stops": outcome.safe_stops,
+        "detect_periods_max": outcome.detect_periods_max,
+        "controller_restarts": outcome.controller_restarts,
+        "nonfinite_states": outcome.nonfinite_states,
+        "out_of_range_states": outcome.out_of_range_states,
+        "stale_periods": outcome.stale_periods,
+        "rejected_torques": outcome.rejected_torques,
+        "plant_diverged": u64::from(outcome.diverged),
+        "protective_stops": u64::from(outcome.protective_stop.is_some()),
+    });
+    let (h, ev) = (&out.hist, &out.events);
+    let shared = LoopSummary {
+        controller,
+        cycles: outcome.ticks,
+        answered: ev.answered,
+        deadline_misses: outcome.misses,
+        latency: &h.latency,
+        compute: Some(&h.compute),
+        lateness: &h.lateness,
+        faults,
+        period_ns: set.period_ns,
+        lockstep: set.lockstep,
+        wait: if busy_poll { "busy" } else { "event" },
+        rt: grant,
+        records_dropped: outcome.records_dropped,
+    };
+    let mut m = shared.to_json(&out.metrics)?;
+    m.insert("safe_stop_events".into(), ev.safe_stops.clone().into());
+    m.insert("miss_events".into(), ev.misses.clone().into());
+    m.insert("unanswered_ticks".into(), serde_json::to_value(&ev.unanswered)?);
+    // The whole distributions ([value_ns, count] per recorded bucket), for percentile plots
+    // (`rbfst latency --plot`) beyond the five percentiles.
+    let hist = |h: &hdrhistogram::Histogram<u64>| -> serde_json::Value { h.iter_recorded().map(|v| serde_json::json!([v.value_iterated_to(), v.count_at_value()])).collect::<Vec<_>>().into() };
+    m.insert("latency_hist_ns".into(), hist(&h.latency));
+    m.insert("compute_hist_ns".into(), hist(&h.compute));
+    m.insert("controller_pids".into(), ev.controller_pids.clone().into());
+    let injected = injections.iter().map(|i| {
+        let t = i.ticks(set.period_ns);
+        serde_json::json!({"kind": i.kind.name(), "start_tick": t.start, "end_tick": t.end})
+    });
+    m.insert("injections".into(), injected.collect::<Vec<_>>().into());
+    if outcome.diverged {
+        m.insert("diverged_at_tick".into(), outcome.diverged_tick.into());
+    }
+    if let Some((k, v)) = outcome.protective_stop {
+        m.insert("protective_stop".into(), serde_json::json!({"tick": k, "joint": v.joint + 1, "reason": v.to_string()}));
+    }
+    Ok(m)
+}
+
+/// The run's end: an error for a lockstep timeout, exit 3 for a protective stop or a
+/// divergence, 130 for a signal.
+fn exit_status(outcome: &LoopOutcome, period_ns: u64) -> Result<()> {
+    if outcome.lockstep_timeout {
+        if outcome.lockstep_controller_died {
+            bail!("lockstep: the controller exited before answering a state; stopped");
+        }
+        bail!("lockstep: no torque answered a state within 10 s; stopped");
+    }
+    if let (Some((k, v)), false) = (outcome.protective_stop, outcome.diverged) {
+        eprintln!(
+            "plant: error: PROTECTIVE STOP at tick {k} (t = {:.3} s): {v}; the safe state is latched to the end, as a UR's safety system holds the arm until the stop is unlocked; the run failed",
+            k as f64 * period_ns as f64 / 1e9
+        );
+        std::process::exit(3);
+    }
+    if outcome.diverged {
+        eprintln!(
+            "plant: error: the integration diverged at tick {} (t = {:.3} s): the state is not finite (a disturbance, friction or torque beyond what the arm model can integrate); brakes engaged and the state held to the end; the run failed",
+            outcome.diverged_tick,
+            outcome.diverged_tick as f64 * period_ns as f64 / 1e9
+        );
+        std::process::exit(3);
+    }
+    if outcome.stopped {
+        eprintln!("plant: stopped by signal after {} ticks", outcome.ticks);
+        std::process::exit(130);
+    }
+    Ok(())
+}

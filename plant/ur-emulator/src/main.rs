@@ -1,0 +1,86 @@
+//! `ur-emulator`: a UR controller on RTDE (e-Series 5.23 at 500 Hz or CB3 3.15 at 125 Hz)
+//! running `ur/rbfst_direct_torque.script` over the simulated UR10 (`plant --rtde ADDR` is the
+//! short form). `--config FILE` takes the parameters from a TOML file (flags override it).
+
+use anyhow::Result;
+use clap::Parser;
+use rbfst_shared::config::{Overrides, RunConfig};
+use rbfst_shared::eprintln_line as eprintln;
+use rbfst_shared::outputs::check_output_file;
+use rbfst_shared::rt::{self, RtArgs};
+use rbfst_ur_emulator::{Cli, Options};
+
+#[derive(Parser)]
+#[command(name = "ur-emulator", version, about = "rbfst UR controller emulator: RTDE server + URScript over the simulated UR10", allow_negative_numbers = true)]
+struct Args {
+    /// Address to serve RTDE on (UR's port is 30004).
+    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:30004")]
+    listen: String,
+    /// The UR controller to emulate: e-series (5.23, 500 Hz) | cb3 (3.15, 125 Hz).
+    #[arg(long, default_value = "e-series")]
+    model: String,
+    /// TOML file with every parameter (config/default.toml documents them); flags override it.
+    #[arg(long, value_name = "FILE")]
+    config: Option<std::path::PathBuf>,
+    /// quintic | sine | PATH.csv (the arm starts at rest at its first point) [default: quintic]
+    #[arg(long)]
+    trajectory: Option<String>,
+    /// Controller name, for the summary [default: rbf-stsmc].
+    #[arg(long)]
+    controller: Option<String>,
+    /// Run length from the controller's t = 0, s (default: the trajectory's duration).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// The script's watchdog: cycles without a new watchdog value before stopj [default: 10].
+    #[arg(long)]
+    miss_limit: Option<u32>,
+    /// Disturbance amplitude, N m.
+    #[arg(long)]
+    disturbance: Option<f64>,
+    /// Seconds to wait for torque control to start [default: 30].
+    #[arg(long)]
+    handshake_timeout: Option<f64>,
+    /// A protective stop at this run time, s (safety_mode 3 from then on).
+    #[arg(long, value_name = "S")]
+    protective_stop_at: Option<f64>,
+    #[command(flatten)]
+    rt: RtArgs,
+    /// Summary JSON file.
+    #[arg(long)]
+    summary: Option<std::path::PathBuf>,
+    /// CSV trace of every controller cycle.
+    #[arg(long)]
+    trace: Option<std::path::PathBuf>,
+    /// No status line each second.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn main() {
+    rt::lean_memory();
+    if let Err(e) = run() {
+        eprintln!("ur-emulator: error: {e:#}");
+        std::process::exit(2);
+    }
+}
+
+fn run() -> Result<()> {
+    let a = Args::parse();
+    rt::install_stop_handler();
+    let mut o = Overrides::new();
+    o.opt("scenario.trajectory", "--trajectory", a.trajectory.clone())
+        .opt("scenario.controller", "--controller", a.controller.clone())
+        .opt("scenario.duration_s", "--duration", a.duration)
+        .opt_u64("loop.miss_limit", "--miss-limit", a.miss_limit.map(u64::from))
+        .opt("loop.handshake_timeout_s", "--handshake-timeout", a.handshake_timeout)
+        .opt("plant.disturbance_amplitude_nm", "--disturbance", a.disturbance);
+    a.rt.overrides(&mut o, "rt.plant_cpu", "rt.plant_priority");
+    let cfg = RunConfig::resolve(a.config.as_deref(), &o)?;
+    for (flag, p) in [("--summary", &a.summary), ("--trace", &a.trace)] {
+        if let Some(p) = p {
+            check_output_file(flag, p)?;
+        }
+    }
+    let cli = Cli { addr: a.listen, model: a.model, summary: a.summary, trace: a.trace, quiet: a.quiet, protective_stop_at: a.protective_stop_at };
+    rbfst_ur_emulator::run(Options::from_config(&cfg, cli))
+}

@@ -1,0 +1,214 @@
+//! The emulator's statistics thread (not real-time): the log lines, the loop latency, the
+//! tracking metrics over the run window (from the controller's t = 0), a status line each
+//! second and the CSV trace.
+
+use crate::script::{Mode, Rec};
+use anyhow::{Context, Result};
+use hdrhistogram::Histogram;
+use rbfst_controller::{JointVec, Trajectory};
+use rbfst_shared::eprintln_line as eprintln;
+use rbfst_shared::metrics::TrackingMetrics;
+use rbfst_shared::rt::ns_histogram;
+use rbfst_shared::scenario::{tick_time_s, DesiredTrajectory};
+use std::collections::VecDeque;
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// The trace's columns.
+const TRACE_HEADER: &str =
+    "tick,timestamp,run_t,q1,q2,q3,q4,q5,q6,qd1,qd2,qd3,qd4,qd5,qd6,tau1,tau2,tau3,tau4,tau5,tau6,mode,missed,lateness_ns,dtq1,dtq2,dtq3,dtq4,dtq5,dtq6,echo_tick,input_packages";
+
+/// Everything the I/O side reports to the statistics thread. Not boxed: a box per tick would
+/// allocate on the real-time thread; the queue's slots are preallocated.
+#[allow(clippy::large_enum_variant)]
+pub enum Note {
+    /// One controller cycle.
+    Tick(Rec),
+    /// Loop latency of one answer: state package written → its answer read, ns.
+    Latency(u64),
+    /// A log line.
+    Log(String),
+}
+
+/// What the statistics thread counted.
+pub struct StatsOut {
+    /// Loop latency, ns.
+    pub latency: Histogram<u64>,
+    /// Wake-up lateness, ns.
+    pub lateness: Histogram<u64>,
+    /// The plant's work per cycle, ns.
+    pub work: Histogram<u64>,
+    /// Deadline misses in the run window.
+    pub misses: u64,
+    /// Largest run of consecutive misses at a watchdog stop.
+    pub detect_max: u64,
+    /// Cycles with non-finite registers.
+    pub rejected: u64,
+    /// Cycles in the run window out of torque control.
+    pub stale_periods: u64,
+    /// Answers (latency samples).
+    pub answered: u64,
+    /// Entries into torque control in the run window.
+    pub resumes: u64,
+}
+
+/// Settings of the thread.
+pub struct StatsSettings {
+    /// The desired trajectory.
+    pub traj: DesiredTrajectory,
+    /// Run length, s.
+    pub duration_s: f64,
+    /// Period, ns.
+    pub period_ns: u64,
+    /// The watchdog limit, cycles (for the message).
+    pub miss_limit: u32,
+    /// CSV trace.
+    pub trace: Option<PathBuf>,
+    /// No status line.
+    pub quiet: bool,
+}
+
+struct Collector {
+    st: StatsOut,
+    metrics: TrackingMetrics,
+    set: StatsSettings,
+    trace: Option<std::io::BufWriter<std::fs::File>>,
+    ticks: u64,
+    /// Ticks before torque control started, kept until the run's origin is known: the origin
+    /// is the state the first torque answered, a tick or two earlier.
+    pre: VecDeque<Rec>,
+    origin: Option<u64>,
+}
+
+impl Collector {
+    fn new(set: StatsSettings) -> Result<Self> {
+        let trace = match &set.trace {
+            Some(p) => {
+                let mut w = std::io::BufWriter::new(std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?);
+                writeln!(w, "{TRACE_HEADER}")?;
+                Some(w)
+            }
+            None => None,
+        };
+        let st = StatsOut { latency: ns_histogram(), lateness: ns_histogram(), work: ns_histogram(), misses: 0, detect_max: 0, rejected: 0, stale_periods: 0, answered: 0, resumes: 0 };
+        let metrics = TrackingMetrics::new(set.duration_s, set.period_ns as f64 / 1e9);
+        Ok(Collector { st, metrics, set, trace, ticks: 0, pre: VecDeque::with_capacity(64), origin: None })
+    }
+
+    fn note(&mut self, n: Note) -> Result<()> {
+        match n {
+            Note::Log(s) => eprintln!("{s}"),
+            Note::Latency(ns) => {
+                self.st.answered += 1;
+                self.st.latency.saturating_record(ns);
+            }
+            Note::Tick(r) => self.tick(&r)?,
+        }
+        Ok(())
+    }
+
+    fn tick(&mut self, r: &Rec) -> Result<()> {
+        let period_ns = self.set.period_ns;
+        self.ticks += 1;
+        self.st.lateness.saturating_record(r.lateness_ns.max(1));
+        self.st.work.saturating_record(r.work_ns.max(1));
+        if r.entered_stop {
+            self.st.detect_max = self.st.detect_max.max(r.consecutive_misses);
+            eprintln!("plant: watchdog stale at tick {} (t = {:.3} s): no new watchdog value for {} cycles; stopping the arm (stopj)", r.tick, tick_time_s(r.tick, period_ns), self.set.miss_limit);
+        }
+        if r.entered_torque {
+            eprintln!("plant: torque control (direct_torque) from tick {} (t = {:.3} s)", r.tick, tick_time_s(r.tick, period_ns));
+        }
+        match (self.origin, r.run_from) {
+            (Some(k0), _) => self.account(r, k0),
+            (None, Some(k0)) => {
+                self.origin = Some(k0);
+                let pre = std::mem::take(&mut self.pre);
+                for p in &pre {
+                    self.account(p, k0);
+                }
+                self.account(r, k0);
+            }
+            (None, None) => {
+                if self.pre.len() == self.pre.capacity() {
+                    self.pre.pop_front();
+                }
+                self.pre.push_back(*r);
+            }
+        }
+        self.trace_row(r)
+    }
+
+    /// Adds one tick of the run window (ticks from `k0`) to the metrics and counters.
+    fn account(&mut self, r: &Rec, k0: u64) {
+        if r.tick < k0 {
+            return;
+        }
+        let t = tick_time_s(r.tick - k0, self.set.period_ns);
+        let st = &mut self.st;
+        st.misses += u64::from(r.missed);
+        st.rejected += u64::from(r.rejected);
+        st.stale_periods += u64::from(r.mode != Mode::Torque);
+        st.resumes += u64::from(r.entered_torque);
+        let qdes = self.set.traj.sample(t).q;
+        let z = JointVec::zeros();
+        self.metrics.push(t, &JointVec::from(r.q), &qdes, &JointVec::from(r.tau), &z, 0.0);
+    }
+
+    fn trace_row(&mut self, r: &Rec) -> Result<()> {
+        let Some(w) = self.trace.as_mut() else { return Ok(()) };
+        let f = |v: &[f64; 6]| v.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(",");
+        let rt = r.run_t.map(|t| format!("{t:?}")).unwrap_or_default();
+        let ts = tick_time_s(r.tick, self.set.period_ns);
+        writeln!(w, "{},{ts:?},{rt},{},{},{},{},{},{},{},{},{}", r.tick, f(&r.q), f(&r.qd), f(&r.tau), r.mode as u8, r.missed as u8, r.lateness_ns, f(&r.direct), r.echo_tick, r.input_packages)?;
+        Ok(())
+    }
+
+    fn status(&self) {
+        let l = &self.st.latency;
+        eprintln!(
+            "plant: tick {}, answers {}, misses {}, loop latency incl. TCP p50 {:.1} µs p99 {:.1} µs max {:.1} µs, wake-up lateness p99 {:.1} µs",
+            self.ticks,
+            self.st.answered,
+            self.st.misses,
+            l.value_at_quantile(0.5) as f64 / 1e3,
+            l.value_at_quantile(0.99) as f64 / 1e3,
+            l.max() as f64 / 1e3,
+            self.st.lateness.value_at_quantile(0.99) as f64 / 1e3
+        );
+    }
+}
+
+/// Spawns the thread: it drains `rx` until `finished` is set and the queue is empty.
+pub fn spawn(mut rx: rtrb::Consumer<Note>, finished: Arc<AtomicBool>, set: StatsSettings) -> Result<std::thread::JoinHandle<Result<(StatsOut, TrackingMetrics)>>> {
+    let quiet = set.quiet;
+    let h = std::thread::Builder::new().name("plant-rtde-stats".into()).spawn(move || -> Result<(StatsOut, TrackingMetrics)> {
+        let mut c = Collector::new(set)?;
+        let mut last_print = Instant::now();
+        loop {
+            let mut got = false;
+            while let Ok(n) = rx.pop() {
+                got = true;
+                c.note(n)?;
+            }
+            if !quiet && last_print.elapsed() >= Duration::from_secs(1) {
+                c.status();
+                last_print = Instant::now();
+            }
+            if !got {
+                if finished.load(Ordering::Acquire) && rx.is_empty() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(2));
+            }
+        }
+        if let Some(mut w) = c.trace.take() {
+            w.flush()?;
+        }
+        Ok((c.st, c.metrics))
+    })?;
+    Ok(h)
+}
