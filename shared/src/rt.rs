@@ -21,10 +21,14 @@ pub struct RtGrant {
     pub refusals: Vec<String>,
 }
 
-/// The real-time flags of the plant and the controller processes (`#[command(flatten)]`);
-/// the configuration's `rt.*` keys, which they override ([`RtArgs::overrides`]).
+/// The real-time flags of the plant and the controller processes (`#[command(flatten)]`):
+/// the wait, the core, the scheduling and the handshake; they override the configuration's
+/// `loop.*` and `rt.*` keys ([`RtArgs::overrides`]).
 #[derive(Clone, Debug, Default, clap::Args)]
 pub struct RtArgs {
+    /// Spin instead of blocking while waiting for the peer's sample.
+    #[arg(long)]
+    pub busy_poll: bool,
     /// Core to pin to (default: core 0 for the plant, the last core for the controller).
     #[arg(long)]
     pub cpu: Option<usize>,
@@ -37,17 +41,22 @@ pub struct RtArgs {
     /// SCHED_FIFO priority [default: 85 for the plant, 80 for the controller].
     #[arg(long)]
     pub priority: Option<i32>,
+    /// Seconds to wait for the peer to appear [default: 30].
+    #[arg(long)]
+    pub handshake_timeout: Option<f64>,
 }
 
 impl RtArgs {
-    /// Adds the flags given as overrides of `rt.enabled`, `rt.pin` and the process's own
-    /// `cpu_key` and `priority_key` (e.g. `rt.plant_cpu`, `rt.plant_priority`).
+    /// Adds the flags given as overrides of `loop.busy_poll`, `loop.handshake_timeout_s`,
+    /// `rt.enabled`, `rt.pin` and the process's own `cpu_key` and `priority_key` (e.g.
+    /// `rt.plant_cpu`, `rt.plant_priority`).
     pub fn overrides(&self, o: &mut crate::config::Overrides, cpu_key: &'static str, priority_key: &'static str) {
-        o.opt_u64(cpu_key, "--cpu", self.cpu.map(|c| c as u64)).opt(priority_key, "--priority", self.priority.map(i64::from)).opt("rt.enabled", "--no-rt", self.no_rt.then_some(false)).opt(
-            "rt.pin",
-            "--no-pin",
-            self.no_pin.then_some(false),
-        );
+        o.flag("loop.busy_poll", "--busy-poll", self.busy_poll)
+            .opt("loop.handshake_timeout_s", "--handshake-timeout", self.handshake_timeout)
+            .opt_u64(cpu_key, "--cpu", self.cpu.map(|c| c as u64))
+            .opt(priority_key, "--priority", self.priority.map(i64::from))
+            .opt("rt.enabled", "--no-rt", self.no_rt.then_some(false))
+            .opt("rt.pin", "--no-pin", self.no_pin.then_some(false));
     }
 }
 

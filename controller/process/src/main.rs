@@ -38,14 +38,8 @@ struct Args {
     /// [default: 1000000].
     #[arg(long)]
     period_ns: Option<u64>,
-    /// Spin on the subscriber instead of blocking on the event.
-    #[arg(long)]
-    busy_poll: bool,
     #[command(flatten)]
     rt: RtArgs,
-    /// Seconds to wait for the plant to appear [default: 30].
-    #[arg(long)]
-    handshake_timeout: Option<f64>,
     /// Write the controller's summary JSON here.
     #[arg(long)]
     summary: Option<std::path::PathBuf>,
@@ -75,12 +69,11 @@ fn fmt_v(v: &[f64; 6]) -> String {
 /// The command line's values as overrides of the configuration: one check for both.
 fn overrides(a: &Args) -> Overrides {
     let mut o = Overrides::new();
-    o.opt("prefix", "--prefix", a.prefix.clone())
-        .opt("scenario.controller", "--controller", a.controller.clone())
-        .opt("scenario.trajectory", "--trajectory", a.trajectory.clone())
-        .opt_u64("loop.period_ns", "--period-ns", a.period_ns)
-        .flag("loop.busy_poll", "--busy-poll", a.busy_poll)
-        .opt("loop.handshake_timeout_s", "--handshake-timeout", a.handshake_timeout);
+    o.opt("prefix", "--prefix", a.prefix.clone()).opt("scenario.controller", "--controller", a.controller.clone()).opt("scenario.trajectory", "--trajectory", a.trajectory.clone()).opt_u64(
+        "loop.period_ns",
+        "--period-ns",
+        a.period_ns,
+    );
     a.rt.overrides(&mut o, "rt.controller_cpu", "rt.controller_priority");
     o
 }

@@ -21,6 +21,7 @@ use rbfst_shared::peer::PeerWatch;
 use rbfst_shared::rt::{self, RtArgs, RtGrant, RtOptions};
 use rbfst_shared::scenario::DesiredTrajectory;
 use rbfst_shared::transport::{EndpointConfig, PlantEndpoint, ServiceNames, WaitMode, DEFAULT_PREFIX};
+use rbfst_ur_emulator::Outputs;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -60,23 +61,10 @@ struct Args {
     /// for stale and torque-drop). Repeatable.
     #[arg(long, value_name = "KIND@T[:MS]")]
     inject: Vec<String>,
-    /// Spin instead of blocking while waiting for a torque.
-    #[arg(long)]
-    busy_poll: bool,
     #[command(flatten)]
     rt: RtArgs,
-    /// Seconds to wait for the controller to appear [default: 30].
-    #[arg(long)]
-    handshake_timeout: Option<f64>,
-    /// Summary JSON file.
-    #[arg(long)]
-    summary: Option<std::path::PathBuf>,
-    /// CSV trace of every tick.
-    #[arg(long)]
-    trace: Option<std::path::PathBuf>,
-    /// No status line each second.
-    #[arg(long)]
-    quiet: bool,
+    #[command(flatten)]
+    out: Outputs,
     /// Serve RTDE on ADDR (e.g. 127.0.0.2:30004) as a UR controller instead of iceoryx2, and
     /// emulate ur/rbfst_direct_torque.script (the period is the robot's: 2 ms or 8 ms).
     #[arg(long, value_name = "ADDR")]
@@ -108,8 +96,6 @@ fn overrides(a: &Args) -> Overrides {
         .opt_u64("loop.period_ns", "--period-ns", a.period_ns)
         .opt_u64("loop.miss_limit", "--miss-limit", a.miss_limit.map(u64::from))
         .flag("loop.lockstep", "--lockstep", a.lockstep)
-        .flag("loop.busy_poll", "--busy-poll", a.busy_poll)
-        .opt("loop.handshake_timeout_s", "--handshake-timeout", a.handshake_timeout)
         .opt("plant.disturbance_amplitude_nm", "--disturbance", a.disturbance);
     a.rt.overrides(&mut o, "rt.plant_cpu", "rt.plant_priority");
     o
@@ -117,7 +103,7 @@ fn overrides(a: &Args) -> Overrides {
 
 /// `--rtde ADDR`: the UR emulator (`ur-emulator`) with this command line's settings.
 fn emulator_options(a: &Args, cfg: &RunConfig, addr: String) -> rbfst_ur_emulator::Options {
-    let cli = rbfst_ur_emulator::Cli { addr, model: a.rtde_model.clone(), summary: a.summary.clone(), trace: a.trace.clone(), quiet: a.quiet, protective_stop_at: a.rtde_protective_stop_at };
+    let cli = rbfst_ur_emulator::Cli { addr, model: a.rtde_model.clone(), out: a.out.clone(), protective_stop_at: a.rtde_protective_stop_at };
     rbfst_ur_emulator::Options::from_config(cfg, cli)
 }
 
@@ -126,10 +112,10 @@ fn run() -> Result<()> {
     rt::install_stop_handler();
     let cfg = RunConfig::resolve(a.config.as_deref(), &overrides(&a))?;
     // Output paths are checked before anything runs: a finished run is never lost to them.
-    if let Some(p) = &a.summary {
+    if let Some(p) = &a.out.summary {
         check_output_file("--summary", p)?;
     }
-    if let Some(p) = &a.trace {
+    if let Some(p) = &a.out.trace {
         check_output_file("--trace", p)?;
     }
     if let Some(addr) = a.rtde.clone() {
@@ -153,7 +139,7 @@ fn run() -> Result<()> {
 
     let (mut prod, cons) = rtrb::RingBuffer::<TickRecord>::new(1 << 14);
     let finished = Arc::new(AtomicBool::new(false));
-    let settings = StatsSettings { traj, duration_s: last_tick as f64 * dt, dt, brake_ms: cfg.plant.brake_delay_s * 1e3, trace: a.trace.clone(), quiet: a.quiet, fifo: !no_rt && !busy_poll };
+    let settings = StatsSettings { traj, duration_s: last_tick as f64 * dt, dt, brake_ms: cfg.plant.brake_delay_s * 1e3, trace: a.out.trace.clone(), quiet: a.out.quiet, fifo: !no_rt && !busy_poll };
     let stats = stats::spawn(cons, finished.clone(), settings)?;
     let ncpu = core_affinity::get_core_ids().map(|v| v.len()).unwrap_or(1);
     let cpu = if cfg.rt.pin { Some(cfg.rt.plant_cpu.unwrap_or(0).min(ncpu.saturating_sub(1))) } else { None };
@@ -172,7 +158,7 @@ fn run() -> Result<()> {
     let _ = watch_thread.join();
     let out = stats.join().map_err(|_| anyhow::anyhow!("statistics thread panicked"))??;
     let controller = cfg.scenario.controller.name();
-    write_summary(a.summary.as_deref(), summary(&out, &outcome, &injections, &settings, busy_poll, &grant, controller)?)?;
+    write_summary(a.out.summary.as_deref(), summary(&out, &outcome, &injections, &settings, busy_poll, &grant, controller)?)?;
     exit_status(&outcome, period_ns)
 }
 

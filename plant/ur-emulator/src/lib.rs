@@ -125,18 +125,28 @@ pub struct Options {
     pub protective_stop_at: Option<f64>,
 }
 
+/// The output flags of the plant and the emulator (`#[command(flatten)]`).
+#[derive(Clone, Debug, Default, clap::Args)]
+pub struct Outputs {
+    /// Summary JSON file.
+    #[arg(long)]
+    pub summary: Option<PathBuf>,
+    /// CSV trace of every tick (every controller cycle).
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+    /// No status line each second.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
 /// What the command line gives besides the configuration.
 pub struct Cli {
     /// Address to listen on.
     pub addr: String,
     /// `e-series` or `cb3`.
     pub model: String,
-    /// Summary JSON.
-    pub summary: Option<PathBuf>,
-    /// CSV trace.
-    pub trace: Option<PathBuf>,
-    /// No status line.
-    pub quiet: bool,
+    /// Summary, trace, quiet.
+    pub out: Outputs,
     /// A protective stop at this run time, s.
     pub protective_stop_at: Option<f64>,
 }
@@ -154,9 +164,9 @@ impl Options {
             miss_limit: cfg.timing.miss_limit,
             disturbance: Some(cfg.plant.disturbance_amplitude_nm),
             handshake_timeout: cfg.timing.handshake_timeout_s,
-            summary: cli.summary,
-            trace: cli.trace,
-            quiet: cli.quiet,
+            summary: cli.out.summary,
+            trace: cli.out.trace,
+            quiet: cli.out.quiet,
             cpu: cfg.rt.plant_cpu,
             no_pin: !cfg.rt.pin,
             no_rt: !cfg.rt.enabled,

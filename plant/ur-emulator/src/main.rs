@@ -8,7 +8,7 @@ use rbfst_shared::config::{Overrides, RunConfig};
 use rbfst_shared::eprintln_line as eprintln;
 use rbfst_shared::outputs::check_output_file;
 use rbfst_shared::rt::{self, RtArgs};
-use rbfst_ur_emulator::{Cli, Options};
+use rbfst_ur_emulator::{Cli, Options, Outputs};
 
 #[derive(Parser)]
 #[command(name = "ur-emulator", version, about = "rbfst UR controller emulator: RTDE server + URScript over the simulated UR10", allow_negative_numbers = true)]
@@ -37,23 +37,13 @@ struct Args {
     /// Disturbance amplitude, N m.
     #[arg(long)]
     disturbance: Option<f64>,
-    /// Seconds to wait for torque control to start [default: 30].
-    #[arg(long)]
-    handshake_timeout: Option<f64>,
     /// A protective stop at this run time, s (safety_mode 3 from then on).
     #[arg(long, value_name = "S")]
     protective_stop_at: Option<f64>,
     #[command(flatten)]
     rt: RtArgs,
-    /// Summary JSON file.
-    #[arg(long)]
-    summary: Option<std::path::PathBuf>,
-    /// CSV trace of every controller cycle.
-    #[arg(long)]
-    trace: Option<std::path::PathBuf>,
-    /// No status line each second.
-    #[arg(long)]
-    quiet: bool,
+    #[command(flatten)]
+    out: Outputs,
 }
 
 fn main() {
@@ -72,15 +62,14 @@ fn run() -> Result<()> {
         .opt("scenario.controller", "--controller", a.controller.clone())
         .opt("scenario.duration_s", "--duration", a.duration)
         .opt_u64("loop.miss_limit", "--miss-limit", a.miss_limit.map(u64::from))
-        .opt("loop.handshake_timeout_s", "--handshake-timeout", a.handshake_timeout)
         .opt("plant.disturbance_amplitude_nm", "--disturbance", a.disturbance);
     a.rt.overrides(&mut o, "rt.plant_cpu", "rt.plant_priority");
     let cfg = RunConfig::resolve(a.config.as_deref(), &o)?;
-    for (flag, p) in [("--summary", &a.summary), ("--trace", &a.trace)] {
+    for (flag, p) in [("--summary", &a.out.summary), ("--trace", &a.out.trace)] {
         if let Some(p) = p {
             check_output_file(flag, p)?;
         }
     }
-    let cli = Cli { addr: a.listen, model: a.model, summary: a.summary, trace: a.trace, quiet: a.quiet, protective_stop_at: a.protective_stop_at };
+    let cli = Cli { addr: a.listen, model: a.model, out: a.out, protective_stop_at: a.protective_stop_at };
     rbfst_ur_emulator::run(Options::from_config(&cfg, cli))
 }
