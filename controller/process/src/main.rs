@@ -122,135 +122,17 @@ fn run() -> Result<()> {
             // Above every SCHED_OTHER process, below the loop (see the plant's).
             rt::set_thread_fifo(1);
         }
-        let mut compute = ns_histogram();
-        let mut wake = ns_histogram();
-        let (mut n, mut stale, mut last_print, mut win_n) = (0u64, 0u64, Instant::now(), 0u64);
-        let mut gaps: Vec<serde_json::Value> = Vec::new();
-        let mut open_gap: Option<CycleRecord> = None;
-        let mut safe_since: Option<u64> = None;
-        // Cycles whose answer could not reach the plant in time: the state waited longer than
-        // the plant's answer window (4/5 of a period) before it was answered, or states were
-        // skipped (the controller was not running when they came and took the newest). With
-        // each one, what took the time: the wait for a CPU (wake) or the controller's own work
-        // (compute). The first LATE_EVENTS_KEPT are listed; all are counted.
-        const LATE_EVENTS_KEPT: usize = 64;
-        let window_ns = period_ns * 4 / 5;
-        let (mut late_cycles, mut late_events, mut prev_tick) = (0u64, Vec::<serde_json::Value>::new(), None::<u64>);
-        // The first state answered and every later one not answered: with the plant's
-        // unanswered ticks, `rbfst sim --replay` reproduces the run from these.
-        let (mut first_tick, mut skipped_ticks) = (None::<u64>, TickRanges::new());
+        let mut st = CtrlStats::new(period_ns);
+        let mut last_print = Instant::now();
         loop {
             let mut got = false;
             while let Ok(r) = cons.pop() {
                 got = true;
-                match r.kind {
-                    RecordKind::Stale => {
-                        stale += 1;
-                        continue;
-                    }
-                    RecordKind::GapStart => {
-                        eprintln!(
-                            "controller: no state for {:.0} ms after tick {} (plant pid {}{}): integrators and weights frozen at ||W||_F = {}, sum(W) = {}, v = {}",
-                            r.silent_ns as f64 / 1e6,
-                            r.tick,
-                            r.plant_pid,
-                            if r.plant_dead { ", which has exited" } else { "" },
-                            r.weight_norm,
-                            r.weight_sum,
-                            fmt_v(&r.v)
-                        );
-                        open_gap = Some(r);
-                        continue;
-                    }
-                    RecordKind::Cycle => {}
-                }
-                n += 1;
-                win_n += 1;
-                compute.saturating_record(r.compute_ns.max(1));
-                wake.saturating_record(r.wake_ns.max(1));
-                let skipped = match prev_tick {
-                    Some(p) if r.tick > p + 1 && !r.gap_end && !r.new_plant => r.tick - p - 1,
-                    _ => 0,
-                };
-                match prev_tick {
-                    Some(p) if r.tick > p + 1 => {
-                        skipped_ticks.push_range(p + 1, r.tick - 1);
-                    }
-                    None => first_tick = Some(r.tick),
-                    _ => {}
-                }
-                prev_tick = Some(r.tick);
-                if !r.activated && (r.wake_ns + r.compute_ns > window_ns || skipped > 0) {
-                    late_cycles += 1;
-                    if late_events.len() < LATE_EVENTS_KEPT {
-                        let (w, c) = (r.wake_ns as f64 / 1e3, r.compute_ns as f64 / 1e3);
-                        let cause = if r.compute_ns > window_ns / 2 { "the controller's own work" } else { "waiting for a CPU (the state was stamped, the controller not running)" };
-                        eprintln!(
-                            "controller: late answer to tick {}: state stamp -> controller running {w:.1} µs, compute {c:.1} µs, {skipped} state(s) skipped before it; the plant's window is {:.0} µs: {cause}",
-                            r.tick,
-                            window_ns as f64 / 1e3
-                        );
-                        late_events.push(serde_json::json!({"tick": r.tick, "wake_us": w, "compute_us": c, "states_skipped": skipped}));
-                    }
-                }
-                if r.activated {
-                    eprintln!(
-                        "controller: activated at tick {} (plant pid {}){}",
-                        r.tick,
-                        r.plant_pid,
-                        if r.rejoined { format!(" off the trajectory: rejoining it from the measured state over {:.3} s; first torque {}", r.rejoin_s, fmt_v(&r.tau)) } else { String::new() }
-                    );
-                }
-                if r.gap_end {
-                    let g = open_gap.take();
-                    let (sum0, v0) = g.map(|g| (g.weight_sum, fmt_v(&g.v))).unwrap_or((f64::NAN, "?".into()));
-                    eprintln!(
-                        "controller: states again at tick {} after {:.3} s of silence{}: integrators resume at sum(W) = {}, v = {} (frozen: sum(W) = {sum0}, v = {v0}); ||W||_F = {} after the first step ({}){}",
-                        r.tick,
-                        r.silent_ns as f64 / 1e9,
-                        if r.new_plant { format!(", from a new plant (pid {})", r.plant_pid) } else { String::new() },
-                        r.weight_sum,
-                        fmt_v(&r.v),
-                        r.weight_norm,
-                        if r.integrated { "integrated: the plant's time had not jumped" } else { "not integrated: time jumped by more than dt_max" },
-                        if r.rejoined { "; rejoining the trajectory from the measured state" } else { "" }
-                    );
-                    gaps.push(serde_json::json!({
-                        "last_tick": g.map(|g| g.tick),
-                        "resume_tick": r.tick,
-                        "silent_s": r.silent_ns as f64 / 1e9,
-                        "new_plant": r.new_plant,
-                        "plant_exited": g.map(|g| g.plant_dead),
-                        "weight_norm_frozen": g.map(|g| g.weight_norm),
-                        "weight_norm_resumed": r.weight_norm,
-                        "weight_sum_frozen": g.map(|g| g.weight_sum),
-                        "weight_sum_resumed": r.weight_sum,
-                        "v_frozen": g.map(|g| g.v.to_vec()),
-                        "v_resumed": r.v.to_vec(),
-                        "first_step_integrated": r.integrated,
-                    }));
-                }
-                match (r.plant_safe, safe_since) {
-                    (true, None) => {
-                        eprintln!("controller: the plant is in its safe state (tick {}): integrators frozen, answering from the measured state", r.tick);
-                        safe_since = Some(r.tick);
-                    }
-                    (false, Some(_)) => {
-                        eprintln!("controller: the plant left its safe state (tick {}): integrating again", r.tick);
-                        safe_since = None;
-                    }
-                    _ => {}
-                }
+                st.record(&r);
             }
             if !quiet && last_print.elapsed() >= Duration::from_secs(1) {
-                eprintln!(
-                    "controller: {n} cycles ({win_n}/s), compute p50 {:.1} µs p99 {:.1} µs, wake p50 {:.1} µs, stale waits {stale}",
-                    compute.value_at_quantile(0.5) as f64 / 1e3,
-                    compute.value_at_quantile(0.99) as f64 / 1e3,
-                    wake.value_at_quantile(0.5) as f64 / 1e3
-                );
+                st.status();
                 last_print = Instant::now();
-                win_n = 0;
             }
             if !got {
                 if fin2.load(Ordering::Acquire) && cons.is_empty() {
@@ -261,7 +143,7 @@ fn run() -> Result<()> {
                 std::thread::sleep(Duration::from_millis(20));
             }
         }
-        (Percentiles::from_ns(&compute), Percentiles::from_ns(&wake), n, gaps, late_cycles, late_events, first_tick, skipped_ticks)
+        st
     })?;
     // The plant's liveness (pidfd): sleeps until the plant exits; SCHED_FIFO above the loop.
     let (watch, watch_thread) = PeerWatch::spawn("ctrl-watch", fifo.map(|p| (p + 1).min(99)))?;
@@ -292,7 +174,8 @@ fn run() -> Result<()> {
     finished.store(true, Ordering::Release);
     watch.stop();
     let _ = watch_thread.join();
-    let (compute, wake, n, gaps, late_cycles, late_events, first_tick, skipped_ticks) = stats.join().map_err(|_| anyhow::anyhow!("statistics thread panicked"))?;
+    let st = stats.join().map_err(|_| anyhow::anyhow!("statistics thread panicked"))?;
+    let (compute, wake) = (Percentiles::from_ns(&st.compute), Percentiles::from_ns(&st.wake));
     let summary = serde_json::json!({
         "controller": kind.name(),
         "pid": std::process::id(),
@@ -300,13 +183,13 @@ fn run() -> Result<()> {
         "cycles": counters.cycles,
         "compute_us": compute,
         "wake_us": wake,
-        "stats_records": n,
+        "stats_records": st.n,
         "nonfinite_states": counters.nonfinite_states,
         "out_of_range_states": counters.out_of_range_states,
         "stale_periods": counters.stale_periods,
-        "gaps": gaps,
-        "late_cycles": late_cycles,
-        "late_cycle_events": late_events,
+        "gaps": st.gaps,
+        "late_cycles": st.late_cycles,
+        "late_cycle_events": st.late_events,
         "plant_restarts": counters.plant_restarts,
         "frozen_cycles": counters.frozen_cycles,
         "rejoins": counters.rejoins,
@@ -314,8 +197,8 @@ fn run() -> Result<()> {
         "transport_errors": counters.transport_errors,
         "records_dropped": counters.records_dropped,
         "states_skipped": ep.states_skipped(),
-        "first_tick": first_tick,
-        "skipped_ticks": skipped_ticks,
+        "first_tick": st.first_tick,
+        "skipped_ticks": st.skipped_ticks,
         "rt": grant,
         "wait": if busy_poll { "busy" } else { "event" },
     });
@@ -329,4 +212,180 @@ fn run() -> Result<()> {
         eprintln!("controller: stopped by signal");
     }
     Ok(())
+}
+
+/// Late answers listed one by one in the summary (and on stderr); beyond this, only counted.
+const LATE_EVENTS_KEPT: usize = 64;
+
+/// The statistics thread's state: the histograms, the gaps, the late cycles and the ticks
+/// answered (not real-time).
+struct CtrlStats {
+    compute: hdrhistogram::Histogram<u64>,
+    wake: hdrhistogram::Histogram<u64>,
+    /// Cycles recorded, and in the current second.
+    n: u64,
+    win_n: u64,
+    stale: u64,
+    gaps: Vec<serde_json::Value>,
+    open_gap: Option<CycleRecord>,
+    safe_since: Option<u64>,
+    /// The plant's answer window (4/5 of a period), ns.
+    window_ns: u64,
+    /// Cycles whose answer could not reach the plant in time: the state waited longer than
+    /// the plant's answer window before it was answered, or states were skipped (the
+    /// controller was not running when they came and took the newest). With each one, what
+    /// took the time: the wait for a CPU (wake) or the controller's own work (compute). The
+    /// first [`LATE_EVENTS_KEPT`] are listed; all are counted.
+    late_cycles: u64,
+    late_events: Vec<serde_json::Value>,
+    prev_tick: Option<u64>,
+    /// The first state answered and every later one not answered: with the plant's
+    /// unanswered ticks, `rbfst sim --replay` reproduces the run from these.
+    first_tick: Option<u64>,
+    skipped_ticks: TickRanges,
+}
+
+impl CtrlStats {
+    fn new(period_ns: u64) -> Self {
+        CtrlStats {
+            compute: ns_histogram(),
+            wake: ns_histogram(),
+            n: 0,
+            win_n: 0,
+            stale: 0,
+            gaps: Vec::new(),
+            open_gap: None,
+            safe_since: None,
+            window_ns: period_ns * 4 / 5,
+            late_cycles: 0,
+            late_events: Vec::new(),
+            prev_tick: None,
+            first_tick: None,
+            skipped_ticks: TickRanges::new(),
+        }
+    }
+
+    fn record(&mut self, r: &CycleRecord) {
+        match r.kind {
+            RecordKind::Stale => {
+                self.stale += 1;
+                return;
+            }
+            RecordKind::GapStart => {
+                eprintln!(
+                    "controller: no state for {:.0} ms after tick {} (plant pid {}{}): integrators and weights frozen at ||W||_F = {}, sum(W) = {}, v = {}",
+                    r.silent_ns as f64 / 1e6,
+                    r.tick,
+                    r.plant_pid,
+                    if r.plant_dead { ", which has exited" } else { "" },
+                    r.weight_norm,
+                    r.weight_sum,
+                    fmt_v(&r.v)
+                );
+                self.open_gap = Some(*r);
+                return;
+            }
+            RecordKind::Cycle => {}
+        }
+        self.n += 1;
+        self.win_n += 1;
+        self.compute.saturating_record(r.compute_ns.max(1));
+        self.wake.saturating_record(r.wake_ns.max(1));
+        let skipped = match self.prev_tick {
+            Some(p) if r.tick > p + 1 && !r.gap_end && !r.new_plant => r.tick - p - 1,
+            _ => 0,
+        };
+        match self.prev_tick {
+            Some(p) if r.tick > p + 1 => {
+                self.skipped_ticks.push_range(p + 1, r.tick - 1);
+            }
+            None => self.first_tick = Some(r.tick),
+            _ => {}
+        }
+        self.prev_tick = Some(r.tick);
+        if !r.activated && (r.wake_ns + r.compute_ns > self.window_ns || skipped > 0) {
+            self.late(r, skipped);
+        }
+        if r.activated {
+            eprintln!(
+                "controller: activated at tick {} (plant pid {}){}",
+                r.tick,
+                r.plant_pid,
+                if r.rejoined { format!(" off the trajectory: rejoining it from the measured state over {:.3} s; first torque {}", r.rejoin_s, fmt_v(&r.tau)) } else { String::new() }
+            );
+        }
+        if r.gap_end {
+            self.gap_end(r);
+        }
+        match (r.plant_safe, self.safe_since) {
+            (true, None) => {
+                eprintln!("controller: the plant is in its safe state (tick {}): integrators frozen, answering from the measured state", r.tick);
+                self.safe_since = Some(r.tick);
+            }
+            (false, Some(_)) => {
+                eprintln!("controller: the plant left its safe state (tick {}): integrating again", r.tick);
+                self.safe_since = None;
+            }
+            _ => {}
+        }
+    }
+
+    fn late(&mut self, r: &CycleRecord, skipped: u64) {
+        self.late_cycles += 1;
+        if self.late_events.len() >= LATE_EVENTS_KEPT {
+            return;
+        }
+        let (w, c) = (r.wake_ns as f64 / 1e3, r.compute_ns as f64 / 1e3);
+        let cause = if r.compute_ns > self.window_ns / 2 { "the controller's own work" } else { "waiting for a CPU (the state was stamped, the controller not running)" };
+        eprintln!(
+            "controller: late answer to tick {}: state stamp -> controller running {w:.1} µs, compute {c:.1} µs, {skipped} state(s) skipped before it; the plant's window is {:.0} µs: {cause}",
+            r.tick,
+            self.window_ns as f64 / 1e3
+        );
+        self.late_events.push(serde_json::json!({"tick": r.tick, "wake_us": w, "compute_us": c, "states_skipped": skipped}));
+    }
+
+    fn gap_end(&mut self, r: &CycleRecord) {
+        let g = self.open_gap.take();
+        let (sum0, v0) = g.map(|g| (g.weight_sum, fmt_v(&g.v))).unwrap_or((f64::NAN, "?".into()));
+        eprintln!(
+            "controller: states again at tick {} after {:.3} s of silence{}: integrators resume at sum(W) = {}, v = {} (frozen: sum(W) = {sum0}, v = {v0}); ||W||_F = {} after the first step ({}){}",
+            r.tick,
+            r.silent_ns as f64 / 1e9,
+            if r.new_plant { format!(", from a new plant (pid {})", r.plant_pid) } else { String::new() },
+            r.weight_sum,
+            fmt_v(&r.v),
+            r.weight_norm,
+            if r.integrated { "integrated: the plant's time had not jumped" } else { "not integrated: time jumped by more than dt_max" },
+            if r.rejoined { "; rejoining the trajectory from the measured state" } else { "" }
+        );
+        self.gaps.push(serde_json::json!({
+            "last_tick": g.map(|g| g.tick),
+            "resume_tick": r.tick,
+            "silent_s": r.silent_ns as f64 / 1e9,
+            "new_plant": r.new_plant,
+            "plant_exited": g.map(|g| g.plant_dead),
+            "weight_norm_frozen": g.map(|g| g.weight_norm),
+            "weight_norm_resumed": r.weight_norm,
+            "weight_sum_frozen": g.map(|g| g.weight_sum),
+            "weight_sum_resumed": r.weight_sum,
+            "v_frozen": g.map(|g| g.v.to_vec()),
+            "v_resumed": r.v.to_vec(),
+            "first_step_integrated": r.integrated,
+        }));
+    }
+
+    /// The status line of the last second.
+    fn status(&mut self) {
+        eprintln!(
+            "controller: {} cycles ({}/s), compute p50 {:.1} µs p99 {:.1} µs, wake p50 {:.1} µs, stale waits {}",
+            self.n,
+            self.win_n,
+            self.compute.value_at_quantile(0.5) as f64 / 1e3,
+            self.compute.value_at_quantile(0.99) as f64 / 1e3,
+            self.wake.value_at_quantile(0.5) as f64 / 1e3,
+            self.stale
+        );
+        self.win_n = 0;
+    }
 }
