@@ -574,6 +574,45 @@ impl Checker<'_> {
     }
 }
 
+/// The real-time flags of the plant and the controller processes (`#[command(flatten)]`):
+/// the wait, the core, the scheduling and the handshake; they override the configuration's
+/// `loop.*` and `rt.*` keys ([`RtArgs::overrides`]).
+#[derive(Clone, Debug, Default, clap::Args)]
+pub struct RtArgs {
+    /// Spin instead of blocking while waiting for the peer's sample.
+    #[arg(long)]
+    pub busy_poll: bool,
+    /// Core to pin to (default: core 0 for the plant, the last core for the controller).
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// Do not pin.
+    #[arg(long)]
+    pub no_pin: bool,
+    /// Do not ask for SCHED_FIFO / mlockall.
+    #[arg(long)]
+    pub no_rt: bool,
+    /// SCHED_FIFO priority [default: 85 for the plant, 80 for the controller].
+    #[arg(long)]
+    pub priority: Option<i32>,
+    /// Seconds to wait for the peer to appear [default: 30].
+    #[arg(long)]
+    pub handshake_timeout: Option<f64>,
+}
+
+impl RtArgs {
+    /// Adds the flags given as overrides of `loop.busy_poll`, `loop.handshake_timeout_s`,
+    /// `rt.enabled`, `rt.pin` and the process's own `cpu_key` and `priority_key` (e.g.
+    /// `rt.plant_cpu`, `rt.plant_priority`).
+    pub fn overrides(&self, o: &mut Overrides, cpu_key: &'static str, priority_key: &'static str) {
+        o.flag("loop.busy_poll", "--busy-poll", self.busy_poll)
+            .opt("loop.handshake_timeout_s", "--handshake-timeout", self.handshake_timeout)
+            .opt_u64(cpu_key, "--cpu", self.cpu.map(|c| c as u64))
+            .opt(priority_key, "--priority", self.priority.map(i64::from))
+            .opt("rt.enabled", "--no-rt", self.no_rt.then_some(false))
+            .opt("rt.pin", "--no-pin", self.no_pin.then_some(false));
+    }
+}
+
 /// Values given on a command line, each under the configuration key it sets and the flag that
 /// gave it. [`RunConfig::resolve`] lays them over the file's values and then checks every value
 /// once, the same way whether it came from the file or from a flag; a refusal of a flag's value
