@@ -1,0 +1,16 @@
+//! rbfst's robot models on the host: a URDF loader (roxmltree) that merges fixed joints as
+//! Pinocchio does and refuses what the core cannot model, the registry of UR arms with their
+//! limits, and UR calibration files (`default_kinematics.yaml`).
+
+mod body;
+pub mod calibration;
+pub mod chain;
+mod error;
+pub mod parse;
+pub mod robot;
+
+pub use calibration::Calibration;
+pub use chain::{chain, Chain, ChainJoint};
+pub use error::{CalibrationError, ChainError, ParseError, RobotError};
+pub use parse::{parse, Origin, Urdf};
+pub use robot::{load, Limits, Robot, RobotArgs, DEFAULT_ROBOT, ROBOT_NAMES};
