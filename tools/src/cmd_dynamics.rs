@@ -1,4 +1,5 @@
-//! `rbfst dynamics`: M, nle, g, tau and the tool0 pose at one state, as JSON (SPEC §6).
+//! `rbfst dynamics`: M, nle, g, tau and the tool0 pose at one state, as JSON (SPEC §6), for
+//! the arm of `--robot NAME` / `--urdf FILE` (default the UR10), with `--calibration FILE`.
 
 use anyhow::{bail, Result};
 use rbfst_controller::{dynamics, JointVec, Model, Workspace, NJ};
@@ -18,6 +19,9 @@ pub struct Args {
     /// Which model: the controller's nominal one or the plant's perturbed one.
     #[arg(long, value_enum, default_value = "nominal")]
     model: ModelKind,
+    /// The arm: --robot NAME, --urdf FILE, --calibration FILE.
+    #[command(flatten)]
+    robot: rbfst_urdf::RobotArgs,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -48,9 +52,10 @@ pub fn run(a: Args) -> Result<()> {
     let q = parse_vec6("q", &a.q)?;
     let qd = a.qd.as_deref().map(|s| parse_vec6("qd", s)).transpose()?.unwrap_or_else(JointVec::zeros);
     let qdd = a.qdd.as_deref().map(|s| parse_vec6("qdd", s)).transpose()?.unwrap_or_else(JointVec::zeros);
+    let nominal = a.robot.load()?.model();
     let model: Model<f64> = match a.model {
-        ModelKind::Nominal => Model::ur10(),
-        ModelKind::Perturbed => rbfst_plant::perturbed_model(&Model::ur10(), &rbfst_plant::Perturbation::paper()),
+        ModelKind::Nominal => nominal,
+        ModelKind::Perturbed => rbfst_plant::perturbed_model(&nominal, &rbfst_plant::Perturbation::paper()),
     };
     let mut ws = Workspace::new();
     let m = dynamics::crba(&model, &mut ws, &q);

@@ -75,8 +75,8 @@ fn run() -> Result<()> {
     match cli.cmd {
         Cmd::GenModel { urdf, out, tip, kinds } => {
             let text = std::fs::read_to_string(&urdf).with_context(|| format!("reading {}", urdf.display()))?;
-            let parsed = rbfst_tools::urdf::parse(&text)?;
-            let chain = rbfst_tools::urdf::chain(&parsed, &tip)?;
+            let parsed = rbfst_tools::urdf::parse(&text).with_context(|| urdf.display().to_string())?;
+            let chain = rbfst_tools::urdf::chain_to(&parsed, Some(&tip)).with_context(|| urdf.display().to_string())?;
             let name = urdf.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
             let src = rbfst_tools::urdf::render(&chain, &format!("data/{name}"), &rbfst_tools::urdf::sha256_hex(text.as_bytes()));
             if let Some(p) = kinds {

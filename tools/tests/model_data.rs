@@ -10,7 +10,7 @@ fn root(p: &str) -> std::path::PathBuf {
 #[test]
 fn generated_file_is_up_to_date_with_the_urdf() {
     let text = std::fs::read_to_string(root("data/ur10.urdf")).unwrap();
-    let chain = urdf::chain(&urdf::parse(&text).unwrap(), "tool0").unwrap();
+    let chain = urdf::chain(&urdf::parse(&text).unwrap()).unwrap();
     let src = urdf::render(&chain, "data/ur10.urdf", &urdf::sha256_hex(text.as_bytes()));
     let checked_in = std::fs::read_to_string(root("controller/src/ur10_data.rs")).unwrap();
     assert!(src == checked_in, "controller/src/ur10_data.rs is stale: regenerate it with `rbfst gen-model`");
@@ -21,7 +21,7 @@ fn generated_file_is_up_to_date_with_the_urdf() {
 #[test]
 fn generated_kinds_are_up_to_date_with_the_urdf() {
     let text = std::fs::read_to_string(root("data/ur10.urdf")).unwrap();
-    let chain = urdf::chain(&urdf::parse(&text).unwrap(), "tool0").unwrap();
+    let chain = urdf::chain(&urdf::parse(&text).unwrap()).unwrap();
     let src = urdf::render_kinds(&chain, "data/ur10.urdf", &urdf::sha256_hex(text.as_bytes())).unwrap();
     let checked_in = std::fs::read_to_string(root("controller/kernels/src/chains/ur10_kinds.rs")).unwrap();
     assert!(src == checked_in, "controller/kernels/src/chains/ur10_kinds.rs is stale: regenerate it with `rbfst gen-model --kinds`");
@@ -66,7 +66,7 @@ fn generated_numbers_equal_pinocchios_chain() {
 
 #[test]
 fn malformed_urdf_gives_an_error_naming_the_field() {
-    let bad = r#"<robot name="r"><link name="a"><inertial><mass value="abc"/></inertial></link></robot>"#;
+    let bad = r#"<robot name="r"><link name="a"><inertial><mass value="abc"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link></robot>"#;
     let e = urdf::parse(bad).unwrap_err().to_string();
-    assert!(e.contains("link 'a' inertial") && e.contains("abc"), "{e}");
+    assert!(e.contains("link 'a' <inertial> <mass>") && e.contains("abc"), "{e}");
 }

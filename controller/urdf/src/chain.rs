@@ -182,13 +182,23 @@ fn body_below(urdf: &Urdf, link: &str, next_on_path: Option<&str>) -> Result<Bod
 /// Extracts the serial chain: the root link to `tool0` (or, without a `tool0` link, to the
 /// end of the single chain of moving joints). Errors name the joint or link at fault.
 pub fn chain(urdf: &Urdf) -> Result<Chain, ChainError> {
+    chain_to(urdf, None)
+}
+
+/// [`chain`] to the link `tip` (`None`: `tool0` when the URDF has it).
+pub fn chain_to(urdf: &Urdf, tip: Option<&str>) -> Result<Chain, ChainError> {
     let root = check_tree(urdf)?;
     let by_child: HashMap<&str, &UrdfJoint> = urdf.joints.iter().map(|j| (j.child.as_str(), j)).collect();
     for j in urdf.joints.iter().filter(|j| !matches!(j.kind, JointKind::Fixed | JointKind::Revolute | JointKind::Continuous)) {
         return Err(joint_err(j, format!("is {}: only revolute and continuous joints are supported", format!("{:?}", j.kind).to_lowercase())));
     }
     let moving = urdf.joints.iter().filter(|j| j.kind != JointKind::Fixed).count();
-    let tip = if urdf.links.iter().any(|l| l.name == TOOL_LINK) {
+    let tip = if let Some(t) = tip {
+        if !urdf.links.iter().any(|l| l.name == t) {
+            return Err(ChainError::Link { link: t.to_string(), problem: "is the tool link asked for, but the URDF does not define it".into() });
+        }
+        t.to_string()
+    } else if urdf.links.iter().any(|l| l.name == TOOL_LINK) {
         TOOL_LINK.to_string()
     } else {
         urdf.joints.iter().rev().find(|j| j.kind != JointKind::Fixed).map(|j| j.child.clone()).ok_or_else(|| ChainError::Tree("no moving joint".into()))?

@@ -1,12 +1,13 @@
 //! The loader's errors: one enum per operation (parse, chain, calibration, registry), each
-//! message naming the file, joint, link or field at fault and what was expected.
+//! message naming the file, joint, link or field at fault and what was expected. Each message
+//! holds its cause's text (no `source()` chain, so `{:#}` does not repeat it).
 
 /// Reading a URDF file's XML into [`crate::Urdf`].
 #[derive(Debug, thiserror::Error)]
 pub enum ParseError {
     /// Not well-formed XML.
     #[error("not well-formed XML: {0}")]
-    Xml(#[from] roxmltree::Error),
+    Xml(roxmltree::Error),
     /// The root element is not `<robot>`.
     #[error("the root element is <{0}>, expected <robot>")]
     NotARobot(String),
@@ -49,7 +50,7 @@ pub enum ChainError {
 pub enum CalibrationError {
     /// Not YAML.
     #[error("not YAML: {0}")]
-    Yaml(#[from] yaml_rust2::ScanError),
+    Yaml(yaml_rust2::ScanError),
     /// A field is missing, unknown or not a finite number.
     #[error("{field}: {problem}")]
     Field {
@@ -70,7 +71,7 @@ pub enum CalibrationError {
     },
     /// The calibrated chain fails the chain's checks.
     #[error("the calibrated chain: {0}")]
-    Chain(#[from] ChainError),
+    Chain(ChainError),
 }
 
 /// Choosing and loading a robot ([`crate::Robot`]).
@@ -83,35 +84,54 @@ pub enum RobotError {
     #[error("--robot {0} and --urdf {1} both choose the arm: give one")]
     Both(String, String),
     /// A file could not be read.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         /// The file.
         path: String,
         /// The OS error.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The URDF could not be parsed.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Parse {
         /// The file (or registry name).
         path: String,
         /// Why.
-        source: ParseError,
+        error: ParseError,
     },
     /// The URDF's chain is not a 6-joint serial arm the core can model.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Chain {
         /// The file (or registry name).
         path: String,
         /// Why.
-        source: ChainError,
+        error: ChainError,
     },
     /// The calibration file could not be read or applied.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Calibration {
         /// The calibration file.
         path: String,
         /// Why.
-        source: CalibrationError,
+        error: CalibrationError,
     },
+}
+
+// Conversions written out (not `#[from]`, which would also make the cause a `source()`).
+impl From<roxmltree::Error> for ParseError {
+    fn from(e: roxmltree::Error) -> Self {
+        ParseError::Xml(e)
+    }
+}
+
+impl From<yaml_rust2::ScanError> for CalibrationError {
+    fn from(e: yaml_rust2::ScanError) -> Self {
+        CalibrationError::Yaml(e)
+    }
+}
+
+impl From<ChainError> for CalibrationError {
+    fn from(e: ChainError) -> Self {
+        CalibrationError::Chain(e)
+    }
 }

@@ -10,7 +10,7 @@ pub mod parse;
 pub mod robot;
 
 pub use calibration::Calibration;
-pub use chain::{chain, Chain, ChainJoint};
+pub use chain::{chain, chain_to, Chain, ChainJoint};
 pub use error::{CalibrationError, ChainError, ParseError, RobotError};
 pub use parse::{parse, Origin, Urdf};
 pub use robot::{load, Limits, Robot, RobotArgs, DEFAULT_ROBOT, ROBOT_NAMES};

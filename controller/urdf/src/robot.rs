@@ -64,7 +64,7 @@ pub struct Robot {
 
 impl Robot {
     fn build(name: String, source: String, urdf: Urdf, torque_override: Option<[f64; NJ]>) -> Result<Robot, RobotError> {
-        let chain = chain(&urdf).map_err(|e| RobotError::Chain { path: source.clone(), source: e })?;
+        let chain = chain(&urdf).map_err(|e| RobotError::Chain { path: source.clone(), error: e })?;
         let limits = Limits {
             torque_nm: torque_override.unwrap_or_else(|| chain.joints.each_ref().map(|j| j.effort_limit)),
             velocity_rad_s: chain.joints.each_ref().map(|j| j.velocity_limit),
@@ -77,26 +77,26 @@ impl Robot {
     /// Not real-time relevant (parses the embedded URDF).
     pub fn from_name(name: &str) -> Result<Robot, RobotError> {
         let e = REGISTRY.iter().find(|e| e.name == name).ok_or_else(|| RobotError::UnknownName(name.to_string()))?;
-        let urdf = parse(e.urdf).map_err(|err| RobotError::Parse { path: e.source.to_string(), source: err })?;
+        let urdf = parse(e.urdf).map_err(|err| RobotError::Parse { path: e.source.to_string(), error: err })?;
         Self::build(e.name.to_string(), e.source.to_string(), urdf, e.torque_limits_nm)
     }
 
     /// Any serial arm of six revolute joints from URDF text; `source` names it in errors.
     pub fn from_urdf_str(text: &str, source: &str) -> Result<Robot, RobotError> {
-        let urdf = parse(text).map_err(|err| RobotError::Parse { path: source.to_string(), source: err })?;
+        let urdf = parse(text).map_err(|err| RobotError::Parse { path: source.to_string(), error: err })?;
         Self::build(urdf.name.clone(), source.to_string(), urdf, None)
     }
 
     /// [`Robot::from_urdf_str`] on a file.
     pub fn from_urdf_file(path: &Path) -> Result<Robot, RobotError> {
         let source = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| RobotError::Io { path: source.clone(), source: e })?;
+        let text = std::fs::read_to_string(path).map_err(|e| RobotError::Io { path: source.clone(), error: e })?;
         Self::from_urdf_str(&text, &source)
     }
 
     /// This arm with its kinematic chain replaced by a calibration (masses and inertias stay).
     pub fn with_calibration(&self, cal: &Calibration, cal_source: &str) -> Result<Robot, RobotError> {
-        let err = |e| RobotError::Calibration { path: cal_source.to_string(), source: e };
+        let err = |e| RobotError::Calibration { path: cal_source.to_string(), error: e };
         let names = self.chain.joints.each_ref().map(|j| j.name.clone());
         let urdf = cal.apply(&self.urdf, &names).map_err(err)?;
         let chain = chain(&urdf).map_err(|e| err(e.into()))?;
@@ -106,8 +106,8 @@ impl Robot {
     /// [`Robot::with_calibration`] from a `default_kinematics.yaml` file.
     pub fn with_calibration_file(&self, path: &Path) -> Result<Robot, RobotError> {
         let source = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| RobotError::Io { path: source.clone(), source: e })?;
-        let cal = Calibration::parse(&text).map_err(|e| RobotError::Calibration { path: source.clone(), source: e })?;
+        let text = std::fs::read_to_string(path).map_err(|e| RobotError::Io { path: source.clone(), error: e })?;
+        let cal = Calibration::parse(&text).map_err(|e| RobotError::Calibration { path: source.clone(), error: e })?;
         self.with_calibration(&cal, &source)
     }
 
