@@ -131,11 +131,19 @@ fn path_to<'a>(urdf: &'a Urdf, by_child: &HashMap<&str, &'a UrdfJoint>, root: &s
     Ok(path)
 }
 
-/// A moving joint's kind, unit axis and limits: effort, N m; velocity, rad/s; position, rad.
-fn hinge(j: &UrdfJoint) -> Result<([f64; 3], [f64; 2], [f64; 2]), ChainError> {
+/// A moving joint's unit axis and limits.
+struct Hinge {
+    axis: [f64; 3],
+    effort_nm: f64,
+    velocity_rad_s: f64,
+    position_rad: [f64; 2],
+}
+
+/// A moving joint's unit axis and limits, checked.
+fn hinge(j: &UrdfJoint) -> Result<Hinge, ChainError> {
     let kind = j.kind;
     let n = (j.axis[0] * j.axis[0] + j.axis[1] * j.axis[1] + j.axis[2] * j.axis[2]).sqrt();
-    if !(n > 1e-9) {
+    if n <= 1e-9 {
         return Err(joint_err(j, format!("axis {:?} has no direction", j.axis)));
     }
     let axis = if n == 1.0 { j.axis } else { j.axis.map(|a| a / n) };
@@ -152,7 +160,7 @@ fn hinge(j: &UrdfJoint) -> Result<([f64; 3], [f64; 2], [f64; 2]), ChainError> {
         (_, Some(lo), Some(hi)) => return Err(joint_err(j, format!("<limit> lower {lo} rad is not below upper {hi} rad"))),
         _ => return Err(joint_err(j, "a revolute joint needs <limit> 'lower' and 'upper' (rad); a joint without them is 'continuous'".into())),
     };
-    Ok((axis, [effort, velocity], position))
+    Ok(Hinge { axis, effort_nm: effort, velocity_rad_s: velocity, position_rad: position })
 }
 
 /// The body moved by the joint whose child link is `link`: that link and every link below
@@ -189,7 +197,7 @@ pub fn chain(urdf: &Urdf) -> Result<Chain, ChainError> {
 pub fn chain_to(urdf: &Urdf, tip: Option<&str>) -> Result<Chain, ChainError> {
     let root = check_tree(urdf)?;
     let by_child: HashMap<&str, &UrdfJoint> = urdf.joints.iter().map(|j| (j.child.as_str(), j)).collect();
-    for j in urdf.joints.iter().filter(|j| !matches!(j.kind, JointKind::Fixed | JointKind::Revolute | JointKind::Continuous)) {
+    if let Some(j) = urdf.joints.iter().find(|j| !matches!(j.kind, JointKind::Fixed | JointKind::Revolute | JointKind::Continuous)) {
         return Err(joint_err(j, format!("is {}: only revolute and continuous joints are supported", format!("{:?}", j.kind).to_lowercase())));
     }
     let moving = urdf.joints.iter().filter(|j| j.kind != JointKind::Fixed).count();
@@ -220,18 +228,18 @@ pub fn chain_to(urdf: &Urdf, tip: Option<&str>) -> Result<Chain, ChainError> {
         if j.kind == JointKind::Fixed {
             continue;
         }
-        let (axis, [effort, velocity], position) = hinge(j)?;
+        let h = hinge(j)?;
         let next = path[k + 1..].iter().find(|n| n.kind != JointKind::Fixed).map(|n| n.name.as_str());
         let b = body_below(urdf, &j.child, next)?;
         let inertia = core::array::from_fn(|r| core::array::from_fn(|c| b.i[(r, c)]));
         joints.push(ChainJoint {
             name: j.name.clone(),
             origin: placed,
-            axis,
+            axis: h.axis,
             continuous: j.kind == JointKind::Continuous,
-            effort_limit: effort,
-            velocity_limit: velocity,
-            position_limit: position,
+            effort_limit: h.effort_nm,
+            velocity_limit: h.velocity_rad_s,
+            position_limit: h.position_rad,
             mass: b.m,
             com: b.c.into(),
             inertia,

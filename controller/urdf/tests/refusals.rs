@@ -136,7 +136,7 @@ fn side_links_massless_frames_continuous_joints_and_fixed_joints_between_are_acc
     let o = r.chain.joints[3].origin;
     let (c, s) = (0.2f64.cos(), 0.2f64.sin());
     assert!((o.xyz[0] - 0.01).abs() < 1e-15 && (o.xyz[1] - (0.1 * c - 0.2 * s)).abs() < 1e-15 && (o.xyz[2] - (0.1 * s + 0.2 * c)).abs() < 1e-15, "{o:?}");
-    let want = nalgebra::Rotation3::from_euler_angles(0.2, 0.0, 0.0) * nalgebra::Rotation3::from_euler_angles(0.0, 1.5707963267948966, 0.0);
+    let want = nalgebra::Rotation3::from_euler_angles(0.2, 0.0, 0.0) * nalgebra::Rotation3::from_euler_angles(0.0, core::f64::consts::FRAC_PI_2, 0.0);
     let got = nalgebra::Rotation3::from_euler_angles(o.rpy[0], o.rpy[1], o.rpy[2]);
     assert!((want.matrix() - got.matrix()).amax() < 1e-15, "{o:?}");
     // Without a tool0 link the chain ends at the last moving joint's child.
