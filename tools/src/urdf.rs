@@ -34,11 +34,12 @@ pub fn render(chain: &Chain, source: &str, sha256: &str) -> String {
     s.push_str("pub const UR10: ModelData = ModelData {\n");
     s.push_str(&format!("    name: {:?},\n", chain.name));
     s.push_str("    joints: [\n");
-    for j in &chain.joints {
+    for cj in &chain.joints {
+        let j = &cj.data;
         s.push_str("        JointData {\n");
-        s.push_str(&format!("            name: {:?},\n", j.name));
-        s.push_str(&format!("            origin_xyz: {},\n", a3(&j.origin.xyz)));
-        s.push_str(&format!("            origin_rpy: {},\n", a3(&j.origin.rpy)));
+        s.push_str(&format!("            name: {:?},\n", cj.name));
+        s.push_str(&format!("            origin_xyz: {},\n", a3(&j.origin_xyz)));
+        s.push_str(&format!("            origin_rpy: {},\n", a3(&j.origin_rpy)));
         s.push_str(&format!("            axis: {},\n", a3(&j.axis)));
         s.push_str(&format!("            effort_limit: {},\n", f(j.effort_limit)));
         s.push_str(&format!("            velocity_limit: {},\n", f(j.velocity_limit)));
@@ -63,15 +64,16 @@ pub fn render(chain: &Chain, source: &str, sha256: &str) -> String {
 pub fn render_kinds(chain: &Chain, source: &str, sha256: &str) -> Result<String> {
     use rbfst_controller::model::{rpy_to_rotation, JointFrame};
     let mut kinds = Vec::new();
-    for j in &chain.joints {
+    for cj in &chain.joints {
+        let j = &cj.data;
         let axis = nalgebra::Vector3::new(j.axis[0], j.axis[1], j.axis[2]);
-        let k = match JointFrame::classify(&rpy_to_rotation::<f64>(j.origin.rpy), &axis) {
+        let k = match JointFrame::classify(&rpy_to_rotation::<f64>(j.origin_rpy), &axis) {
             JointFrame::X { .. } => 0,
             JointFrame::Y { .. } => 1,
             JointFrame::Z { .. } => 2,
-            JointFrame::General => anyhow::bail!("joint '{}': axis {:?} with rpy {:?} is not about a coordinate axis of its frame: no unrolled chain", j.name, j.axis, j.origin.rpy),
+            JointFrame::General => anyhow::bail!("joint '{}': axis {:?} with rpy {:?} is not about a coordinate axis of its frame: no unrolled chain", cj.name, j.axis, j.origin_rpy),
         };
-        let mask: u8 = (0..3).map(|c| ((j.origin.xyz[c] != 0.0) as u8) << c).sum();
+        let mask: u8 = (0..3).map(|c| ((j.origin_xyz[c] != 0.0) as u8) << c).sum();
         kinds.push((k, mask));
     }
     let n = kinds.len();

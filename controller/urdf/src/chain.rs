@@ -17,25 +17,20 @@ pub const TOOL_LINK: &str = "tool0";
 pub struct ChainJoint {
     /// URDF joint name.
     pub name: String,
-    /// Placement in the previous moving joint's frame (the root link's for the first): the
-    /// joint's `<origin>` composed with the fixed joints before it.
-    pub origin: Origin,
-    /// Unit axis in the joint frame.
-    pub axis: [f64; 3],
     /// `continuous` (no position limits) rather than `revolute`.
     pub continuous: bool,
-    /// URDF effort limit, N m.
-    pub effort_limit: f64,
-    /// URDF velocity limit, rad/s.
-    pub velocity_limit: f64,
-    /// Position limits `[lower, upper]`, rad (`[-inf, inf]` for a continuous joint).
-    pub position_limit: [f64; 2],
-    /// Mass of everything rigidly attached to this joint, kg.
-    pub mass: f64,
-    /// Centre of mass in the joint frame, m.
-    pub com: [f64; 3],
-    /// Inertia about the centre of mass, joint-frame axes, kg m^2.
-    pub inertia: [[f64; 3]; 3],
+    /// The joint as the core's plain data (its `name` left empty: the core's is `'static`).
+    /// `origin_xyz`/`origin_rpy`: the placement in the previous moving joint's frame (the
+    /// root link's for the first), the joint's `<origin>` composed with the fixed joints before
+    /// it; `axis` a unit vector; `position_limit` `[-inf, inf]` for a continuous joint.
+    pub data: JointData,
+}
+
+impl ChainJoint {
+    /// The placement in the previous moving joint's frame.
+    pub fn origin(&self) -> Origin {
+        Origin { xyz: self.data.origin_xyz, rpy: self.data.origin_rpy }
+    }
 }
 
 /// The serial chain: the owned counterpart of the core's [`ModelData`].
@@ -61,21 +56,7 @@ impl Chain {
     /// The chain as the core's plain data, names left empty (they are `'static` there; the
     /// chain keeps them).
     pub fn model_data(&self) -> ModelData {
-        let joints = core::array::from_fn(|i| {
-            let j = &self.joints[i];
-            JointData {
-                name: "",
-                origin_xyz: j.origin.xyz,
-                origin_rpy: j.origin.rpy,
-                axis: j.axis,
-                effort_limit: j.effort_limit,
-                velocity_limit: j.velocity_limit,
-                position_limit: j.position_limit,
-                mass: j.mass,
-                com: j.com,
-                inertia: j.inertia,
-            }
-        });
+        let joints = self.joints.each_ref().map(|j| j.data);
         ModelData { name: "", joints, tool0_xyz: self.tool0.xyz, tool0_rpy: self.tool0.rpy }
     }
 }
@@ -232,18 +213,19 @@ pub fn chain_to(urdf: &Urdf, tip: Option<&str>) -> Result<Chain, ChainError> {
         let next = path[k + 1..].iter().find(|n| n.kind != JointKind::Fixed).map(|n| n.name.as_str());
         let b = body_below(urdf, &j.child, next)?;
         let inertia = core::array::from_fn(|r| core::array::from_fn(|c| b.i[(r, c)]));
-        joints.push(ChainJoint {
-            name: j.name.clone(),
-            origin: placed,
+        let data = JointData {
+            name: "",
+            origin_xyz: placed.xyz,
+            origin_rpy: placed.rpy,
             axis: h.axis,
-            continuous: j.kind == JointKind::Continuous,
             effort_limit: h.effort_nm,
             velocity_limit: h.velocity_rad_s,
             position_limit: h.position_rad,
             mass: b.m,
             com: b.c.into(),
             inertia,
-        });
+        };
+        joints.push(ChainJoint { name: j.name.clone(), continuous: j.kind == JointKind::Continuous, data });
         placed = Origin::default();
     }
     let joints: [ChainJoint; NJ] = joints.try_into().expect("six moving joints, counted above");

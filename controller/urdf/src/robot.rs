@@ -66,9 +66,9 @@ impl Robot {
     fn build(name: String, source: String, urdf: Urdf, torque_override: Option<[f64; NJ]>) -> Result<Robot, RobotError> {
         let chain = chain(&urdf).map_err(|e| RobotError::Chain { path: source.clone(), error: e })?;
         let limits = Limits {
-            torque_nm: torque_override.unwrap_or_else(|| chain.joints.each_ref().map(|j| j.effort_limit)),
-            velocity_rad_s: chain.joints.each_ref().map(|j| j.velocity_limit),
-            position_rad: chain.joints.each_ref().map(|j| j.position_limit),
+            torque_nm: torque_override.unwrap_or_else(|| chain.joints.each_ref().map(|j| j.data.effort_limit)),
+            velocity_rad_s: chain.joints.each_ref().map(|j| j.data.velocity_limit),
+            position_rad: chain.joints.each_ref().map(|j| j.data.position_limit),
         };
         Ok(Robot { name, source, chain, limits, calibration_hash: None, urdf, torque_override })
     }

@@ -87,10 +87,10 @@ fn masses_and_inertias_stay() {
     let nominal = Robot::from_name("ur10e").unwrap();
     let cal = nominal.with_calibration(&perturbed("wrist_1", "x", -0.5725), "test").unwrap();
     for (a, b) in nominal.chain.joints.iter().zip(cal.chain.joints.iter()) {
-        assert_eq!((a.mass, a.com, a.inertia, a.effort_limit), (b.mass, b.com, b.inertia, b.effort_limit));
+        assert_eq!((a.data.mass, a.data.com, a.data.inertia, a.data.effort_limit), (b.data.mass, b.data.com, b.data.inertia, b.data.effort_limit));
     }
     assert_eq!(cal.limits, nominal.limits);
-    assert_ne!(cal.chain.joints[3].origin, nominal.chain.joints[3].origin);
+    assert_ne!(cal.chain.joints[3].origin(), nominal.chain.joints[3].origin());
 }
 
 #[test]

@@ -70,7 +70,7 @@ fn a_gripper_and_payload_after_tool0_match_pinocchio_to_1e_9() {
     eprintln!("ur5e_gripper: max |rbfst - Pinocchio| = {worst:e}");
     // The gripper (0.925 kg), two fingers (0.08 kg each) and the payload (1.5 kg) joined wrist 3's body.
     let bare = Robot::from_name("ur5e").unwrap();
-    let added = r.chain.joints[5].mass - bare.chain.joints[5].mass;
+    let added = r.chain.joints[5].data.mass - bare.chain.joints[5].data.mass;
     assert!((added - 2.585).abs() < 1e-12, "{added}");
     assert_eq!(r.chain.joints[..5], bare.chain.joints[..5]);
     assert_eq!(r.chain.tool0, bare.chain.tool0);

@@ -38,7 +38,7 @@ fn the_test_arm_loads() {
     assert_eq!(r.name, "t");
     assert_eq!(r.limits.torque_nm, [50.0; 6]);
     // The fixed base joint is composed into joint 1's placement: Rz(pi) (0, 0.1, 0.2) + (0, 0, 0.1).
-    let o = r.chain.joints[0].origin;
+    let o = r.chain.joints[0].origin();
     assert!((o.xyz[0] - 0.0).abs() < 1e-15 && (o.xyz[1] + 0.1).abs() < 1e-15 && (o.xyz[2] - 0.3).abs() < 1e-15, "{o:?}");
 }
 
@@ -130,10 +130,10 @@ fn side_links_massless_frames_continuous_joints_and_fixed_joints_between_are_acc
         .replace(r#"<joint name="j4" type="revolute"><parent link="l3"/>"#, r#"<link name="mid"/><joint name="mid_joint" type="fixed"><parent link="l3"/><child link="mid"/><origin xyz="0.01 0 0" rpy="0.2 0 0"/></joint><joint name="j4" type="revolute"><parent link="mid"/>"#);
     let r = Robot::from_urdf_str(&text, "t").unwrap();
     assert_eq!(r.limits.position_rad[5], [f64::NEG_INFINITY, f64::INFINITY]);
-    assert!((r.chain.joints[5].mass - (2.0 / 6.0 + 0.3)).abs() < 1e-15);
-    assert_eq!(r.chain.joints[1].mass, 1.0);
+    assert!((r.chain.joints[5].data.mass - (2.0 / 6.0 + 0.3)).abs() < 1e-15);
+    assert_eq!(r.chain.joints[1].data.mass, 1.0);
     // j4's placement: the fixed joint's (0.01 0 0, roll 0.2) composed with j4's own (0 0.1 0.2, pitch pi/2).
-    let o = r.chain.joints[3].origin;
+    let o = r.chain.joints[3].origin();
     let (c, s) = (0.2f64.cos(), 0.2f64.sin());
     assert!((o.xyz[0] - 0.01).abs() < 1e-15 && (o.xyz[1] - (0.1 * c - 0.2 * s)).abs() < 1e-15 && (o.xyz[2] - (0.1 * s + 0.2 * c)).abs() < 1e-15, "{o:?}");
     let want = nalgebra::Rotation3::from_euler_angles(0.2, 0.0, 0.0) * nalgebra::Rotation3::from_euler_angles(0.0, core::f64::consts::FRAC_PI_2, 0.0);

@@ -55,7 +55,7 @@ fn every_shipped_arm_loads_with_its_urdf_limits() {
         for (k, j) in r.chain.joints.iter().enumerate() {
             let continuous = name == "ur3e" && k == 5;
             assert_eq!(j.continuous, continuous, "{name} {}", j.name);
-            assert_eq!(j.position_limit[1].is_infinite(), continuous);
+            assert_eq!(j.data.position_limit[1].is_infinite(), continuous);
         }
     }
 }
