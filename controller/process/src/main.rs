@@ -14,7 +14,7 @@ use rbfst_ipc::transport::{ControllerEndpoint, EndpointConfig, ServiceNames, Wai
 use rbfst_scenario::config::RtArgs;
 use rbfst_scenario::config::{Overrides, RunConfig};
 use rbfst_scenario::replay::TickRanges;
-use rbfst_scenario::scenario::{build_controller, build_controller_from_centres, rbf_centres_cached, uses_rbf, DesiredTrajectory, RBF_NODES};
+use rbfst_scenario::scenario::{build_controller, build_controller_from_centres, rbf_centres_cached, uses_rbf, DesiredTrajectory, RunSpan, RBF_NODES};
 use rbfst_wire::eprintln_line as eprintln;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -39,6 +39,10 @@ struct Args {
     /// [default: 1000000].
     #[arg(long)]
     period_ns: Option<u64>,
+    /// The run's length, s (the plant's `--duration`): the RBF centres are clustered over the
+    /// part of the trajectory the run covers [default: the trajectory's duration].
+    #[arg(long)]
+    duration: Option<f64>,
     #[command(flatten)]
     rt: RtArgs,
     /// Write the controller's summary JSON here.
@@ -75,6 +79,7 @@ fn overrides(a: &Args) -> Overrides {
         "--period-ns",
         a.period_ns,
     );
+    o.opt("scenario.duration_s", "--duration", a.duration);
     a.rt.overrides(&mut o, "rt.controller_cpu", "rt.controller_priority");
     o
 }
@@ -96,12 +101,14 @@ fn run() -> Result<()> {
     let gains = cfg.controller.gains.clone();
     // configure (may allocate): k-means centres, model, gains.
     let dt = period_ns as f64 / 1e9;
+    // The centres cover the part of the trajectory this run covers (the whole of it by default).
+    let span = RunSpan::new(&traj, cfg.scenario.duration_s);
     let mut ctrl = match &a.centres_cache {
         Some(cache) if uses_rbf(kind) => {
-            let (centres, width) = rbf_centres_cached(&traj, &trajectory, RBF_NODES, dt, cache).context("RBF centres")?;
+            let (centres, width) = rbf_centres_cached(&span, &trajectory, RBF_NODES, dt, cache).context("RBF centres")?;
             build_controller_from_centres(kind, &gains, centres, width)
         }
-        _ => build_controller(kind, &gains, &traj, dt),
+        _ => build_controller(kind, &gains, &span, dt),
     }
     .context("building the controller")?;
 
