@@ -1,8 +1,6 @@
 //! Reduction of long series for drawing only (never for metrics): min/max and max-envelope
 //! buckets, time windows, and the thinning of tool0 paths.
 
-use super::*;
-
 /// Min/max reduction of `(t, y)` to at most `2 * buckets` points, in time order.
 pub fn reduce_minmax(t: &[f64], y: &[f64], buckets: usize) -> Vec<(f64, f64)> {
     let n = t.len().min(y.len());
