@@ -265,11 +265,6 @@ impl<T: Real, const N: usize> Weights<T, N> {
     }
 }
 
-/// The raw update direction of eq. (8), `Y = Gamma Phi s^T` (Gamma = gamma I).
-pub fn adaptive_law_direction<T: Real, const N: usize>(gamma: T, phi: &SVector<T, N>, s: &JointVec<T>) -> nalgebra::SMatrix<T, N, NJ> {
-    phi * s.transpose() * gamma
-}
-
 /// The discrete projection (SPEC §2, eq. 8 in discrete time): where ||W||_F > W_max, scale W
 /// back onto the ball, so that `||W||_F <= W_max` holds after every step (also under
 /// rounding). A non-finite W is reset to 0. Returns whether W was changed. Real-time safe.

@@ -4,7 +4,7 @@
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 use rbfst_controller::controller::{flags, sign, super_twisting_integral};
-use rbfst_controller::rbf::{adaptive_law_direction, project_weights, RbfBasis, RBF_INPUTS};
+use rbfst_controller::rbf::{project_weights, RbfBasis, RBF_INPUTS};
 use rbfst_controller::trajectory::paper_q0;
 use rbfst_controller::{ControllerKind, Gains, JointController, JointVec, Model, ParamError, RbfNetwork, Real, Reference, SlidingModeController, State, Weights, NJ, TORQUE_LIMITS_NM};
 
@@ -91,25 +91,40 @@ fn projection_keeps_weights_on_the_ball() {
     assert_eq!(w.norm(), 0.0);
 }
 
-/// The adaptive law's sign: with tau of eq. (6) containing -W^T Phi, the closed loop
-/// M0 s' = -W~^T Phi + ... gives V = 1/2 s^T M0 s + 1/2 tr(W~^T Gamma^-1 W~) the derivative
-/// V' = -s^T W~^T Phi + tr(W~^T Gamma^-1 W') (other terms aside). With W' = Gamma Phi s^T the
-/// cross term cancels exactly; with the opposite sign it doubles.
+/// The adaptive law's sign, on the core's own W update: with tau of eq. (6) containing
+/// -W^T Phi, the closed loop M0 s' = -W~^T Phi + ... gives V = 1/2 s^T M0 s +
+/// 1/2 tr(W~^T Gamma^-1 W~) the derivative V' = -s^T W~^T Phi + tr(W~^T Gamma^-1 W') (other
+/// terms aside). Two steps of the RBF-STSMC controller, dt apart, must advance W by eq. (8)'s
+/// Euler step W' dt = Gamma Phi(x_0) s_0^T dt (the previous step's Phi and s), and with that
+/// W' the cross term cancels exactly for any W~; with the opposite sign it would double.
 #[test]
-fn adaptive_law_cancels_the_lyapunov_cross_term() {
-    runner(2000)
-        .run(&(prop::collection::vec(-2.0f64..2.0, 5 * NJ), prop::array::uniform6(-1.0f64..1.0), prop::array::uniform5(0.0f64..1.0), 0.01f64..5.0), |(wt, s, phi, gamma)| {
-            let w_tilde = nalgebra::SMatrix::<f64, 5, NJ>::from_column_slice(&wt);
-            let s = JointVec::from(s);
-            let phi = nalgebra::SVector::<f64, 5>::from(phi);
-            let y = adaptive_law_direction(gamma, &phi, &s);
-            let from_plant = -(s.transpose() * w_tilde.transpose() * phi)[(0, 0)];
-            let from_law = (w_tilde.transpose() * y).trace() / gamma;
-            prop_assert!((from_plant + from_law).abs() <= 1e-12 * (1.0 + from_plant.abs()));
-            // The opposite sign would not cancel (unless the term is zero anyway).
-            prop_assert!((from_plant - from_law).abs() >= (2.0 * from_plant.abs()) * (1.0 - 1e-9));
-            Ok(())
-        })
+fn core_weight_update_cancels_the_lyapunov_cross_term() {
+    let (gamma, dt) = (Gains::default().gamma, 1e-3);
+    runner(300)
+        .run(
+            &(proptest::array::uniform6(-0.05f64..0.05), proptest::array::uniform6(-0.3f64..0.3), proptest::array::uniform6(-1.0f64..1.0), proptest::collection::vec(-1.0f64..1.0, 5 * NJ)),
+            |(dq, qd, dr, wt)| {
+                let mut c = controller::<f64, 5>(ControllerKind::RbfStsmc);
+                let q0 = paper_q0::<f64>();
+                let x0 = State { q: q0 + JointVec::from(dq), qd: JointVec::from(qd) };
+                let x1 = State { q: x0.q + x0.qd * dt, qd: x0.qd };
+                let r = Reference { q: q0 + JointVec::from(dr) * 0.01, qd: JointVec::zeros(), qdd: JointVec::zeros() };
+                c.activate(0.0, &x0);
+                let s0 = c.step(0.0, &x0, &r).report.s;
+                let w0 = c.weights().matrix();
+                let out = c.step(dt, &x1, &r);
+                prop_assert_eq!(out.report.flags & (flags::INTEGRATION_SKIPPED | flags::PROJECTED), 0);
+                let w_dot = (c.weights().matrix() - w0) / dt;
+                let phi = c.basis().activations(&x0.q, &x0.qd);
+                let want = phi * s0.transpose() * gamma;
+                prop_assert!((w_dot - want).abs().max() <= 1e-9 * (1.0 + want.abs().max()), "W' {w_dot} vs Gamma Phi s^T {want}");
+                let w_tilde = nalgebra::SMatrix::<f64, 5, NJ>::from_column_slice(&wt);
+                let from_plant = -(s0.transpose() * w_tilde.transpose() * phi)[(0, 0)];
+                let from_law = (w_tilde.transpose() * w_dot).trace() / gamma;
+                prop_assert!((from_plant + from_law).abs() <= 1e-6 * (1.0 + from_plant.abs()), "cross term {from_plant} + {from_law}");
+                Ok(())
+            },
+        )
         .unwrap();
 }
 

@@ -36,9 +36,16 @@ fn latency_reports_loop_floor_timer_and_compute() {
     for phase in ["loop", "floor", "timer"] {
         assert_eq!(v["ticks"][phase].as_u64(), Some(1001), "ticks: {}", v["ticks"]);
     }
+    // Every tick but the last (its state has no tick after it) is answered or counted as a
+    // miss; a late answer is both. How many are late is the machine's, not the code's: no
+    // threshold on it.
     let misses = v["deadline_misses"].as_u64().expect("deadline_misses");
     let answered = v["ticks"]["loop_answered"].as_u64().expect("ticks.loop_answered");
-    assert!(answered > 900 && answered <= 1001 && misses <= 1001, "answered {answered}, misses {misses} of 1001 ticks");
+    assert!(answered >= 1 && answered <= 1001 && misses <= 1001, "answered {answered}, misses {misses} of 1001 ticks");
+    assert!(answered + misses >= 1000, "answered {answered} + misses {misses}: some of the 1001 ticks are neither answered nor counted as missed");
+    // The zero-miss target reports the count it judged.
+    assert_eq!(v["targets"]["zero_misses"]["value"].as_u64(), Some(misses), "targets: {}", v["targets"]);
+    assert_eq!(v["targets"]["zero_misses"]["pass"].as_bool(), Some(misses == 0), "targets: {}", v["targets"]);
     assert!(v["floor_misses"].as_u64().is_some());
     for key in ["rate_hz", "duration_s", "wait", "pinned", "period_ns", "kernel"] {
         assert!(!v["settings"][key].is_null(), "settings.{key} missing: {}", v["settings"]);

@@ -45,56 +45,42 @@ fn lockstep_run_reproduces_sim_bit_for_bit() {
 /// A real-time run equals `rbfst sim --delay-samples 1` to the last bit when it had no
 /// deadline miss, and `rbfst sim --replay RUN.json` (the sim under the run's own timing: the
 /// states its controller skipped, the answers its plant got too late) to the last bit when it
-/// had some. This VM's neighbours sometimes take its CPUs for milliseconds, so misses happen.
-/// The runs use `--miss-limit 1000`: a stall of the VM (CI saw 16 ms) is then held torques,
-/// which the replay reproduces, not the safe state (10 misses by default; the faults tests
-/// cover it), which it does not. A run that is still not replayable (a rejoin after a long
-/// stall) is repeated, up to three runs; if none was, the one with the fewest misses must
-/// still track close to the sim.
+/// had some. This VM's neighbours sometimes take its CPUs for milliseconds, so misses happen;
+/// the replay accounts for them, so one run decides.
+///
+/// What made a run differ was not its misses but what the loop does after a long stall: a
+/// stall of more than `dt_max_s` (20 ms) is a gap for the controller, and a gap that ends off
+/// the reference (|s| above `controller.rejoin_above_s`, which a 20 ms torque hold reaches)
+/// starts a rejoin blend, which the replay refuses to model (`controller_process.rejoins`).
+/// The run therefore sets `rejoin_above_s` out of reach: the core's own gap handling (no
+/// integration across a gap, eq. 7/8 resume as they were) is then the only thing a stall
+/// changes, and the sim has it too. `--miss-limit 1000` keeps a stall a held torque, not the
+/// safe state (the faults tests cover rejoins and the safe state).
 #[test]
 fn realtime_run_reproduces_sim_with_one_sample_delay() {
     let ss = tmp("rt_sim.json");
     let s = sim(&["--delay-samples", "1"], &ss);
-    let mut fewest: Option<(u64, serde_json::Value)> = None;
-    for attempt in 0..3 {
-        let rs = tmp(&format!("rt_run_{attempt}.json"));
-        let o = run(Command::new(bin("rbfst")).args(["run", "--miss-limit", "1000", "--prefix", &prefix(&format!("realtime{attempt}")), "--summary"]).arg(&rs));
-        assert!(o.status.success());
-        let r = json(&rs);
-        assert_eq!(r["cycles"], 10001);
-        let misses = r["deadline_misses"].as_u64().unwrap();
-        let unanswered: u64 = r["unanswered_ticks"].as_array().unwrap().iter().map(|x| x[1].as_u64().unwrap() - x[0].as_u64().unwrap() + 1).sum();
-        if misses == 0 {
-            assert_eq!(unanswered, 0, "no miss, so every answer reached the plant in time: {}", r["unanswered_ticks"]);
-            assert_same_tracking(&r, &s, "real-time run (no misses) vs sim --delay-samples 1");
-            fewest = None;
-            break;
-        }
-        // Each miss is the tick after an unanswered state (the last tick's state has no
-        // tick after it).
-        assert!(misses == unanswered || misses + 1 == unanswered, "{misses} misses, {unanswered} unanswered ticks");
-        eprintln!("real-time run {attempt} had {misses} deadline misses on this machine (jitter max {} µs)", r["jitter_us"]["max"]);
-        match rbfst_shared::replay::RunSchedule::from_summary(&r) {
-            Ok(_) => {
-                let rp = sim(&["--replay", rs.to_str().unwrap()], &tmp(&format!("rt_replay_{attempt}.json")));
-                assert_same_tracking(&r, &rp, "real-time run with misses vs sim --replay of it");
-                eprintln!("... and sim --replay of it equals it to the bit");
-                fewest = None;
-                break;
-            }
-            Err(e) => eprintln!("... not replayable: {e}"),
-        }
-        if fewest.as_ref().is_none_or(|(m, _)| misses < *m) {
-            fewest = Some((misses, r));
-        }
+    let cfg = tmp("rt_no_rejoin.toml");
+    std::fs::write(&cfg, "[controller]\nrejoin_above_s = 1e9\n").unwrap();
+    let rs = tmp("rt_run.json");
+    let o = run(Command::new(bin("rbfst")).args(["run", "--miss-limit", "1000", "--prefix", &prefix("realtime"), "--config"]).arg(&cfg).arg("--summary").arg(&rs));
+    assert!(o.status.success(), "rbfst run failed: {}", String::from_utf8_lossy(&o.stderr));
+    let r = json(&rs);
+    assert_eq!(r["cycles"], 10001);
+    let misses = r["deadline_misses"].as_u64().unwrap();
+    let unanswered: u64 = r["unanswered_ticks"].as_array().unwrap().iter().map(|x| x[1].as_u64().unwrap() - x[0].as_u64().unwrap() + 1).sum();
+    // Each miss is the tick after an unanswered state (the last tick's state has no tick after it).
+    assert!(misses == unanswered || misses + 1 == unanswered, "{misses} misses, {unanswered} unanswered ticks");
+    if misses == 0 {
+        assert_same_tracking(&r, &s, "real-time run (no misses) vs sim --delay-samples 1");
+    } else {
+        eprintln!("the real-time run had {misses} deadline misses on this machine (jitter max {} µs)", r["jitter_us"]["max"]);
     }
-    if let Some((misses, r)) = fewest {
-        eprintln!("no run was replayable; the one with the fewest misses ({misses}) compared within tolerance");
-        for j in 0..6 {
-            let (a, b) = (r["joints"]["rmse"][j].as_f64().unwrap(), s["joints"]["rmse"][j].as_f64().unwrap());
-            assert!((a - b).abs() <= 0.5 * b + 1e-6, "joint {j} rmse {a} vs sim {b} ({misses} misses)");
-        }
+    if let Err(e) = rbfst_shared::replay::RunSchedule::from_summary(&r) {
+        panic!("a run with {misses} misses and no rejoin is replayable, but: {e}");
     }
+    let rp = sim(&["--replay", rs.to_str().unwrap()], &tmp("rt_replay.json"));
+    assert_same_tracking(&r, &rp, "real-time run vs sim --replay of it");
     // The delay changes the result a little, but not the quality.
     let z = sim(&[], &tmp("rt_sim0.json"));
     assert_ne!(s["joints"], z["joints"], "delay 1 differs from delay 0");
