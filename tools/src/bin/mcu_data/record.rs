@@ -1,0 +1,206 @@
+//! `gen`: the host f32 closed loop recorded for the firmware, its data file (samples, centres,
+//! width, the nominal model as f32 bits) and the expected torques.
+
+use super::*;
+
+/// One recorded sample: t, q, qd, q_d, qd_d, qdd_d as the f32 controller saw them.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Sample {
+    pub(super) t: f32,
+    pub(super) state: State<f32>,
+    pub(super) r: Reference<f32>,
+}
+
+pub(super) fn to32(v: &JointVec<f64>) -> JointVec<f32> {
+    v.map(|x| x as f32)
+}
+pub(super) fn to64(v: &JointVec<f32>) -> JointVec<f64> {
+    v.map(|x| x as f64)
+}
+
+/// Runs an f32 controller inside the f64 host loop, converting at the boundary (what a board
+/// that receives f64 or fixed-point samples does), and records a window of its inputs.
+pub(super) struct F32Loop {
+    pub(super) inner: Mcu,
+    pub(super) k: u64,
+    pub(super) window: std::ops::Range<u64>,
+    pub(super) samples: Vec<Sample>,
+}
+
+impl JointController<f64> for F32Loop {
+    fn activate(&mut self, t: f64, s: &State<f64>) {
+        self.k = 0;
+        self.inner.activate(t as f32, &State { q: to32(&s.q), qd: to32(&s.qd) });
+    }
+    fn step(&mut self, t: f64, s: &State<f64>, r: &Reference<f64>) -> Torque<f64> {
+        let sample = Sample { t: t as f32, state: State { q: to32(&s.q), qd: to32(&s.qd) }, r: Reference { q: to32(&r.q), qd: to32(&r.qd), qdd: to32(&r.qdd) } };
+        if self.window.contains(&self.k) {
+            self.samples.push(sample);
+        }
+        self.k += 1;
+        widen(&self.inner.step(sample.t, &sample.state, &sample.r))
+    }
+    fn deactivate(&mut self) -> Torque<f64> {
+        widen(&self.inner.deactivate())
+    }
+}
+
+pub(super) fn widen(o: &Torque<f32>) -> Torque<f64> {
+    let r = &o.report;
+    Torque { tau: to64(&o.tau), report: rbfst_controller::controller::Report { s: to64(&r.s), e: to64(&r.e), weight_norm: r.weight_norm as f64, saturated_mask: r.saturated_mask, flags: r.flags } }
+}
+
+/// The f32 controller of the firmware: nominal model cast to f32, paper's gains, the host's
+/// k-means centres cast to f32.
+pub(super) fn mcu_controller(centres: &[[f32; RBF_INPUTS]; RBF_NODES], width: f32) -> Result<Mcu> {
+    let rbf = RbfNetwork::new(*centres, width)?;
+    Ok(SlidingModeController::new(ControllerKind::RbfStsmc, Model::<f64>::ur10().cast::<f32>(), &Gains::default(), rbf)?)
+}
+
+/// The nominal model cast to f32, flattened in the order the firmware reads it
+/// (per joint: placement rotation (column-major), translation, axis, mass, com, inertia
+/// (column-major), armature; then gravity, tool0 rotation, tool0 translation).
+pub(super) fn flatten_model(m: &Model<f32>) -> Vec<f32> {
+    let mut v = Vec::new();
+    for j in &m.joints {
+        v.extend_from_slice(j.placement_rotation.as_slice());
+        v.extend_from_slice(j.placement_translation.as_slice());
+        v.extend_from_slice(j.axis.as_slice());
+        v.push(j.mass);
+        v.extend_from_slice(j.com.as_slice());
+        v.extend_from_slice(j.inertia.as_slice());
+        v.push(j.armature);
+    }
+    v.extend_from_slice(m.gravity.as_slice());
+    v.extend_from_slice(m.tool0_rotation.as_slice());
+    v.extend_from_slice(m.tool0_translation.as_slice());
+    v
+}
+
+pub(super) fn hex_row(out: &mut String, xs: impl IntoIterator<Item = f32>) {
+    out.push('[');
+    for (i, x) in xs.into_iter().enumerate() {
+        if i > 0 {
+            out.push_str(", ");
+        }
+        let _ = write!(out, "0x{:08x}", x.to_bits());
+    }
+    out.push(']');
+}
+
+pub(super) fn gen(start: u64, steps: usize, data: &Path, expected: &Path, trajectory: &str) -> Result<()> {
+    let cfg = SimConfig::paper(ControllerKind::RbfStsmc, DesiredTrajectory::from_name(trajectory)?);
+    ensure!(steps > 0 && start + steps as u64 <= cfg.steps() + 1, "window {start}..{} outside the run's {} steps", start + steps as u64, cfg.steps() + 1);
+    let dt = cfg.period_ns as f64 / 1e9;
+    let (c64, w64) = rbf_centres(&cfg.trajectory, RBF_NODES, dt)?;
+    let centres: [[f32; RBF_INPUTS]; RBF_NODES] = core::array::from_fn(|j| c64[j].map(|x| x as f32));
+    let width = w64 as f32;
+    {
+        let net = SubspaceBasis::new(&RbfNetwork::new(centres, width)?);
+        let moved = net.centres().iter().zip(centres.iter()).map(|(a, b)| (0..RBF_INPUTS).map(|k| (a[k] as f64 - b[k] as f64).powi(2)).sum::<f64>().sqrt()).fold(0.0, f64::max);
+        let scale = centres.iter().map(|c| c.iter().map(|&x| (x as f64).powi(2)).sum::<f64>().sqrt()).fold(0.0, f64::max);
+        eprintln!(
+            "mcu_data: {trajectory}: basis rank r = {} of {RBF_INPUTS}; centres moved by the projection onto their subspace: max {moved:.3e} = {:.3} eps max ||c_j||",
+            net.rank(),
+            moved / (f32::EPSILON as f64 * scale)
+        );
+    }
+
+    // The host f32 closed loop: its states are the samples.
+    let mut lp = F32Loop { inner: mcu_controller(&centres, width)?, k: 0, window: start..start + steps as u64, samples: Vec::new() };
+    let res = simulate_with(&cfg, &mut lp, false);
+    ensure!(res.plant_failures == 0, "plant integration failed {} times", res.plant_failures);
+    ensure!(lp.samples.len() == steps, "recorded {} samples, wanted {steps}", lp.samples.len());
+
+    // The host f32 core on those samples, activated at the first one (as the firmware is).
+    let mut host = mcu_controller(&centres, width)?;
+    let s0 = &lp.samples[0];
+    host.activate(s0.t, &s0.state);
+    let mut exp = format!("# rbfst-mcu expected v1: host f32 core (x86_64) on the recorded samples\nstart {start} steps {steps}\n");
+    for (k, s) in lp.samples.iter().enumerate() {
+        let o = host.step(s.t, &s.state, &s.r);
+        let _ = write!(exp, "s {k} {:08x}", o.report.flags);
+        for i in 0..NJ {
+            let _ = write!(exp, " {:08x}", o.tau[i].to_bits());
+        }
+        exp.push('\n');
+    }
+
+    // Basis probes: states along a fixed direction from the centres' mean, at distances
+    // where s ||y||^2 = 0, -30, -70, -80, -90, -250: all but the first two make the M4F
+    // basis kernel take its clamping loop (exponents below ln(MIN_POSITIVE) possible); the
+    // last three flush some (-80, -90) or all (-250) nodes to 0. Each line: probe, FNV-1a of the 120 Phi bits, ||Phi||^2 bits, zero count.
+    let net = host.basis();
+    let (mean, s_neg) = (*net.mean(), -1.0 / (2.0 * (width as f64).powi(2)));
+    let dir: [f64; RBF_INPUTS] = core::array::from_fn(|k| if k % 2 == 0 { 1.0 } else { -0.5 } / (RBF_INPUTS as f64 * 0.625).sqrt());
+    let probes: Vec<[f32; RBF_INPUTS]> = [0.0f64, -30.0, -70.0, -80.0, -90.0, -250.0]
+        .iter()
+        .map(|&target| {
+            let d = (target / s_neg).sqrt();
+            core::array::from_fn(|k| (mean[k] as f64 + d * dir[k]) as f32)
+        })
+        .collect();
+    for (k, x) in probes.iter().enumerate() {
+        let (h, sq, zeros) = basis_probe(net, x);
+        let _ = writeln!(exp, "b {k} {h:08x} {:08x} {zeros}", sq.to_bits());
+    }
+
+    let model = flatten_model(&Model::<f64>::ur10().cast::<f32>());
+    let mut src = String::new();
+    let _ = writeln!(src, "// Generated by `cargo run -p rbfst-tools --bin mcu_data -- gen --start {start} --steps {steps}` (tools/mcu/run-qemu).");
+    src.push_str("// Do not edit. f32 values as their IEEE-754 bits, so that host and MCU see the same numbers.\n");
+    src.push_str("// Scenario: paper's plant, quintic trajectory, RBF-STSMC in f32 on the host (tools/src/bin/mcu_data.rs).\n\n");
+    let _ = writeln!(src, "/// First recorded control step (t = START_STEP ms).\npub const START_STEP: u32 = {start};");
+    let _ = writeln!(src, "/// RBF width b (f32 bits).\npub const WIDTH_BITS: u32 = 0x{:08x};", width.to_bits());
+    let _ = writeln!(src, "/// Length of [`MODEL_BITS`].\npub const MODEL_LEN: usize = {};", model.len());
+    src.push_str("/// Nominal UR10 model (armature 0.1) cast to f32 on the host; layout in main.rs `model_from_bits`.\n");
+    let _ = write!(src, "pub static MODEL_BITS: [u32; MODEL_LEN] = ");
+    hex_row(&mut src, model.iter().copied());
+    src.push_str(";\n");
+    let _ = writeln!(src, "/// k-means centres c_j = [q, qd] (f32 bits), one row per node.\npub static CENTRES_BITS: [[u32; {RBF_INPUTS}]; {RBF_NODES}] = [");
+    for c in &centres {
+        src.push_str("    ");
+        hex_row(&mut src, c.iter().copied());
+        src.push_str(",\n");
+    }
+    src.push_str("];\n");
+    let _ = writeln!(src, "/// Samples: t, q[6], qd[6], q_d[6], qd_d[6], qdd_d[6] (f32 bits). Test data: kept out of .rodata.");
+    let _ = writeln!(src, "#[link_section = \".rbfst_samples\"]\npub static SAMPLES: [[u32; {}]; {steps}] = [", 1 + 5 * NJ);
+    for s in &lp.samples {
+        src.push_str("    ");
+        let v = core::iter::once(s.t).chain(s.state.q.iter().copied()).chain(s.state.qd.iter().copied()).chain(s.r.q.iter().copied()).chain(s.r.qd.iter().copied()).chain(s.r.qdd.iter().copied());
+        hex_row(&mut src, v);
+        src.push_str(",\n");
+    }
+    src.push_str("];\n");
+    let _ = writeln!(src, "/// Basis probes x = [q, qd] (f32 bits): `activations_into` on each, compared with the host.\npub static PROBES: [[u32; {RBF_INPUTS}]; {}] = [", probes.len());
+    for x in &probes {
+        src.push_str("    ");
+        hex_row(&mut src, x.iter().copied());
+        src.push_str(",\n");
+    }
+    src.push_str("];\n");
+    // Write only when changed (keeps the firmware's incremental build and the git tree quiet).
+    if std::fs::read_to_string(data).ok().as_deref() != Some(src.as_str()) {
+        std::fs::write(data, &src).with_context(|| format!("writing {}", data.display()))?;
+    }
+    std::fs::write(expected, exp).with_context(|| format!("writing {}", expected.display()))?;
+    eprintln!("mcu_data: {steps} samples from step {start} (t = {:.3} s) -> {}, expected torques -> {}", start as f64 * dt, data.display(), expected.display());
+    Ok(())
+}
+
+/// `activations_into` at x: (FNV-1a of the Phi bits, ||Phi||^2, how many Phi are 0). The
+/// firmware computes the same (main.rs `basis_probe`).
+pub(super) fn basis_probe(net: &SubspaceBasis<f32, RBF_NODES>, x: &[f32; RBF_INPUTS]) -> (u32, f32, u32) {
+    let q = JointVec::<f32>::from_fn(|i, _| x[i]);
+    let qd = JointVec::<f32>::from_fn(|i, _| x[NJ + i]);
+    let mut phi = nalgebra::SVector::<f32, RBF_NODES>::zeros();
+    let sq = net.activations_into(&q, &qd, &mut phi);
+    let mut h: u32 = 0x811c_9dc5;
+    for p in phi.iter() {
+        for b in p.to_bits().to_le_bytes() {
+            h = (h ^ b as u32).wrapping_mul(0x0100_0193);
+        }
+    }
+    (h, sq, phi.iter().filter(|&&p| p == 0.0).count() as u32)
+}
