@@ -112,25 +112,34 @@ fn check_timestamps(s: &[Sample], period: f64) {
     eprintln!("{} samples, {ones} of {} steps exactly one period ({period} s)", s.len(), s.len() - 1);
 }
 
+/// `plant --rtde ADDR EXTRA...` writing its trace (`DIR/trace.csv`, returned) and summary
+/// (`DIR/plant.json`), once it listens.
+fn traced_plant(dir: &std::path::Path, addr: &str, extra: &[&str]) -> (Proc, PathBuf) {
+    let trace = dir.join("trace.csv");
+    let plant = Proc::spawn(
+        "plant",
+        Command::new(bin("plant"))
+            .args(["--rtde", addr])
+            .args(extra)
+            .args(["--handshake-timeout", "120", "--no-rt", "--no-pin", "--quiet"])
+            .arg("--trace")
+            .arg(&trace)
+            .arg("--summary")
+            .arg(dir.join("plant.json")),
+        dir,
+        false,
+    );
+    wait_listening(addr, Duration::from_secs(20));
+    (plant, trace)
+}
+
 #[test]
 fn ur_rtde_receive_interface_reads_the_moving_plant() {
     let py = python_or_skip!();
     let dir = tmpdir("conf-e");
     let addr = "127.0.0.2:30004";
     let pre = prefix("conf_e");
-    let trace = dir.join("trace.csv");
-    let mut plant = Proc::spawn(
-        "plant",
-        Command::new(bin("plant"))
-            .args(["--rtde", addr, "--duration", "2", "--handshake-timeout", "120", "--no-rt", "--no-pin", "--quiet"])
-            .arg("--trace")
-            .arg(&trace)
-            .arg("--summary")
-            .arg(dir.join("plant.json")),
-        &dir,
-        false,
-    );
-    wait_listening(addr, Duration::from_secs(20));
+    let (mut plant, trace) = traced_plant(&dir, addr, &["--duration", "2"]);
     let out = dir.join("ur_rtde.json");
     let mut probe = Proc::spawn("ur_rtde", &mut probe(&py, "127.0.0.2", 20.0, &out, "default"), &dir, true);
     let line = probe.wait_stdout_line("connected", Duration::from_secs(60));
@@ -176,19 +185,7 @@ fn cb3_streams_at_125_hz_and_the_bridge_refuses_torque() {
     let dir = tmpdir("conf-cb3");
     let addr = "127.0.0.3:30004";
     let pre = prefix("conf_cb3");
-    let trace = dir.join("trace.csv");
-    let mut plant = Proc::spawn(
-        "plant",
-        Command::new(bin("plant"))
-            .args(["--rtde", addr, "--rtde-model", "cb3", "--handshake-timeout", "120", "--no-rt", "--no-pin", "--quiet"])
-            .arg("--trace")
-            .arg(&trace)
-            .arg("--summary")
-            .arg(dir.join("plant.json")),
-        &dir,
-        false,
-    );
-    wait_listening(addr, Duration::from_secs(20));
+    let (mut plant, trace) = traced_plant(&dir, addr, &["--rtde-model", "cb3"]);
     let out = dir.join("ur_rtde.json");
     let mut probe = Proc::spawn("ur_rtde", &mut probe(&py, "127.0.0.3", 1.5, &out, "timestamp,actual_q,actual_qd"), &dir, true);
     probe.wait_stdout_line("connected", Duration::from_secs(60));

@@ -16,17 +16,6 @@ fn rmse(v: &serde_json::Value) -> [f64; 6] {
     std::array::from_fn(|j| v["joints"]["rmse"][j].as_f64().unwrap())
 }
 
-fn wait_log(p: &Proc, needle: &str, timeout: Duration) {
-    let t0 = Instant::now();
-    while t0.elapsed() < timeout {
-        if p.log_text().contains(needle) {
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    panic!("{}: no {needle:?} in its log within {timeout:?}:\n{}", p.name, p.log_text());
-}
-
 #[test]
 fn run_via_rtde_tracks_the_point_to_point_motion() {
     let dir = tmpdir("run");

@@ -54,17 +54,6 @@ fn disturbance(dir: &Path, expected: &str, fraction: f64, ramp_cycles: f64) -> O
     None
 }
 
-fn wait_log(p: &Proc, needle: &str, timeout: Duration) {
-    let t0 = Instant::now();
-    while t0.elapsed() < timeout {
-        if p.log_text().contains(needle) {
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    panic!("{}: no {needle:?} in its log within {timeout:?}:\n{}", p.name, p.log_text());
-}
-
 /// A CSV file as rows of name → field.
 fn csv(p: &Path) -> Vec<HashMap<String, String>> {
     let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));

@@ -269,7 +269,7 @@ pub fn run_via_rtde(a: &crate::cmd_run::Args) -> Result<()> {
     let mut bc = Command::new(&me);
     bc.args(["rtde-bridge", "--robot", &addr, "--prefix", &prefix]).arg("--summary").arg(&bridge_json);
     for c in [&mut pc, &mut cc, &mut bc] {
-        if a.no_rt {
+        if a.rt.no_rt {
             c.arg("--no-rt");
         }
         if quiet {
@@ -277,7 +277,7 @@ pub fn run_via_rtde(a: &crate::cmd_run::Args) -> Result<()> {
         }
         c.stdin(Stdio::null());
     }
-    if a.no_rt {
+    if a.rt.no_rt {
         pc.arg("--no-pin");
         cc.arg("--no-pin");
     }

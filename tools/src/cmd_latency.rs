@@ -17,6 +17,7 @@
 
 use crate::cmd_run;
 use crate::latency::{self, ListenerWait, PlotLine, RtChoice};
+use crate::rt_args::RtArgs;
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use hdrhistogram::Histogram;
@@ -72,18 +73,9 @@ pub struct Args {
     /// Draw the percentile plot: FILE.svg and FILE.png (an .svg/.png extension is replaced).
     #[arg(long)]
     pub plot: Option<PathBuf>,
-    /// Do not pin the processes (default: plant side on CPU 0, controller side on the last CPU).
-    #[arg(long)]
-    pub no_pin: bool,
-    /// No SCHED_FIFO, mlockall or /dev/cpu_dma_latency (implies --no-pin, as `rbfst run --no-rt`).
-    #[arg(long)]
-    pub no_rt: bool,
-    /// CPU of the plant side (plant, floor's plant side, timer, cyclictest); default CPU 0.
-    #[arg(long)]
-    pub plant_cpu: Option<usize>,
-    /// CPU of the controller side (controller, floor's controller side); default the last CPU.
-    #[arg(long)]
-    pub controller_cpu: Option<usize>,
+    /// The real-time flags.
+    #[command(flatten)]
+    pub rt: RtArgs,
     /// Skip cyclictest.
     #[arg(long)]
     pub no_cyclictest: bool,
@@ -131,18 +123,9 @@ pub struct PeerArgs {
     /// Wait strategy.
     #[arg(long, value_enum, default_value_t = Wait::Event)]
     pub wait: Wait,
-    /// Do not pin.
-    #[arg(long)]
-    pub no_pin: bool,
-    /// No SCHED_FIFO / mlockall / cpu_dma_latency.
-    #[arg(long)]
-    pub no_rt: bool,
-    /// CPU of the plant side when pinned.
-    #[arg(long)]
-    pub plant_cpu: Option<usize>,
-    /// CPU of the controller side when pinned.
-    #[arg(long)]
-    pub controller_cpu: Option<usize>,
+    /// The real-time flags.
+    #[command(flatten)]
+    pub rt: RtArgs,
     /// Result JSON (floor-plant, timer).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -158,7 +141,7 @@ pub struct PeerArgs {
 /// `rbfst latency-peer`.
 pub fn run_peer(a: PeerArgs) -> Result<()> {
     rbfst_shared::rt::install_stop_handler();
-    let c = RtChoice { pin: !a.no_pin && !a.no_rt, plant_cpu: a.plant_cpu, controller_cpu: a.controller_cpu, rt: !a.no_rt, wait: a.wait.mode() };
+    let c = RtChoice { pin: a.rt.pinned(), plant_cpu: a.rt.plant_cpu, controller_cpu: a.rt.controller_cpu, rt: !a.rt.no_rt, wait: a.wait.mode() };
     let out = match a.role {
         Role::FloorPlant => {
             let r = latency::floor_plant(&a.prefix, a.period_ns, a.duration, c, a.listener_wait, a.work_ns)?;
@@ -241,19 +224,14 @@ fn peer_command(role: &str, a: &Args, period_ns: u64, prefix: &str, out: Option<
     let exe = std::env::current_exe().context("locating rbfst")?;
     let mut c = Command::new(exe);
     c.args(["latency-peer", role, "--prefix", prefix, "--period-ns", &period_ns.to_string(), "--duration", &a.duration.to_string(), "--wait", a.wait.name()]);
-    if a.no_pin {
-        c.arg("--no-pin");
-    }
-    if a.no_rt {
-        c.arg("--no-rt");
-    }
+    a.rt.pass_on(&mut c);
     if let Some(o) = out {
         c.arg("--out").arg(o);
     }
-    if let Some(n) = a.plant_cpu {
+    if let Some(n) = a.rt.plant_cpu {
         c.args(["--plant-cpu", &n.to_string()]);
     }
-    if let Some(n) = a.controller_cpu {
+    if let Some(n) = a.rt.controller_cpu {
         c.args(["--controller-cpu", &n.to_string()]);
     }
     if a.floor_listener_wait == ListenerWait::Timed {
@@ -277,17 +255,17 @@ fn loop_args(a: &Args, period_ns: u64, prefix: &str) -> Result<cmd_run::Args> {
     if a.wait == Wait::Busy {
         t.push("--busy-poll".into());
     }
-    if a.no_rt {
+    if a.rt.no_rt {
         t.push("--no-rt".into());
-    } else if a.no_pin {
+    } else if a.rt.no_pin {
         t.push("--no-pin".into());
     }
     if a.verbose {
         t.push("--verbose".into());
     }
-    let pinned = !a.no_pin && !a.no_rt;
+    let pinned = a.rt.pinned();
     if pinned {
-        for (flag, cpu) in [("--plant-cpu", a.plant_cpu), ("--controller-cpu", a.controller_cpu)] {
+        for (flag, cpu) in [("--plant-cpu", a.rt.plant_cpu), ("--controller-cpu", a.rt.controller_cpu)] {
             if let Some(n) = cpu {
                 t.extend([flag.to_string(), n.to_string()]);
             }
@@ -339,11 +317,12 @@ pub fn run(a: Args) -> Result<()> {
     }
     // The same checks as a run's, once: the period the rate gives, the duration, the CPUs.
     let mut o = rbfst_shared::config::Overrides::new();
-    o.opt_u64("loop.period_ns", "--rate", Some((1e9 / a.rate).round() as u64))
-        .opt("scenario.duration_s", "--duration", Some(a.duration))
-        .opt("scenario.controller", "--controller", Some(a.controller.clone()))
-        .opt_u64("rt.plant_cpu", "--plant-cpu", a.plant_cpu.map(|c| c as u64))
-        .opt_u64("rt.controller_cpu", "--controller-cpu", a.controller_cpu.map(|c| c as u64));
+    o.opt_u64("loop.period_ns", "--rate", Some((1e9 / a.rate).round() as u64)).opt("scenario.duration_s", "--duration", Some(a.duration)).opt(
+        "scenario.controller",
+        "--controller",
+        Some(a.controller.clone()),
+    );
+    a.rt.cpu_overrides(&mut o);
     rbfst_shared::config::RunConfig::resolve(None, &o)?;
     for (flag, path) in [("--json", &a.json), ("--plot", &a.plot)] {
         if let Some(p) = path {
@@ -352,8 +331,8 @@ pub fn run(a: Args) -> Result<()> {
     }
     rbfst_shared::rt::install_stop_handler();
     let period_ns = (1e9 / a.rate).round() as u64;
-    let pinned = !a.no_pin && !a.no_rt;
-    let rt = !a.no_rt;
+    let pinned = a.rt.pinned();
+    let rt = !a.rt.no_rt;
     let loop_prefix = format!("rbfst_latency_loop_{}", std::process::id());
     // Fail early, before anything is measured (and install cyclictest now, not between phases).
     cmd_run::sibling_binary("plant")?;
@@ -434,7 +413,7 @@ pub fn run(a: Args) -> Result<()> {
         Some(bin) => {
             eprintln!("latency: [4/4] cyclictest ({} s)", a.duration);
             let prio = (rt && a.wait == Wait::Event).then_some(85);
-            match latency::run_cyclictest(bin, period_ns, a.duration, pinned.then(|| a.plant_cpu.unwrap_or(0)), prio, rt) {
+            match latency::run_cyclictest(bin, period_ns, a.duration, pinned.then(|| a.rt.plant_cpu.unwrap_or(0)), prio, rt) {
                 Ok(c) => Some(c),
                 Err(e) => {
                     eprintln!("latency: cyclictest failed: {e:#}");
@@ -504,8 +483,8 @@ pub fn run(a: Args) -> Result<()> {
             "duration_s": a.duration,
             "wait": a.wait.name(),
             "pinned": pinned,
-            "plant_cpu": pinned.then(|| a.plant_cpu.unwrap_or(0)),
-            "controller_cpu": pinned.then(|| a.controller_cpu.unwrap_or(std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1) - 1)),
+            "plant_cpu": pinned.then(|| a.rt.plant_cpu.unwrap_or(0)),
+            "controller_cpu": pinned.then(|| a.rt.controller_cpu.unwrap_or(std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1) - 1)),
             "rt": rt,
             "controller": a.controller,
             "cpus": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0),

@@ -5,6 +5,7 @@
 //! controller when it dies; `--inject` passes fault injections to the plant; `--config`
 //! passes one TOML file with every parameter to both.
 
+use crate::rt_args::RtArgs;
 use anyhow::{bail, Context, Result};
 use rbfst_shared::eprintln_line as eprintln;
 use rbfst_shared::metrics::TrackingReport;
@@ -39,18 +40,9 @@ pub struct Args {
     /// iceoryx2 service prefix (default: a fresh one per run).
     #[arg(long)]
     pub prefix: Option<String>,
-    /// Do not ask for SCHED_FIFO, mlockall or pinning.
-    #[arg(long)]
-    pub no_rt: bool,
-    /// Do not pin the processes to CPUs (keeps SCHED_FIFO and mlockall unless --no-rt).
-    #[arg(long)]
-    pub no_pin: bool,
-    /// CPU of the plant (default: CPU 0).
-    #[arg(long)]
-    pub plant_cpu: Option<usize>,
-    /// CPU of the controller (default: the last CPU).
-    #[arg(long)]
-    pub controller_cpu: Option<usize>,
+    /// The real-time flags.
+    #[command(flatten)]
+    pub rt: RtArgs,
     /// Write a CSV trace of every tick here.
     #[arg(long)]
     pub trace: Option<PathBuf>,
@@ -95,11 +87,8 @@ impl Args {
             .opt_u64("loop.period_ns", "--period-ns", given("period_ns").then_some(self.period_ns))
             .opt_u64("loop.miss_limit", "--miss-limit", given("miss_limit").then_some(u64::from(self.miss_limit)))
             .flag("loop.lockstep", "--lockstep", self.lockstep)
-            .flag("loop.busy_poll", "--busy-poll", self.busy_poll)
-            .opt_u64("rt.plant_cpu", "--plant-cpu", self.plant_cpu.map(|c| c as u64))
-            .opt_u64("rt.controller_cpu", "--controller-cpu", self.controller_cpu.map(|c| c as u64))
-            .opt("rt.enabled", "--no-rt", self.no_rt.then_some(false))
-            .opt("rt.pin", "--no-pin", (self.no_rt || self.no_pin).then_some(false));
+            .flag("loop.busy_poll", "--busy-poll", self.busy_poll);
+        self.rt.cpu_overrides(&mut o).opt("rt.enabled", "--no-rt", self.rt.no_rt.then_some(false)).opt("rt.pin", "--no-pin", (self.rt.no_rt || self.rt.no_pin).then_some(false));
         o
     }
 
@@ -114,10 +103,10 @@ impl Args {
         self.miss_limit = c.timing.miss_limit;
         self.lockstep = c.timing.lockstep;
         self.busy_poll = c.timing.busy_poll;
-        self.no_rt = !c.rt.enabled;
-        self.no_pin |= !c.rt.pin;
-        self.plant_cpu = c.rt.plant_cpu;
-        self.controller_cpu = c.rt.controller_cpu;
+        self.rt.no_rt = !c.rt.enabled;
+        self.rt.no_pin |= !c.rt.pin;
+        self.rt.plant_cpu = c.rt.plant_cpu;
+        self.rt.controller_cpu = c.rt.controller_cpu;
         self.prefix = c.prefix.clone();
         Ok(())
     }
@@ -238,21 +227,17 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
     if a.lockstep {
         pc.arg("--lockstep");
     }
-    if let Some(n) = a.plant_cpu {
+    if let Some(n) = a.rt.plant_cpu {
         pc.args(["--cpu", &n.to_string()]);
     }
-    if let Some(n) = a.controller_cpu {
+    if let Some(n) = a.rt.controller_cpu {
         cc.args(["--cpu", &n.to_string()]);
     }
     for c in [&mut pc, &mut cc] {
         if a.busy_poll {
             c.arg("--busy-poll");
         }
-        if a.no_rt {
-            c.args(["--no-rt", "--no-pin"]);
-        } else if a.no_pin {
-            c.arg("--no-pin");
-        }
+        a.rt.pass_on(c);
         if quiet {
             c.arg("--quiet");
         }

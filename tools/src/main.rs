@@ -14,6 +14,7 @@ mod cmd_reproduce;
 mod cmd_run;
 mod cmd_sim;
 mod latency;
+mod rt_args;
 
 #[derive(Parser)]
 #[command(name = "rbfst", version, about = "RBF + super-twisting sliding-mode control of a UR10: run, simulate, reproduce, inspect")]

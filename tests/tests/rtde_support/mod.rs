@@ -161,3 +161,15 @@ pub fn read_trace(p: &Path) -> std::collections::BTreeMap<u64, (f64, [f64; 6], [
 
 /// The trajectory's start pose q0 = [0, -pi/2, 0, -pi/2, 0, 0].
 pub const Q0: [f64; 6] = [0.0, -std::f64::consts::FRAC_PI_2, 0.0, -std::f64::consts::FRAC_PI_2, 0.0, 0.0];
+
+/// Waits until `needle` appears in `p`'s log; panics with the log after `timeout`.
+pub fn wait_log(p: &Proc, needle: &str, timeout: Duration) {
+    let t0 = Instant::now();
+    while t0.elapsed() < timeout {
+        if p.log_text().contains(needle) {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    panic!("{}: no {needle:?} in its log within {timeout:?}:\n{}", p.name, p.log_text());
+}
