@@ -36,7 +36,7 @@ pub fn run(cmd: &mut Command) -> Output {
 
 /// Reads a JSON file.
 pub fn json(p: &std::path::Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))).unwrap()
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
 /// The tracking keys of SPEC §6 shared by `rbfst run` and `rbfst sim`.

@@ -9,14 +9,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-/// `target/<profile>/NAME` (the test runs from `target/<profile>/deps/`).
-pub fn bin(name: &str) -> PathBuf {
-    let exe = std::env::current_exe().expect("test executable");
-    let dir = exe.parent().and_then(|d| d.parent()).expect("target dir");
-    let p = dir.join(name);
-    assert!(p.is_file(), "{} not built: build the binaries first (cargo build -p rbfst-plant -p rbfst-tools -p rbfst-controller-process --bins)", p.display());
-    p
-}
+/// The binaries beside the test executable and JSON files, as every end-to-end test reads them.
+pub use rbfst_tests::{bin, json};
 
 /// A fresh directory for one test's files.
 pub fn tmpdir(tag: &str) -> PathBuf {
@@ -139,11 +133,6 @@ pub fn wait_listening(addr: &str, timeout: Duration) {
         std::thread::sleep(Duration::from_millis(50));
     }
     panic!("nothing listens on {addr} after {timeout:?}");
-}
-
-/// Reads a JSON file.
-pub fn json(p: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
 /// The plant's `--rtde` trace: tick -> (timestamp, q, qd) as written (shortest round-trip floats).

@@ -106,31 +106,30 @@ pub fn plan() -> Plan {
     }
     let base = SimConfig::paper(ControllerKind::RbfStsmc, DesiredTrajectory::from_name("quintic").expect("built-in trajectory"));
     let base_id = run_id("quintic", ControllerKind::RbfStsmc);
-    let mut disturbance = Vec::new();
-    for a in paper::DISTURBANCE_SWEEP_NM {
-        if a == base.plant.disturbance_amplitude_nm {
-            disturbance.push(SweepPoint { value: a, run_id: base_id.clone() });
-            continue;
-        }
-        let mut cfg = base.clone();
-        cfg.plant.disturbance_amplitude_nm = a;
-        let id = format!("disturbance_A{}_rbf-stsmc", fmt_value(a));
-        disturbance.push(SweepPoint { value: a, run_id: id.clone() });
-        runs.push(RunSpec { id, group: Group::Disturbance(a), cfg, record: false });
-    }
-    let mut wmax = Vec::new();
-    for w in paper::WMAX_SWEEP {
-        if w == base.gains.w_max {
-            wmax.push(SweepPoint { value: w, run_id: base_id.clone() });
-            continue;
-        }
-        let mut cfg = base.clone();
-        cfg.gains.w_max = w;
-        let id = format!("wmax_{w}_rbf-stsmc");
-        wmax.push(SweepPoint { value: w, run_id: id.clone() });
-        runs.push(RunSpec { id, group: Group::WMax(w), cfg, record: false });
-    }
+    let disturbance =
+        sweep(&base, &base_id, &paper::DISTURBANCE_SWEEP_NM, |c| &mut c.plant.disturbance_amplitude_nm, |a| (format!("disturbance_A{}_rbf-stsmc", fmt_value(a)), Group::Disturbance(a)), &mut runs);
+    let wmax = sweep(&base, &base_id, &paper::WMAX_SWEEP, |c| &mut c.gains.w_max, |w| (format!("wmax_{w}_rbf-stsmc"), Group::WMax(w)), &mut runs);
     Plan { runs, disturbance, wmax }
+}
+
+/// One sweep of `base` (run `base_id`) over `values` of the parameter `field`: a value equal to
+/// the base's is the base run itself, every other one a run of its own (its id and group from
+/// `name`), appended to `runs`. Returns the sweep's points in order.
+fn sweep(base: &SimConfig, base_id: &str, values: &[f64], field: fn(&mut SimConfig) -> &mut f64, name: fn(f64) -> (String, Group), runs: &mut Vec<RunSpec>) -> Vec<SweepPoint> {
+    let base_value = *field(&mut base.clone());
+    let mut points = Vec::new();
+    for &v in values {
+        if v == base_value {
+            points.push(SweepPoint { value: v, run_id: base_id.to_string() });
+            continue;
+        }
+        let mut cfg = base.clone();
+        *field(&mut cfg) = v;
+        let (id, group) = name(v);
+        points.push(SweepPoint { value: v, run_id: id.clone() });
+        runs.push(RunSpec { id, group, cfg, record: false });
+    }
+    points
 }
 
 /// Runs `cfgs` (each with its `record` flag) on up to `jobs` threads (at least 1), calling
