@@ -41,7 +41,7 @@ fn latency_reports_loop_floor_timer_and_compute() {
     // threshold on it.
     let misses = v["deadline_misses"].as_u64().expect("deadline_misses");
     let answered = v["ticks"]["loop_answered"].as_u64().expect("ticks.loop_answered");
-    assert!(answered >= 1 && answered <= 1001 && misses <= 1001, "answered {answered}, misses {misses} of 1001 ticks");
+    assert!((1..=1001).contains(&answered) && misses <= 1001, "answered {answered}, misses {misses} of 1001 ticks");
     assert!(answered + misses >= 1000, "answered {answered} + misses {misses}: some of the 1001 ticks are neither answered nor counted as missed");
     // The zero-miss target reports the count it judged.
     assert_eq!(v["targets"]["zero_misses"]["value"].as_u64(), Some(misses), "targets: {}", v["targets"]);

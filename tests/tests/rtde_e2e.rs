@@ -5,7 +5,7 @@ mod rtde_support;
 
 use rtde_support::*;
 use std::process::Command;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// Bound on each joint's RMSE over the 3 s run, rad. The loop gets ~1e-4..1e-3 rad (see the
 /// printed numbers); a loop that does not track (torques lost, arm stopped for good, wrong

@@ -12,7 +12,7 @@ use rtde_support::*;
 use std::collections::HashMap;
 use std::path::Path;
 use std::process::Command;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 const RATED_NM: [f64; 6] = [330.0, 330.0, 150.0, 56.0, 56.0, 56.0];
 const PERIOD_S: f64 = 0.002;
