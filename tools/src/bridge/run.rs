@@ -4,129 +4,29 @@
 use super::*;
 use rbfst_shared::eprintln_line as eprintln;
 
+/// The `--torque-log` writer.
+type TorqueLog = std::io::BufWriter<std::fs::File>;
+
+/// The statistics thread's result: answer, compute, residence and package-interval percentiles.
+type StatsOut = (Percentiles, Percentiles, Percentiles, Percentiles);
+
 /// Runs until SIGINT/SIGTERM; returns the summary JSON.
 pub fn run(cfg: &Config) -> Result<serde_json::Value> {
-    if cfg.registers as usize + NJ + 2 > 48 {
-        bail!("--registers {}: needs input_double_register_{}..{} (8 registers), but the controller has 0..47", cfg.registers, cfg.registers, cfg.registers as usize + NJ + 1);
-    }
-    if cfg.watchdog_register > 47 {
-        bail!("--watchdog-register {}: the controller has input_int_register_0..47", cfg.watchdog_register);
-    }
-    if cfg.registers < 24 && !cfg.quiet {
-        eprintln!("rtde-bridge: note: input registers 0..23 are the fieldbus range (and ur_rtde's RTDEControlInterface uses some of them); 24..47 are meant for RTDE clients");
-    }
-    if let Some(f) = cfg.frequency {
-        if !(f.is_finite() && f > 0.0) {
-            bail!("--frequency {f}: must be a positive number of Hz");
-        }
-    }
-    if let Some(d) = cfg.duration {
-        if !(d.is_finite() && d > 0.0) {
-            bail!("--duration {d}: must be a positive number of seconds");
-        }
-    }
+    check_settings(cfg)?;
     // Output paths are checked before anything connects.
-    let mut torque_log = match &cfg.torque_log {
-        Some(p) => {
-            let mut w = std::io::BufWriter::new(std::fs::File::create(p).with_context(|| format!("--torque-log {}: cannot create", p.display()))?);
-            writeln!(w, "tick,timestamp,phase,written,tau1,tau2,tau3,tau4,tau5,tau6,request1,request2,request3,request4,request5,request6")?;
-            Some(w)
-        }
-        None => None,
-    };
+    let torque_log = open_torque_log(cfg)?;
     let names = ServiceNames::new(&cfg.prefix)?;
     let ecfg = EndpointConfig { wait_mode: if cfg.busy_poll { WaitMode::BusyPoll } else { WaitMode::Event }, ..EndpointConfig::default() };
     let mut ep =
         PlantEndpoint::create(&names, &ecfg).with_context(|| format!("creating the bridge's plant-side endpoint under prefix '{}' (is a plant or another bridge running under it?)", cfg.prefix))?;
     let stop: &AtomicBool = &rt::STOP;
     if cfg.handshake_timeout > 0.0 {
-        // In slices, so that a signal is not held up by the handshake.
-        let t0 = Instant::now();
-        loop {
-            match ep.wait_for_controller(Duration::from_millis(200)) {
-                Ok(()) => break,
-                Err(_) if stop.load(Ordering::Relaxed) => {
-                    bail!("stopped by signal while waiting for the controller")
-                }
-                Err(_) if t0.elapsed().as_secs_f64() >= cfg.handshake_timeout => {
-                    bail!(
-                        "no controller appeared on prefix '{}' within {} s: start `controller --prefix {}` (or pass --handshake-timeout 0 to connect without it)",
-                        cfg.prefix,
-                        cfg.handshake_timeout,
-                        cfg.prefix
-                    )
-                }
-                Err(_) => {}
-            }
-        }
+        wait_for_controller(cfg, &mut ep, stop)?;
     }
 
-    let (mut prod, mut cons) = rtrb::RingBuffer::<CycleRec>::new(1 << 16);
+    let (mut prod, cons) = rtrb::RingBuffer::<CycleRec>::new(1 << 16);
     let finished = Arc::new(AtomicBool::new(false));
-    let fin2 = finished.clone();
-    let quiet = cfg.quiet;
-    let dry_run = cfg.dry_run;
-    let ramp_ms = cfg.envelope.ramp_ms;
-    let stats = std::thread::Builder::new().name("bridge-stats".into()).spawn(move || {
-        let (mut answer, mut compute, mut residence, mut interval) = (ns_histogram(), ns_histogram(), ns_histogram(), ns_histogram());
-        let (mut n, mut written, mut win, mut safe) = (0u64, 0u64, 0u64, 0u64);
-        let mut last_print = Instant::now();
-        loop {
-            let mut got = false;
-            while let Ok(r) = cons.pop() {
-                got = true;
-                n += 1;
-                win += 1;
-                if r.interval_ns > 0 {
-                    interval.saturating_record(r.interval_ns);
-                }
-                if r.answer_ns > 0 {
-                    answer.saturating_record(r.answer_ns);
-                    compute.saturating_record(r.compute_ns.max(1));
-                }
-                if r.written {
-                    written += 1;
-                    residence.saturating_record(r.residence_ns.max(1));
-                }
-                if r.safe {
-                    safe += 1;
-                }
-                for e in r.events.into_iter().flatten() {
-                    tell(e, dry_run, ramp_ms);
-                }
-                if let (Some(w), Some(phase)) = (torque_log.as_mut(), r.phase) {
-                    let f = |v: &[f64; NJ]| v.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(",");
-                    let req = r.request.map(|v| f(&v)).unwrap_or_else(|| ",,,,,".into());
-                    let tau = if r.has_torque { f(&r.tau) } else { ",,,,,".into() };
-                    let _ = writeln!(w, "{},{:?},{},{},{tau},{req}", r.tick, r.ts, phase_name(phase), r.written as u8);
-                }
-            }
-            if !quiet && last_print.elapsed() >= Duration::from_secs(1) {
-                eprintln!(
-                    "rtde-bridge: {n} states ({win}/s), {written} torques written{}, answer p50 {:.1} µs p99 {:.1} µs, package interval p50 {:.0} µs max {:.0} µs{}",
-                    if dry_run { " (DRY RUN: nothing is sent)" } else { "" },
-                    answer.value_at_quantile(0.5) as f64 / 1e3,
-                    answer.value_at_quantile(0.99) as f64 / 1e3,
-                    interval.value_at_quantile(0.5) as f64 / 1e3,
-                    interval.max() as f64 / 1e3,
-                    if safe > 0 { format!(", {safe} states with the robot not running normally") } else { String::new() }
-                );
-                last_print = Instant::now();
-                win = 0;
-            }
-            if !got {
-                if fin2.load(Ordering::Acquire) && cons.is_empty() {
-                    break;
-                }
-                std::thread::sleep(Duration::from_millis(2));
-            }
-        }
-        if let Some(mut w) = torque_log {
-            let _ = w.flush();
-        }
-        (Percentiles::from_ns(&answer), Percentiles::from_ns(&compute), Percentiles::from_ns(&residence), Percentiles::from_ns(&interval))
-    })?;
-
+    let stats = spawn_stats(cfg, cons, finished.clone(), torque_log)?;
     let grant = rt::setup_realtime("rtde-bridge", &cfg.rt);
     let mut c = Counters::default();
     let mut info = RobotInfo::default();
@@ -199,8 +99,139 @@ pub fn run(cfg: &Config) -> Result<serde_json::Value> {
     let period = info.period_ns.unwrap_or(2_000_000);
     let _ = ep.publish_state(end_tick, period, &tb.q, &tb.qd, state_flags::END_OF_RUN);
     finished.store(true, Ordering::Release);
-    let (answer, compute, residence, interval) = stats.join().map_err(|_| anyhow::anyhow!("statistics thread panicked"))?;
-    Ok(serde_json::json!({
+    let stats = stats.join().map_err(|_| anyhow::anyhow!("statistics thread panicked"))?;
+    Ok(summary(cfg, &info, &c, stats, grant, &env, limits.as_ref()))
+}
+
+/// The settings the robot cannot take, refused before anything connects.
+fn check_settings(cfg: &Config) -> Result<()> {
+    if cfg.registers as usize + NJ + 2 > 48 {
+        bail!("--registers {}: needs input_double_register_{}..{} (8 registers), but the controller has 0..47", cfg.registers, cfg.registers, cfg.registers as usize + NJ + 1);
+    }
+    if cfg.watchdog_register > 47 {
+        bail!("--watchdog-register {}: the controller has input_int_register_0..47", cfg.watchdog_register);
+    }
+    if cfg.registers < 24 && !cfg.quiet {
+        eprintln!("rtde-bridge: note: input registers 0..23 are the fieldbus range (and ur_rtde's RTDEControlInterface uses some of them); 24..47 are meant for RTDE clients");
+    }
+    if let Some(f) = cfg.frequency {
+        if !(f.is_finite() && f > 0.0) {
+            bail!("--frequency {f}: must be a positive number of Hz");
+        }
+    }
+    if let Some(d) = cfg.duration {
+        if !(d.is_finite() && d > 0.0) {
+            bail!("--duration {d}: must be a positive number of seconds");
+        }
+    }
+    Ok(())
+}
+
+/// `--torque-log`: the CSV of every cycle's torque and request, its header written.
+fn open_torque_log(cfg: &Config) -> Result<Option<TorqueLog>> {
+    Ok(match &cfg.torque_log {
+        Some(p) => {
+            let mut w = std::io::BufWriter::new(std::fs::File::create(p).with_context(|| format!("--torque-log {}: cannot create", p.display()))?);
+            writeln!(w, "tick,timestamp,phase,written,tau1,tau2,tau3,tau4,tau5,tau6,request1,request2,request3,request4,request5,request6")?;
+            Some(w)
+        }
+        None => None,
+    })
+}
+
+/// Waits (in slices, so that a signal is not held up) for the controller to appear, at most
+/// `--handshake-timeout`.
+fn wait_for_controller(cfg: &Config, ep: &mut PlantEndpoint, stop: &AtomicBool) -> Result<()> {
+    let t0 = Instant::now();
+    loop {
+        match ep.wait_for_controller(Duration::from_millis(200)) {
+            Ok(()) => return Ok(()),
+            Err(_) if stop.load(Ordering::Relaxed) => {
+                bail!("stopped by signal while waiting for the controller")
+            }
+            Err(_) if t0.elapsed().as_secs_f64() >= cfg.handshake_timeout => {
+                bail!(
+                    "no controller appeared on prefix '{}' within {} s: start `controller --prefix {}` (or pass --handshake-timeout 0 to connect without it)",
+                    cfg.prefix,
+                    cfg.handshake_timeout,
+                    cfg.prefix
+                )
+            }
+            Err(_) => {}
+        }
+    }
+}
+
+/// The statistics thread: drains the loop's cycle records, prints the status line each second,
+/// tells the envelope's events, writes the torque log; returns the percentiles once `finished`.
+fn spawn_stats(cfg: &Config, mut cons: rtrb::Consumer<CycleRec>, finished: Arc<AtomicBool>, mut torque_log: Option<TorqueLog>) -> Result<std::thread::JoinHandle<StatsOut>> {
+    let quiet = cfg.quiet;
+    let dry_run = cfg.dry_run;
+    let ramp_ms = cfg.envelope.ramp_ms;
+    Ok(std::thread::Builder::new().name("bridge-stats".into()).spawn(move || {
+        let (mut answer, mut compute, mut residence, mut interval) = (ns_histogram(), ns_histogram(), ns_histogram(), ns_histogram());
+        let (mut n, mut written, mut win, mut safe) = (0u64, 0u64, 0u64, 0u64);
+        let mut last_print = Instant::now();
+        loop {
+            let mut got = false;
+            while let Ok(r) = cons.pop() {
+                got = true;
+                n += 1;
+                win += 1;
+                if r.interval_ns > 0 {
+                    interval.saturating_record(r.interval_ns);
+                }
+                if r.answer_ns > 0 {
+                    answer.saturating_record(r.answer_ns);
+                    compute.saturating_record(r.compute_ns.max(1));
+                }
+                if r.written {
+                    written += 1;
+                    residence.saturating_record(r.residence_ns.max(1));
+                }
+                if r.safe {
+                    safe += 1;
+                }
+                for e in r.events.into_iter().flatten() {
+                    tell(e, dry_run, ramp_ms);
+                }
+                if let (Some(w), Some(phase)) = (torque_log.as_mut(), r.phase) {
+                    let f = |v: &[f64; NJ]| v.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(",");
+                    let req = r.request.map(|v| f(&v)).unwrap_or_else(|| ",,,,,".into());
+                    let tau = if r.has_torque { f(&r.tau) } else { ",,,,,".into() };
+                    let _ = writeln!(w, "{},{:?},{},{},{tau},{req}", r.tick, r.ts, phase_name(phase), r.written as u8);
+                }
+            }
+            if !quiet && last_print.elapsed() >= Duration::from_secs(1) {
+                eprintln!(
+                    "rtde-bridge: {n} states ({win}/s), {written} torques written{}, answer p50 {:.1} µs p99 {:.1} µs, package interval p50 {:.0} µs max {:.0} µs{}",
+                    if dry_run { " (DRY RUN: nothing is sent)" } else { "" },
+                    answer.value_at_quantile(0.5) as f64 / 1e3,
+                    answer.value_at_quantile(0.99) as f64 / 1e3,
+                    interval.value_at_quantile(0.5) as f64 / 1e3,
+                    interval.max() as f64 / 1e3,
+                    if safe > 0 { format!(", {safe} states with the robot not running normally") } else { String::new() }
+                );
+                last_print = Instant::now();
+                win = 0;
+            }
+            if !got {
+                if finished.load(Ordering::Acquire) && cons.is_empty() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(2));
+            }
+        }
+        if let Some(mut w) = torque_log {
+            let _ = w.flush();
+        }
+        (Percentiles::from_ns(&answer), Percentiles::from_ns(&compute), Percentiles::from_ns(&residence), Percentiles::from_ns(&interval))
+    })?)
+}
+
+/// The summary JSON of the run.
+fn summary(cfg: &Config, info: &RobotInfo, c: &Counters, (answer, compute, residence, interval): StatsOut, grant: rt::RtGrant, env: &Envelope, limits: Option<&Limits>) -> serde_json::Value {
+    serde_json::json!({
         "robot": format!("{}:{}", cfg.host, cfg.port),
         "prefix": cfg.prefix,
         "controller_version": info.controller_version,
@@ -222,13 +253,13 @@ pub fn run(cfg: &Config) -> Result<serde_json::Value> {
         "interval_us": interval,
         "rt": grant,
         "dry_run": cfg.dry_run,
-        "envelope": envelope_summary(cfg, &env, limits.as_ref(), &c),
+        "envelope": envelope_summary(cfg, env, limits, c),
         "notes": {
             "answer_us": "state sample published -> its torque received (iceoryx2 both ways + the controller)",
             "residence_us": "robot package decoded -> torque registers written to the socket",
             "interval_us": "between robot packages, as received",
         },
-    }))
+    })
 }
 
 /// The summary's `envelope` object (what was written, or in a dry run would have been).
