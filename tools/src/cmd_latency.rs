@@ -310,8 +310,89 @@ fn loadavg() -> f64 {
     read_file(Path::new("/proc/loadavg")).split_whitespace().next().and_then(|s| s.parse().ok()).unwrap_or(f64::NAN)
 }
 
+/// The settings every phase runs with, from the command line.
+struct Setup<'a> {
+    a: &'a Args,
+    period_ns: u64,
+    pinned: bool,
+    rt: bool,
+    /// The private directory of the phases' result files.
+    tmp: PathBuf,
+    phase_timeout: Duration,
+    /// The settings in one line (stderr at the start, stdout with the table).
+    banner: String,
+}
+
+/// What the loop phase (plant + controller) measured.
+struct LoopPhase {
+    summary: Value,
+    latency: Percentiles,
+    compute: Percentiles,
+    lateness: Percentiles,
+    misses: u64,
+    cycles: u64,
+    answered: u64,
+    /// Full distributions when the plant reports them (`latency_hist_ns`, `compute_hist_ns`).
+    latency_hist: Option<Histogram<u64>>,
+    compute_hist: Option<Histogram<u64>>,
+}
+
+/// What a peer phase (the floor, the timer) wrote, and its histograms.
+struct PeerPhase {
+    json: Value,
+    hist: Histogram<u64>,
+    lateness_hist: Option<Histogram<u64>>,
+}
+
+/// The numbers compared: the floor's, the timer's and cyclictest's percentiles, their sums
+/// and ratios with the loop's, and the targets.
+struct Results {
+    floor: Percentiles,
+    timer: Percentiles,
+    floor_late: Percentiles,
+    cyclic: Option<Percentiles>,
+    floor_plus_compute: Percentiles,
+    r_floor: Percentiles,
+    r_fc: Percentiles,
+    p50_limit: f64,
+    p999_limit: f64,
+    t_p50: bool,
+    t_p999: bool,
+    t_miss: bool,
+}
+
 /// `rbfst latency`.
 pub fn run(a: Args) -> Result<()> {
+    let (s, loop_prefix, cyclic_bin) = prepare(&a)?;
+    let load_start = loadavg();
+    eprintln!("latency: {}", s.banner);
+    let lp = loop_phase(&s, &loop_prefix)?;
+    let prefix = format!("rbfst_latency_floor_{}", std::process::id());
+    let floor = floor_phase(&s, &prefix)?;
+    let timer = timer_phase(&s, &prefix)?;
+    let cyclic = cyclic_bin.as_deref().and_then(|bin| cyclictest_phase(&s, bin));
+    let load_end = loadavg();
+    let _ = std::fs::remove_dir_all(&s.tmp);
+    let r = results(&lp, &floor, &timer, cyclic.as_ref());
+    let k = kernel();
+    print_results(&s, &k, (load_start, load_end), &lp, &floor, &r);
+    let result = result_json(&s, k.clone(), (load_start, load_end), &lp, &floor, &timer, cyclic.as_ref(), &r);
+    if let Some(p) = &a.json {
+        if let Some(d) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+        }
+        std::fs::write(p, serde_json::to_string_pretty(&result)? + "\n").with_context(|| format!("writing {}", p.display()))?;
+        eprintln!("latency: wrote {}", p.display());
+    }
+    if let Some(p) = &a.plot {
+        plot(&s, p, &k, &lp, &floor, &timer, cyclic.as_ref(), &r)?;
+    }
+    Ok(())
+}
+
+/// Checks the settings once (as a run's), fails early (binaries, outputs, the loop's
+/// arguments) and installs cyclictest now, not between phases.
+fn prepare(a: &Args) -> Result<(Setup<'_>, String, Option<PathBuf>)> {
     if !(a.rate.is_finite() && a.rate > 0.0 && a.rate <= 100_000.0) {
         bail!("--rate {}: must be a rate in (0, 100000] Hz", a.rate);
     }
@@ -334,10 +415,9 @@ pub fn run(a: Args) -> Result<()> {
     let pinned = a.rt.pinned();
     let rt = !a.rt.no_rt;
     let loop_prefix = format!("rbfst_latency_loop_{}", std::process::id());
-    // Fail early, before anything is measured (and install cyclictest now, not between phases).
     cmd_run::sibling_binary("plant")?;
     cmd_run::sibling_binary("controller")?;
-    loop_args(&a, period_ns, &loop_prefix)?;
+    loop_args(a, period_ns, &loop_prefix)?;
     let cyclic_bin = if a.no_cyclictest {
         None
     } else {
@@ -351,9 +431,6 @@ pub fn run(a: Args) -> Result<()> {
     };
     let tmp = rbfst_shared::transport::private_tmp_dir()?.join(format!("rbfst-latency-{}", std::process::id()));
     std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-    let load_start = loadavg();
-    let pid = std::process::id();
-    let phase_timeout = Duration::from_secs_f64(a.duration + 60.0);
     let banner = format!(
         "{} Hz (period {:.1} µs), {} s per phase, {} wait, {}, {}",
         a.rate,
@@ -363,85 +440,100 @@ pub fn run(a: Args) -> Result<()> {
         if pinned { "pinned" } else { "unpinned" },
         if rt { "SCHED_FIFO (event wait) + mlockall + cpu_dma_latency 0" } else { "no RT setup" }
     );
-    eprintln!("latency: {banner}");
+    let phase_timeout = Duration::from_secs_f64(a.duration + 60.0);
+    Ok((Setup { a, period_ns, pinned, rt, tmp, phase_timeout, banner }, loop_prefix, cyclic_bin))
+}
 
-    // 1. The loop.
-    eprintln!("latency: [1/4] loop: plant + controller ({} s)", a.duration);
-    let run_args = loop_args(&a, period_ns, &loop_prefix)?;
-    let summary_path = tmp.join("plant-summary.json");
+/// 1. The loop: plant + controller, as `rbfst run`.
+fn loop_phase(s: &Setup, loop_prefix: &str) -> Result<LoopPhase> {
+    eprintln!("latency: [1/4] loop: plant + controller ({} s)", s.a.duration);
+    let run_args = loop_args(s.a, s.period_ns, loop_prefix)?;
+    let summary_path = s.tmp.join("plant-summary.json");
     let summary = cmd_run::run_processes(&run_args, &summary_path).context("loop phase")?;
-    let loop_p = pct(&summary["latency_us"])?;
-    let compute_p = pct(&summary["compute_us"])?;
-    let loop_late = pct(&summary["jitter_us"])?;
-    let misses = summary["deadline_misses"].as_u64().unwrap_or(0);
-    let cycles = summary["cycles"].as_u64().unwrap_or(0);
-    let answered = summary["answered"].as_u64().or(summary["faults"]["answered"].as_u64()).context("the plant's summary has no 'answered' count")?;
-    // Full distributions when the plant reports them (`latency_hist_ns`, `compute_hist_ns`).
-    let loop_hist = summary.get("latency_hist_ns").map(latency::hist_from_json).transpose()?;
-    let compute_hist = summary.get("compute_hist_ns").map(latency::hist_from_json).transpose()?;
+    Ok(LoopPhase {
+        latency: pct(&summary["latency_us"])?,
+        compute: pct(&summary["compute_us"])?,
+        lateness: pct(&summary["jitter_us"])?,
+        misses: summary["deadline_misses"].as_u64().unwrap_or(0),
+        cycles: summary["cycles"].as_u64().unwrap_or(0),
+        answered: summary["answered"].as_u64().or(summary["faults"]["answered"].as_u64()).context("the plant's summary has no 'answered' count")?,
+        latency_hist: summary.get("latency_hist_ns").map(latency::hist_from_json).transpose()?,
+        compute_hist: summary.get("compute_hist_ns").map(latency::hist_from_json).transpose()?,
+        summary,
+    })
+}
 
-    // 2. The floor.
-    eprintln!("latency: [2/4] floor: bare iceoryx2 ping-pong, two processes ({} s)", a.duration);
-    let floor_out = tmp.join("floor.json");
-    let prefix = format!("rbfst_latency_floor_{pid}");
-    let _ = std::fs::remove_file(&floor_out);
+/// Runs `rbfst latency-peer ROLE` processes (role, what it is, its result file if any) to
+/// their end; returns the JSON the last one with a result file wrote.
+fn run_peers(s: &Setup, prefix: &str, peers_of: &[(&'static str, &str, Option<&Path>)]) -> Result<Value> {
+    let mut out = None;
     {
         let mut peers = Peers(Vec::new());
-        peers.0.push(("floor-controller", peer_command("floor-controller", &a, period_ns, &prefix, None)?.spawn().context("starting the floor's controller side")?));
-        peers.0.push(("floor-plant", peer_command("floor-plant", &a, period_ns, &prefix, Some(&floor_out))?.spawn().context("starting the floor's plant side")?));
-        peers.wait_all(phase_timeout)?;
-    }
-    let floor: Value = serde_json::from_str(&std::fs::read_to_string(&floor_out).context("reading the floor's result")?)?;
-    let floor_hist = latency::hist_from_json(&floor["rtt_hist_ns"])?;
-    let floor_late_hist = latency::hist_from_json(&floor["lateness_hist_ns"])?;
-    let floor_misses = floor["misses"].as_u64().unwrap_or(0);
-
-    // 3. The bare timer.
-    eprintln!("latency: [3/4] timer: bare absolute-deadline sleep ({} s)", a.duration);
-    let timer_out = tmp.join("timer.json");
-    let _ = std::fs::remove_file(&timer_out);
-    {
-        let mut peers = Peers(Vec::new());
-        peers.0.push(("timer", peer_command("timer", &a, period_ns, &prefix, Some(&timer_out))?.spawn().context("starting the timer process")?));
-        peers.wait_all(phase_timeout)?;
-    }
-    let timer: Value = serde_json::from_str(&std::fs::read_to_string(&timer_out).context("reading the timer's result")?)?;
-    let timer_hist = latency::hist_from_json(&timer["lateness_hist_ns"])?;
-
-    // 4. cyclictest, with the timer's settings.
-    let cyclic = match &cyclic_bin {
-        Some(bin) => {
-            eprintln!("latency: [4/4] cyclictest ({} s)", a.duration);
-            let prio = (rt && a.wait == Wait::Event).then_some(85);
-            match latency::run_cyclictest(bin, period_ns, a.duration, pinned.then(|| a.rt.plant_cpu.unwrap_or(0)), prio, rt) {
-                Ok(c) => Some(c),
-                Err(e) => {
-                    eprintln!("latency: cyclictest failed: {e:#}");
-                    None
-                }
+        for &(role, what, result) in peers_of {
+            if let Some(r) = result {
+                let _ = std::fs::remove_file(r);
+                out = Some(r);
             }
+            peers.0.push((role, peer_command(role, s.a, s.period_ns, prefix, result)?.spawn().with_context(|| format!("starting {what}"))?));
         }
-        None => None,
-    };
-    let load_end = loadavg();
-    let _ = std::fs::remove_dir_all(&tmp);
+        peers.wait_all(s.phase_timeout)?;
+    }
+    let out = out.context("no peer writes a result")?;
+    Ok(serde_json::from_str(&std::fs::read_to_string(out).with_context(|| format!("reading {}", out.display()))?)?)
+}
 
-    // Results.
-    let floor_p = p_of(&floor_hist);
-    let timer_p = p_of(&timer_hist);
-    let floor_late = p_of(&floor_late_hist);
-    let cyclic_p = cyclic.as_ref().map(|c| p_of(&c.hist));
-    let fc = add(&floor_p, &compute_p);
-    let r_floor = ratio(&loop_p, &floor_p);
-    let r_fc = ratio(&loop_p, &fc);
-    let p50_limit = 1.2 * fc.p50;
-    let p999_limit = 1.5 * fc.p999;
-    let t_p50 = loop_p.p50 <= p50_limit;
-    let t_p999 = loop_p.p999 <= p999_limit;
-    let t_miss = misses == 0;
+/// 2. The floor: the bare iceoryx2 ping-pong, two processes.
+fn floor_phase(s: &Setup, prefix: &str) -> Result<PeerPhase> {
+    eprintln!("latency: [2/4] floor: bare iceoryx2 ping-pong, two processes ({} s)", s.a.duration);
+    let out = s.tmp.join("floor.json");
+    let json = run_peers(s, prefix, &[("floor-controller", "the floor's controller side", None), ("floor-plant", "the floor's plant side", Some(&out))]).context("the floor's result")?;
+    Ok(PeerPhase { hist: latency::hist_from_json(&json["rtt_hist_ns"])?, lateness_hist: Some(latency::hist_from_json(&json["lateness_hist_ns"])?), json })
+}
 
-    println!("rbfst latency: {banner}");
-    let k = kernel();
+/// 3. The bare absolute-deadline timer.
+fn timer_phase(s: &Setup, prefix: &str) -> Result<PeerPhase> {
+    eprintln!("latency: [3/4] timer: bare absolute-deadline sleep ({} s)", s.a.duration);
+    let out = s.tmp.join("timer.json");
+    let json = run_peers(s, prefix, &[("timer", "the timer process", Some(&out))]).context("the timer's result")?;
+    Ok(PeerPhase { hist: latency::hist_from_json(&json["lateness_hist_ns"])?, lateness_hist: None, json })
+}
+
+/// 4. cyclictest, with the timer's settings; `None` (said on stderr) when it fails.
+fn cyclictest_phase(s: &Setup, bin: &Path) -> Option<latency::Cyclictest> {
+    eprintln!("latency: [4/4] cyclictest ({} s)", s.a.duration);
+    let prio = (s.rt && s.a.wait == Wait::Event).then_some(85);
+    match latency::run_cyclictest(bin, s.period_ns, s.a.duration, s.pinned.then(|| s.a.rt.plant_cpu.unwrap_or(0)), prio, s.rt) {
+        Ok(c) => Some(c),
+        Err(e) => {
+            eprintln!("latency: cyclictest failed: {e:#}");
+            None
+        }
+    }
+}
+
+fn results(lp: &LoopPhase, floor: &PeerPhase, timer: &PeerPhase, cyclic: Option<&latency::Cyclictest>) -> Results {
+    let floor_p = p_of(&floor.hist);
+    let fc = add(&floor_p, &lp.compute);
+    let (p50_limit, p999_limit) = (1.2 * fc.p50, 1.5 * fc.p999);
+    Results {
+        floor: floor_p,
+        timer: p_of(&timer.hist),
+        floor_late: floor.lateness_hist.as_ref().map(p_of).unwrap_or_default(),
+        cyclic: cyclic.map(|c| p_of(&c.hist)),
+        floor_plus_compute: fc,
+        r_floor: ratio(&lp.latency, &floor_p),
+        r_fc: ratio(&lp.latency, &fc),
+        p50_limit,
+        p999_limit,
+        t_p50: lp.latency.p50 <= p50_limit,
+        t_p999: lp.latency.p999 <= p999_limit,
+        t_miss: lp.misses == 0,
+    }
+}
+
+/// The table on stdout: every phase's percentiles, the ratios, the misses and the targets.
+fn print_results(s: &Setup, k: &Value, (load_start, load_end): (f64, f64), lp: &LoopPhase, floor: &PeerPhase, r: &Results) {
+    println!("rbfst latency: {}", s.banner);
     println!(
         "kernel {} ({}), {} CPUs, load average {:.2} at start, {:.2} at end",
         k["release"].as_str().unwrap_or("?"),
@@ -453,39 +545,45 @@ pub fn run(a: Args) -> Result<()> {
     println!();
     println!("{:<34}{:>10}{:>10}{:>10}{:>10}{:>10}", "[µs]", "p50", "p90", "p99", "p99.9", "max");
     let row = |name: &str, p: &Percentiles| println!("{name:<34}{:>10.1}{:>10.1}{:>10.1}{:>10.1}{:>10.1}", p.p50, p.p90, p.p99, p.p999, p.max);
-    row("loop (state stamp -> torque back)", &loop_p);
-    row("floor (bare iceoryx2 ping-pong)", &floor_p);
-    row("controller compute", &compute_p);
-    row("floor + compute", &fc);
-    row("timer lateness (bare)", &timer_p);
-    if let Some(c) = &cyclic_p {
+    row("loop (state stamp -> torque back)", &lp.latency);
+    row("floor (bare iceoryx2 ping-pong)", &r.floor);
+    row("controller compute", &lp.compute);
+    row("floor + compute", &r.floor_plus_compute);
+    row("timer lateness (bare)", &r.timer);
+    if let Some(c) = &r.cyclic {
         row("cyclictest", c);
     } else {
         println!("{:<34}{:>10}", "cyclictest", "skipped");
     }
-    row("plant wake-up lateness (loop)", &loop_late);
-    row("floor wake-up lateness", &floor_late);
+    row("plant wake-up lateness (loop)", &lp.lateness);
+    row("floor wake-up lateness", &r.floor_late);
     let rrow = |name: &str, p: &Percentiles| println!("{name:<34}{:>9.2}x{:>9.2}x{:>9.2}x{:>9.2}x{:>9.2}x", p.p50, p.p90, p.p99, p.p999, p.max);
-    rrow("loop / floor", &r_floor);
-    rrow("loop / (floor + compute)", &r_fc);
+    rrow("loop / floor", &r.r_floor);
+    rrow("loop / (floor + compute)", &r.r_fc);
     println!();
-    println!("deadline misses: loop {misses} of {cycles} ticks ({answered} answered), floor {floor_misses} of {}", floor["ticks"]);
+    let misses = lp.misses;
+    println!("deadline misses: loop {misses} of {} ticks ({} answered), floor {} of {}", lp.cycles, lp.answered, floor.json["misses"].as_u64().unwrap_or(0), floor.json["ticks"]);
     let verdict = |b: bool| if b { "PASS" } else { "FAIL" };
     println!("targets:");
-    println!("  loop p50   <= 1.2 x (floor p50 + compute p50)     : {:.1} <= {:.1} µs  {}", loop_p.p50, p50_limit, verdict(t_p50));
-    println!("  loop p99.9 <= 1.5 x (floor p99.9 + compute p99.9) : {:.1} <= {:.1} µs  {}", loop_p.p999, p999_limit, verdict(t_p999));
-    println!("  zero deadline misses{}: {misses}  {}", if period_ns == 1_000_000 && a.duration >= 60.0 { " (1 kHz, 60 s)" } else { " (the target is for 1 kHz over 60 s)" }, verdict(t_miss));
+    println!("  loop p50   <= 1.2 x (floor p50 + compute p50)     : {:.1} <= {:.1} µs  {}", lp.latency.p50, r.p50_limit, verdict(r.t_p50));
+    println!("  loop p99.9 <= 1.5 x (floor p99.9 + compute p99.9) : {:.1} <= {:.1} µs  {}", lp.latency.p999, r.p999_limit, verdict(r.t_p999));
+    println!("  zero deadline misses{}: {misses}  {}", if s.period_ns == 1_000_000 && s.a.duration >= 60.0 { " (1 kHz, 60 s)" } else { " (the target is for 1 kHz over 60 s)" }, verdict(r.t_miss));
+}
 
-    let result = json!({
+/// The `--json` document (docs/latency.md).
+#[allow(clippy::too_many_arguments)]
+fn result_json(s: &Setup, k: Value, (load_start, load_end): (f64, f64), lp: &LoopPhase, floor: &PeerPhase, timer: &PeerPhase, cyclic: Option<&latency::Cyclictest>, r: &Results) -> Value {
+    let (a, pinned, summary) = (s.a, s.pinned, &lp.summary);
+    json!({
         "settings": {
             "rate_hz": a.rate,
-            "period_ns": period_ns,
+            "period_ns": s.period_ns,
             "duration_s": a.duration,
             "wait": a.wait.name(),
             "pinned": pinned,
             "plant_cpu": pinned.then(|| a.rt.plant_cpu.unwrap_or(0)),
             "controller_cpu": pinned.then(|| a.rt.controller_cpu.unwrap_or(std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1) - 1)),
-            "rt": rt,
+            "rt": s.rt,
             "controller": a.controller,
             "cpus": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0),
             "kernel": k,
@@ -494,57 +592,53 @@ pub fn run(a: Args) -> Result<()> {
             "unix_time": std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0),
             "rbfst_version": env!("CARGO_PKG_VERSION"),
         },
-        "loop_us": loop_p,
-        "floor_us": floor_p,
-        "timer_us": timer_p,
-        "compute_us": compute_p,
-        "deadline_misses": misses,
-        "cyclictest_us": cyclic_p,
-        "cyclictest_command": cyclic.as_ref().map(|c| c.command.clone()),
-        "cyclictest_overflows": cyclic.as_ref().map(|c| c.overflows),
-        "floor_plus_compute_us": fc,
-        "plant_lateness_us": loop_late,
-        "floor_lateness_us": floor_late,
-        "ratios": { "loop_over_floor": r_floor, "loop_over_floor_plus_compute": r_fc },
+        "loop_us": lp.latency,
+        "floor_us": r.floor,
+        "timer_us": r.timer,
+        "compute_us": lp.compute,
+        "deadline_misses": lp.misses,
+        "cyclictest_us": r.cyclic,
+        "cyclictest_command": cyclic.map(|c| c.command.clone()),
+        "cyclictest_overflows": cyclic.map(|c| c.overflows),
+        "floor_plus_compute_us": r.floor_plus_compute,
+        "plant_lateness_us": lp.lateness,
+        "floor_lateness_us": r.floor_late,
+        "ratios": { "loop_over_floor": r.r_floor, "loop_over_floor_plus_compute": r.r_fc },
         "targets": {
-            "p50": { "value_us": loop_p.p50, "limit_us": p50_limit, "pass": t_p50 },
-            "p999": { "value_us": loop_p.p999, "limit_us": p999_limit, "pass": t_p999 },
-            "zero_misses": { "value": misses, "pass": t_miss },
+            "p50": { "value_us": lp.latency.p50, "limit_us": r.p50_limit, "pass": r.t_p50 },
+            "p999": { "value_us": lp.latency.p999, "limit_us": r.p999_limit, "pass": r.t_p999 },
+            "zero_misses": { "value": lp.misses, "pass": r.t_miss },
         },
-        "ticks": { "loop": cycles, "loop_answered": answered, "floor": floor["ticks"], "timer": timer["ticks"] },
-        "floor_misses": floor_misses,
+        "ticks": { "loop": lp.cycles, "loop_answered": lp.answered, "floor": floor.json["ticks"], "timer": timer.json["ticks"] },
+        "floor_misses": floor.json["misses"].as_u64().unwrap_or(0),
         "loop_records_dropped": summary["records_dropped"],
-        "rt": { "plant": summary["rt"], "floor_plant": floor["rt"], "timer": timer["rt"] },
-    });
-    if let Some(p) = &a.json {
-        if let Some(d) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
-        }
-        std::fs::write(p, serde_json::to_string_pretty(&result)? + "\n").with_context(|| format!("writing {}", p.display()))?;
-        eprintln!("latency: wrote {}", p.display());
+        "rt": { "plant": summary["rt"], "floor_plant": floor.json["rt"], "timer": timer.json["rt"] },
+    })
+}
+
+/// `--plot`: the percentile curves of every phase (a 5-point curve where the plant reported
+/// percentiles only).
+#[allow(clippy::too_many_arguments)]
+fn plot(s: &Setup, p: &Path, k: &Value, lp: &LoopPhase, floor: &PeerPhase, timer: &PeerPhase, cyclic: Option<&latency::Cyclictest>, r: &Results) -> Result<()> {
+    let a = s.a;
+    let (svg, png) = latency::plot_paths(p);
+    let nums = |p: &Percentiles| format!("p50 {:.1}, p99.9 {:.1}, max {:.1} µs", p.p50, p.p999, p.max);
+    let curve_of = |h: &Option<Histogram<u64>>, p: &Percentiles| match h {
+        Some(h) => (latency::curve(h), ""),
+        None => (latency::curve_from_percentiles(p, lp.answered), " (5 percentiles)"),
+    };
+    let mut lines = Vec::new();
+    let (loop_pts, note) = curve_of(&lp.latency_hist, &lp.latency);
+    lines.push(PlotLine { label: format!("loop{note}: {}", nums(&lp.latency)), color: RGBColor(214, 39, 40), dashed: false, points: loop_pts });
+    lines.push(PlotLine { label: format!("floor, bare iceoryx2 ping-pong: {}", nums(&r.floor)), color: RGBColor(31, 119, 180), dashed: false, points: latency::curve(&floor.hist) });
+    let (cpts, cnote) = curve_of(&lp.compute_hist, &lp.compute);
+    lines.push(PlotLine { label: format!("controller compute{cnote}: {}", nums(&lp.compute)), color: RGBColor(44, 160, 44), dashed: false, points: cpts });
+    lines.push(PlotLine { label: format!("bare timer wake-up lateness: {}", nums(&r.timer)), color: RGBColor(148, 103, 189), dashed: false, points: latency::curve(&timer.hist) });
+    if let Some(c) = cyclic {
+        lines.push(PlotLine { label: format!("cyclictest: {}", nums(&p_of(&c.hist))), color: RGBColor(90, 90, 90), dashed: true, points: latency::curve(&c.hist) });
     }
-    if let Some(p) = &a.plot {
-        let (svg, png) = latency::plot_paths(p);
-        let nums = |p: &Percentiles| format!("p50 {:.1}, p99.9 {:.1}, max {:.1} µs", p.p50, p.p999, p.max);
-        let mut lines = Vec::new();
-        let (loop_pts, note) = match &loop_hist {
-            Some(h) => (latency::curve(h), ""),
-            None => (latency::curve_from_percentiles(&loop_p, answered), " (5 percentiles)"),
-        };
-        lines.push(PlotLine { label: format!("loop{note}: {}", nums(&loop_p)), color: RGBColor(214, 39, 40), dashed: false, points: loop_pts });
-        lines.push(PlotLine { label: format!("floor, bare iceoryx2 ping-pong: {}", nums(&floor_p)), color: RGBColor(31, 119, 180), dashed: false, points: latency::curve(&floor_hist) });
-        let (cpts, cnote) = match &compute_hist {
-            Some(h) => (latency::curve(h), ""),
-            None => (latency::curve_from_percentiles(&compute_p, answered), " (5 percentiles)"),
-        };
-        lines.push(PlotLine { label: format!("controller compute{cnote}: {}", nums(&compute_p)), color: RGBColor(44, 160, 44), dashed: false, points: cpts });
-        lines.push(PlotLine { label: format!("bare timer wake-up lateness: {}", nums(&timer_p)), color: RGBColor(148, 103, 189), dashed: false, points: latency::curve(&timer_hist) });
-        if let Some(c) = &cyclic {
-            lines.push(PlotLine { label: format!("cyclictest: {}", nums(&p_of(&c.hist))), color: RGBColor(90, 90, 90), dashed: true, points: latency::curve(&c.hist) });
-        }
-        let title = format!("rbfst latency: {} Hz, {} wait, {}, {} s, kernel {}", a.rate, a.wait.name(), if pinned { "pinned" } else { "unpinned" }, a.duration, k["release"].as_str().unwrap_or("?"));
-        latency::plot(&svg, &png, &title, &lines)?;
-        eprintln!("latency: wrote {} and {}", svg.display(), png.display());
-    }
+    let title = format!("rbfst latency: {} Hz, {} wait, {}, {} s, kernel {}", a.rate, a.wait.name(), if s.pinned { "pinned" } else { "unpinned" }, a.duration, k["release"].as_str().unwrap_or("?"));
+    latency::plot(&svg, &png, &title, &lines)?;
+    eprintln!("latency: wrote {} and {}", svg.display(), png.display());
     Ok(())
 }
