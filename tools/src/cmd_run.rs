@@ -194,9 +194,35 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
     let prefix = a.prefix.clone().unwrap_or_else(|| format!("rbfst_run_{}", std::process::id()));
     let plant_bin = sibling_binary("plant")?;
     let ctrl_bin = sibling_binary("controller")?;
+    // The first controller computes the RBF centres and leaves them here; a restarted one
+    // reads them back (the same bits) and starts in milliseconds instead of seconds.
+    let private = rbfst_shared::transport::private_tmp_dir()?;
+    let centres = TempFile(private.join(format!("rbfst-run-{}-{}-centres.json", std::process::id(), prefix.replace('/', "_"))));
+    // The controller's own summary, embedded in the run's as `controller_process` (its
+    // skipped states are half of what `rbfst sim --replay` needs).
+    let ctrl_summary = TempFile(private.join(format!("rbfst-run-{}-{}-controller.json", std::process::id(), prefix.replace('/', "_"))));
+    let (mut pc, mut cc) = commands(a, &prefix, summary_path, (&plant_bin, &ctrl_bin), &centres.0, &ctrl_summary.0);
+    // Dropped after `kids` (declared before it): once both processes are gone, on every way
+    // out of this function, the resources of any of them that died are removed.
+    let _leftovers = LeftoverCleanup;
+    let mut kids = Kids { plant: None, controller: None };
+    kids.controller = Some(cc.spawn().with_context(|| format!("starting {}", ctrl_bin.display()))?);
+    kids.plant = Some(pc.spawn().with_context(|| format!("starting {}", plant_bin.display()))?);
+    eprintln!("rbfst run: prefix {prefix}, plant pid {}, controller pid {}", kids.plant.as_ref().unwrap().id(), kids.controller.as_ref().unwrap().id());
+    rbfst_shared::rt::install_stop_handler();
+    supervise(a, &mut kids, &mut cc, &ctrl_bin)?;
+    drop(kids);
+    merged_summary(summary_path, &ctrl_summary.0)
+}
+
+/// The plant's and the controller's command lines for run `a` under `prefix`; the controller
+/// leaves its RBF centres in `centres` (a restarted one reads them back) and its summary in
+/// `ctrl_summary`.
+fn commands(a: &Args, prefix: &str, summary_path: &Path, bins: (&Path, &Path), centres: &Path, ctrl_summary: &Path) -> (Command, Command) {
+    let (plant_bin, ctrl_bin) = bins;
     let quiet = !a.verbose;
-    let mut pc = Command::new(&plant_bin);
-    pc.args(["--prefix", &prefix, "--trajectory", &a.trajectory, "--controller", &a.controller, "--period-ns", &a.period_ns.to_string()])
+    let mut pc = Command::new(plant_bin);
+    pc.args(["--prefix", prefix, "--trajectory", &a.trajectory, "--controller", &a.controller, "--period-ns", &a.period_ns.to_string()])
         .args(["--miss-limit", &a.miss_limit.to_string()])
         .arg("--summary")
         .arg(summary_path);
@@ -209,21 +235,14 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
     for i in &a.inject {
         pc.arg("--inject").arg(i);
     }
-    let mut cc = Command::new(&ctrl_bin);
-    cc.args(["--prefix", &prefix, "--controller", &a.controller, "--trajectory", &a.trajectory, "--period-ns", &a.period_ns.to_string()]);
+    let mut cc = Command::new(ctrl_bin);
+    cc.args(["--prefix", prefix, "--controller", &a.controller, "--trajectory", &a.trajectory, "--period-ns", &a.period_ns.to_string()]);
     if let Some(f) = &a.config {
         pc.arg("--config").arg(f);
         cc.arg("--config").arg(f);
     }
-    // The first controller computes the RBF centres and leaves them here; a restarted one
-    // reads them back (the same bits) and starts in milliseconds instead of seconds.
-    let private = rbfst_shared::transport::private_tmp_dir()?;
-    let centres = TempFile(private.join(format!("rbfst-run-{}-{}-centres.json", std::process::id(), prefix.replace('/', "_"))));
-    cc.arg("--centres-cache").arg(&centres.0);
-    // The controller's own summary, embedded in the run's as `controller_process` (its
-    // skipped states are half of what `rbfst sim --replay` needs).
-    let ctrl_summary = TempFile(private.join(format!("rbfst-run-{}-{}-controller.json", std::process::id(), prefix.replace('/', "_"))));
-    cc.arg("--summary").arg(&ctrl_summary.0);
+    cc.arg("--centres-cache").arg(centres);
+    cc.arg("--summary").arg(ctrl_summary);
     if a.lockstep {
         pc.arg("--lockstep");
     }
@@ -243,18 +262,16 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
         }
         c.stdin(Stdio::null());
     }
-    // Dropped after `kids` (declared before it): once both processes are gone, on every way
-    // out of this function, the resources of any of them that died are removed.
-    let _leftovers = LeftoverCleanup;
-    let mut kids = Kids { plant: None, controller: None };
-    kids.controller = Some(cc.spawn().with_context(|| format!("starting {}", ctrl_bin.display()))?);
-    kids.plant = Some(pc.spawn().with_context(|| format!("starting {}", plant_bin.display()))?);
-    eprintln!("rbfst run: prefix {prefix}, plant pid {}, controller pid {}", kids.plant.as_ref().unwrap().id(), kids.controller.as_ref().unwrap().id());
-    rbfst_shared::rt::install_stop_handler();
+    (pc, cc)
+}
+
+/// Watches both processes until the run ends: the plant's exit ends it (the controller follows
+/// on END_OF_RUN), a controller that dies is restarted up to [`MAX_RESTARTS`] times with
+/// `--restart-controller`, anything else is an error naming who stopped and how.
+fn supervise(a: &Args, kids: &mut Kids, cc: &mut Command, ctrl_bin: &Path) -> Result<()> {
     let mut restarts = 0u32;
     loop {
         if rbfst_shared::rt::STOP.load(std::sync::atomic::Ordering::SeqCst) {
-            drop(kids);
             bail!("interrupted: both processes stopped");
         }
         if let Some(s) = kids.plant.as_mut().unwrap().try_wait()? {
@@ -312,17 +329,21 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
         }
         std::thread::sleep(Duration::from_millis(20));
     }
-    drop(kids);
+    Ok(())
+}
+
+/// The plant's summary with the (last) controller's in it as `controller_process`, written back.
+fn merged_summary(summary_path: &Path, ctrl_summary: &Path) -> Result<serde_json::Value> {
     let text = std::fs::read_to_string(summary_path).with_context(|| format!("reading the plant's summary {}", summary_path.display()))?;
     let mut v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("parsing the plant's summary {}", summary_path.display()))?;
     // The (last) controller's summary, if it wrote one (a killed controller does not).
-    if let Ok(text) = std::fs::read_to_string(&ctrl_summary.0) {
+    if let Ok(text) = std::fs::read_to_string(ctrl_summary) {
         match (serde_json::from_str::<serde_json::Value>(&text), v.as_object_mut()) {
             (Ok(c), Some(m)) => {
                 m.insert("controller_process".into(), c);
                 rbfst_shared::outputs::write_or_fallback("--summary", summary_path, &(serde_json::to_string_pretty(&v)? + "\n"))?;
             }
-            (Err(e), _) => eprintln!("rbfst run: the controller's summary {} is not JSON ({e}); left out of the run's", ctrl_summary.0.display()),
+            (Err(e), _) => eprintln!("rbfst run: the controller's summary {} is not JSON ({e}); left out of the run's", ctrl_summary.display()),
             _ => {}
         }
     }
