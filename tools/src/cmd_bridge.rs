@@ -2,11 +2,13 @@
 //! RTDE (see `bridge.rs` and `ur/README.md`).
 
 use crate::bridge::{self, Gravity};
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use rbfst_shared::eprintln_line as eprintln;
 use rbfst_shared::rt::RtOptions;
 use rbfst_tools::envelope;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
 
 /// Arguments of `rbfst rtde-bridge`.
 #[derive(clap::Args, Clone)]
@@ -240,9 +242,6 @@ fn reference_rmse(controller: &str, trajectory: &str, period_ns: u64, duration: 
 /// bridge's statistics merged in, and prints the RMSE beside the one-process simulations of
 /// the direct loop (1 ms) and of the RTDE loop's timing (2 ms).
 pub fn run_via_rtde(a: &crate::cmd_run::Args) -> Result<()> {
-    use anyhow::bail;
-    use std::process::{Command, Stdio};
-    use std::time::{Duration, Instant};
     let port = std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).context("finding a free loopback port")?.port();
     let addr = format!("127.0.0.1:{port}");
     let prefix = a.prefix.clone().unwrap_or_else(|| format!("rbfst_rtde_{}", std::process::id()));
@@ -251,23 +250,43 @@ pub fn run_via_rtde(a: &crate::cmd_run::Args) -> Result<()> {
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let (plant_json, bridge_json, ctrl_json) = (dir.join("plant.json"), dir.join("bridge.json"), dir.join("controller.json"));
     let period_ns: u64 = 2_000_000; // the e-Series controller's 500 Hz
-    let quiet = !a.verbose;
     let plant_bin = crate::cmd_run::sibling_binary("plant")?;
     let ctrl_bin = crate::cmd_run::sibling_binary("controller")?;
     let me = std::env::current_exe().context("locating rbfst")?;
 
-    let mut pc = Command::new(&plant_bin);
-    pc.args(["--rtde", &addr, "--rtde-model", "e-series", "--trajectory", &a.trajectory, "--controller", &a.controller, "--miss-limit", &a.miss_limit.to_string()]).arg("--summary").arg(&plant_json);
+    let (mut pc, mut cc, mut bc) = rtde_commands(a, &prefix, &addr, period_ns, [&plant_bin, &ctrl_bin, &me], [&plant_json, &ctrl_json, &bridge_json]);
+    let mut kids = Children(Vec::new());
+    kids.0.push(("plant", pc.spawn().with_context(|| format!("starting {}", plant_bin.display()))?));
+    kids.0.push(("controller", cc.spawn().with_context(|| format!("starting {}", ctrl_bin.display()))?));
+    kids.0.push(("bridge", bc.spawn().with_context(|| format!("starting {} rtde-bridge", me.display()))?));
+    rbfst_shared::rt::install_stop_handler();
+    supervise_rtde(&mut kids)?;
+    drop(kids);
+    let (v, bridge, sim_rtde, sim_direct) = merged_rtde_summary(a, period_ns, &plant_json, &bridge_json, &ctrl_json)?;
+    if let Some(p) = &a.summary {
+        std::fs::write(p, serde_json::to_string_pretty(&v)? + "\n").with_context(|| format!("writing {}", p.display()))?;
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    print_rtde(&v, &bridge, period_ns, &sim_rtde, &sim_direct)
+}
+
+/// The plant's (RTDE server), the controller's and the bridge's command lines of `rbfst run
+/// --via-rtde` (binaries and summary files in that order).
+fn rtde_commands(a: &crate::cmd_run::Args, prefix: &str, addr: &str, period_ns: u64, bins: [&Path; 3], summaries: [&Path; 3]) -> (Command, Command, Command) {
+    let ([plant_bin, ctrl_bin, me], [plant_json, ctrl_json, bridge_json]) = (bins, summaries);
+    let quiet = !a.verbose;
+    let mut pc = Command::new(plant_bin);
+    pc.args(["--rtde", addr, "--rtde-model", "e-series", "--trajectory", &a.trajectory, "--controller", &a.controller, "--miss-limit", &a.miss_limit.to_string()]).arg("--summary").arg(plant_json);
     if let Some(d) = a.duration {
         pc.args(["--duration", &d.to_string()]);
     }
     if let Some(t) = &a.trace {
         pc.arg("--trace").arg(t);
     }
-    let mut cc = Command::new(&ctrl_bin);
-    cc.args(["--prefix", &prefix, "--controller", &a.controller, "--trajectory", &a.trajectory, "--period-ns", &period_ns.to_string()]).arg("--summary").arg(&ctrl_json);
-    let mut bc = Command::new(&me);
-    bc.args(["rtde-bridge", "--robot", &addr, "--prefix", &prefix]).arg("--summary").arg(&bridge_json);
+    let mut cc = Command::new(ctrl_bin);
+    cc.args(["--prefix", prefix, "--controller", &a.controller, "--trajectory", &a.trajectory, "--period-ns", &period_ns.to_string()]).arg("--summary").arg(ctrl_json);
+    let mut bc = Command::new(me);
+    bc.args(["rtde-bridge", "--robot", addr, "--prefix", prefix]).arg("--summary").arg(bridge_json);
     for c in [&mut pc, &mut cc, &mut bc] {
         if a.rt.no_rt {
             c.arg("--no-rt");
@@ -288,14 +307,14 @@ pub fn run_via_rtde(a: &crate::cmd_run::Args) -> Result<()> {
     if a.lockstep {
         eprintln!("rbfst run --via-rtde: --lockstep ignored (a UR controller does not wait for its client)");
     }
-    let mut kids = Children(Vec::new());
-    kids.0.push(("plant", pc.spawn().with_context(|| format!("starting {}", plant_bin.display()))?));
-    kids.0.push(("controller", cc.spawn().with_context(|| format!("starting {}", ctrl_bin.display()))?));
-    kids.0.push(("bridge", bc.spawn().with_context(|| format!("starting {} rtde-bridge", me.display()))?));
-    rbfst_shared::rt::install_stop_handler();
+    (pc, cc, bc)
+}
+
+/// Watches the three processes until the plant's run ends, then stops the bridge (which
+/// publishes END_OF_RUN) and lets the controller end by itself.
+fn supervise_rtde(kids: &mut Children) -> Result<()> {
     loop {
         if rbfst_shared::rt::STOP.load(std::sync::atomic::Ordering::SeqCst) {
-            drop(kids);
             bail!("interrupted: the three processes were stopped");
         }
         if let Some(s) = kids.get("plant").try_wait()? {
@@ -318,16 +337,22 @@ pub fn run_via_rtde(a: &crate::cmd_run::Args) -> Result<()> {
         std::thread::sleep(Duration::from_millis(10));
     }
     let cs = kids.stop("controller", Duration::from_secs(2));
-    drop(kids);
     for (n, s) in [("bridge", bs), ("controller", cs)] {
         if let Some(s) = s.filter(|s| !s.success()) {
             eprintln!("rbfst run --via-rtde: the {n} ended with {}", describe(s));
         }
     }
+    Ok(())
+}
+
+/// The plant's summary with the bridge's statistics, the controller's summary and the
+/// reference simulations merged in; also returns the bridge's summary and the two reference
+/// RMSEs (2 ms, 1 ms).
+fn merged_rtde_summary(a: &crate::cmd_run::Args, period_ns: u64, plant_json: &Path, bridge_json: &Path, ctrl_json: &Path) -> Result<(serde_json::Value, serde_json::Value, [f64; 6], [f64; 6])> {
     let read = |p: &std::path::Path| -> Result<serde_json::Value> { Ok(serde_json::from_str(&std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?)?) };
-    let mut v = read(&plant_json)?;
-    let bridge = read(&bridge_json).unwrap_or(serde_json::Value::Null);
-    let ctrl = read(&ctrl_json).unwrap_or(serde_json::Value::Null);
+    let mut v = read(plant_json)?;
+    let bridge = read(bridge_json).unwrap_or(serde_json::Value::Null);
+    let ctrl = read(ctrl_json).unwrap_or(serde_json::Value::Null);
     let duration = a.duration.unwrap_or_else(|| rbfst_shared::scenario::DesiredTrajectory::from_name(&a.trajectory).map(|t| rbfst_controller::Trajectory::duration(&t)).unwrap_or(10.0));
     let sim_direct = reference_rmse(&a.controller, &a.trajectory, 1_000_000, duration)?;
     let sim_rtde = reference_rmse(&a.controller, &a.trajectory, period_ns, duration)?;
@@ -348,10 +373,11 @@ pub fn run_via_rtde(a: &crate::cmd_run::Args) -> Result<()> {
             }),
         );
     }
-    if let Some(p) = &a.summary {
-        std::fs::write(p, serde_json::to_string_pretty(&v)? + "\n").with_context(|| format!("writing {}", p.display()))?;
-    }
-    let _ = std::fs::remove_dir_all(&dir);
+    Ok((v, bridge, sim_rtde, sim_direct))
+}
+
+/// The tracking table, the loop's statistics and the RMSE beside the reference simulations.
+fn print_rtde(v: &serde_json::Value, bridge: &serde_json::Value, period_ns: u64, sim_rtde: &[f64; 6], sim_direct: &[f64; 6]) -> Result<()> {
     let report: rbfst_shared::metrics::TrackingReport = serde_json::from_value(v.clone()).context("plant summary")?;
     rbfst_tools::table::print_tracking(&report);
     let p = rbfst_tools::table::percentiles_line;
