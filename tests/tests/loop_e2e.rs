@@ -50,7 +50,7 @@ fn lockstep_run_reproduces_sim_bit_for_bit() {
 ///
 /// What made a run differ was not its misses but what the loop does after a long stall: a
 /// stall of more than `dt_max_s` (20 ms) is a gap for the controller, and a gap that ends off
-/// the reference (|s| above `controller.rejoin_above_s`, which a 20 ms torque hold reaches)
+/// the reference (|s| above `controller.rejoin_above_s`, 0.1 rad/s, which a long torque hold can reach)
 /// starts a rejoin blend, which the replay refuses to model (`controller_process.rejoins`).
 /// The run therefore sets `rejoin_above_s` out of reach: the core's own gap handling (no
 /// integration across a gap, eq. 7/8 resume as they were) is then the only thing a stall
