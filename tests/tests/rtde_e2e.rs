@@ -5,7 +5,7 @@ mod rtde_support;
 
 use rtde_support::*;
 use std::process::Command;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// Bound on each joint's RMSE over the 3 s run, rad. The loop gets ~1e-4..1e-3 rad (see the
 /// printed numbers); a loop that does not track (torques lost, arm stopped for good, wrong
@@ -14,17 +14,6 @@ const RMSE_BOUND: f64 = 0.02;
 
 fn rmse(v: &serde_json::Value) -> [f64; 6] {
     std::array::from_fn(|j| v["joints"]["rmse"][j].as_f64().unwrap())
-}
-
-fn wait_log(p: &Proc, needle: &str, timeout: Duration) {
-    let t0 = Instant::now();
-    while t0.elapsed() < timeout {
-        if p.log_text().contains(needle) {
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    panic!("{}: no {needle:?} in its log within {timeout:?}:\n{}", p.name, p.log_text());
 }
 
 #[test]

@@ -12,7 +12,7 @@ use rtde_support::*;
 use std::collections::HashMap;
 use std::path::Path;
 use std::process::Command;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 const RATED_NM: [f64; 6] = [330.0, 330.0, 150.0, 56.0, 56.0, 56.0];
 const PERIOD_S: f64 = 0.002;
@@ -52,17 +52,6 @@ fn disturbance(dir: &Path, expected: &str, fraction: f64, ramp_cycles: f64) -> O
         return Some("the script's watchdog stopped the arm while the bridge was still writing".into());
     }
     None
-}
-
-fn wait_log(p: &Proc, needle: &str, timeout: Duration) {
-    let t0 = Instant::now();
-    while t0.elapsed() < timeout {
-        if p.log_text().contains(needle) {
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    panic!("{}: no {needle:?} in its log within {timeout:?}:\n{}", p.name, p.log_text());
 }
 
 /// A CSV file as rows of name → field.

@@ -5,6 +5,7 @@
 //! controller when it dies; `--inject` passes fault injections to the plant; `--config`
 //! passes one TOML file with every parameter to both.
 
+use crate::rt_args::RtArgs;
 use anyhow::{bail, Context, Result};
 use rbfst_scenario::metrics::TrackingReport;
 use rbfst_wire::eprintln_line as eprintln;
@@ -39,18 +40,9 @@ pub struct Args {
     /// iceoryx2 service prefix (default: a fresh one per run).
     #[arg(long)]
     pub prefix: Option<String>,
-    /// Do not ask for SCHED_FIFO, mlockall or pinning.
-    #[arg(long)]
-    pub no_rt: bool,
-    /// Do not pin the processes to CPUs (keeps SCHED_FIFO and mlockall unless --no-rt).
-    #[arg(long)]
-    pub no_pin: bool,
-    /// CPU of the plant (default: CPU 0).
-    #[arg(long)]
-    pub plant_cpu: Option<usize>,
-    /// CPU of the controller (default: the last CPU).
-    #[arg(long)]
-    pub controller_cpu: Option<usize>,
+    /// The real-time flags.
+    #[command(flatten)]
+    pub rt: RtArgs,
     /// Write a CSV trace of every tick here.
     #[arg(long)]
     pub trace: Option<PathBuf>,
@@ -95,11 +87,8 @@ impl Args {
             .opt_u64("loop.period_ns", "--period-ns", given("period_ns").then_some(self.period_ns))
             .opt_u64("loop.miss_limit", "--miss-limit", given("miss_limit").then_some(u64::from(self.miss_limit)))
             .flag("loop.lockstep", "--lockstep", self.lockstep)
-            .flag("loop.busy_poll", "--busy-poll", self.busy_poll)
-            .opt_u64("rt.plant_cpu", "--plant-cpu", self.plant_cpu.map(|c| c as u64))
-            .opt_u64("rt.controller_cpu", "--controller-cpu", self.controller_cpu.map(|c| c as u64))
-            .opt("rt.enabled", "--no-rt", self.no_rt.then_some(false))
-            .opt("rt.pin", "--no-pin", (self.no_rt || self.no_pin).then_some(false));
+            .flag("loop.busy_poll", "--busy-poll", self.busy_poll);
+        self.rt.cpu_overrides(&mut o).opt("rt.enabled", "--no-rt", self.rt.no_rt.then_some(false)).opt("rt.pin", "--no-pin", (self.rt.no_rt || self.rt.no_pin).then_some(false));
         o
     }
 
@@ -114,10 +103,10 @@ impl Args {
         self.miss_limit = c.timing.miss_limit;
         self.lockstep = c.timing.lockstep;
         self.busy_poll = c.timing.busy_poll;
-        self.no_rt = !c.rt.enabled;
-        self.no_pin |= !c.rt.pin;
-        self.plant_cpu = c.rt.plant_cpu;
-        self.controller_cpu = c.rt.controller_cpu;
+        self.rt.no_rt = !c.rt.enabled;
+        self.rt.no_pin |= !c.rt.pin;
+        self.rt.plant_cpu = c.rt.plant_cpu;
+        self.rt.controller_cpu = c.rt.controller_cpu;
         self.prefix = c.prefix.clone();
         Ok(())
     }
@@ -205,59 +194,14 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
     let prefix = a.prefix.clone().unwrap_or_else(|| format!("rbfst_run_{}", std::process::id()));
     let plant_bin = sibling_binary("plant")?;
     let ctrl_bin = sibling_binary("controller")?;
-    let quiet = !a.verbose;
-    let mut pc = Command::new(&plant_bin);
-    pc.args(["--prefix", &prefix, "--trajectory", &a.trajectory, "--controller", &a.controller, "--period-ns", &a.period_ns.to_string()])
-        .args(["--miss-limit", &a.miss_limit.to_string()])
-        .arg("--summary")
-        .arg(summary_path);
-    if let Some(d) = a.duration {
-        pc.args(["--duration", &d.to_string()]);
-    }
-    if let Some(t) = &a.trace {
-        pc.arg("--trace").arg(t);
-    }
-    for i in &a.inject {
-        pc.arg("--inject").arg(i);
-    }
-    let mut cc = Command::new(&ctrl_bin);
-    cc.args(["--prefix", &prefix, "--controller", &a.controller, "--trajectory", &a.trajectory, "--period-ns", &a.period_ns.to_string()]);
-    if let Some(f) = &a.config {
-        pc.arg("--config").arg(f);
-        cc.arg("--config").arg(f);
-    }
     // The first controller computes the RBF centres and leaves them here; a restarted one
     // reads them back (the same bits) and starts in milliseconds instead of seconds.
     let private = rbfst_ipc::ipc_files::private_tmp_dir()?;
     let centres = TempFile(private.join(format!("rbfst-run-{}-{}-centres.json", std::process::id(), prefix.replace('/', "_"))));
-    cc.arg("--centres-cache").arg(&centres.0);
     // The controller's own summary, embedded in the run's as `controller_process` (its
     // skipped states are half of what `rbfst sim --replay` needs).
     let ctrl_summary = TempFile(private.join(format!("rbfst-run-{}-{}-controller.json", std::process::id(), prefix.replace('/', "_"))));
-    cc.arg("--summary").arg(&ctrl_summary.0);
-    if a.lockstep {
-        pc.arg("--lockstep");
-    }
-    if let Some(n) = a.plant_cpu {
-        pc.args(["--cpu", &n.to_string()]);
-    }
-    if let Some(n) = a.controller_cpu {
-        cc.args(["--cpu", &n.to_string()]);
-    }
-    for c in [&mut pc, &mut cc] {
-        if a.busy_poll {
-            c.arg("--busy-poll");
-        }
-        if a.no_rt {
-            c.args(["--no-rt", "--no-pin"]);
-        } else if a.no_pin {
-            c.arg("--no-pin");
-        }
-        if quiet {
-            c.arg("--quiet");
-        }
-        c.stdin(Stdio::null());
-    }
+    let (mut pc, mut cc) = commands(a, &prefix, summary_path, (&plant_bin, &ctrl_bin), &centres.0, &ctrl_summary.0);
     // Dropped after `kids` (declared before it): once both processes are gone, on every way
     // out of this function, the resources of any of them that died are removed.
     let _leftovers = LeftoverCleanup;
@@ -266,10 +210,71 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
     kids.plant = Some(pc.spawn().with_context(|| format!("starting {}", plant_bin.display()))?);
     eprintln!("rbfst run: prefix {prefix}, plant pid {}, controller pid {}", kids.plant.as_ref().unwrap().id(), kids.controller.as_ref().unwrap().id());
     rbfst_ipc::rt::install_stop_handler();
+    supervise(a, &mut kids, &mut cc, &ctrl_bin)?;
+    drop(kids);
+    merged_summary(summary_path, &ctrl_summary.0)
+}
+
+/// The plant's and the controller's command lines for run `a` under `prefix`; the controller
+/// leaves its RBF centres in `centres` (a restarted one reads them back) and its summary in
+/// `ctrl_summary`.
+fn commands(a: &Args, prefix: &str, summary_path: &Path, bins: (&Path, &Path), centres: &Path, ctrl_summary: &Path) -> (Command, Command) {
+    let (plant_bin, ctrl_bin) = bins;
+    let quiet = !a.verbose;
+    let mut pc = Command::new(plant_bin);
+    pc.args(["--prefix", prefix, "--trajectory", &a.trajectory, "--controller", &a.controller, "--period-ns", &a.period_ns.to_string()])
+        .args(["--miss-limit", &a.miss_limit.to_string()])
+        .arg("--summary")
+        .arg(summary_path);
+    if let Some(t) = &a.trace {
+        pc.arg("--trace").arg(t);
+    }
+    for i in &a.inject {
+        pc.arg("--inject").arg(i);
+    }
+    let mut cc = Command::new(ctrl_bin);
+    cc.args(["--prefix", prefix, "--controller", &a.controller, "--trajectory", &a.trajectory, "--period-ns", &a.period_ns.to_string()]);
+    // Both know the run's length: the plant runs for it, the controller clusters its RBF
+    // centres over it (a long CSV run for 10 s is clustered over 10 s).
+    if let Some(d) = a.duration {
+        pc.args(["--duration", &d.to_string()]);
+        cc.args(["--duration", &d.to_string()]);
+    }
+    if let Some(f) = &a.config {
+        pc.arg("--config").arg(f);
+        cc.arg("--config").arg(f);
+    }
+    cc.arg("--centres-cache").arg(centres);
+    cc.arg("--summary").arg(ctrl_summary);
+    if a.lockstep {
+        pc.arg("--lockstep");
+    }
+    if let Some(n) = a.rt.plant_cpu {
+        pc.args(["--cpu", &n.to_string()]);
+    }
+    if let Some(n) = a.rt.controller_cpu {
+        cc.args(["--cpu", &n.to_string()]);
+    }
+    for c in [&mut pc, &mut cc] {
+        if a.busy_poll {
+            c.arg("--busy-poll");
+        }
+        a.rt.pass_on(c);
+        if quiet {
+            c.arg("--quiet");
+        }
+        c.stdin(Stdio::null());
+    }
+    (pc, cc)
+}
+
+/// Watches both processes until the run ends: the plant's exit ends it (the controller follows
+/// on END_OF_RUN), a controller that dies is restarted up to [`MAX_RESTARTS`] times with
+/// `--restart-controller`, anything else is an error naming who stopped and how.
+fn supervise(a: &Args, kids: &mut Kids, cc: &mut Command, ctrl_bin: &Path) -> Result<()> {
     let mut restarts = 0u32;
     loop {
         if rbfst_ipc::rt::STOP.load(std::sync::atomic::Ordering::SeqCst) {
-            drop(kids);
             bail!("interrupted: both processes stopped");
         }
         if let Some(s) = kids.plant.as_mut().unwrap().try_wait()? {
@@ -327,17 +332,21 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
         }
         std::thread::sleep(Duration::from_millis(20));
     }
-    drop(kids);
+    Ok(())
+}
+
+/// The plant's summary with the (last) controller's in it as `controller_process`, written back.
+fn merged_summary(summary_path: &Path, ctrl_summary: &Path) -> Result<serde_json::Value> {
     let text = std::fs::read_to_string(summary_path).with_context(|| format!("reading the plant's summary {}", summary_path.display()))?;
     let mut v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("parsing the plant's summary {}", summary_path.display()))?;
     // The (last) controller's summary, if it wrote one (a killed controller does not).
-    if let Ok(text) = std::fs::read_to_string(&ctrl_summary.0) {
+    if let Ok(text) = std::fs::read_to_string(ctrl_summary) {
         match (serde_json::from_str::<serde_json::Value>(&text), v.as_object_mut()) {
             (Ok(c), Some(m)) => {
                 m.insert("controller_process".into(), c);
                 rbfst_scenario::outputs::write_or_fallback("--summary", summary_path, &(serde_json::to_string_pretty(&v)? + "\n"))?;
             }
-            (Err(e), _) => eprintln!("rbfst run: the controller's summary {} is not JSON ({e}); left out of the run's", ctrl_summary.0.display()),
+            (Err(e), _) => eprintln!("rbfst run: the controller's summary {} is not JSON ({e}); left out of the run's", ctrl_summary.display()),
             _ => {}
         }
     }

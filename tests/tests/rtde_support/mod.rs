@@ -9,14 +9,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-/// `target/<profile>/NAME` (the test runs from `target/<profile>/deps/`).
-pub fn bin(name: &str) -> PathBuf {
-    let exe = std::env::current_exe().expect("test executable");
-    let dir = exe.parent().and_then(|d| d.parent()).expect("target dir");
-    let p = dir.join(name);
-    assert!(p.is_file(), "{} not built: build the binaries first (cargo build -p rbfst-plant-process -p rbfst-ur-emulator -p rbfst-tools -p rbfst-controller-process --bins)", p.display());
-    p
-}
+/// The binaries beside the test executable and JSON files, as every end-to-end test reads them.
+pub use rbfst_tests::{bin, json};
 
 /// A fresh directory for one test's files.
 pub fn tmpdir(tag: &str) -> PathBuf {
@@ -141,11 +135,6 @@ pub fn wait_listening(addr: &str, timeout: Duration) {
     panic!("nothing listens on {addr} after {timeout:?}");
 }
 
-/// Reads a JSON file.
-pub fn json(p: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
-}
-
 /// The plant's `--rtde` trace: tick -> (timestamp, q, qd) as written (shortest round-trip floats).
 pub fn read_trace(p: &Path) -> std::collections::BTreeMap<u64, (f64, [f64; 6], [f64; 6])> {
     let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
@@ -161,3 +150,15 @@ pub fn read_trace(p: &Path) -> std::collections::BTreeMap<u64, (f64, [f64; 6], [
 
 /// The trajectory's start pose q0 = [0, -pi/2, 0, -pi/2, 0, 0].
 pub const Q0: [f64; 6] = [0.0, -std::f64::consts::FRAC_PI_2, 0.0, -std::f64::consts::FRAC_PI_2, 0.0, 0.0];
+
+/// Waits until `needle` appears in `p`'s log; panics with the log after `timeout`.
+pub fn wait_log(p: &Proc, needle: &str, timeout: Duration) {
+    let t0 = Instant::now();
+    while t0.elapsed() < timeout {
+        if p.log_text().contains(needle) {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    panic!("{}: no {needle:?} in its log within {timeout:?}:\n{}", p.name, p.log_text());
+}
