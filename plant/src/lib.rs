@@ -1,4 +1,4 @@
-//! The "true" UR10 that the controller does not know exactly (SPEC §1): the nominal model
+//! The "true" arm (the UR10 by default) that the controller does not know exactly (SPEC §1): the nominal model
 //! with perturbed masses, centres of mass and inertias, the paper's joint friction (typo
 //! fixed), a sinusoidal disturbance, torque saturation, and a Runge-Kutta integrator
 //! (RK3, one step per ms, by default; RK4 with 4 substeps per ms as the reference;
@@ -67,9 +67,10 @@ impl Plant {
 }
 
 impl<K: Kernels<f64>> Plant<K> {
-    /// A plant at rest at `q0` (rad), on the kernels `K`.
+    /// A plant at rest at `q0` (rad), on the kernels `K`: `cfg.arm` (armature `cfg.armature_kgm2`)
+    /// perturbed by `cfg.perturbation` (SPEC §1).
     pub fn with_kernels(cfg: PlantConfig, q0: JointVec<f64>) -> Self {
-        let nominal = Model::from_data(&rbfst_controller::ur10_data::UR10, cfg.armature_kgm2);
+        let nominal = Model::from_data(&cfg.arm, cfg.armature_kgm2);
         let model = perturbed_model(&nominal, &cfg.perturbation);
         Plant { aba: AbaModel::new(&model), model, ws: AbaWorkspace::new(), cfg, q: q0, qd: JointVec::zeros(), kernels: core::marker::PhantomData }
     }

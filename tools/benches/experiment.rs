@@ -38,7 +38,7 @@ fn bench(c: &mut Criterion) {
     // The f64 kernels this CPU runs.
     eprintln!("f64 RBF kernels: {}", rbfst_kernels::f64_kernels());
     let cfg = SimConfig::paper(ControllerKind::RbfStsmc, DesiredTrajectory::from_name("quintic").unwrap());
-    let ctrl = build_controller(cfg.kind, &cfg.gains, &cfg.trajectory, 1e-3).unwrap();
+    let ctrl = build_controller(cfg.kind, &cfg.model, &cfg.gains, &cfg.trajectory, 1e-3).unwrap();
     c.bench_function("experiment_10s_rbf_stsmc", |b| {
         b.iter(|| {
             let mut k = ctrl.clone();

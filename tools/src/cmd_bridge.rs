@@ -90,14 +90,25 @@ pub struct Args {
     /// CSV of every cycle: the torque written (dry run: that would be) and the controller's.
     #[arg(long, value_name = "PATH")]
     pub torque_log: Option<PathBuf>,
+    /// The arm (`--robot` is its address here): its model gives gravity and tool0, its limits
+    /// the rated torques and speeds [default: ur10] (docs/robots.md).
+    #[arg(long, value_name = "NAME", value_parser = clap::builder::PossibleValuesParser::new(rbfst_urdf::ROBOT_NAMES), conflicts_with = "urdf")]
+    pub arm: Option<String>,
+    /// Any serial arm of six revolute joints, from its URDF (instead of --arm).
+    #[arg(long, value_name = "FILE")]
+    pub urdf: Option<PathBuf>,
+    /// The robot's own kinematics (UR's default_kinematics.yaml), replacing the arm's chain.
+    #[arg(long, value_name = "FILE.yaml")]
+    pub calibration: Option<PathBuf>,
 }
 
 pub fn run(a: Args) -> Result<()> {
     rbfst_ipc::rt::install_stop_handler();
     let (host, port) = bridge::parse_robot(&a.robot)?;
-    let speeds = envelope::parse_joint_speeds(a.max_joint_speed.as_deref())?;
+    let arm = rbfst_urdf::load(a.arm.as_deref(), a.urdf.as_deref(), a.calibration.as_deref())?;
+    let speeds = envelope::parse_joint_speeds(a.max_joint_speed.as_deref(), &arm.limits.velocity_rad_s)?;
     let boxed = a.workspace_box.as_deref().map(envelope::parse_workspace_box).transpose()?;
-    let env = envelope::Settings::new(a.max_torque_fraction, a.ramp_ms, speeds, boxed)?.with_controller_timeout(a.controller_timeout)?;
+    let env = envelope::Settings::new(a.max_torque_fraction, a.ramp_ms, speeds, boxed)?.with_controller_timeout(a.controller_timeout)?.with_rated_torque(arm.limits.torque_nm);
     if !(a.data_timeout.is_finite() && (0.1..=60.0).contains(&a.data_timeout)) {
         anyhow::bail!("--data-timeout {}: must be a number of seconds in [0.1, 60]", a.data_timeout);
     }
@@ -129,6 +140,7 @@ pub fn run(a: Args) -> Result<()> {
         dry_run: a.dry_run,
         duration: a.duration,
         torque_log: a.torque_log.clone(),
+        model: arm.model(),
     };
     let summary = bridge::run(&cfg)?;
     if let Some(p) = &a.summary {
@@ -210,17 +222,19 @@ fn describe(s: std::process::ExitStatus) -> String {
 
 /// Joint RMSE of the one-process simulation of a loop with period `period_ns` and one sample
 /// of delay (the timing of the two-process loops, without their transport), over `duration`.
-fn reference_rmse(controller: &str, trajectory: &str, period_ns: u64, duration: f64) -> Result<[f64; 6]> {
+fn reference_rmse(controller: &str, trajectory: &str, period_ns: u64, duration: f64, robot: &rbfst_urdf::Robot) -> Result<[f64; 6]> {
     use rbfst_controller::{JointController, JointVec, State, Trajectory};
     use rbfst_scenario::scenario::{build_controller, controller_kind, tick_time_s, DesiredTrajectory};
     let traj = DesiredTrajectory::from_name(trajectory)?;
     let dt = period_ns as f64 / 1e9;
-    let mut ctrl = build_controller(controller_kind(controller)?, &rbfst_controller::Gains::default(), &traj, dt)?;
-    let mut cfg = rbfst_plant::PlantConfig::default();
+    let run = rbfst_scenario::config::RunConfig::for_robot(robot.clone());
+    let model = robot.model();
+    let mut ctrl = build_controller(controller_kind(controller)?, &model, &run.controller.gains, &traj, dt)?;
+    let mut cfg = run.plant;
     cfg.substeps = (cfg.substeps as u64 * period_ns).div_ceil(1_000_000).max(1) as u32;
     let mut plant = rbfst_plant::Plant::new(cfg, traj.start());
     let n = (duration / dt).round() as u64;
-    let mut metrics = rbfst_scenario::metrics::TrackingMetrics::new(n as f64 * dt, dt);
+    let mut metrics = rbfst_scenario::metrics::TrackingMetrics::for_model(model, n as f64 * dt, dt);
     ctrl.activate(0.0, &State { q: plant.q, qd: plant.qd });
     let mut pending = JointVec::zeros();
     for k in 0..=n {
@@ -290,6 +304,9 @@ fn rtde_commands(a: &crate::cmd_run::Args, prefix: &str, addr: &str, period_ns: 
     }
     let mut bc = Command::new(me);
     bc.args(["rtde-bridge", "--robot", addr, "--prefix", prefix]).arg("--summary").arg(bridge_json);
+    a.robot.pass_on(&mut pc, "--robot");
+    a.robot.pass_on(&mut cc, "--robot");
+    a.robot.pass_on(&mut bc, "--arm");
     for c in [&mut pc, &mut cc, &mut bc] {
         if a.rt.no_rt {
             c.arg("--no-rt");
@@ -357,8 +374,9 @@ fn merged_rtde_summary(a: &crate::cmd_run::Args, period_ns: u64, plant_json: &Pa
     let bridge = read(bridge_json).unwrap_or(serde_json::Value::Null);
     let ctrl = read(ctrl_json).unwrap_or(serde_json::Value::Null);
     let duration = a.duration.unwrap_or_else(|| rbfst_scenario::scenario::DesiredTrajectory::from_name(&a.trajectory).map(|t| rbfst_controller::Trajectory::duration(&t)).unwrap_or(10.0));
-    let sim_direct = reference_rmse(&a.controller, &a.trajectory, 1_000_000, duration)?;
-    let sim_rtde = reference_rmse(&a.controller, &a.trajectory, period_ns, duration)?;
+    let arm = a.arm.clone().unwrap_or_else(rbfst_urdf::Robot::default_arm);
+    let sim_direct = reference_rmse(&a.controller, &a.trajectory, 1_000_000, duration, &arm)?;
+    let sim_rtde = reference_rmse(&a.controller, &a.trajectory, period_ns, duration, &arm)?;
     {
         let m = v.as_object_mut().context("plant summary is not an object")?;
         if !bridge["compute_us"].is_null() {

@@ -76,6 +76,9 @@ pub struct Args {
     /// The real-time flags.
     #[command(flatten)]
     pub rt: RtArgs,
+    /// The arm of the loop phase: `--robot NAME`, `--urdf FILE`, `--calibration FILE.yaml`.
+    #[command(flatten)]
+    pub robot: rbfst_urdf::RobotArgs,
     /// Skip cyclictest.
     #[arg(long)]
     pub no_cyclictest: bool,
@@ -263,6 +266,7 @@ fn loop_args(a: &Args, period_ns: u64, prefix: &str) -> Result<cmd_run::Args> {
     if a.verbose {
         t.push("--verbose".into());
     }
+    t.extend(a.robot.args("--robot"));
     let pinned = a.rt.pinned();
     if pinned {
         for (flag, cpu) in [("--plant-cpu", a.rt.plant_cpu), ("--controller-cpu", a.rt.controller_cpu)] {
@@ -403,7 +407,7 @@ fn prepare(a: &Args) -> Result<(Setup<'_>, String, Option<PathBuf>)> {
         "--controller",
         Some(a.controller.clone()),
     );
-    a.rt.cpu_overrides(&mut o);
+    a.rt.cpu_overrides(&mut o).robot(&a.robot);
     rbfst_scenario::config::RunConfig::resolve(None, &o)?;
     for (flag, path) in [("--json", &a.json), ("--plot", &a.plot)] {
         if let Some(p) = path {

@@ -43,6 +43,13 @@ pub struct Args {
     /// The real-time flags.
     #[command(flatten)]
     pub rt: RtArgs,
+    /// The arm: `--robot NAME`, `--urdf FILE`, `--calibration FILE.yaml`, passed to both
+    /// processes (docs/robots.md).
+    #[command(flatten)]
+    pub robot: rbfst_urdf::RobotArgs,
+    /// The arm as the configuration resolved it ([`Args::resolve_config`]).
+    #[arg(skip)]
+    pub arm: Option<rbfst_urdf::Robot>,
     /// Write a CSV trace of every tick here.
     #[arg(long)]
     pub trace: Option<PathBuf>,
@@ -88,6 +95,7 @@ impl Args {
             .opt_u64("loop.miss_limit", "--miss-limit", given("miss_limit").then_some(u64::from(self.miss_limit)))
             .flag("loop.lockstep", "--lockstep", self.lockstep)
             .flag("loop.busy_poll", "--busy-poll", self.busy_poll);
+        o.robot(&self.robot);
         self.rt.cpu_overrides(&mut o).opt("rt.enabled", "--no-rt", self.rt.no_rt.then_some(false)).opt("rt.pin", "--no-pin", (self.rt.no_rt || self.rt.no_pin).then_some(false));
         o
     }
@@ -108,6 +116,7 @@ impl Args {
         self.rt.plant_cpu = c.rt.plant_cpu;
         self.rt.controller_cpu = c.rt.controller_cpu;
         self.prefix = c.prefix.clone();
+        self.arm = Some(c.robot);
         Ok(())
     }
 }
@@ -244,6 +253,8 @@ fn commands(a: &Args, prefix: &str, summary_path: &Path, bins: (&Path, &Path), c
         pc.arg("--config").arg(f);
         cc.arg("--config").arg(f);
     }
+    a.robot.pass_on(&mut pc, "--robot");
+    a.robot.pass_on(&mut cc, "--robot");
     cc.arg("--centres-cache").arg(centres);
     cc.arg("--summary").arg(ctrl_summary);
     if a.lockstep {

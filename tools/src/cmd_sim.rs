@@ -44,6 +44,9 @@ pub struct Args {
     /// See docs/integration.md.
     #[arg(long, default_value = "rk3")]
     pub integrator: String,
+    /// The arm: `--robot NAME`, `--urdf FILE`, `--calibration FILE.yaml` (docs/robots.md).
+    #[command(flatten)]
+    pub robot: rbfst_urdf::RobotArgs,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -56,7 +59,8 @@ pub fn run(a: Args) -> Result<()> {
     }
     let kind = controller_kind(&a.controller)?;
     let traj = DesiredTrajectory::from_name(&a.trajectory)?;
-    let mut cfg = SimConfig::paper(kind, traj);
+    let robot = a.robot.load()?;
+    let mut cfg = SimConfig::for_robot(kind, traj, &robot);
     cfg.delay_samples = delay;
     if let Some(p) = &a.replay {
         let text = std::fs::read_to_string(p).with_context(|| format!("--replay {}: reading it", p.display()))?;

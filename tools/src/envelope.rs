@@ -10,12 +10,11 @@
 
 use rbfst_controller::{NJ, TORQUE_LIMITS_NM};
 
-/// UR10 / UR10e joint speed limits, rad/s (datasheets: base and shoulder 120 °/s, elbow and
-/// wrists 180 °/s).
-pub const JOINT_SPEED_LIMITS_RAD_S: [f64; NJ] =
-    [120.0 * std::f64::consts::PI / 180.0, 120.0 * std::f64::consts::PI / 180.0, std::f64::consts::PI, std::f64::consts::PI, std::f64::consts::PI, std::f64::consts::PI];
+/// The UR10's joint speed limits, rad/s (datasheet: base and shoulder 120 °/s, elbow and
+/// wrists 180 °/s); another arm's are its `rbfst_urdf::Limits::velocity_rad_s`.
+pub const JOINT_SPEED_LIMITS_RAD_S: [f64; NJ] = rbfst_urdf::UR10_SPEED_LIMITS_RAD_S;
 
-/// Default `--max-joint-speed`: this share of [`JOINT_SPEED_LIMITS_RAD_S`].
+/// Default `--max-joint-speed`: this share of the arm's speed limits.
 pub const DEFAULT_SPEED_SHARE: f64 = 0.8;
 
 /// Longest accepted `--ramp-ms`.
@@ -53,6 +52,9 @@ pub struct Settings {
     pub workspace_box_m: Option<WorkspaceBox>,
     /// `--controller-timeout`: cycles without an answer that make a lost controller.
     pub controller_timeout_cycles: u32,
+    /// The arm's rated joint torques, N m (the UR10's SPEC §1 values unless
+    /// [`Settings::with_rated_torque`]).
+    pub rated_torque_nm: [f64; NJ],
 }
 
 /// A setting outside its range: the flag, the value and what is accepted.
@@ -68,10 +70,11 @@ fn setting_error(flag: &'static str, value: impl std::fmt::Display, accepted: im
     SettingError { flag, value: value.to_string(), accepted: accepted.into() }
 }
 
-/// `V` (every joint) or `V1,V2,V3,V4,V5,V6`, rad/s; empty: the default (80 % of the limits).
-pub fn parse_joint_speeds(s: Option<&str>) -> Result<[f64; NJ], SettingError> {
+/// `V` (every joint) or `V1,V2,V3,V4,V5,V6`, rad/s, each within the arm's `limits_rad_s`;
+/// empty: the default (80 % of the limits).
+pub fn parse_joint_speeds(s: Option<&str>, limits_rad_s: &[f64; NJ]) -> Result<[f64; NJ], SettingError> {
     let Some(s) = s else {
-        return Ok(JOINT_SPEED_LIMITS_RAD_S.map(|v| DEFAULT_SPEED_SHARE * v));
+        return Ok(limits_rad_s.map(|v| DEFAULT_SPEED_SHARE * v));
     };
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
     let bad = |accepted: String| setting_error("--max-joint-speed", s, accepted);
@@ -82,8 +85,8 @@ pub fn parse_joint_speeds(s: Option<&str>) -> Result<[f64; NJ], SettingError> {
         n => return Err(bad(format!("{n} values: expected 1 or {NJ} speeds, rad/s"))),
     };
     for j in 0..NJ {
-        if !(v[j].is_finite() && v[j] > 0.0 && v[j] <= JOINT_SPEED_LIMITS_RAD_S[j]) {
-            return Err(bad(format!("{} speed {}: accepted range (0, {:.4}] rad/s, the arm's limit", JOINT_NAMES[j], v[j], JOINT_SPEED_LIMITS_RAD_S[j])));
+        if !(v[j].is_finite() && v[j] > 0.0 && v[j] <= limits_rad_s[j]) {
+            return Err(bad(format!("{} speed {}: accepted range (0, {:.4}] rad/s, the arm's limit", JOINT_NAMES[j], v[j], limits_rad_s[j])));
         }
     }
     Ok(v)
@@ -114,7 +117,13 @@ impl Settings {
         if !(ramp_ms.is_finite() && ramp_ms > 0.0 && ramp_ms <= MAX_RAMP_MS) {
             return Err(setting_error("--ramp-ms", ramp_ms, format!("accepted range (0, {MAX_RAMP_MS}] ms")));
         }
-        Ok(Settings { max_torque_fraction, ramp_ms, max_joint_speed_rad_s, workspace_box_m, controller_timeout_cycles: LOST_AFTER_CYCLES })
+        Ok(Settings { max_torque_fraction, ramp_ms, max_joint_speed_rad_s, workspace_box_m, controller_timeout_cycles: LOST_AFTER_CYCLES, rated_torque_nm: TORQUE_LIMITS_NM })
+    }
+
+    /// On an arm whose rated torques are `rated_torque_nm` (N m; its `rbfst_urdf::Limits::torque_nm`).
+    pub fn with_rated_torque(mut self, rated_torque_nm: [f64; NJ]) -> Settings {
+        self.rated_torque_nm = rated_torque_nm;
+        self
     }
 
     /// With `--controller-timeout` (1 ..= 5000 cycles).
@@ -144,7 +153,7 @@ pub struct Limits {
 impl Limits {
     pub fn new(s: &Settings, period_s: f64) -> Limits {
         let n = (s.ramp_ms / 1e3 / period_s - 1e-9).ceil().max(1.0) as u32;
-        let torque_nm = TORQUE_LIMITS_NM.map(|l| s.max_torque_fraction * l);
+        let torque_nm = s.rated_torque_nm.map(|l| s.max_torque_fraction * l);
         Limits {
             torque_nm,
             ramp_cycles: n,
@@ -443,7 +452,7 @@ mod tests {
     use super::*;
 
     fn settings(f: f64, ramp_ms: f64) -> Settings {
-        Settings::new(f, ramp_ms, parse_joint_speeds(None).unwrap(), None).unwrap()
+        Settings::new(f, ramp_ms, parse_joint_speeds(None, &JOINT_SPEED_LIMITS_RAD_S).unwrap(), None).unwrap()
     }
 
     fn written(c: Command) -> [f64; NJ] {
@@ -475,16 +484,16 @@ mod tests {
 
     #[test]
     fn joint_speeds_and_boxes_parse_and_refuse_bad_values() {
-        let d = parse_joint_speeds(None).unwrap();
+        let d = parse_joint_speeds(None, &JOINT_SPEED_LIMITS_RAD_S).unwrap();
         assert!((d[0] - 0.8 * 2.0 * std::f64::consts::PI / 3.0).abs() < 1e-12 && (d[5] - 0.8 * std::f64::consts::PI).abs() < 1e-12);
-        assert_eq!(parse_joint_speeds(Some("0.5")).unwrap(), [0.5; NJ]);
-        assert_eq!(parse_joint_speeds(Some("0.1,0.2,0.3,0.4,0.5,0.6")).unwrap(), [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]);
+        assert_eq!(parse_joint_speeds(Some("0.5"), &JOINT_SPEED_LIMITS_RAD_S).unwrap(), [0.5; NJ]);
+        assert_eq!(parse_joint_speeds(Some("0.1,0.2,0.3,0.4,0.5,0.6"), &JOINT_SPEED_LIMITS_RAD_S).unwrap(), [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]);
         for bad in ["0", "-1", "nan", "3", "1,2", "a", "0.1,0.2,0.3,0.4,0.5,inf"] {
-            let e = parse_joint_speeds(Some(bad)).unwrap_err();
+            let e = parse_joint_speeds(Some(bad), &JOINT_SPEED_LIMITS_RAD_S).unwrap_err();
             assert_eq!(e.flag, "--max-joint-speed", "{bad}");
             assert_eq!(e.value, bad);
         }
-        assert!(parse_joint_speeds(Some("3")).unwrap_err().accepted.contains("J1 (base)"));
+        assert!(parse_joint_speeds(Some("3"), &JOINT_SPEED_LIMITS_RAD_S).unwrap_err().accepted.contains("J1 (base)"));
         let b = parse_workspace_box("-1,-1,0,1,1,1.5").unwrap();
         assert_eq!(b, WorkspaceBox { min: [-1.0, -1.0, 0.0], max: [1.0, 1.0, 1.5] });
         for bad in ["1,1,1,0,0,0", "1,2,3", "a,b,c,d,e,f", "-1,-1,nan,1,1,1"] {

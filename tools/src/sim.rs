@@ -6,12 +6,14 @@
 //! all; this loop itself (state copies, reference sampling, the delay) is below 0.5 %, the
 //! metrics about 1 % ([`simulate_with`]).
 
-use rbfst_controller::{ControllerKind, Gains, JointController, JointVec, State, Trajectory, NJ};
+use rbfst_controller::{ControllerKind, Gains, JointController, JointVec, Model, State, Trajectory, NJ};
 use rbfst_kernels::Tuned;
 use rbfst_plant::{Plant, PlantConfig};
+use rbfst_scenario::config::RunConfig;
 use rbfst_scenario::metrics::{TrackingMetrics, TrackingReport};
 use rbfst_scenario::replay::RunSchedule;
 use rbfst_scenario::scenario::{build_controller, tick_time_s, DesiredTrajectory, ScenarioError};
+use rbfst_urdf::Robot;
 
 /// Everything that defines one simulated experiment.
 #[derive(Clone, Debug)]
@@ -20,6 +22,8 @@ pub struct SimConfig {
     pub kind: ControllerKind,
     /// Desired trajectory.
     pub trajectory: DesiredTrajectory,
+    /// The controller's nominal model (the arm's, armature included).
+    pub model: Model<f64>,
     /// Controller gains.
     pub gains: Gains,
     /// The true plant.
@@ -37,9 +41,16 @@ pub struct SimConfig {
 }
 
 impl SimConfig {
-    /// The paper's scenario for `kind` on `trajectory`.
+    /// The paper's scenario for `kind` on `trajectory`: the UR10.
     pub fn paper(kind: ControllerKind, trajectory: DesiredTrajectory) -> Self {
-        SimConfig { kind, trajectory, gains: Gains::default(), plant: PlantConfig::default(), delay_samples: 0, period_ns: 1_000_000, replay: None }
+        Self::for_robot(kind, trajectory, &Robot::default_arm())
+    }
+    /// The paper's scenario on another arm: its nominal model for the controller, the same
+    /// arm perturbed by SPEC §1's rules for the plant, the arm's torque limits for both
+    /// ([`RunConfig::for_robot`]); the UR10's gains.
+    pub fn for_robot(kind: ControllerKind, trajectory: DesiredTrajectory, robot: &Robot) -> Self {
+        let c = RunConfig::for_robot(robot.clone());
+        SimConfig { kind, trajectory, model: robot.model(), gains: c.controller.gains, plant: c.plant, delay_samples: 0, period_ns: 1_000_000, replay: None }
     }
     /// Number of control steps over the trajectory's duration.
     pub fn steps(&self) -> u64 {
@@ -81,7 +92,7 @@ pub struct SimResult {
 
 /// Builds the controller (k-means centres included) and runs.
 pub fn simulate(cfg: &SimConfig, record: bool) -> Result<SimResult, ScenarioError> {
-    let mut ctrl = build_controller(cfg.kind, &cfg.gains, &cfg.trajectory, cfg.period_ns as f64 / 1e9)?;
+    let mut ctrl = build_controller(cfg.kind, &cfg.model, &cfg.gains, &cfg.trajectory, cfg.period_ns as f64 / 1e9)?;
     Ok(simulate_with(cfg, &mut ctrl, record))
 }
 
@@ -102,9 +113,9 @@ pub fn simulate_with<C: JointController<f64>>(cfg: &SimConfig, ctrl: &mut C, rec
 pub fn simulate_on<K: rbfst_controller::Kernels<f64>, C: JointController<f64>>(cfg: &SimConfig, ctrl: &mut C, record: bool) -> SimResult {
     let dt = cfg.period_ns as f64 / 1e9;
     let n = cfg.steps();
-    let mut metrics = TrackingMetrics::new(n as f64 * dt, dt);
+    let mut metrics = TrackingMetrics::for_model(cfg.model, n as f64 * dt, dt);
     let mut trace = record.then(Trace::default);
-    let model = rbfst_controller::Model::ur10();
+    let model = cfg.model;
     let mut ws = rbfst_controller::Workspace::new();
     let mut plant = Plant::<K>::with_kernels(cfg.plant.clone(), cfg.trajectory.start());
     // Without a replay: every state answered, in time, from tick 0.

@@ -11,7 +11,7 @@ static GLOBAL: CountingAlloc = CountingAlloc;
 #[test]
 fn the_envelope_cycle_does_not_allocate() {
     let boxed = Some(WorkspaceBox { min: [-2.0, -2.0, -1.0], max: [2.0, 2.0, 2.0] });
-    let s = Settings::new(0.3, 200.0, parse_joint_speeds(None).unwrap(), boxed).unwrap();
+    let s = Settings::new(0.3, 200.0, parse_joint_speeds(None, &rbfst_tools::envelope::JOINT_SPEED_LIMITS_RAD_S).unwrap(), boxed).unwrap();
     let lim = Limits::new(&s, 0.002);
     let model = rbfst_controller::Model::ur10();
     let mut ws = rbfst_controller::Workspace::new();

@@ -43,7 +43,7 @@ fn runs(trajectory: &'static str) -> Runs {
     };
     let cfgs = [base.clone(), reference.clone(), perturb(1e-12)];
     // The RBF centres (k-means) once; every run starts from a copy of the same controller.
-    let ctrl = build_controller(base.kind, &base.gains, &base.trajectory, base.period_ns as f64 / 1e9).unwrap();
+    let ctrl = build_controller(base.kind, &base.model, &base.gains, &base.trajectory, base.period_ns as f64 / 1e9).unwrap();
     let mut out: Vec<TrackingReport> = std::thread::scope(|s| {
         let handles: Vec<_> = cfgs.iter().map(|c| s.spawn(|| simulate_with(c, &mut ctrl.clone(), false))).collect();
         handles

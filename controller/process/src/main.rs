@@ -11,8 +11,8 @@ use rbfst_controller_process::{control_loop, CycleRecord, LoopCounters, LoopExit
 use rbfst_ipc::peer::PeerWatch;
 use rbfst_ipc::rt::{self, ns_histogram, Percentiles, RtOptions};
 use rbfst_ipc::transport::{ControllerEndpoint, EndpointConfig, ServiceNames, WaitMode, DEFAULT_PREFIX};
-use rbfst_scenario::config::RtArgs;
 use rbfst_scenario::config::{Overrides, RunConfig};
+use rbfst_scenario::config::{RobotArgs, RtArgs};
 use rbfst_scenario::replay::TickRanges;
 use rbfst_scenario::scenario::{build_controller, build_controller_from_centres, rbf_centres_cached, uses_rbf, DesiredTrajectory, RunSpan, RBF_NODES};
 use rbfst_wire::eprintln_line as eprintln;
@@ -43,6 +43,8 @@ struct Args {
     /// part of the trajectory the run covers [default: the trajectory's duration].
     #[arg(long)]
     duration: Option<f64>,
+    #[command(flatten)]
+    robot: RobotArgs,
     #[command(flatten)]
     rt: RtArgs,
     /// Write the controller's summary JSON here.
@@ -79,7 +81,7 @@ fn overrides(a: &Args) -> Overrides {
         "--period-ns",
         a.period_ns,
     );
-    o.opt("scenario.duration_s", "--duration", a.duration);
+    o.opt("scenario.duration_s", "--duration", a.duration).robot(&a.robot);
     a.rt.overrides(&mut o, "rt.controller_cpu", "rt.controller_priority");
     o
 }
@@ -99,6 +101,7 @@ fn run() -> Result<()> {
     let no_rt = !cfg.rt.enabled;
     let no_pin = !cfg.rt.pin;
     let gains = cfg.controller.gains.clone();
+    let model = cfg.robot.model();
     // configure (may allocate): k-means centres, model, gains.
     let dt = period_ns as f64 / 1e9;
     // The centres cover the part of the trajectory this run covers (the whole of it by default).
@@ -106,9 +109,9 @@ fn run() -> Result<()> {
     let mut ctrl = match &a.centres_cache {
         Some(cache) if uses_rbf(kind) => {
             let (centres, width) = rbf_centres_cached(&span, &trajectory, RBF_NODES, dt, cache).context("RBF centres")?;
-            build_controller_from_centres(kind, &gains, centres, width)
+            build_controller_from_centres(kind, &model, &gains, centres, width)
         }
-        _ => build_controller(kind, &gains, &span, dt),
+        _ => build_controller(kind, &model, &gains, &span, dt),
     }
     .context("building the controller")?;
 

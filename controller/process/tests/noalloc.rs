@@ -59,7 +59,7 @@ fn plant_thread(names: ServiceNames, n: u64, mode: WaitMode) -> std::thread::Joi
 fn run_case(tag: &str, mode: WaitMode) {
     let names = ServiceNames::new(&prefix(tag)).unwrap();
     let traj = Quintic::<f64>::paper();
-    let mut ctrl = build_controller(ControllerKind::RbfStsmc, &Gains::default(), &traj, 1e-3).unwrap();
+    let mut ctrl = build_controller(ControllerKind::RbfStsmc, &rbfst_controller::Model::ur10(), &Gains::default(), &traj, 1e-3).unwrap();
     let cfg = EndpointConfig { wait_mode: mode, ..EndpointConfig::default() };
     let mut ep = ControllerEndpoint::create(&names, &cfg).unwrap();
     let (warm, measured) = (200u64, 5000u64);

@@ -13,4 +13,4 @@ pub use calibration::Calibration;
 pub use chain::{chain, chain_to, Chain, ChainJoint};
 pub use error::{CalibrationError, ChainError, ParseError, RobotError};
 pub use parse::{parse, Origin, Urdf};
-pub use robot::{load, Limits, Robot, RobotArgs, DEFAULT_ROBOT, ROBOT_NAMES};
+pub use robot::{load, Limits, Robot, RobotArgs, DEFAULT_ROBOT, ROBOT_NAMES, UR10_SPEED_LIMITS_RAD_S};

@@ -22,16 +22,24 @@ struct Entry {
     urdf: &'static str,
     /// Torque limits that replace the URDF's efforts, N m (the UR10's SPEC §1 values).
     torque_limits_nm: Option<[f64; NJ]>,
+    /// Speed limits that replace the URDF's velocities, rad/s (the UR10's datasheet values).
+    speed_limits_rad_s: Option<[f64; NJ]>,
 }
 
+/// The UR10's joint speed limits, rad/s, as its datasheet gives them (base and shoulder
+/// 120 °/s, elbow and wrists 180 °/s): what the plant's and the emulator's safety checks
+/// have always used for it (its URDF says 2.16, 2.16, 3.15, 3.2, 3.2, 3.2).
+pub const UR10_SPEED_LIMITS_RAD_S: [f64; NJ] =
+    [120.0 * core::f64::consts::PI / 180.0, 120.0 * core::f64::consts::PI / 180.0, core::f64::consts::PI, core::f64::consts::PI, core::f64::consts::PI, core::f64::consts::PI];
+
 const REGISTRY: [Entry; 7] = [
-    Entry { name: "ur10", source: "data/ur10.urdf", urdf: include_str!("../../../data/ur10.urdf"), torque_limits_nm: Some(TORQUE_LIMITS_NM) },
-    Entry { name: "ur3e", source: "data/ur3e.urdf", urdf: include_str!("../../../data/ur3e.urdf"), torque_limits_nm: None },
-    Entry { name: "ur5e", source: "data/ur5e.urdf", urdf: include_str!("../../../data/ur5e.urdf"), torque_limits_nm: None },
-    Entry { name: "ur10e", source: "data/ur10e.urdf", urdf: include_str!("../../../data/ur10e.urdf"), torque_limits_nm: None },
-    Entry { name: "ur16e", source: "data/ur16e.urdf", urdf: include_str!("../../../data/ur16e.urdf"), torque_limits_nm: None },
-    Entry { name: "ur20", source: "data/ur20.urdf", urdf: include_str!("../../../data/ur20.urdf"), torque_limits_nm: None },
-    Entry { name: "ur30", source: "data/ur30.urdf", urdf: include_str!("../../../data/ur30.urdf"), torque_limits_nm: None },
+    Entry { name: "ur10", source: "data/ur10.urdf", urdf: include_str!("../../../data/ur10.urdf"), torque_limits_nm: Some(TORQUE_LIMITS_NM), speed_limits_rad_s: Some(UR10_SPEED_LIMITS_RAD_S) },
+    Entry { name: "ur3e", source: "data/ur3e.urdf", urdf: include_str!("../../../data/ur3e.urdf"), torque_limits_nm: None, speed_limits_rad_s: None },
+    Entry { name: "ur5e", source: "data/ur5e.urdf", urdf: include_str!("../../../data/ur5e.urdf"), torque_limits_nm: None, speed_limits_rad_s: None },
+    Entry { name: "ur10e", source: "data/ur10e.urdf", urdf: include_str!("../../../data/ur10e.urdf"), torque_limits_nm: None, speed_limits_rad_s: None },
+    Entry { name: "ur16e", source: "data/ur16e.urdf", urdf: include_str!("../../../data/ur16e.urdf"), torque_limits_nm: None, speed_limits_rad_s: None },
+    Entry { name: "ur20", source: "data/ur20.urdf", urdf: include_str!("../../../data/ur20.urdf"), torque_limits_nm: None, speed_limits_rad_s: None },
+    Entry { name: "ur30", source: "data/ur30.urdf", urdf: include_str!("../../../data/ur30.urdf"), torque_limits_nm: None, speed_limits_rad_s: None },
 ];
 
 /// An arm's limits per joint, base outwards.
@@ -39,7 +47,7 @@ const REGISTRY: [Entry; 7] = [
 pub struct Limits {
     /// Joint torque limits, N m (the URDF's `effort`; the UR10's SPEC §1 values).
     pub torque_nm: [f64; NJ],
-    /// Joint speed limits, rad/s (the URDF's `velocity`).
+    /// Joint speed limits, rad/s (the URDF's `velocity`; the UR10's datasheet values).
     pub velocity_rad_s: [f64; NJ],
     /// Joint position limits `[lower, upper]`, rad (`[-inf, inf]` for a continuous joint).
     pub position_rad: [[f64; 2]; NJ],
@@ -62,12 +70,20 @@ pub struct Robot {
     torque_override: Option<[f64; NJ]>,
 }
 
+/// Limits that replace a URDF's own: the UR10's (SPEC §1 torques, datasheet speeds).
+#[derive(Clone, Copy, Default)]
+struct Overrides {
+    torque_nm: Option<[f64; NJ]>,
+    speed_rad_s: Option<[f64; NJ]>,
+}
+
 impl Robot {
-    fn build(name: String, source: String, urdf: Urdf, torque_override: Option<[f64; NJ]>) -> Result<Robot, RobotError> {
+    fn build(name: String, source: String, urdf: Urdf, over: Overrides) -> Result<Robot, RobotError> {
         let chain = chain(&urdf).map_err(|e| RobotError::Chain { path: source.clone(), error: e })?;
+        let torque_override = over.torque_nm;
         let limits = Limits {
             torque_nm: torque_override.unwrap_or_else(|| chain.joints.each_ref().map(|j| j.data.effort_limit)),
-            velocity_rad_s: chain.joints.each_ref().map(|j| j.data.velocity_limit),
+            velocity_rad_s: over.speed_rad_s.unwrap_or_else(|| chain.joints.each_ref().map(|j| j.data.velocity_limit)),
             position_rad: chain.joints.each_ref().map(|j| j.data.position_limit),
         };
         Ok(Robot { name, source, chain, limits, calibration_hash: None, urdf, torque_override })
@@ -78,13 +94,13 @@ impl Robot {
     pub fn from_name(name: &str) -> Result<Robot, RobotError> {
         let e = REGISTRY.iter().find(|e| e.name == name).ok_or_else(|| RobotError::UnknownName(name.to_string()))?;
         let urdf = parse(e.urdf).map_err(|err| RobotError::Parse { path: e.source.to_string(), error: err })?;
-        Self::build(e.name.to_string(), e.source.to_string(), urdf, e.torque_limits_nm)
+        Self::build(e.name.to_string(), e.source.to_string(), urdf, Overrides { torque_nm: e.torque_limits_nm, speed_rad_s: e.speed_limits_rad_s })
     }
 
     /// Any serial arm of six revolute joints from URDF text; `source` names it in errors.
     pub fn from_urdf_str(text: &str, source: &str) -> Result<Robot, RobotError> {
         let urdf = parse(text).map_err(|err| RobotError::Parse { path: source.to_string(), error: err })?;
-        Self::build(urdf.name.clone(), source.to_string(), urdf, None)
+        Self::build(urdf.name.clone(), source.to_string(), urdf, Overrides::default())
     }
 
     /// [`Robot::from_urdf_str`] on a file.
@@ -92,6 +108,11 @@ impl Robot {
         let source = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|e| RobotError::Io { path: source.clone(), error: e })?;
         Self::from_urdf_str(&text, &source)
+    }
+
+    /// The default arm, [`DEFAULT_ROBOT`] (its URDF is embedded and loads: a test says so).
+    pub fn default_arm() -> Robot {
+        Robot::from_name(DEFAULT_ROBOT).expect("the embedded UR10 URDF loads (controller/urdf/tests/registry.rs)")
     }
 
     /// This arm with its kinematic chain replaced by a calibration (masses and inertias stay).
@@ -146,6 +167,26 @@ impl RobotArgs {
     /// Loads the arm these flags choose. Not real-time relevant.
     pub fn load(&self) -> Result<Robot, RobotError> {
         load(self.robot.as_deref(), self.urdf.as_deref(), self.calibration.as_deref())
+    }
+
+    /// The same choice passed on to a child process: `NAME_FLAG NAME` (`--robot`, or the
+    /// bridge's `--arm`), `--urdf FILE`, `--calibration FILE`, each only when given.
+    pub fn pass_on(&self, c: &mut std::process::Command, name_flag: &str) {
+        c.args(self.args(name_flag));
+    }
+
+    /// The flags of [`RobotArgs::pass_on`] as a list.
+    pub fn args(&self, name_flag: &str) -> Vec<String> {
+        let mut v = Vec::new();
+        if let Some(n) = &self.robot {
+            v.extend([name_flag.to_string(), n.clone()]);
+        }
+        for (flag, f) in [("--urdf", &self.urdf), ("--calibration", &self.calibration)] {
+            if let Some(f) = f {
+                v.extend([flag.to_string(), f.display().to_string()]);
+            }
+        }
+        v
     }
 }
 

@@ -23,7 +23,10 @@ fn ur10_is_the_core_model_to_the_bit() {
     assert_eq!(r.model().frames(), Model::<f64>::ur10().frames());
     assert_eq!(r.limits.torque_nm, TORQUE_LIMITS_NM);
     assert!(!r.torque_limits_from_urdf());
-    assert_eq!(r.limits.velocity_rad_s, [2.16, 2.16, 3.15, 3.2, 3.2, 3.2]);
+    // The UR10 keeps its datasheet speeds (what the plant's safety check has always used);
+    // its URDF's velocities stay in the chain.
+    assert_eq!(r.limits.velocity_rad_s, rbfst_urdf::robot::UR10_SPEED_LIMITS_RAD_S);
+    assert_eq!(r.chain.joints.each_ref().map(|j| j.data.velocity_limit), [2.16, 2.16, 3.15, 3.2, 3.2, 3.2]);
     let data = r.chain.model_data();
     let core = rbfst_controller::ur10_data::UR10;
     for (a, b) in data.joints.iter().zip(core.joints.iter()) {

@@ -17,8 +17,8 @@ use rbfst_plant::summary::{write_summary, LoopSummary};
 use rbfst_plant::Plant;
 use rbfst_plant_process::rt::{plant_loop, Injection, LoopOutcome, LoopSettings, TickRecord};
 use rbfst_plant_process::stats::{self, StatsOutput, StatsSettings};
-use rbfst_scenario::config::RtArgs;
 use rbfst_scenario::config::{Overrides, RunConfig};
+use rbfst_scenario::config::{RobotArgs, RtArgs};
 use rbfst_scenario::outputs::check_output_file;
 use rbfst_scenario::scenario::DesiredTrajectory;
 use rbfst_ur_emulator::Outputs;
@@ -63,6 +63,8 @@ struct Args {
     #[arg(long, value_name = "KIND@T[:MS]")]
     inject: Vec<String>,
     #[command(flatten)]
+    robot: RobotArgs,
+    #[command(flatten)]
     rt: RtArgs,
     #[command(flatten)]
     out: Outputs,
@@ -98,6 +100,7 @@ fn overrides(a: &Args) -> Overrides {
         .opt_u64("loop.miss_limit", "--miss-limit", a.miss_limit.map(u64::from))
         .flag("loop.lockstep", "--lockstep", a.lockstep)
         .opt("plant.disturbance_amplitude_nm", "--disturbance", a.disturbance);
+    o.robot(&a.robot);
     a.rt.overrides(&mut o, "rt.plant_cpu", "rt.plant_priority");
     o
 }
@@ -140,7 +143,16 @@ fn run() -> Result<()> {
 
     let (mut prod, cons) = rtrb::RingBuffer::<TickRecord>::new(1 << 14);
     let finished = Arc::new(AtomicBool::new(false));
-    let settings = StatsSettings { traj, duration_s: last_tick as f64 * dt, dt, brake_ms: cfg.plant.brake_delay_s * 1e3, trace: a.out.trace.clone(), quiet: a.out.quiet, fifo: !no_rt && !busy_poll };
+    let settings = StatsSettings {
+        traj,
+        model: cfg.robot.model(),
+        duration_s: last_tick as f64 * dt,
+        dt,
+        brake_ms: cfg.plant.brake_delay_s * 1e3,
+        trace: a.out.trace.clone(),
+        quiet: a.out.quiet,
+        fifo: !no_rt && !busy_poll,
+    };
     let stats = stats::spawn(cons, finished.clone(), settings)?;
     let ncpu = core_affinity::get_core_ids().map(|v| v.len()).unwrap_or(1);
     let cpu = if cfg.rt.pin { Some(cfg.rt.plant_cpu.unwrap_or(0).min(ncpu.saturating_sub(1))) } else { None };

@@ -409,7 +409,7 @@ impl<'a> Ticker<'a> {
         }
         rec.published = published.is_some();
         if self.res.protective_stop.is_none() {
-            if let Some(v) = check_joint_limits(&plant.q, &plant.qd) {
+            if let Some(v) = check_joint_limits(&plant.q, &plant.qd, &plant.config().speed_limits_rad_s) {
                 self.res.protective_stop = Some((k, v));
                 rec.entered_safe |= self.sup.latch(k, Latch::ProtectiveStop).is_some();
             }

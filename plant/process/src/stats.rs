@@ -63,6 +63,8 @@ pub struct StatsOutput {
 pub struct StatsSettings {
     /// The desired trajectory (for the metrics).
     pub traj: DesiredTrajectory,
+    /// The arm's nominal model (for the end-effector error).
+    pub model: rbfst_controller::Model<f64>,
     /// Run length, s, and period, s (for the metrics).
     pub duration_s: f64,
     /// Period, s.
@@ -112,7 +114,7 @@ impl Collector {
         };
         Ok(Collector {
             hist: Histograms { latency: ns_histogram(), compute: ns_histogram(), lateness: ns_histogram() },
-            metrics: TrackingMetrics::new(s.duration_s, s.dt),
+            metrics: TrackingMetrics::for_model(s.model, s.duration_s, s.dt),
             ev: Events { safe_stops: Vec::new(), controller_pids: Vec::new(), answered: 0, misses: Vec::new(), unanswered: TickRanges::new() },
             traj: s.traj.clone(),
             trace,

@@ -57,7 +57,7 @@
 //! queues, as in the iceoryx2 plant.
 
 use anyhow::{bail, Context, Result};
-use rbfst_controller::{Trajectory, NJ};
+use rbfst_controller::{Model, Trajectory, NJ};
 use rbfst_ipc::rt::{self, now_ns, sleep_until_ns, Percentiles, RtGrant, RtOptions};
 use rbfst_plant::summary::{write_summary, LoopSummary};
 use rbfst_plant::{Plant, PlantConfig};
@@ -123,6 +123,11 @@ pub struct Options {
     pub priority: i32,
     /// A protective stop at this run time, s (`--rtde-protective-stop-at`).
     pub protective_stop_at: Option<f64>,
+    /// The arm's name (the configuration's `robot`), for the messages.
+    pub robot: String,
+    /// The arm's plant parameters from the configuration: the model (`arm`, `armature_kgm2`)
+    /// and its torque and speed limits (the rest of the emulated plant is SPEC §1's).
+    pub arm: PlantConfig,
 }
 
 /// The output flags of the plant and the emulator (`#[command(flatten)]`).
@@ -172,6 +177,8 @@ impl Options {
             no_rt: !cfg.rt.enabled,
             priority: cfg.rt.plant_priority,
             protective_stop_at: cli.protective_stop_at,
+            robot: cfg.robot.name.clone(),
+            arm: cfg.plant.clone(),
         }
     }
 }
@@ -213,7 +220,8 @@ fn setup(o: &Options) -> Result<Setup> {
     if !(duration.is_finite() && duration > 0.0) {
         bail!("--duration {duration}: must be a positive number of seconds");
     }
-    let mut cfg = PlantConfig::default();
+    let a = &o.arm;
+    let mut cfg = PlantConfig { arm: a.arm, armature_kgm2: a.armature_kgm2, torque_limits_nm: a.torque_limits_nm, speed_limits_rad_s: a.speed_limits_rad_s, ..PlantConfig::default() };
     if let Some(d) = o.disturbance {
         if !d.is_finite() || d < 0.0 {
             bail!("--disturbance {d}: must be a finite amplitude >= 0 N m");
@@ -239,11 +247,12 @@ pub fn run(o: Options) -> Result<()> {
     let local = listener.local_addr()?;
     let mut server = Server::new(listener, model, dt);
     if !o.quiet {
-        eprintln!("plant: RTDE server on {local}: simulated UR10 {} ({}), {rate} Hz, URScript program rbfst_direct_torque emulated (torque registers {}..{}, watchdog input_int_register_{}, stop after {} stale cycles)", version, o.model, TORQUE_REGISTER, TORQUE_REGISTER + NJ - 1, WATCHDOG_REGISTER, o.miss_limit);
+        eprintln!("plant: RTDE server on {local}: simulated {} {} ({}), {rate} Hz, URScript program rbfst_direct_torque emulated (torque registers {}..{}, watchdog input_int_register_{}, stop after {} stale cycles)", o.robot, version, o.model, TORQUE_REGISTER, TORQUE_REGISTER + NJ - 1, WATCHDOG_REGISTER, o.miss_limit);
     }
     let (mut notes, rx) = rtrb::RingBuffer::<Note>::new(1 << 16);
     let finished = Arc::new(AtomicBool::new(false));
-    let settings = StatsSettings { traj, duration_s: last as f64 * dt, period_ns, miss_limit: o.miss_limit, trace: o.trace.clone(), quiet: o.quiet };
+    let settings =
+        StatsSettings { traj, model: Model::from_data(&o.arm.arm, o.arm.armature_kgm2), duration_s: last as f64 * dt, period_ns, miss_limit: o.miss_limit, trace: o.trace.clone(), quiet: o.quiet };
     let stats = stats::spawn(rx, finished.clone(), settings)?;
 
     let ncpu = core_affinity::get_core_ids().map(|v| v.len()).unwrap_or(1);

@@ -5,8 +5,8 @@
 use anyhow::Result;
 use clap::Parser;
 use rbfst_ipc::rt::{self};
-use rbfst_scenario::config::RtArgs;
 use rbfst_scenario::config::{Overrides, RunConfig};
+use rbfst_scenario::config::{RobotArgs, RtArgs};
 use rbfst_scenario::outputs::check_output_file;
 use rbfst_ur_emulator::{Cli, Options, Outputs};
 use rbfst_wire::eprintln_line as eprintln;
@@ -42,6 +42,8 @@ struct Args {
     #[arg(long, value_name = "S")]
     protective_stop_at: Option<f64>,
     #[command(flatten)]
+    robot: RobotArgs,
+    #[command(flatten)]
     rt: RtArgs,
     #[command(flatten)]
     out: Outputs,
@@ -64,6 +66,7 @@ fn run() -> Result<()> {
         .opt("scenario.duration_s", "--duration", a.duration)
         .opt_u64("loop.miss_limit", "--miss-limit", a.miss_limit.map(u64::from))
         .opt("plant.disturbance_amplitude_nm", "--disturbance", a.disturbance);
+    o.robot(&a.robot);
     a.rt.overrides(&mut o, "rt.plant_cpu", "rt.plant_priority");
     let cfg = RunConfig::resolve(a.config.as_deref(), &o)?;
     for (flag, p) in [("--summary", &a.out.summary), ("--trace", &a.out.trace)] {

@@ -4,7 +4,7 @@
 
 use crate::net::{Registers, Server};
 use crate::stats::Note;
-use rbfst_controller::{dynamics, JointVec, Mat3, Model, Workspace, NJ, TORQUE_LIMITS_NM};
+use rbfst_controller::{dynamics, JointVec, Mat3, Model, Workspace, NJ};
 use rbfst_ipc::rt::now_ns;
 use rbfst_plant::limits::{check_joint_limits, LimitViolation};
 use rbfst_plant::supervisor::{Answer, Cause, Command, Latch, Mode as SupervisorMode, Supervisor, SupervisorParams};
@@ -171,11 +171,12 @@ impl Emulator {
         // Waiting is braked; a stopj (damping) runs to its end before the program resumes.
         let sup = Supervisor::new(SupervisorParams { miss_limit: set.miss_limit, brake_ticks: stop_ticks(dt), resume_from_damping: false, start_braked: true });
         let truth = *plant.model();
+        let nominal = Model::from_data(&plant.config().arm, plant.config().armature_kgm2);
         Emulator {
             set,
             dt,
             plant,
-            nominal: Model::ur10(),
+            nominal,
             truth,
             ws: Workspace::new(),
             store,
@@ -264,7 +265,7 @@ impl Emulator {
             }
         }
         if self.limit_stop.is_none() {
-            if let Some(v) = check_joint_limits(&self.plant.q, &self.plant.qd) {
+            if let Some(v) = check_joint_limits(&self.plant.q, &self.plant.qd, &self.plant.config().speed_limits_rad_s) {
                 self.limit_stop = Some((k, v));
                 if !self.protective {
                     self.protective = true;
@@ -316,7 +317,8 @@ impl Emulator {
                         reg[j] = 0.0;
                         rec.rejected = true;
                     }
-                    reg[j] = reg[j].clamp(-TORQUE_LIMITS_NM[j], TORQUE_LIMITS_NM[j]);
+                    let limit = self.plant.config().torque_limits_nm[j];
+                    reg[j] = reg[j].clamp(-limit, limit);
                 }
                 rec.direct = reg.into();
                 let echo_ts = self.regs.echo_ts;

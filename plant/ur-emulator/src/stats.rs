@@ -59,6 +59,8 @@ pub struct StatsOut {
 pub struct StatsSettings {
     /// The desired trajectory.
     pub traj: DesiredTrajectory,
+    /// The arm's nominal model (for the end-effector error).
+    pub model: rbfst_controller::Model<f64>,
     /// Run length, s.
     pub duration_s: f64,
     /// Period, ns.
@@ -94,7 +96,7 @@ impl Collector {
             None => None,
         };
         let st = StatsOut { latency: ns_histogram(), lateness: ns_histogram(), work: ns_histogram(), misses: 0, detect_max: 0, rejected: 0, stale_periods: 0, answered: 0, resumes: 0 };
-        let metrics = TrackingMetrics::new(set.duration_s, set.period_ns as f64 / 1e9);
+        let metrics = TrackingMetrics::for_model(set.model, set.duration_s, set.period_ns as f64 / 1e9);
         Ok(Collector { st, metrics, set, trace, ticks: 0, pre: VecDeque::with_capacity(64), origin: None })
     }
 

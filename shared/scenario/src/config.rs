@@ -15,6 +15,8 @@
 use crate::plant_config::{Friction, Perturbation, PlantConfig};
 use crate::scenario::{controller_kind, DesiredTrajectory, RBF_NODES};
 use rbfst_controller::{ControllerKind, Gains, ParamError, NJ};
+pub use rbfst_urdf::RobotArgs;
+use rbfst_urdf::{Robot, ROBOT_NAMES};
 use rbfst_wire::names::ServiceNames;
 use serde::Deserialize;
 use std::path::Path;
@@ -145,6 +147,10 @@ pub struct RunConfig {
     /// iceoryx2 service prefix; `None`: the binary's default (`rbfst`, or a fresh one for
     /// `rbfst run`).
     pub prefix: Option<String>,
+    /// The arm (`robot = NAME`, or `urdf = FILE`, with `calibration = FILE.yaml` applied): the
+    /// controller's nominal model, the plant's arm before its perturbation, and the default
+    /// torque and speed limits of both (`controller.torque_limits_nm`, `plant.torque_limits_nm`).
+    pub robot: Robot,
     /// What runs.
     pub scenario: ScenarioConfig,
     /// Timing and fault thresholds.
@@ -159,8 +165,27 @@ pub struct RunConfig {
 
 impl Default for RunConfig {
     fn default() -> Self {
+        Self::for_robot(Robot::default_arm())
+    }
+}
+
+impl RunConfig {
+    /// The defaults on `robot`: its model, and its torque and speed limits for the controller's
+    /// saturation and the plant's (the UR10's are SPEC §1's: [`RunConfig::default`]).
+    pub fn for_robot(robot: Robot) -> Self {
+        let mut c = Self::ur10_defaults();
+        c.controller.gains.torque_limits_nm = robot.limits.torque_nm;
+        c.plant.torque_limits_nm = robot.limits.torque_nm;
+        c.plant.speed_limits_rad_s = robot.limits.velocity_rad_s;
+        c.plant.arm = robot.chain.model_data();
+        c.robot = robot;
+        c
+    }
+
+    fn ur10_defaults() -> Self {
         RunConfig {
             prefix: None,
+            robot: Robot::default_arm(),
             scenario: ScenarioConfig { controller: ControllerKind::RbfStsmc, trajectory: "quintic".into(), duration_s: None },
             timing: LoopConfig { period_ns: 1_000_000, miss_limit: 10, lockstep: false, busy_poll: false, handshake_timeout_s: 30.0 },
             controller: ControllerConfig { gains: Gains::default(), rbf_nodes: RBF_NODES, rejoin_s: 1.0, rejoin_above_s: 0.1, rejoin_acc_rad_s2: 2.0 },
@@ -176,6 +201,9 @@ impl Default for RunConfig {
 #[serde(deny_unknown_fields, default)]
 struct RawFile {
     prefix: Option<String>,
+    robot: Option<String>,
+    urdf: Option<String>,
+    calibration: Option<String>,
     scenario: RawScenario,
     #[serde(rename = "loop")]
     timing: RawLoop,
@@ -375,8 +403,23 @@ impl Checker<'_> {
         }
     }
 
+    /// The arm of `robot`, `urdf` and `calibration` (each refusal names its key).
+    fn robot(&self, raw: &RawFile) -> Result<Robot, ConfigError> {
+        let base = match (&raw.robot, &raw.urdf) {
+            (Some(name), Some(file)) => return Err(self.bad("urdf", format!("{file:?}"), format!("robot = {name:?} is given too: choose the arm by one of them"))),
+            (_, Some(file)) => Robot::from_urdf_file(Path::new(file)).map_err(|e| self.bad("urdf", format!("{file:?}"), e.to_string()))?,
+            (Some(name), None) => Robot::from_name(name).map_err(|_| self.bad("robot", format!("{name:?}"), format!("accepted one of {}", ROBOT_NAMES.join(", "))))?,
+            (None, None) => Robot::default_arm(),
+        };
+        match &raw.calibration {
+            Some(file) => base.with_calibration_file(Path::new(file)).map_err(|e| self.bad("calibration", format!("{file:?}"), e.to_string())),
+            None => Ok(base),
+        }
+    }
+
     fn build(&self, raw: RawFile) -> Result<RunConfig, ConfigError> {
-        let d = RunConfig::default();
+        let robot = self.robot(&raw)?;
+        let d = RunConfig::for_robot(robot.clone());
         // prefix
         if let Some(p) = &raw.prefix {
             ServiceNames::new(p).map_err(|e| self.bad("prefix", format!("{p:?}"), e.to_string()))?;
@@ -514,6 +557,8 @@ impl Checker<'_> {
             None => dp.friction.coefficients,
         };
         let plant = PlantConfig {
+            arm: dp.arm,
+            speed_limits_rad_s: dp.speed_limits_rad_s,
             perturbation: Perturbation { mass_scale, com_shift_m, inertia_scale },
             friction: Friction { coefficients },
             disturbance_amplitude_nm: match p.disturbance_amplitude_nm {
@@ -552,6 +597,7 @@ impl Checker<'_> {
         };
         Ok(RunConfig {
             prefix: raw.prefix,
+            robot,
             scenario: ScenarioConfig { controller, trajectory, duration_s },
             timing,
             controller: ControllerConfig { gains, rbf_nodes, rejoin_s, rejoin_above_s, rejoin_acc_rad_s2 },
@@ -647,6 +693,13 @@ impl Overrides {
         self.opt(key, flag, on.then_some(true))
     }
 
+    /// `--robot`, `--urdf` and `--calibration` as overrides of `robot`, `urdf` and
+    /// `calibration` (a `--robot` or `--urdf` replaces the file's choice of either).
+    pub fn robot(&mut self, r: &RobotArgs) -> &mut Self {
+        let path = |p: &Option<std::path::PathBuf>| p.as_ref().map(|p| p.display().to_string());
+        self.opt("robot", "--robot", r.robot.clone()).opt("urdf", "--urdf", path(&r.urdf)).opt("calibration", "--calibration", path(&r.calibration))
+    }
+
     fn flag_of(&self, key: &str) -> Option<&'static str> {
         let base = key.split('[').next().unwrap_or(key);
         self.entries.iter().rev().find(|(k, _, _)| *k == base).map(|(_, f, _)| *f)
@@ -667,6 +720,12 @@ impl RunConfig {
         };
         let mut table: toml::Table = toml::from_str(&text).map_err(|e| ConfigError::Parse { path: name.clone(), message: e.to_string().trim_end().to_owned() })?;
         for (key, _, value) in &overrides.entries {
+            // The arm is chosen by a name or a file: the command line's choice replaces the file's.
+            match *key {
+                "robot" => drop(table.remove("urdf")),
+                "urdf" => drop(table.remove("robot")),
+                _ => {}
+            }
             set_dotted(&mut table, key, value.clone());
         }
         let raw: RawFile = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| ConfigError::Parse { path: name.clone(), message: e.to_string().trim_end().to_owned() })?;

@@ -81,6 +81,36 @@ fn cross_checks() {
 }
 
 #[test]
+fn the_arm_gives_the_model_and_the_limits() {
+    let c = RunConfig::from_toml("t.toml", "robot = \"ur5e\"\n").unwrap();
+    let ur5e = Robot::from_name("ur5e").unwrap();
+    assert_eq!(c.robot, ur5e);
+    assert_eq!(c.controller.gains.torque_limits_nm, [150.0, 150.0, 150.0, 28.0, 28.0, 28.0]);
+    assert_eq!(c.plant.torque_limits_nm, c.controller.gains.torque_limits_nm);
+    assert_eq!(c.plant.speed_limits_rad_s, [core::f64::consts::PI; 6]);
+    assert_eq!(c.plant.arm, ur5e.chain.model_data());
+    // The UR10 default: SPEC §1's limits and the core's compiled model, to the bit.
+    let d = RunConfig::default();
+    assert_eq!(d.plant.torque_limits_nm, rbfst_controller::TORQUE_LIMITS_NM);
+    assert_eq!(rbfst_controller::Model::<f64>::from_data(&d.plant.arm, d.plant.armature_kgm2), rbfst_controller::Model::ur10());
+    assert_eq!(d.robot.model().frames(), rbfst_controller::Model::<f64>::ur10().frames());
+    // A limit the arm does not have is refused against the arm's.
+    let e = err("robot = \"ur5e\"\n[controller]\ntorque_limits_nm = [330.0, 330.0, 150.0, 56.0, 56.0, 56.0]\n");
+    assert_eq!(e.key(), Some("controller.torque_limits_nm[0]"), "{e}");
+    assert_eq!(err("robot = \"ur11\"\n").to_string(), "t.toml: robot = \"ur11\": accepted one of ur10, ur3e, ur5e, ur10e, ur16e, ur20, ur30");
+    assert_eq!(err("robot = \"ur5e\"\nurdf = \"a.urdf\"\n").key(), Some("urdf"));
+    // The command line's --urdf replaces the file's robot (and --robot the file's urdf).
+    let mut o = Overrides::new();
+    o.opt("robot", "--robot", Some("ur3e".to_string()));
+    let dir = std::env::temp_dir().join(format!("rbfst-cfg-arm-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("c.toml");
+    std::fs::write(&p, "urdf = \"/nonexistent.urdf\"\n").unwrap();
+    assert_eq!(RunConfig::resolve(Some(&p), &o).unwrap().robot.name, "ur3e");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn values_are_taken() {
     let c = RunConfig::from_toml("t.toml", "prefix = \"p1\"\n[loop]\nperiod_ns = 2000000\n[controller]\nw_max = 50.0\n[plant]\ndisturbance_amplitude_nm = 2.0\n").unwrap();
     assert_eq!(c.prefix.as_deref(), Some("p1"));
@@ -102,6 +132,9 @@ fn every_field_is_checked_once_for_file_and_command_line() {
     let seconds = [f(-1.0), f(0.0), f(f64::NAN), f(f64::INFINITY), f(1e300)];
     let table: Vec<(&str, Vec<V>)> = vec![
         ("prefix", vec![V::String("a b".into()), V::String(String::new()), V::String("/x".into())]),
+        ("robot", vec![V::String("ur11".into()), V::String(String::new())]),
+        ("urdf", vec![V::String("/nonexistent.urdf".into())]),
+        ("calibration", vec![V::String("/nonexistent.yaml".into())]),
         ("scenario.controller", vec![V::String("pid".into())]),
         ("scenario.trajectory", vec![V::String("/nonexistent.csv".into()), V::String("circle".into())]),
         ("scenario.duration_s", seconds.to_vec()),

@@ -84,10 +84,15 @@ fn ee_error(model: &Model<f64>, ws: &mut Workspace<f64>, q: &JointVec<f64>, q_de
 }
 
 impl TrackingMetrics {
-    /// For a run of `duration_s` sampled every `dt_s`; the steady state is the last 0.5 s.
+    /// For a run of `duration_s` sampled every `dt_s` on the UR10; the steady state is the
+    /// last 0.5 s.
     pub fn new(duration_s: f64, dt_s: f64) -> Self {
+        Self::for_model(Model::ur10(), duration_s, dt_s)
+    }
+
+    /// [`TrackingMetrics::new`] on another arm: `model` gives the end-effector error (tool0).
+    pub fn for_model(model: Model<f64>, duration_s: f64, dt_s: f64) -> Self {
         let z = JointVec::zeros();
-        let model = Model::ur10();
         let reach_m = core::array::from_fn(|i| model.joints[i + 1..].iter().map(|j| j.placement_translation.norm()).sum::<f64>() + model.tool0_translation.norm());
         TrackingMetrics {
             model,

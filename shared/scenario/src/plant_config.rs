@@ -1,6 +1,7 @@
 //! Plain configuration data shared by the processes and tools: the true plant's parameters
 //! (SPEC §1). The plant crate turns them into a model; everything here is data + validation.
 
+use rbfst_controller::model::ModelData;
 use rbfst_controller::{NJ, TORQUE_LIMITS_NM};
 use serde::{Deserialize, Serialize};
 
@@ -113,10 +114,18 @@ impl Integrator {
     }
 }
 
-/// Everything the plant needs besides the nominal model.
+/// Everything the plant needs: the arm it perturbs and the rest of SPEC §1.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlantConfig {
+    /// The nominal arm the true plant perturbs (SPEC §1): the configuration's `robot`, the
+    /// UR10 by default. Not a file key (`robot`, `urdf`, `calibration` choose it).
+    #[serde(skip)]
+    pub arm: ModelData,
+    /// The arm's joint speed limits, rad/s: beyond one the safety system makes a protective
+    /// stop (`rbfst_plant::limits`). The chosen arm's (the UR10's datasheet values by default).
+    #[serde(skip)]
+    pub speed_limits_rad_s: [f64; NJ],
     /// Parameter errors.
     pub perturbation: Perturbation,
     /// Joint friction.
@@ -154,6 +163,8 @@ impl PlantConfig {
 impl Default for PlantConfig {
     fn default() -> Self {
         PlantConfig {
+            arm: rbfst_controller::ur10_data::UR10,
+            speed_limits_rad_s: rbfst_urdf::UR10_SPEED_LIMITS_RAD_S,
             perturbation: Perturbation::paper(),
             friction: Friction::paper(),
             disturbance_amplitude_nm: 0.5,

@@ -341,16 +341,17 @@ pub fn rbf_centres(traj: &dyn Trajectory<f64>, n: usize, dt: f64) -> Result<(Vec
     Ok((centres, width))
 }
 
-/// Configure: a controller of `kind` with the nominal UR10 model (armature included), the
-/// given gains and the RBF centres computed for `traj`.
-pub fn build_controller(kind: ControllerKind, gains: &Gains, traj: &dyn Trajectory<f64>, dt: f64) -> Result<HostController, ScenarioError> {
+/// Configure: a controller of `kind` with the arm's nominal model (armature included:
+/// `RunConfig::robot.model()`, [`Model::ur10`] for the default), the given gains and the RBF
+/// centres computed for `traj`.
+pub fn build_controller(kind: ControllerKind, model: &Model<f64>, gains: &Gains, traj: &dyn Trajectory<f64>, dt: f64) -> Result<HostController, ScenarioError> {
     // The k-means data: the desired trajectory every `dt`, but never denser than every
     // KMEANS_SAMPLE_MIN_S: the centres then do not depend on the loop's rate above 1 kHz, and a
     // 10 kHz controller does not spend 10x as long clustering 10x as many points at start-up.
     // SMC and STSMC have no RBF term: no centres to compute (the network is never evaluated;
     // it is built on zero centres of width 1).
     let (centres, width) = if uses_rbf(kind) { rbf_centres(traj, RBF_NODES, dt.max(KMEANS_SAMPLE_MIN_S))? } else { (vec![[0.0; RBF_INPUTS]; RBF_NODES], 1.0) };
-    build_controller_from_centres(kind, gains, centres, width)
+    build_controller_from_centres(kind, model, gains, centres, width)
 }
 
 /// Whether a controller of `kind` evaluates the RBF network (RBF-STSMC and RBF) and so
@@ -360,11 +361,11 @@ pub fn uses_rbf(kind: ControllerKind) -> bool {
 }
 
 /// Configure from given centres and width (see [`rbf_centres`]).
-pub fn build_controller_from_centres(kind: ControllerKind, gains: &Gains, centres: Vec<[f64; RBF_INPUTS]>, width: f64) -> Result<HostController, ScenarioError> {
+pub fn build_controller_from_centres(kind: ControllerKind, model: &Model<f64>, gains: &Gains, centres: Vec<[f64; RBF_INPUTS]>, width: f64) -> Result<HostController, ScenarioError> {
     let n = centres.len();
     let arr: [[f64; RBF_INPUTS]; RBF_NODES] = centres.try_into().map_err(|_| ScenarioError::KMeans(format!("{n} centres, the build needs {RBF_NODES}")))?;
     let rbf = RbfNetwork::new(arr, width)?;
-    Ok(SlidingModeController::new(kind, Model::ur10(), gains, rbf)?)
+    Ok(SlidingModeController::new(kind, *model, gains, rbf)?)
 }
 
 #[derive(serde::Serialize, serde::Deserialize)]

@@ -161,7 +161,7 @@ fn smc_and_stsmc_compute_no_centres() {
     use rbfst_scenario::scenario::build_controller;
     let never = Probe { duration: 10.0, panics: true };
     for kind in [ControllerKind::Smc, ControllerKind::Stsmc] {
-        assert!(build_controller(kind, &Gains::default(), &never, 1e-3).is_ok(), "{kind:?}");
+        assert!(build_controller(kind, &rbfst_controller::Model::ur10(), &Gains::default(), &never, 1e-3).is_ok(), "{kind:?}");
     }
 }
 

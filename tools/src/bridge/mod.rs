@@ -103,6 +103,8 @@ pub struct Config {
     pub duration: Option<f64>,
     /// CSV of every cycle's torque (written or, in a dry run, that would have been).
     pub torque_log: Option<PathBuf>,
+    /// The arm's nominal model: gravity for `--gravity robot`, tool0 for the workspace guard.
+    pub model: Model<f64>,
 }
 
 /// Whether this controller software has `direct_torque` (PolyScope 5.23+ / X 10.10+).

@@ -33,7 +33,7 @@ pub fn run(cfg: &Config) -> Result<serde_json::Value> {
     let mut tb = Timebase { t0: None, last_ts: f64::NEG_INFINITY, last_tick: None, q: [0.0; NJ], qd: [0.0; NJ] };
     // Start the watchdog away from any value a previous bridge may have left in the register.
     let mut watchdog = (monotonic_ns() as i32) | 1;
-    let model = Model::ur10();
+    let model = cfg.model;
     let mut ws = Workspace::new();
     let mut env = Envelope::new();
     let mut limits: Option<Limits> = None;
