@@ -42,6 +42,18 @@ fn lockstep_run_reproduces_sim_bit_for_bit() {
     }
 }
 
+/// `--robot` reaches both processes: a lockstep run on the UR5e equals `rbfst sim --robot ur5e`
+/// to the bit, and differs from the UR10's (another arm, other errors and torques).
+#[test]
+fn lockstep_run_on_another_arm_reproduces_its_sim() {
+    let (rs, ss, s10) = (tmp("lockstep_ur5e_run.json"), tmp("lockstep_ur5e_sim.json"), tmp("lockstep_ur10_sim.json"));
+    let o = run(Command::new(bin("rbfst")).args(["run", "--robot", "ur5e", "--lockstep", "--no-rt", "--prefix", &prefix("lockstep_ur5e"), "--summary"]).arg(&rs));
+    assert!(o.status.success(), "rbfst run --robot ur5e --lockstep failed");
+    let r = json(&rs);
+    assert_same_tracking(&r, &sim(&["--robot", "ur5e"], &ss), "ur5e lockstep run vs sim");
+    assert_ne!(r["joints"]["peak_torque"], sim(&[], &s10)["joints"]["peak_torque"], "the UR5e's torques are not the UR10's");
+}
+
 /// A real-time run equals `rbfst sim --delay-samples 1` to the last bit when it had no
 /// deadline miss, and `rbfst sim --replay RUN.json` (the sim under the run's own timing: the
 /// states its controller skipped, the answers its plant got too late) to the last bit when it

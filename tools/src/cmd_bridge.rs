@@ -374,7 +374,7 @@ fn merged_rtde_summary(a: &crate::cmd_run::Args, period_ns: u64, plant_json: &Pa
     let bridge = read(bridge_json).unwrap_or(serde_json::Value::Null);
     let ctrl = read(ctrl_json).unwrap_or(serde_json::Value::Null);
     let duration = a.duration.unwrap_or_else(|| rbfst_scenario::scenario::DesiredTrajectory::from_name(&a.trajectory).map(|t| rbfst_controller::Trajectory::duration(&t)).unwrap_or(10.0));
-    let arm = a.arm.clone().unwrap_or_else(rbfst_urdf::Robot::default_arm);
+    let arm = a.arm.as_deref().cloned().unwrap_or_else(rbfst_urdf::Robot::default_arm);
     let sim_direct = reference_rmse(&a.controller, &a.trajectory, 1_000_000, duration, &arm)?;
     let sim_rtde = reference_rmse(&a.controller, &a.trajectory, period_ns, duration, &arm)?;
     {

@@ -49,7 +49,7 @@ pub struct Args {
     pub robot: rbfst_urdf::RobotArgs,
     /// The arm as the configuration resolved it ([`Args::resolve_config`]).
     #[arg(skip)]
-    pub arm: Option<rbfst_urdf::Robot>,
+    pub arm: Option<Box<rbfst_urdf::Robot>>,
     /// Write a CSV trace of every tick here.
     #[arg(long)]
     pub trace: Option<PathBuf>,
@@ -116,7 +116,7 @@ impl Args {
         self.rt.plant_cpu = c.rt.plant_cpu;
         self.rt.controller_cpu = c.rt.controller_cpu;
         self.prefix = c.prefix.clone();
-        self.arm = Some(c.robot);
+        self.arm = Some(Box::new(c.robot));
         Ok(())
     }
 }
