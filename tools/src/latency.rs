@@ -260,6 +260,34 @@ pub fn floor_plant(prefix: &str, period_ns: u64, duration_s: f64, c: RtChoice, l
     let last = last_tick(period_ns, duration_s);
     let (mut ticks, mut misses) = (0u64, 0u64);
     let start = now_ns() + 2 * period_ns;
+    let mut result = Ok(());
+    deadline_ticks(start, period_ns, last, &mut lateness, |k, t0| {
+        result = side.send(Ping { seq: k, stop: 0, data: [0.0; 16] }).and_then(|_| {
+            if work_ns > 0 {
+                while now_ns() < t0 + work_ns {
+                    core::hint::spin_loop();
+                }
+            }
+            let until = if k < last { start + (k + 1) * period_ns - period_ns / 5 } else { t0 + 5 * period_ns };
+            match side.wait_until(c.wait, until, move |p: &Pong| p.seq == k)? {
+                Some(_) => rtt.saturating_record(now_ns().saturating_sub(t0).max(1)),
+                None => misses += 1,
+            }
+            ticks += 1;
+            Ok(())
+        });
+        result.is_ok()
+    });
+    result?;
+    side.send(Ping { seq: u64::MAX, stop: 1, data: [0.0; 16] })?;
+    Ok(FloorResult { rtt, lateness, ticks, misses, grant })
+}
+
+/// Sleeps to each absolute deadline `start + k * period_ns`, k = 0..=last, records the
+/// wake-up lateness (ns) in `lateness`, and calls `tick(k, woken_ns)`; stops early at a stop
+/// signal or when `tick` returns false. The plant's tick timing, shared by the floor and the
+/// bare timer.
+fn deadline_ticks(start: u64, period_ns: u64, last: u64, lateness: &mut Histogram<u64>, mut tick: impl FnMut(u64, u64) -> bool) {
     for k in 0..=last {
         if rt::STOP.load(Ordering::Relaxed) {
             break;
@@ -268,21 +296,10 @@ pub fn floor_plant(prefix: &str, period_ns: u64, duration_s: f64, c: RtChoice, l
         sleep_until_ns(deadline);
         let t0 = now_ns();
         lateness.saturating_record(t0.saturating_sub(deadline).max(1));
-        side.send(Ping { seq: k, stop: 0, data: [0.0; 16] })?;
-        if work_ns > 0 {
-            while now_ns() < t0 + work_ns {
-                core::hint::spin_loop();
-            }
+        if !tick(k, t0) {
+            break;
         }
-        let until = if k < last { start + (k + 1) * period_ns - period_ns / 5 } else { t0 + 5 * period_ns };
-        match side.wait_until(c.wait, until, move |p: &Pong| p.seq == k)? {
-            Some(_) => rtt.saturating_record(now_ns().saturating_sub(t0).max(1)),
-            None => misses += 1,
-        }
-        ticks += 1;
     }
-    side.send(Ping { seq: u64::MAX, stop: 1, data: [0.0; 16] })?;
-    Ok(FloorResult { rtt, lateness, ticks, misses, grant })
 }
 
 /// The floor's controller side: waits for each ping (50 ms timeout, like the controller),
@@ -318,15 +335,7 @@ pub fn timer_only(period_ns: u64, duration_s: f64, c: RtChoice) -> (Histogram<u6
     let grant = setup_as_plant("latency timer", c);
     let mut h = ns_histogram();
     let last = last_tick(period_ns, duration_s);
-    let start = now_ns() + 2 * period_ns;
-    for k in 0..=last {
-        if rt::STOP.load(Ordering::Relaxed) {
-            break;
-        }
-        let deadline = start + k * period_ns;
-        sleep_until_ns(deadline);
-        h.saturating_record(now_ns().saturating_sub(deadline).max(1));
-    }
+    deadline_ticks(now_ns() + 2 * period_ns, period_ns, last, &mut h, |_, _| true);
     (h, grant)
 }
 

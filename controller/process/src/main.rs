@@ -11,8 +11,8 @@ use rbfst_controller_process::{control_loop, CycleRecord, LoopCounters, LoopExit
 use rbfst_ipc::peer::PeerWatch;
 use rbfst_ipc::rt::{self, ns_histogram, Percentiles, RtOptions};
 use rbfst_ipc::transport::{ControllerEndpoint, EndpointConfig, ServiceNames, WaitMode, DEFAULT_PREFIX};
-use rbfst_scenario::config::RtArgs;
-use rbfst_scenario::config::{Overrides, RunConfig};
+use rbfst_scenario::config::Overrides;
+use rbfst_scenario::config::{RtArgs, ScenarioArgs};
 use rbfst_scenario::replay::TickRanges;
 use rbfst_scenario::scenario::{build_controller, build_controller_from_centres, rbf_centres_cached, uses_rbf, DesiredTrajectory, RunSpan, RBF_NODES};
 use rbfst_wire::eprintln_line as eprintln;
@@ -23,26 +23,15 @@ use std::time::{Duration, Instant};
 #[derive(Parser)]
 #[command(name = "controller", version, about = "rbfst real-time controller process (iceoryx2)", allow_negative_numbers = true)]
 struct Args {
-    /// TOML file with every parameter (config/default.toml documents them); flags override it.
-    #[arg(long, value_name = "FILE")]
-    config: Option<std::path::PathBuf>,
     /// Service prefix shared with the plant [default: rbfst].
     #[arg(long)]
     prefix: Option<String>,
-    /// rbf-stsmc | smc | rbf | stsmc [default: rbf-stsmc]
-    #[arg(long)]
-    controller: Option<String>,
-    /// quintic | sine | PATH.csv [default: quintic]
-    #[arg(long)]
-    trajectory: Option<String>,
     /// Control period the RBF centres are sampled at, ns (the plant sets the loop's period)
     /// [default: 1000000].
     #[arg(long)]
     period_ns: Option<u64>,
-    /// The run's length, s (the plant's `--duration`): the RBF centres are clustered over the
-    /// part of the trajectory the run covers [default: the trajectory's duration].
-    #[arg(long)]
-    duration: Option<f64>,
+    #[command(flatten)]
+    scenario: ScenarioArgs,
     #[command(flatten)]
     rt: RtArgs,
     /// Write the controller's summary JSON here.
@@ -74,12 +63,8 @@ fn fmt_v(v: &[f64; 6]) -> String {
 /// The command line's values as overrides of the configuration: one check for both.
 fn overrides(a: &Args) -> Overrides {
     let mut o = Overrides::new();
-    o.opt("prefix", "--prefix", a.prefix.clone()).opt("scenario.controller", "--controller", a.controller.clone()).opt("scenario.trajectory", "--trajectory", a.trajectory.clone()).opt_u64(
-        "loop.period_ns",
-        "--period-ns",
-        a.period_ns,
-    );
-    o.opt("scenario.duration_s", "--duration", a.duration);
+    o.opt("prefix", "--prefix", a.prefix.clone()).opt_u64("loop.period_ns", "--period-ns", a.period_ns);
+    a.scenario.overrides(&mut o);
     a.rt.overrides(&mut o, "rt.controller_cpu", "rt.controller_priority");
     o
 }
@@ -87,7 +72,7 @@ fn overrides(a: &Args) -> Overrides {
 fn run() -> Result<()> {
     let a = Args::parse();
     rt::install_stop_handler();
-    let cfg = RunConfig::resolve(a.config.as_deref(), &overrides(&a))?;
+    let cfg = a.scenario.resolve(&overrides(&a))?;
     if let Some(p) = &a.summary {
         rbfst_scenario::outputs::check_output_file("--summary", p)?;
     }

@@ -17,8 +17,8 @@ use rbfst_plant::summary::{write_summary, LoopSummary};
 use rbfst_plant::Plant;
 use rbfst_plant_process::rt::{plant_loop, Injection, LoopOutcome, LoopSettings, TickRecord};
 use rbfst_plant_process::stats::{self, StatsOutput, StatsSettings};
-use rbfst_scenario::config::RtArgs;
 use rbfst_scenario::config::{Overrides, RunConfig};
+use rbfst_scenario::config::{RtArgs, ScenarioArgs};
 use rbfst_scenario::outputs::check_output_file;
 use rbfst_scenario::scenario::DesiredTrajectory;
 use rbfst_ur_emulator::Outputs;
@@ -30,24 +30,12 @@ use std::time::Duration;
 #[derive(Parser)]
 #[command(name = "plant", version, about = "rbfst simulated UR10 plant process (iceoryx2)", allow_negative_numbers = true)]
 struct Args {
-    /// TOML file with every parameter (config/default.toml documents them); flags override it.
-    #[arg(long, value_name = "FILE")]
-    config: Option<std::path::PathBuf>,
     /// Service prefix shared with the controller [default: rbfst].
     #[arg(long)]
     prefix: Option<String>,
-    /// quintic | sine | PATH.csv (the plant starts at rest at its first point) [default: quintic]
-    #[arg(long)]
-    trajectory: Option<String>,
-    /// Controller name, for the summary [default: rbf-stsmc].
-    #[arg(long)]
-    controller: Option<String>,
     /// Tick period, ns [default: 1000000].
     #[arg(long)]
     period_ns: Option<u64>,
-    /// Run length, s (default: the trajectory's duration).
-    #[arg(long)]
-    duration: Option<f64>,
     /// Wait for each torque, no deadlines (bit-exact with `rbfst sim`).
     #[arg(long)]
     lockstep: bool,
@@ -62,6 +50,8 @@ struct Args {
     /// for stale and torque-drop). Repeatable.
     #[arg(long, value_name = "KIND@T[:MS]")]
     inject: Vec<String>,
+    #[command(flatten)]
+    scenario: ScenarioArgs,
     #[command(flatten)]
     rt: RtArgs,
     #[command(flatten)]
@@ -90,10 +80,8 @@ fn main() {
 /// The command line's values as overrides of the configuration: one check for both.
 fn overrides(a: &Args) -> Overrides {
     let mut o = Overrides::new();
+    a.scenario.overrides(&mut o);
     o.opt("prefix", "--prefix", a.prefix.clone())
-        .opt("scenario.trajectory", "--trajectory", a.trajectory.clone())
-        .opt("scenario.controller", "--controller", a.controller.clone())
-        .opt("scenario.duration_s", "--duration", a.duration)
         .opt_u64("loop.period_ns", "--period-ns", a.period_ns)
         .opt_u64("loop.miss_limit", "--miss-limit", a.miss_limit.map(u64::from))
         .flag("loop.lockstep", "--lockstep", a.lockstep)
@@ -111,7 +99,7 @@ fn emulator_options(a: &Args, cfg: &RunConfig, addr: String) -> rbfst_ur_emulato
 fn run() -> Result<()> {
     let a = Args::parse();
     rt::install_stop_handler();
-    let cfg = RunConfig::resolve(a.config.as_deref(), &overrides(&a))?;
+    let cfg = a.scenario.resolve(&overrides(&a))?;
     // Output paths are checked before anything runs: a finished run is never lost to them.
     if let Some(p) = &a.out.summary {
         check_output_file("--summary", p)?;

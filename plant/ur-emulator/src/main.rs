@@ -5,8 +5,8 @@
 use anyhow::Result;
 use clap::Parser;
 use rbfst_ipc::rt::{self};
-use rbfst_scenario::config::RtArgs;
-use rbfst_scenario::config::{Overrides, RunConfig};
+use rbfst_scenario::config::Overrides;
+use rbfst_scenario::config::{RtArgs, ScenarioArgs};
 use rbfst_scenario::outputs::check_output_file;
 use rbfst_ur_emulator::{Cli, Options, Outputs};
 use rbfst_wire::eprintln_line as eprintln;
@@ -20,18 +20,6 @@ struct Args {
     /// The UR controller to emulate: e-series (5.23, 500 Hz) | cb3 (3.15, 125 Hz).
     #[arg(long, default_value = "e-series")]
     model: String,
-    /// TOML file with every parameter (config/default.toml documents them); flags override it.
-    #[arg(long, value_name = "FILE")]
-    config: Option<std::path::PathBuf>,
-    /// quintic | sine | PATH.csv (the arm starts at rest at its first point) [default: quintic]
-    #[arg(long)]
-    trajectory: Option<String>,
-    /// Controller name, for the summary [default: rbf-stsmc].
-    #[arg(long)]
-    controller: Option<String>,
-    /// Run length from the controller's t = 0, s (default: the trajectory's duration).
-    #[arg(long)]
-    duration: Option<f64>,
     /// The script's watchdog: cycles without a new watchdog value before stopj [default: 10].
     #[arg(long)]
     miss_limit: Option<u32>,
@@ -41,6 +29,8 @@ struct Args {
     /// A protective stop at this run time, s (safety_mode 3 from then on).
     #[arg(long, value_name = "S")]
     protective_stop_at: Option<f64>,
+    #[command(flatten)]
+    scenario: ScenarioArgs,
     #[command(flatten)]
     rt: RtArgs,
     #[command(flatten)]
@@ -59,13 +49,10 @@ fn run() -> Result<()> {
     let a = Args::parse();
     rt::install_stop_handler();
     let mut o = Overrides::new();
-    o.opt("scenario.trajectory", "--trajectory", a.trajectory.clone())
-        .opt("scenario.controller", "--controller", a.controller.clone())
-        .opt("scenario.duration_s", "--duration", a.duration)
-        .opt_u64("loop.miss_limit", "--miss-limit", a.miss_limit.map(u64::from))
-        .opt("plant.disturbance_amplitude_nm", "--disturbance", a.disturbance);
+    a.scenario.overrides(&mut o);
+    o.opt_u64("loop.miss_limit", "--miss-limit", a.miss_limit.map(u64::from)).opt("plant.disturbance_amplitude_nm", "--disturbance", a.disturbance);
     a.rt.overrides(&mut o, "rt.plant_cpu", "rt.plant_priority");
-    let cfg = RunConfig::resolve(a.config.as_deref(), &o)?;
+    let cfg = a.scenario.resolve(&o)?;
     for (flag, p) in [("--summary", &a.out.summary), ("--trace", &a.out.trace)] {
         if let Some(p) = p {
             check_output_file(flag, p)?;

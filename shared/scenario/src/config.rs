@@ -574,6 +574,42 @@ impl Checker<'_> {
     }
 }
 
+/// The scenario flags of the plant, the controller and the UR emulator (`#[command(flatten)]`):
+/// the configuration file and what the run is; they override `scenario.*` ([`ScenarioArgs::overrides`]).
+#[derive(Clone, Debug, Default, clap::Args)]
+pub struct ScenarioArgs {
+    /// TOML file with every parameter (config/default.toml documents them); flags override it.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<std::path::PathBuf>,
+    /// quintic | sine | PATH.csv (the arm starts at rest at its first point) [default: quintic]
+    #[arg(long)]
+    pub trajectory: Option<String>,
+    /// rbf-stsmc | smc | rbf | stsmc (the plants name it in their summary) [default: rbf-stsmc]
+    #[arg(long)]
+    pub controller: Option<String>,
+    /// Run length, s: the plant runs for it, the controller clusters its RBF centres over it
+    /// [default: the trajectory's duration].
+    #[arg(long)]
+    pub duration: Option<f64>,
+}
+
+impl ScenarioArgs {
+    /// Adds the flags given as overrides of `scenario.trajectory`, `scenario.controller` and
+    /// `scenario.duration_s`.
+    pub fn overrides(&self, o: &mut Overrides) {
+        o.opt("scenario.trajectory", "--trajectory", self.trajectory.clone()).opt("scenario.controller", "--controller", self.controller.clone()).opt(
+            "scenario.duration_s",
+            "--duration",
+            self.duration,
+        );
+    }
+
+    /// The configuration: the file (or the defaults) with `o` laid over it, checked once.
+    pub fn resolve(&self, o: &Overrides) -> Result<RunConfig, ConfigError> {
+        RunConfig::resolve(self.config.as_deref(), o)
+    }
+}
+
 /// The real-time flags of the plant and the controller processes (`#[command(flatten)]`):
 /// the wait, the core, the scheduling and the handshake; they override the configuration's
 /// `loop.*` and `rt.*` keys ([`RtArgs::overrides`]).
