@@ -6,6 +6,9 @@
 //!
 //! Equation (1) of the paper: `M(q) qdd + C(q, qd) qd + G(q) + tau_f(qd) = tau + tau_d`,
 //! solved for `qdd` by the articulated-body algorithm ([`rbfst_controller::aba`]).
+// User input reaches these paths: no unwrap outside tests (issue 23); an invariant the code
+// itself keeps says so with `expect`.
+#![cfg_attr(not(test), deny(clippy::unwrap_used))]
 
 use rbfst_controller::aba::{AbaModel, AbaWorkspace};
 use rbfst_controller::{JointVec, Kernels, Model, ReferenceKernels, Vec3, NJ};

@@ -208,7 +208,7 @@ pub fn run_processes(a: &Args, summary_path: &Path) -> Result<serde_json::Value>
     let mut kids = Kids { plant: None, controller: None };
     kids.controller = Some(cc.spawn().with_context(|| format!("starting {}", ctrl_bin.display()))?);
     kids.plant = Some(pc.spawn().with_context(|| format!("starting {}", plant_bin.display()))?);
-    eprintln!("rbfst run: prefix {prefix}, plant pid {}, controller pid {}", kids.plant.as_ref().unwrap().id(), kids.controller.as_ref().unwrap().id());
+    eprintln!("rbfst run: prefix {prefix}, plant pid {}, controller pid {}", kids.plant.as_ref().map_or(0, Child::id), kids.controller.as_ref().map_or(0, Child::id));
     rbfst_ipc::rt::install_stop_handler();
     supervise(a, &mut kids, &mut cc, &ctrl_bin)?;
     drop(kids);
@@ -277,13 +277,13 @@ fn supervise(a: &Args, kids: &mut Kids, cc: &mut Command, ctrl_bin: &Path) -> Re
         if rbfst_ipc::rt::STOP.load(std::sync::atomic::Ordering::SeqCst) {
             bail!("interrupted: both processes stopped");
         }
-        if let Some(s) = kids.plant.as_mut().unwrap().try_wait()? {
+        if let Some(s) = kids.plant.as_mut().expect("the plant is watched until its exit is seen").try_wait()? {
             kids.plant = None;
             if !s.success() {
                 bail!("the plant stopped with {}", describe(s));
             }
             // The controller ends on END_OF_RUN; give it a moment.
-            let c = kids.controller.as_mut().unwrap();
+            let c = kids.controller.as_mut().expect("the controller is watched until its exit is seen");
             let t0 = Instant::now();
             while t0.elapsed() < Duration::from_secs(3) {
                 if c.try_wait()?.is_some() {
@@ -299,7 +299,7 @@ fn supervise(a: &Args, kids: &mut Kids, cc: &mut Command, ctrl_bin: &Path) -> Re
             }
             break;
         }
-        if let Some(s) = kids.controller.as_mut().unwrap().try_wait()? {
+        if let Some(s) = kids.controller.as_mut().expect("the controller is watched until its exit is seen").try_wait()? {
             kids.controller = None;
             if !s.success() && a.restart_controller && restarts < MAX_RESTARTS {
                 // The plant holds its safe state meanwhile; the new controller cleans up the
@@ -312,7 +312,7 @@ fn supervise(a: &Args, kids: &mut Kids, cc: &mut Command, ctrl_bin: &Path) -> Re
             }
             // A controller that ended cleanly saw END_OF_RUN: the plant is finishing too.
             if s.success() {
-                let p = kids.plant.as_mut().unwrap();
+                let p = kids.plant.as_mut().expect("the plant is watched until its exit is seen");
                 let t0 = Instant::now();
                 while t0.elapsed() < Duration::from_secs(5) {
                     if let Some(ps) = p.try_wait()? {

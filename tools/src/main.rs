@@ -1,5 +1,8 @@
 //! `rbfst`: run both processes, simulate in one process, reproduce the paper, inspect the
 //! dynamics, benchmark the loop. See SPEC §6 for the contract scripts rely on.
+// User input reaches these paths: no unwrap outside tests (issue 23); an invariant the code
+// itself keeps says so with `expect`.
+#![cfg_attr(not(test), deny(clippy::unwrap_used))]
 
 use anyhow::{Context, Result};
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};

@@ -22,6 +22,9 @@
 //!   first torque is `M0 * 0 + C0 qd + G0`, the torque that holds the measured motion.
 //! - **Non-finite or out-of-range state**: the core answers the safe torque (0) with a fault
 //!   flag; counted here.
+// User input reaches these paths: no unwrap outside tests (issue 23); an invariant the code
+// itself keeps says so with `expect`.
+#![cfg_attr(not(test), deny(clippy::unwrap_used))]
 
 use rbfst_controller::controller::flags as core_flags;
 use rbfst_controller::{JointController, JointVec, Reference, SlidingModeController, State, Trajectory, NJ};

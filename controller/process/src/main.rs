@@ -4,6 +4,9 @@
 //! fault messages (plant silent / back, plant in its safe state, activation off the
 //! trajectory), a status line each second and the summary at the end. `--config FILE` takes
 //! every parameter from a TOML file (flags override it).
+// User input reaches these paths: no unwrap outside tests (issue 23); an invariant the code
+// itself keeps says so with `expect`.
+#![cfg_attr(not(test), deny(clippy::unwrap_used))]
 
 use anyhow::{Context, Result};
 use clap::Parser;

@@ -6,6 +6,9 @@
 //! `--config FILE` takes every parameter from a TOML file (flags override it). A non-real-time
 //! thread turns the loop's records into statistics, the fault messages, the tracking metrics,
 //! a status line each second, an optional CSV trace and the summary JSON (with its `faults`).
+// User input reaches these paths: no unwrap outside tests (issue 23); an invariant the code
+// itself keeps says so with `expect`.
+#![cfg_attr(not(test), deny(clippy::unwrap_used))]
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;

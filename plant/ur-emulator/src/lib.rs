@@ -55,6 +55,9 @@
 //! becomes a `SessionEvent` with owned names) and for log lines on connection events; the
 //! statistics, the metrics, the trace and the log go to a second thread through wait-free
 //! queues, as in the iceoryx2 plant.
+// User input reaches these paths: no unwrap outside tests (issue 23); an invariant the code
+// itself keeps says so with `expect`.
+#![cfg_attr(not(test), deny(clippy::unwrap_used))]
 
 use anyhow::{bail, Context, Result};
 use rbfst_controller::{Trajectory, NJ};

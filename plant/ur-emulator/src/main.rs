@@ -1,6 +1,9 @@
 //! `ur-emulator`: a UR controller on RTDE (e-Series 5.23 at 500 Hz or CB3 3.15 at 125 Hz)
 //! running `ur/rbfst_direct_torque.script` over the simulated UR10 (`plant --rtde ADDR` is the
 //! short form). `--config FILE` takes the parameters from a TOML file (flags override it).
+// User input reaches these paths: no unwrap outside tests (issue 23); an invariant the code
+// itself keeps says so with `expect`.
+#![cfg_attr(not(test), deny(clippy::unwrap_used))]
 
 use anyhow::Result;
 use clap::Parser;

@@ -72,7 +72,7 @@ pub(super) fn run_session(cfg: &Config, s: &mut Session, lp: &mut Loop, stop: &A
             tb.last_tick = None;
         }
         tb.last_ts = ts;
-        let tick = ((ts - tb.t0.unwrap()) / period_s).round().max(0.0) as u64;
+        let tick = ((ts - tb.t0.expect("t0 is set by the first package")) / period_s).round().max(0.0) as u64;
         if tb.last_tick.is_some_and(|t| tick <= t) {
             lp.c.duplicates += 1;
             continue;

@@ -144,7 +144,7 @@ pub fn parse_robot(s: &str) -> Result<(String, u16)> {
     match s.matches(':').count() {
         0 => Ok((s.to_string(), RTDE_PORT)),
         1 => {
-            let (h, p) = s.split_once(':').unwrap();
+            let (h, p) = s.split_once(':').expect("one ':' counted above");
             let port = p.parse().with_context(|| format!("--robot {s}: bad port '{p}'"))?;
             Ok((h.to_string(), port))
         }

@@ -508,4 +508,7 @@ iterations with Hamerly's bounds to a fixed point, every sum in one written orde
 linfa-clustering's, which took 95 % of `rbfst sim` (docs/performance.md). Both reach the same k-means objective on the \
 quintic's 10 001 samples (0.78845 against 0.78848) but not the same local optimum, so the RBF-STSMC and RBF numbers moved in \
 their fourth significant digit (e.g. RBF-STSMC's ITAE sum 1.266e-3 → 1.265e-3 rad s², peak |tau_2| 133.38 → 133.36 N m, \
-chattering ratio on J2 478 → 482); SMC and STSMC, which have no RBF term, are unchanged to the bit. Every claim holds as before.";
+chattering ratio on J2 478 → 482); SMC and STSMC, which have no RBF term, are unchanged to the bit. Every claim holds as before.\n- The core's sin and cos are libm's in every build (`Real::sin_cos_`), not whatever nalgebra's num-traits picked (the platform's \
+libm when another crate of the build enabled num-traits/std). The sinusoid scenario's numbers moved in their 14th significant digit \
+(e.g. RBF's RMSE on J1 0.008589986193937848 → 0.008589986193937886 rad); nothing in this report changes, the tables' CSV in \
+their last digits.";

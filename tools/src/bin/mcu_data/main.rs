@@ -11,6 +11,9 @@
 //! - `profile`: from a QEMU `-singlestep -d in_asm,exec,nochain` log, the executed
 //!   instructions of the measured steps per function and per instruction class, with a
 //!   Cortex-M4 cycle estimate from the TRM's instruction timings.
+// User input reaches these paths: no unwrap outside tests (issue 23); an invariant the code
+// itself keeps says so with `expect`.
+#![cfg_attr(not(test), deny(clippy::unwrap_used))]
 
 use std::collections::{BTreeMap, HashMap};
 use std::fmt::Write as _;
