@@ -86,6 +86,24 @@ fn realtime_run_reproduces_sim_with_one_sample_delay() {
     assert_ne!(s["joints"], z["joints"], "delay 1 differs from delay 0");
 }
 
+/// A lockstep run shorter than its trajectory equals `rbfst sim --duration` of the same length
+/// to the last bit: both cluster the RBF centres over the part of the trajectory the run covers
+/// and run the same ticks; a bad `--duration` is refused naming the flag and the range.
+#[test]
+fn a_shortened_lockstep_run_equals_the_shortened_sim() {
+    let (rs, ss) = (tmp("short_run.json"), tmp("short_sim.json"));
+    let o = run(Command::new(bin("rbfst")).args(["run", "--lockstep", "--no-rt", "--duration", "3", "--prefix", &prefix("short"), "--summary"]).arg(&rs));
+    assert!(o.status.success(), "rbfst run --lockstep --duration 3 failed");
+    let (r, s) = (json(&rs), sim(&["--duration", "3"], &ss));
+    assert_same_tracking(&r, &s, "3 s lockstep run vs sim --duration 3");
+    assert_eq!(r["cycles"], 3001);
+    for bad in ["0", "-1", "nan", "1e300"] {
+        let o = run(Command::new(bin("rbfst")).args(["sim", "--duration", bad]));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains("--duration") && err.contains("(0, 86400]"), "{bad}: {err}");
+    }
+}
+
 /// Two loops under different prefixes side by side do not see each other: both lockstep
 /// runs, concurrently, still equal the sim bit for bit (one with a different controller).
 #[test]

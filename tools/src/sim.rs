@@ -11,7 +11,7 @@ use rbfst_kernels::Tuned;
 use rbfst_plant::{Plant, PlantConfig};
 use rbfst_scenario::metrics::{TrackingMetrics, TrackingReport};
 use rbfst_scenario::replay::RunSchedule;
-use rbfst_scenario::scenario::{build_controller, tick_time_s, DesiredTrajectory, ScenarioError};
+use rbfst_scenario::scenario::{build_controller, tick_time_s, DesiredTrajectory, RunSpan, ScenarioError};
 
 /// Everything that defines one simulated experiment.
 #[derive(Clone, Debug)]
@@ -34,16 +34,19 @@ pub struct SimConfig {
     /// an answer only if it reached the run's plant in time, else holds the previous torque
     /// ([`RunSchedule`]).
     pub replay: Option<RunSchedule>,
+    /// Run length, s (`None`: the trajectory's duration). The RBF centres are clustered over
+    /// the part of the trajectory the run covers, as the controller process does.
+    pub duration_s: Option<f64>,
 }
 
 impl SimConfig {
     /// The paper's scenario for `kind` on `trajectory`.
     pub fn paper(kind: ControllerKind, trajectory: DesiredTrajectory) -> Self {
-        SimConfig { kind, trajectory, gains: Gains::default(), plant: PlantConfig::default(), delay_samples: 0, period_ns: 1_000_000, replay: None }
+        SimConfig { kind, trajectory, gains: Gains::default(), plant: PlantConfig::default(), delay_samples: 0, period_ns: 1_000_000, replay: None, duration_s: None }
     }
-    /// Number of control steps over the trajectory's duration.
+    /// Number of control steps over the run (the plant's rule: ticks 0..=steps).
     pub fn steps(&self) -> u64 {
-        (self.trajectory.duration() / (self.period_ns as f64 / 1e9)).round() as u64
+        (self.duration_s.unwrap_or_else(|| self.trajectory.duration()) / (self.period_ns as f64 / 1e9)).round() as u64
     }
 }
 
@@ -81,7 +84,7 @@ pub struct SimResult {
 
 /// Builds the controller (k-means centres included) and runs.
 pub fn simulate(cfg: &SimConfig, record: bool) -> Result<SimResult, ScenarioError> {
-    let mut ctrl = build_controller(cfg.kind, &cfg.gains, &cfg.trajectory, cfg.period_ns as f64 / 1e9)?;
+    let mut ctrl = build_controller(cfg.kind, &cfg.gains, &RunSpan::new(&cfg.trajectory, cfg.duration_s), cfg.period_ns as f64 / 1e9)?;
     Ok(simulate_with(cfg, &mut ctrl, record))
 }
 
