@@ -12,7 +12,7 @@ use rbfst_plant::{Plant, PlantConfig};
 use rbfst_scenario::config::RunConfig;
 use rbfst_scenario::metrics::{TrackingMetrics, TrackingReport};
 use rbfst_scenario::replay::RunSchedule;
-use rbfst_scenario::scenario::{build_controller, tick_time_s, DesiredTrajectory, ScenarioError};
+use rbfst_scenario::scenario::{build_controller, tick_time_s, DesiredTrajectory, RunSpan, ScenarioError};
 use rbfst_urdf::Robot;
 
 /// Everything that defines one simulated experiment.
@@ -38,6 +38,9 @@ pub struct SimConfig {
     /// an answer only if it reached the run's plant in time, else holds the previous torque
     /// ([`RunSchedule`]).
     pub replay: Option<RunSchedule>,
+    /// Run length, s (`None`: the trajectory's duration). The RBF centres are clustered over
+    /// the part of the trajectory the run covers, as the controller process does.
+    pub duration_s: Option<f64>,
 }
 
 impl SimConfig {
@@ -50,11 +53,11 @@ impl SimConfig {
     /// ([`RunConfig::for_robot`]); the UR10's gains.
     pub fn for_robot(kind: ControllerKind, trajectory: DesiredTrajectory, robot: &Robot) -> Self {
         let c = RunConfig::for_robot(robot.clone());
-        SimConfig { kind, trajectory, model: robot.model(), gains: c.controller.gains, plant: c.plant, delay_samples: 0, period_ns: 1_000_000, replay: None }
+        SimConfig { kind, trajectory, model: robot.model(), gains: c.controller.gains, plant: c.plant, delay_samples: 0, period_ns: 1_000_000, replay: None, duration_s: None }
     }
-    /// Number of control steps over the trajectory's duration.
+    /// Number of control steps over the run (the plant's rule: ticks 0..=steps).
     pub fn steps(&self) -> u64 {
-        (self.trajectory.duration() / (self.period_ns as f64 / 1e9)).round() as u64
+        (self.duration_s.unwrap_or_else(|| self.trajectory.duration()) / (self.period_ns as f64 / 1e9)).round() as u64
     }
 }
 
@@ -92,7 +95,7 @@ pub struct SimResult {
 
 /// Builds the controller (k-means centres included) and runs.
 pub fn simulate(cfg: &SimConfig, record: bool) -> Result<SimResult, ScenarioError> {
-    let mut ctrl = build_controller(cfg.kind, &cfg.model, &cfg.gains, &cfg.trajectory, cfg.period_ns as f64 / 1e9)?;
+    let mut ctrl = build_controller(cfg.kind, &cfg.model, &cfg.gains, &RunSpan::new(&cfg.trajectory, cfg.duration_s), cfg.period_ns as f64 / 1e9)?;
     Ok(simulate_with(cfg, &mut ctrl, record))
 }
 

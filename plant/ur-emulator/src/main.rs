@@ -1,12 +1,15 @@
 //! `ur-emulator`: a UR controller on RTDE (e-Series 5.23 at 500 Hz or CB3 3.15 at 125 Hz)
 //! running `ur/rbfst_direct_torque.script` over the simulated UR10 (`plant --rtde ADDR` is the
 //! short form). `--config FILE` takes the parameters from a TOML file (flags override it).
+// User input reaches these paths: no unwrap outside tests (issue 23); an invariant the code
+// itself keeps says so with `expect`.
+#![cfg_attr(not(test), deny(clippy::unwrap_used))]
 
 use anyhow::Result;
 use clap::Parser;
 use rbfst_ipc::rt::{self};
-use rbfst_scenario::config::{Overrides, RunConfig};
-use rbfst_scenario::config::{RobotArgs, RtArgs};
+use rbfst_scenario::config::Overrides;
+use rbfst_scenario::config::{RtArgs, ScenarioArgs};
 use rbfst_scenario::outputs::check_output_file;
 use rbfst_ur_emulator::{Cli, Options, Outputs};
 use rbfst_wire::eprintln_line as eprintln;
@@ -20,18 +23,6 @@ struct Args {
     /// The UR controller to emulate: e-series (5.23, 500 Hz) | cb3 (3.15, 125 Hz).
     #[arg(long, default_value = "e-series")]
     model: String,
-    /// TOML file with every parameter (config/default.toml documents them); flags override it.
-    #[arg(long, value_name = "FILE")]
-    config: Option<std::path::PathBuf>,
-    /// quintic | sine | PATH.csv (the arm starts at rest at its first point) [default: quintic]
-    #[arg(long)]
-    trajectory: Option<String>,
-    /// Controller name, for the summary [default: rbf-stsmc].
-    #[arg(long)]
-    controller: Option<String>,
-    /// Run length from the controller's t = 0, s (default: the trajectory's duration).
-    #[arg(long)]
-    duration: Option<f64>,
     /// The script's watchdog: cycles without a new watchdog value before stopj [default: 10].
     #[arg(long)]
     miss_limit: Option<u32>,
@@ -42,7 +33,7 @@ struct Args {
     #[arg(long, value_name = "S")]
     protective_stop_at: Option<f64>,
     #[command(flatten)]
-    robot: RobotArgs,
+    scenario: ScenarioArgs,
     #[command(flatten)]
     rt: RtArgs,
     #[command(flatten)]
@@ -61,14 +52,10 @@ fn run() -> Result<()> {
     let a = Args::parse();
     rt::install_stop_handler();
     let mut o = Overrides::new();
-    o.opt("scenario.trajectory", "--trajectory", a.trajectory.clone())
-        .opt("scenario.controller", "--controller", a.controller.clone())
-        .opt("scenario.duration_s", "--duration", a.duration)
-        .opt_u64("loop.miss_limit", "--miss-limit", a.miss_limit.map(u64::from))
-        .opt("plant.disturbance_amplitude_nm", "--disturbance", a.disturbance);
-    o.robot(&a.robot);
+    a.scenario.overrides(&mut o);
+    o.opt_u64("loop.miss_limit", "--miss-limit", a.miss_limit.map(u64::from)).opt("plant.disturbance_amplitude_nm", "--disturbance", a.disturbance);
     a.rt.overrides(&mut o, "rt.plant_cpu", "rt.plant_priority");
-    let cfg = RunConfig::resolve(a.config.as_deref(), &o)?;
+    let cfg = a.scenario.resolve(&o)?;
     for (flag, p) in [("--summary", &a.out.summary), ("--trace", &a.out.trace)] {
         if let Some(p) = p {
             check_output_file(flag, p)?;
