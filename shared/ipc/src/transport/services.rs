@@ -132,7 +132,7 @@ pub struct ChannelPorts {
 }
 
 /// Opens or creates a publish-subscribe service. A service left half-created by a killed
-/// process is removed and the open retried once.
+/// process is removed (by whichever side gets there first) and the open retried once.
 fn open_pubsub<T: Debug + ZeroCopySend>(node: &Node<Ipc>, name: &str, sample: &'static str) -> Result<PubSubService<Ipc, T, ()>, CreateError> {
     let attempt = || -> Result<PubSubService<Ipc, T, ()>, Result<CreateError, PublishSubscribeOpenOrCreateError>> {
         node.service_builder(&service_name(name).map_err(Ok)?)
@@ -146,12 +146,16 @@ fn open_pubsub<T: Debug + ZeroCopySend>(node: &Node<Ipc>, name: &str, sample: &'
             .open_or_create()
             .map_err(Err)
     };
-    let hung = |e: &PublishSubscribeOpenOrCreateError| matches!(e, PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(PublishSubscribeOpenError::HangsInCreation));
+    // Hung in creation, or gone and not yet re-created by the process that removed the hung one
+    // (plant and controller meet a half-created service at the same time; one removes it).
+    let retry = |e: &PublishSubscribeOpenOrCreateError| {
+        use PublishSubscribeOpenError::{DoesNotExist, HangsInCreation};
+        matches!(e, PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(HangsInCreation | DoesNotExist) | PublishSubscribeOpenOrCreateError::SystemInFlux)
+    };
     let mut result = attempt();
-    if let Err(Err(e)) = &result {
-        if hung(e) && remove_hung_service(name) > 0 {
-            result = attempt();
-        }
+    if matches!(&result, Err(Err(e)) if retry(e)) {
+        remove_hung_service(name);
+        result = attempt();
     }
     result.map_err(|e| match e {
         Ok(t) => t,
@@ -168,10 +172,9 @@ fn open_event(node: &Node<Ipc>, name: &str) -> Result<EventService<Ipc>, CreateE
         node.service_builder(&service_name(name).map_err(Ok)?).event().event_id_max_value(EVENT_ID_MAX).open_or_create().map_err(Err)
     };
     let mut result = attempt();
-    if let Err(Err(EventOpenOrCreateError::EventOpenError(EventOpenError::HangsInCreation))) = &result {
-        if remove_hung_service(name) > 0 {
-            result = attempt();
-        }
+    if let Err(Err(EventOpenOrCreateError::EventOpenError(EventOpenError::HangsInCreation | EventOpenError::DoesNotExist) | EventOpenOrCreateError::SystemInFlux)) = &result {
+        remove_hung_service(name);
+        result = attempt();
     }
     result.map_err(|e| match e {
         Ok(t) => t,
