@@ -100,7 +100,7 @@ fn realtime_run_reproduces_sim_with_one_sample_delay() {
 
 /// A lockstep run shorter than its trajectory equals `rbfst sim --duration` of the same length
 /// to the last bit: both cluster the RBF centres over the part of the trajectory the run covers
-/// and run the same ticks; a bad `--duration` is refused naming the flag and the range.
+/// (at least 10 s) and run the same ticks; a bad `--duration` is refused naming the flag and the range.
 #[test]
 fn a_shortened_lockstep_run_equals_the_shortened_sim() {
     let (rs, ss) = (tmp("short_run.json"), tmp("short_sim.json"));
@@ -109,6 +109,9 @@ fn a_shortened_lockstep_run_equals_the_shortened_sim() {
     let (r, s) = (json(&rs), sim(&["--duration", "3"], &ss));
     assert_same_tracking(&r, &s, "3 s lockstep run vs sim --duration 3");
     assert_eq!(r["cycles"], 3001);
+    // A 1 ms start-up check (scripts/bench-cli times it) still has its 120 centres.
+    let o = run(Command::new(bin("rbfst")).args(["run", "--lockstep", "--no-rt", "--duration", "0.001", "--prefix", &prefix("onems")]));
+    assert!(o.status.success(), "rbfst run --duration 0.001: {}", String::from_utf8_lossy(&o.stderr));
     for bad in ["0", "-1", "nan", "1e300"] {
         let o = run(Command::new(bin("rbfst")).args(["sim", "--duration", bad]));
         let err = String::from_utf8_lossy(&o.stderr);

@@ -250,8 +250,8 @@ impl Trajectory<f64> for DesiredTrajectory {
 }
 
 /// The part of a desired trajectory a run covers: its first `until_s` seconds (the run's
-/// `--duration`, `scenario.duration_s`), or all of it. The RBF centres are clustered over
-/// this part only, so a long CSV run for 10 s costs the k-means of 10 s, and a run of the
+/// `--duration`, `scenario.duration_s`; at least [`MIN_CLUSTER_SPAN_S`]), or all of it. The RBF
+/// centres are clustered over this part only, so a long CSV run for 10 s costs the k-means of 10 s, and a run of the
 /// trajectory's whole length (the default) clusters exactly what it did before.
 #[derive(Clone, Copy)]
 pub struct RunSpan<'a> {
@@ -266,12 +266,17 @@ impl<'a> RunSpan<'a> {
     }
 }
 
+/// The shortest span the RBF centres are clustered over, s: the paper's scenario length. A
+/// shorter run (a start-up check of 1 ms, a 3 s test) clusters like a 10 s one, so that it has
+/// the full run's centres and 120 centres always find enough distinct states.
+pub const MIN_CLUSTER_SPAN_S: f64 = 10.0;
+
 impl Trajectory<f64> for RunSpan<'_> {
     fn sample(&self, t: f64) -> Reference<f64> {
         self.trajectory.sample(t)
     }
     fn duration(&self) -> f64 {
-        self.trajectory.duration().min(self.until_s)
+        self.trajectory.duration().min(self.until_s.max(MIN_CLUSTER_SPAN_S))
     }
 }
 

@@ -220,7 +220,8 @@ fn the_centres_cover_the_run_not_the_whole_file() {
     assert_eq!(rbf_centres(&span, 120, 1e-3).unwrap(), rbf_centres(&cut, 120, 1e-3).unwrap());
     let q = Quintic::<f64>::paper();
     let whole = rbf_centres(&q, 120, 1e-3).unwrap();
-    for until in [None, Some(10.0), Some(1e6)] {
+    // A run shorter than 10 s clusters as a 10 s one (a 1 ms start-up check has 120 centres).
+    for until in [None, Some(0.001), Some(3.0), Some(10.0), Some(1e6)] {
         assert_eq!(rbf_centres(&RunSpan::new(&q, until), 120, 1e-3).unwrap(), whole, "{until:?}");
     }
 }
