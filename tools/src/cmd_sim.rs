@@ -53,20 +53,6 @@ pub struct Args {
     pub robot: rbfst_urdf::RobotArgs,
 }
 
-/// `--duration`: the configuration's rule for `scenario.duration_s` (a positive number of
-/// seconds up to a day, at most `MAX_TICKS` ticks).
-fn check_duration(d: f64, period_ns: u64) -> Result<f64> {
-    use rbfst_scenario::config::{MAX_DURATION_S, MAX_TICKS};
-    if !(d.is_finite() && d > 0.0 && d <= MAX_DURATION_S) {
-        bail!("--duration {d}: must be a number of seconds in (0, {MAX_DURATION_S}]");
-    }
-    let ticks = d / (period_ns as f64 / 1e9);
-    if ticks > MAX_TICKS as f64 {
-        bail!("--duration {d}: {ticks:.3e} ticks at a period of {period_ns} ns, more than the {MAX_TICKS:.0e} a run may have");
-    }
-    Ok(d)
-}
-
 pub fn run(a: Args) -> Result<()> {
     let delay = a.delay_samples.unwrap_or(if a.replay.is_some() { 1 } else { 0 });
     if delay > 1 {
@@ -80,7 +66,10 @@ pub fn run(a: Args) -> Result<()> {
     let robot = a.robot.load()?;
     let mut cfg = SimConfig::for_robot(kind, traj, &robot);
     cfg.delay_samples = delay;
-    cfg.duration_s = a.duration.map(|d| check_duration(d, cfg.period_ns)).transpose()?;
+    // The configuration's one check of `scenario.duration_s` (range and tick count), as for run.
+    let mut o = rbfst_scenario::config::Overrides::new();
+    o.opt("scenario.duration_s", "--duration", a.duration);
+    cfg.duration_s = rbfst_scenario::config::RunConfig::resolve(None, &o)?.scenario.duration_s;
     if let Some(p) = &a.replay {
         let text = std::fs::read_to_string(p).with_context(|| format!("--replay {}: reading it", p.display()))?;
         let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("--replay {}: not JSON", p.display()))?;

@@ -261,7 +261,7 @@ impl Emulator {
                 self.protective = true;
                 self.sup.latch(k, Latch::ProtectiveStop);
                 self.store.set("safety_mode", Value::Int32(3));
-                let _ = notes.push(Note::Log(format!("plant: protective stop at tick {k} (run time {at} s): safety_mode 3, the registers are ignored from now on")));
+                let _ = notes.push(Note::ProtectiveStop { tick: k, at_s: Some(at), violation: None });
             }
         }
         if self.limit_stop.is_none() {
@@ -272,9 +272,7 @@ impl Emulator {
                     self.sup.latch(k, Latch::ProtectiveStop);
                     self.store.set("safety_mode", Value::Int32(3));
                     self.store.set("runtime_state", Value::UInt32(1));
-                    let _ = notes.push(Note::Log(format!(
-                        "plant: PROTECTIVE STOP at tick {k}: {v}: safety_mode 3 (PROTECTIVE_STOP), the program stopped; unlock the protective stop and restart the program to go on"
-                    )));
+                    let _ = notes.push(Note::ProtectiveStop { tick: k, at_s: None, violation: Some(v) });
                 }
             }
         }

@@ -29,8 +29,18 @@ pub enum Note {
     Tick(Rec),
     /// Loop latency of one answer: state package written → its answer read, ns.
     Latency(u64),
-    /// A log line.
+    /// A log line (the network side, between cycles).
     Log(String),
+    /// The script's protective stop at `tick`: asked for at run time `at_s`, or the arm beyond a
+    /// limit. Formatted here, not in the cycle.
+    ProtectiveStop {
+        /// The tick.
+        tick: u64,
+        /// The run time it was asked for, s (`--protective-stop-at`).
+        at_s: Option<f64>,
+        /// The joint beyond its limit.
+        violation: Option<rbfst_plant::limits::LimitViolation>,
+    },
 }
 
 /// What the statistics thread counted.
@@ -103,6 +113,11 @@ impl Collector {
     fn note(&mut self, n: Note) -> Result<()> {
         match n {
             Note::Log(s) => eprintln!("{s}"),
+            Note::ProtectiveStop { tick, at_s: Some(at), .. } => eprintln!("plant: protective stop at tick {tick} (run time {at} s): safety_mode 3, the registers are ignored from now on"),
+            Note::ProtectiveStop { tick, violation, .. } => {
+                let why = violation.map(|v| v.to_string()).unwrap_or_default();
+                eprintln!("plant: PROTECTIVE STOP at tick {tick}: {why}: safety_mode 3 (PROTECTIVE_STOP), the program stopped; unlock the protective stop and restart the program to go on")
+            }
             Note::Latency(ns) => {
                 self.st.answered += 1;
                 self.st.latency.saturating_record(ns);
