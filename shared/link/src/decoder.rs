@@ -61,6 +61,11 @@ impl Decoder {
         Decoder { buf: [0; MAX_FRAME_LEN], len: 0, aligned: true, stats: DecoderStats { frames: 0, crc_errors: 0, resyncs: 0, bytes_discarded: 0 } }
     }
 
+    /// Bytes buffered towards the next frame (0: the next byte may start one). Real-time safe.
+    pub fn buffered(&self) -> usize {
+        self.len
+    }
+
     /// The counters so far. Real-time safe.
     pub fn stats(&self) -> DecoderStats {
         self.stats

@@ -71,3 +71,12 @@ pub mod link_flags {
     /// The firmware sent the safe torque because a frame failed its CRC.
     pub const BAD_FRAME: u32 = 1 << 17;
 }
+
+/// The bits of a state frame's `flags` the firmware reads: the same values as the plant's
+/// `rbfst_wire::state_flags` (a test checks), here because the firmware cannot depend on it.
+pub mod state_flags {
+    /// The plant waits for the answer to this state (no deadline): no watchdog.
+    pub const LOCKSTEP: u32 = 1 << 3;
+    /// The last state of the run: the firmware answers nothing more, reports and stops.
+    pub const END_OF_RUN: u32 = 1 << 5;
+}

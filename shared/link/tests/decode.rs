@@ -30,8 +30,15 @@ fn any_frame() -> impl Strategy<Value = Frame> {
     let j = || proptest::array::uniform6(any_f32());
     prop_oneof![
         (any::<u32>(), any::<u32>(), j(), j(), any::<u32>()).prop_map(|(seq, tick, q, qd, flags)| Frame::State(StateFrame { seq, tick, q, qd, flags })),
-        (any::<u32>(), any::<u32>(), j(), j(), any_f32(), any::<u32>(), any::<u32>())
-            .prop_map(|(seq, tick, tau, s, weight_norm, flags, work_ticks)| Frame::Torque(TorqueFrame { seq, tick, tau, s, weight_norm, flags, work_ticks })),
+        (any::<u32>(), any::<u32>(), j(), j(), any_f32(), any::<u32>(), any::<u32>()).prop_map(|(seq, tick, tau, s, weight_norm, flags, work_ticks)| Frame::Torque(TorqueFrame {
+            seq,
+            tick,
+            tau,
+            s,
+            weight_norm,
+            flags,
+            work_ticks
+        })),
         (any::<u32>(), any::<u32>(), any::<u32>(), any::<u32>()).prop_map(|(robot_hash, nodes, period_ns, firmware_flags)| Frame::Hello(Hello { robot_hash, nodes, period_ns, firmware_flags })),
     ]
 }
@@ -122,5 +129,20 @@ proptest! {
         let (got, _, _) = frames_of(&bytes);
         let got: Vec<Vec<u8>> = got.iter().map(encoded).collect();
         prop_assert!(got.ends_with(&[encoded(&b), encoded(&c)]) || got.ends_with(&[encoded(&c)]) && got.len() <= 2);
+    }
+}
+
+#[test]
+fn the_state_flags_are_the_plants() {
+    assert_eq!(rbfst_link::state_flags::LOCKSTEP, rbfst_wire::samples::state_flags::LOCKSTEP);
+    assert_eq!(rbfst_link::state_flags::END_OF_RUN, rbfst_wire::samples::state_flags::END_OF_RUN);
+}
+
+#[test]
+fn the_link_flags_are_above_the_cores() {
+    let core_bits = rbfst_controller::controller::flags::INACTIVE * 2 - 1;
+    for f in [rbfst_link::link_flags::MISSING_STATE, rbfst_link::link_flags::BAD_FRAME] {
+        assert_eq!(f & core_bits, 0);
+        assert_eq!(f & rbfst_wire::samples::wait_window::MASK, 0, "the link flags must not collide with the sample's wait window");
     }
 }

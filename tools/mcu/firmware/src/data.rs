@@ -6,6 +6,10 @@
 pub const ROBOT: &str = "ur10";
 /// First recorded control step (t = START_STEP ms).
 pub const START_STEP: u32 = 5000;
+/// The desired trajectory (`quintic` or `sine`: the core's `Quintic::paper()`, `Sinusoid::paper()`).
+pub const TRAJECTORY: &str = "quintic";
+/// The control period, ns (t = tick x period).
+pub const PERIOD_NS: u32 = 1000000;
 /// RBF width b (f32 bits).
 pub const WIDTH_BITS: u32 = 0x3fae5069;
 /// Length of [`GAINS_BITS`] (layout.rs `GAINS_LEN`).

@@ -39,6 +39,8 @@ mod elf;
 use elf::*;
 mod profile;
 use profile::*;
+mod hil;
+use hil::*;
 
 #[derive(Parser)]
 #[command(about = "Host side of tools/mcu/run-qemu: record samples for the firmware, check its output")]
@@ -111,6 +113,32 @@ enum Cmd {
         #[arg(long)]
         profile: Option<PathBuf>,
     },
+    /// Judge a closed-loop run (tools/mcu/run-hil): the plant's summary and the firmware's
+    /// counters against the host f32 closed loop; print one JSON line, exit 1 if it fails.
+    Hil {
+        /// The plant's summary JSON (`plant --serial ... --summary FILE`).
+        #[arg(long)]
+        summary: PathBuf,
+        /// The firmware's semihosting output (its `hil key=value ...` line).
+        #[arg(long)]
+        log: PathBuf,
+        /// The arm and its scenario, as the run's.
+        #[command(flatten)]
+        robot: rbfst_urdf::RobotArgs,
+        /// The run's trajectory: quintic or sine.
+        #[arg(long, default_value = "quintic")]
+        trajectory: String,
+        /// The run was in lockstep: it must equal the host f32 closed loop to the bit.
+        #[arg(long)]
+        lockstep: bool,
+        /// The run was a fault drill (flip, drop, silence): check its detection and recovery
+        /// instead of bit-exactness.
+        #[arg(long)]
+        drill: Option<String>,
+        /// `mcu_data profile`'s output for this firmware: the JSON's cycles per tick.
+        #[arg(long)]
+        profile: Option<PathBuf>,
+    },
     /// Per-function and per-class instruction profile of the measured steps.
     Profile {
         #[arg(long)]
@@ -130,6 +158,9 @@ fn main() {
             report(&expected, &log, &elf, rel, cpi, mhz, max_us, max_text, max_ram, &gate, profile.as_deref())
         }
         Cmd::Profile { elf, log } => profile(&elf, &log).map(|_| true),
+        Cmd::Hil { summary, log, robot, trajectory, lockstep, drill, profile } => {
+            hil(&HilArgs { summary: &summary, log: &log, trajectory: &trajectory, robot: &robot, lockstep, drill: drill.as_deref(), profile: profile.as_deref() })
+        }
     };
     match r {
         Ok(true) => {}

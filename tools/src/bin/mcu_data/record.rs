@@ -88,6 +88,7 @@ fn write_if_changed(path: &Path, text: &str) -> Result<()> {
 pub(super) fn gen(a: &GenArgs) -> Result<()> {
     let GenArgs { start, steps, data, model: model_path, expected, trajectory, robot } = *a;
     // The arm's scenario as `rbfst sim --robot` builds it: its model, limits and plant.
+    ensure!(matches!(trajectory, "quintic" | "sine"), "--trajectory {trajectory:?}: the firmware evaluates quintic or sine (the core's paper trajectories), not a table");
     let robot = robot.load()?;
     let cfg = SimConfig::for_robot(ControllerKind::RbfStsmc, DesiredTrajectory::from_name(trajectory)?, &robot);
     let model = cfg.model.cast::<f32>();
@@ -153,6 +154,8 @@ pub(super) fn gen(a: &GenArgs) -> Result<()> {
     let _ = writeln!(src, "// Scenario: {}, the paper's plant of it, {trajectory} trajectory, RBF-STSMC in f32 on the host (tools/src/bin/mcu_data/).\n", rbfst_tools::urdf::arm_label(&robot));
     let _ = writeln!(src, "/// The arm of this scenario (model.rs must be the same arm's).\npub const ROBOT: &str = {:?};", robot.name);
     let _ = writeln!(src, "/// First recorded control step (t = START_STEP ms).\npub const START_STEP: u32 = {start};");
+    let _ = writeln!(src, "/// The desired trajectory (`quintic` or `sine`: the core's `Quintic::paper()`, `Sinusoid::paper()`).\npub const TRAJECTORY: &str = {trajectory:?};");
+    let _ = writeln!(src, "/// The control period, ns (t = tick x period).\npub const PERIOD_NS: u32 = {};", cfg.period_ns);
     let _ = writeln!(src, "/// RBF width b (f32 bits).\npub const WIDTH_BITS: u32 = 0x{:08x};", width.to_bits());
     let _ = writeln!(src, "/// Length of [`GAINS_BITS`] (layout.rs `GAINS_LEN`).\npub const GAINS_LEN: usize = {};", gains.len());
     src.push_str("/// The scenario's gains and limits (f64 bits; the arm's torque limits); layout.rs `gains_from_bits`.\n");
