@@ -19,7 +19,9 @@ use rbfst_ipc::transport::{EndpointConfig, PlantEndpoint, ServiceNames, WaitMode
 use rbfst_ipc::wake::plant_spin_ns;
 use rbfst_plant::summary::{write_summary, LoopSummary};
 use rbfst_plant::Plant;
+use rbfst_plant_process::link::PlantLink;
 use rbfst_plant_process::rt::{plant_loop, Injection, LoopOutcome, LoopSettings, TickRecord};
+use rbfst_plant_process::serial::{LinkFault, SerialLink};
 use rbfst_plant_process::stats::{self, StatsOutput, StatsSettings};
 use rbfst_scenario::config::{Overrides, RunConfig, WaitChoice};
 use rbfst_scenario::config::{RtArgs, ScenarioArgs};
@@ -74,6 +76,17 @@ struct Args {
     /// [default: the RTDE port - 3].
     #[arg(long, value_name = "PORT", requires = "rtde")]
     rtde_primary_port: Option<u16>,
+    /// Speak the byte-link frames (rbfst-link) to a controller on a microcontroller instead of
+    /// iceoryx2: a tty or pty PATH (put in raw mode), a unix socket (PATH or unix:PATH) or
+    /// tcp:HOST:PORT. The controller's hello must name the configured arm and period.
+    #[arg(long, value_name = "PATH|unix:PATH|tcp:HOST:PORT", conflicts_with = "rtde")]
+    serial: Option<String>,
+    /// With --serial: a link fault injected by the host: KIND@T[:MS] with KIND flip (one bit of
+    /// the state frame flipped), drop (the state frame not sent) or silence (nothing sent,
+    /// everything received discarded), from simulated time T (s) for MS ms (default one
+    /// period; 50 ms for silence). Repeatable.
+    #[arg(long, value_name = "KIND@T[:MS]", requires = "serial")]
+    link_fault: Vec<String>,
 }
 
 fn main() {
@@ -103,6 +116,16 @@ fn emulator_options(a: &Args, cfg: &RunConfig, addr: String) -> rbfst_ur_emulato
     rbfst_ur_emulator::Options::from_config(cfg, cli)
 }
 
+/// What every link's run shares, settled before the link is opened.
+struct Setup {
+    cfg: RunConfig,
+    plant: Plant<rbfst_kernels::Tuned>,
+    traj: DesiredTrajectory,
+    injections: Vec<Injection>,
+    telemetry: Option<rbfst_telemetry::Telemetry>,
+    last_tick: u64,
+}
+
 fn run() -> Result<()> {
     let mut a = Args::parse();
     rt::install_stop_handler();
@@ -116,31 +139,88 @@ fn run() -> Result<()> {
         return rbfst_ur_emulator::run(emulator_options(&a, &cfg, addr));
     }
     let injections = a.inject.iter().map(|s| Injection::parse(s)).collect::<Result<Vec<_>, _>>()?;
+    let link_faults = a.link_fault.iter().map(|s| LinkFault::parse(s)).collect::<Result<Vec<_>, _>>()?;
     let traj = DesiredTrajectory::from_name(&cfg.scenario.trajectory)?;
     let duration = cfg.scenario.duration_s.unwrap_or_else(|| traj.duration());
     if !(duration.is_finite() && duration > 0.0) {
         bail!("--duration {duration}: must be a positive number of seconds");
     }
-    let (period_ns, busy_poll, no_rt) = (cfg.timing.period_ns, cfg.timing.busy_poll, !cfg.rt.enabled);
-    let dt = period_ns as f64 / 1e9;
-    let last_tick = (duration / dt).round() as u64;
-    let mut plant = Plant::<rbfst_kernels::Tuned>::with_kernels(cfg.plant.clone(), traj.start());
+    let period_ns = cfg.timing.period_ns;
+    let last_tick = (duration / (period_ns as f64 / 1e9)).round() as u64;
+    let plant = Plant::<rbfst_kernels::Tuned>::with_kernels(cfg.plant.clone(), traj.start());
     // The recording's file is created and the live server's port bound before the run.
     let telemetry = a.out.telemetry(period_ns, cfg.robot.model(), "plant")?;
+    let setup = Setup { cfg, plant, traj, injections, telemetry, last_tick };
+    match a.serial.clone() {
+        Some(spec) => serial_run(&a, setup, &spec, &link_faults),
+        None => iceoryx2_run(&a, setup),
+    }
+}
+
+/// The loop over iceoryx2: the endpoint, the handshake, the controller's liveness watch.
+fn iceoryx2_run(a: &Args, s: Setup) -> Result<()> {
+    let cfg = &s.cfg;
     let prefix = cfg.prefix.clone().unwrap_or_else(|| DEFAULT_PREFIX.to_string());
     let names = ServiceNames::new(&prefix)?;
     let wait_mode = match cfg.timing.wait {
         WaitChoice::Event => WaitMode::Event,
         WaitChoice::Busy => WaitMode::BusyPoll,
         // Spin only in the window where the answer is expected, then block on the event.
-        WaitChoice::WakeAhead { .. } => WaitMode::WakeAhead { spin_ns: plant_spin_ns(period_ns) },
+        WaitChoice::WakeAhead { .. } => WaitMode::WakeAhead { spin_ns: plant_spin_ns(cfg.timing.period_ns) },
     };
     let ecfg = EndpointConfig { wait_mode, ..EndpointConfig::default() };
     let mut ep = PlantEndpoint::create(&names, &ecfg).with_context(|| format!("creating the plant endpoint under prefix '{prefix}'"))?;
     ep.wait_for_controller(Duration::from_secs_f64(cfg.timing.handshake_timeout_s)).context("waiting for the controller")?;
+    // The controller's liveness (a pidfd per controller pid). The thread sleeps until the
+    // controller exits: under SCHED_FIFO one above the loop, so that it wakes at once on a
+    // loaded machine. Spawned before the RT setup (unpinned).
+    let watch = PeerWatch::spawn("plant-watch", fifo_priority(cfg).map(|p| (p + 1).min(99)))?;
+    drive(a, s, &mut ep, Some(watch), wait_mode.name(), |ep, m| {
+        m.insert("notifies_skipped".into(), ep.notifies_skipped().into());
+        m.insert("spin_fallbacks".into(), ep.spin_fallbacks().into());
+        if let WaitMode::WakeAhead { spin_ns } = wait_mode {
+            m.insert("wake_ahead".into(), serde_json::json!({"spin_window_us": spin_ns as f64 / 1e3, "spin_fallbacks": ep.spin_fallbacks()}));
+        }
+    })
+}
 
+/// `--serial SPEC`: the loop over the byte link to a controller on an MCU, after its hello
+/// (the arm and the period checked). No liveness watch: a reboot shows as a new hello.
+fn serial_run(a: &Args, s: Setup, spec: &str, faults: &[LinkFault]) -> Result<()> {
+    let period_ns = s.cfg.timing.period_ns;
+    let mut link = SerialLink::open(spec, faults, period_ns)?;
+    let timeout = Duration::from_secs_f64(s.cfg.timing.handshake_timeout_s);
+    let hello = link.wait_for_hello(timeout, &s.cfg.robot.name, period_ns).with_context(|| format!("--serial {spec:?}: the handshake"))?;
+    if !a.out.quiet {
+        eprintln!("plant: --serial {spec}: hello from the controller ({} RBF nodes, period {} ns, firmware flags 0x{:x})", hello.nodes, hello.period_ns, hello.firmware_flags);
+    }
+    let spec = spec.to_owned();
+    drive(a, s, &mut link, None, "serial", move |link, m| {
+        m.insert("link".into(), link.counters().to_json(&spec));
+    })
+}
+
+/// SCHED_FIFO priority of the loop (None: no real-time or a busy-polling run).
+fn fifo_priority(cfg: &RunConfig) -> Option<i32> {
+    (cfg.rt.enabled && !cfg.timing.busy_poll).then_some(cfg.rt.plant_priority)
+}
+
+/// Runs the loop over `link` with the statistics thread, then writes the summary (the link's
+/// own keys added by `link_keys`) and the telemetry's end, and returns the run's exit status.
+fn drive<L: PlantLink>(
+    a: &Args,
+    s: Setup,
+    link: &mut L,
+    watch: Option<(Arc<PeerWatch>, std::thread::JoinHandle<()>)>,
+    wait: &str,
+    link_keys: impl FnOnce(&L, &mut serde_json::Map<String, serde_json::Value>),
+) -> Result<()> {
+    let Setup { cfg, mut plant, traj, injections, telemetry, last_tick } = s;
+    let (period_ns, no_rt) = (cfg.timing.period_ns, !cfg.rt.enabled);
+    let dt = period_ns as f64 / 1e9;
     let (mut prod, cons) = rtrb::RingBuffer::<TickRecord>::new(1 << 14);
     let finished = Arc::new(AtomicBool::new(false));
+    let fifo = fifo_priority(&cfg);
     let settings = StatsSettings {
         traj,
         model: cfg.robot.model(),
@@ -149,36 +229,29 @@ fn run() -> Result<()> {
         brake_ms: cfg.plant.brake_delay_s * 1e3,
         trace: a.out.trace.clone(),
         quiet: a.out.quiet,
-        fifo: !no_rt && !busy_poll,
+        fifo: fifo.is_some(),
         telemetry,
     };
     let stats = stats::spawn(cons, finished.clone(), settings)?;
     let ncpu = core_affinity::get_core_ids().map(|v| v.len()).unwrap_or(1);
     let cpu = if cfg.rt.pin { Some(cfg.rt.plant_cpu.unwrap_or(0).min(ncpu.saturating_sub(1))) } else { None };
-    let fifo = if no_rt || busy_poll { None } else { Some(cfg.rt.plant_priority) };
-    // The controller's liveness (a pidfd per controller pid). The thread sleeps until the
-    // controller exits: under SCHED_FIFO one above the loop, so that it wakes at once on a
-    // loaded machine. Spawned before the RT setup (unpinned).
-    let (watch, watch_thread) = PeerWatch::spawn("plant-watch", fifo.map(|p| (p + 1).min(99)))?;
     let grant = rt::setup_realtime("plant", &RtOptions { cpu, fifo_priority: fifo, mlockall: !no_rt, cpu_dma_latency: !no_rt });
     let injection_ticks = injections.iter().map(|i| i.ticks(period_ns)).collect();
-    let settings =
-        LoopSettings { period_ns, last_tick, lockstep: cfg.timing.lockstep, miss_limit: cfg.timing.miss_limit, lockstep_timeout_s: 10.0, injections: injection_ticks, watch: Some(watch.clone()) };
+    let peer = watch.as_ref().map(|(w, _)| w.clone());
+    let settings = LoopSettings { period_ns, last_tick, lockstep: cfg.timing.lockstep, miss_limit: cfg.timing.miss_limit, lockstep_timeout_s: 10.0, injections: injection_ticks, watch: peer };
     let cpu0 = (rt::process_cpu_ns(), rt::now_ns());
-    let outcome = plant_loop(&mut ep, &mut plant, &settings, &mut prod, &rt::STOP);
+    let outcome = plant_loop(link, &mut plant, &settings, &mut prod, &rt::STOP);
     let cpu_percent = rt::cpu_percent(cpu0, (rt::process_cpu_ns(), rt::now_ns()));
     finished.store(true, Ordering::Release);
-    watch.stop();
-    let _ = watch_thread.join();
+    if let Some((w, thread)) = watch {
+        w.stop();
+        let _ = thread.join();
+    }
     let mut out = stats.join().map_err(|_| anyhow::anyhow!("statistics thread panicked"))??;
     let controller = cfg.scenario.controller.name();
-    let mut m = summary(&out, &outcome, &injections, &settings, wait_mode, &grant, controller)?;
-    m.insert("notifies_skipped".into(), ep.notifies_skipped().into());
+    let mut m = summary(&out, &outcome, &injections, &settings, wait, &grant, controller)?;
     m.insert("cpu_percent".into(), cpu_percent.into());
-    m.insert("spin_fallbacks".into(), ep.spin_fallbacks().into());
-    if let WaitMode::WakeAhead { spin_ns } = wait_mode {
-        m.insert("wake_ahead".into(), serde_json::json!({"spin_window_us": spin_ns as f64 / 1e3, "spin_fallbacks": ep.spin_fallbacks()}));
-    }
+    link_keys(link, &mut m);
     let telemetry = out.telemetry.take();
     if let Some(t) = &telemetry {
         m.insert("telemetry_dropped".into(), t.dropped().into());
@@ -209,7 +282,7 @@ fn summary(
     outcome: &LoopOutcome,
     injections: &[Injection],
     set: &LoopSettings,
-    wait: WaitMode,
+    wait: &str,
     grant: &RtGrant,
     controller: &str,
 ) -> Result<serde_json::Map<String, serde_json::Value>> {
@@ -238,7 +311,7 @@ fn summary(
         faults,
         period_ns: set.period_ns,
         lockstep: set.lockstep,
-        wait: wait.name(),
+        wait,
         rt: grant,
         records_dropped: outcome.records_dropped,
     };

@@ -9,10 +9,10 @@
 //! The safe state: zero torque with joint damping; after `brake_delay_s` the holding brakes
 //! engage (every joint held at rest where it is) until a valid torque arrives again.
 
+use crate::link::PlantLink;
 use rbfst_controller::{JointVec, NJ};
 use rbfst_ipc::peer::PeerWatch;
 use rbfst_ipc::rt::{now_ns, sleep_until_ns};
-use rbfst_ipc::transport::PlantEndpoint;
 use rbfst_plant::limits::{check_joint_limits, LimitViolation};
 use rbfst_plant::supervisor::{Answer, Cause, Command, Latch, Supervisor, SupervisorParams};
 use rbfst_plant::Plant;
@@ -346,7 +346,7 @@ impl<'a> Ticker<'a> {
 
     /// One tick: read the state (publish it), supervise the answer, write the torque, integrate.
     /// `None`: lockstep gave up waiting (the record is pushed, the run ends).
-    fn tick<K: rbfst_controller::Kernels<f64>>(&mut self, ep: &mut PlantEndpoint, plant: &mut Plant<K>, out: &mut rtrb::Producer<TickRecord>, k: u64) -> Option<TickRecord> {
+    fn tick<K: rbfst_controller::Kernels<f64>, L: PlantLink>(&mut self, ep: &mut L, plant: &mut Plant<K>, out: &mut rtrb::Producer<TickRecord>, k: u64) -> Option<TickRecord> {
         let (mut rec, published) = self.read(ep, plant, k);
         let answer = match self.collect(ep, out, &mut rec, published, k) {
             Ok(a) => a,
@@ -378,7 +378,7 @@ impl<'a> Ticker<'a> {
     /// Wakes at tick k's deadline (not in lockstep), publishes the state (corrupted under an
     /// injection, none when stale) and checks the arm's own limits (a protective stop, latched
     /// like a UR's).
-    fn read<K: rbfst_controller::Kernels<f64>>(&mut self, ep: &mut PlantEndpoint, plant: &Plant<K>, k: u64) -> (TickRecord, Option<Published>) {
+    fn read<K: rbfst_controller::Kernels<f64>, L: PlantLink>(&mut self, ep: &mut L, plant: &Plant<K>, k: u64) -> (TickRecord, Option<Published>) {
         let set = self.set;
         let q: [f64; 6] = plant.q.into();
         let qd: [f64; 6] = plant.qd.into();
@@ -425,7 +425,7 @@ impl<'a> Ticker<'a> {
     /// The answer that decides the torque over [t_k, t_k+1): in lockstep the answer to this
     /// very state (waited for), otherwise the one to the previous state. `Ok(None)`: nothing to
     /// supervise (tick 0); `Err`: lockstep gave up.
-    fn collect(&mut self, ep: &mut PlantEndpoint, out: &mut rtrb::Producer<TickRecord>, rec: &mut TickRecord, published: Option<Published>, k: u64) -> Result<Option<Answer>, ()> {
+    fn collect<L: PlantLink>(&mut self, ep: &mut L, out: &mut rtrb::Producer<TickRecord>, rec: &mut TickRecord, published: Option<Published>, k: u64) -> Result<Option<Answer>, ()> {
         let (candidate, due) = if self.set.lockstep {
             match published {
                 Some(p) => {
@@ -447,7 +447,7 @@ impl<'a> Ticker<'a> {
 
     /// Lockstep: waits (in 20 ms chunks, watching the controller's liveness) for the answer to
     /// the state `p`, up to `lockstep_timeout_s`.
-    fn lockstep_wait(&mut self, ep: &mut PlantEndpoint, p: Published) -> Option<TorqueSample> {
+    fn lockstep_wait<L: PlantLink>(&mut self, ep: &mut L, p: Published) -> Option<TorqueSample> {
         let t0 = now_ns();
         let limit = (self.set.lockstep_timeout_s * 1e9) as u64;
         loop {
@@ -472,7 +472,7 @@ impl<'a> Ticker<'a> {
 
     /// A late answer to the previous state that arrived after that tick's wait ended: applied
     /// now (no miss), recorded as a `late_answer` record.
-    fn take_late_answer(&mut self, ep: &mut PlantEndpoint, out: &mut rtrb::Producer<TickRecord>, k: u64) {
+    fn take_late_answer<L: PlantLink>(&mut self, ep: &mut L, out: &mut rtrb::Producer<TickRecord>, k: u64) {
         let (Some((pseq, pstamp)), None) = (self.prev_pub, self.prev_answer.as_ref()) else { return };
         if let Ok(Some(t)) = ep.try_recv_latest_torque() {
             if t.header.seq == pseq {
@@ -538,7 +538,7 @@ impl<'a> Ticker<'a> {
     /// Waits for the answer to this tick's state (its arrival time is the cycle latency), until
     /// a fifth of a period before the next deadline, which leaves the integration below its
     /// time; on the last tick a few periods for the metrics.
-    fn wait_for_answer(&mut self, ep: &mut PlantEndpoint, rec: &mut TickRecord, p: Published, k: u64) {
+    fn wait_for_answer<L: PlantLink>(&mut self, ep: &mut L, rec: &mut TickRecord, p: Published, k: u64) {
         let period = self.set.period_ns;
         let next = self.start + (k + 1) * period;
         let until = if k < self.set.last_tick { next - period / 5 } else { next + 4 * period };
@@ -585,10 +585,10 @@ impl<'a> Ticker<'a> {
 const CORRUPTING: u8 = (1 << FaultKind::NanState as u8) | (1 << FaultKind::InfState as u8) | (1 << FaultKind::Spike as u8);
 
 /// Runs the loop: per tick read the state, supervise, write the torque, integrate
-/// ([`Supervisor`]). Real-time safe: no allocation, no I/O besides the iceoryx2 calls and the
-/// absolute-deadline sleep; records go through `out` (wait-free push), the controller's
+/// ([`Supervisor`]) over the link `ep` ([`PlantLink`]: iceoryx2 or a byte link). Real-time
+/// safe: no allocation, no I/O besides the link's calls and the absolute-deadline sleep; records go through `out` (wait-free push), the controller's
 /// liveness is one atomic load.
-pub fn plant_loop<K: rbfst_controller::Kernels<f64>>(ep: &mut PlantEndpoint, plant: &mut Plant<K>, set: &LoopSettings, out: &mut rtrb::Producer<TickRecord>, stop: &AtomicBool) -> LoopOutcome {
+pub fn plant_loop<K: rbfst_controller::Kernels<f64>, L: PlantLink>(ep: &mut L, plant: &mut Plant<K>, set: &LoopSettings, out: &mut rtrb::Producer<TickRecord>, stop: &AtomicBool) -> LoopOutcome {
     let mut ticker = Ticker::new(plant, set);
     for k in 0..=set.last_tick {
         if stop.load(Ordering::Relaxed) {
