@@ -30,15 +30,8 @@ fn any_frame() -> impl Strategy<Value = Frame> {
     let j = || proptest::array::uniform6(any_f32());
     prop_oneof![
         (any::<u32>(), any::<u32>(), j(), j(), any::<u32>()).prop_map(|(seq, tick, q, qd, flags)| Frame::State(StateFrame { seq, tick, q, qd, flags })),
-        (any::<u32>(), any::<u32>(), j(), j(), any_f32(), any::<u32>(), any::<u32>()).prop_map(|(seq, tick, tau, s, weight_norm, flags, work_ticks)| Frame::Torque(TorqueFrame {
-            seq,
-            tick,
-            tau,
-            s,
-            weight_norm,
-            flags,
-            work_ticks
-        })),
+        (any::<u32>(), any::<u32>(), j(), j(), any_f32(), any::<u32>(), any::<u32>())
+            .prop_map(|(seq, tick, tau, s, weight_norm, flags, work_ticks)| Frame::Torque(TorqueFrame { seq, tick, tau, s, weight_norm, flags, work_ticks })),
         (any::<u32>(), any::<u32>(), any::<u32>(), any::<u32>()).prop_map(|(robot_hash, nodes, period_ns, firmware_flags)| Frame::Hello(Hello { robot_hash, nodes, period_ns, firmware_flags })),
     ]
 }
