@@ -5,15 +5,17 @@
 //! - The UART0 receive interrupt feeds the bytes to the resynchronising decoder; a whole state
 //!   frame lands in a one-frame mailbox (the newest wins). The loop in thread mode sleeps
 //!   (`wfi`) until the mailbox holds a frame: the tick is the arrival of a state frame.
-//! - SysTick interrupts at 10 kHz (25 MHz / 2 500) keep the time, to a tenth of a period.
-//!   Outside lockstep it is the watchdog: no state 1.5 periods after the previous one is a missing frame, answered with
-//!   the core's safe torque (zero, `SAFE_TORQUE | MISSING_STATE`) for the seq that was due.
+//! - SysTick interrupts at 10 kHz (25 MHz / 2 500) keep the time, to a tenth of a period. It
+//!   is the watchdog: no state 1.5 periods after the previous one (100 ms in lockstep) is a
+//!   missing frame, answered with the core's safe torque (zero, `SAFE_TORQUE | MISSING_STATE`)
+//!   for the seq that was due.
 //! - A frame refused by its CRC is answered at once with the safe torque (`BAD_FRAME`) for the
 //!   seq that was due. Both are counted. A repeated state (the plant re-sends one whose answer
 //!   it did not get) is answered with the frame already sent: the core never steps twice.
 //!
 //! Over semihosting it prints `rbfst-mcu-hil 1 <robot> <trajectory>` at boot and, at the
-//! plant's end-of-run frame, one line of counters (`hil key=value ...`), then exits.
+//! plant's end-of-run frame (answered with the safe torque of `deactivate`), one line of
+//! counters (`hil key=value ...`), then exits.
 #![no_std]
 #![no_main]
 
@@ -41,6 +43,9 @@ const TICKS_PER_IRQ: u32 = SYSTICK_HZ / 10_000;
 const PERIOD_TICKS: u32 = (data::PERIOD_NS as u64 * SYSTICK_HZ as u64 / 1_000_000_000) as u32;
 /// The watchdog: a state frame is missing 1.5 periods after the previous one.
 const WATCHDOG_TICKS: u32 = PERIOD_TICKS + PERIOD_TICKS / 2;
+/// In lockstep the plant sends the next state as soon as it has the answer, and no sooner: a
+/// state is missing after 100 ms (far beyond any scheduling delay of the host).
+const LOCKSTEP_WATCHDOG_TICKS: u32 = SYSTICK_HZ / 10;
 
 /// SysTick interrupts since boot (tenths of a millisecond).
 static MS: AtomicU32 = AtomicU32::new(0);
@@ -167,17 +172,27 @@ impl Loop {
         self.mark_answered(seq, tick, now);
     }
 
+    fn watchdog_ticks(&self) -> u64 {
+        if self.lockstep {
+            LOCKSTEP_WATCHDOG_TICKS as u64
+        } else {
+            WATCHDOG_TICKS as u64
+        }
+    }
+
     fn mark_answered(&mut self, seq: u32, tick: u32, at: u64) {
         self.last_seq = seq;
         self.last_tick = tick;
-        self.watchdog_at = at + WATCHDOG_TICKS as u64;
+        self.watchdog_at = at + self.watchdog_ticks();
     }
 
-    /// Outside lockstep: a state frame that has not come 1.5 periods after the last one.
+    /// A state frame that has not come 1.5 periods after the last one (100 ms in lockstep):
+    /// the safe torque for it, and the watchdog rearmed one period later.
     fn watchdog(&mut self, now: u64) {
-        if self.active && !self.lockstep && now >= self.watchdog_at {
+        if self.active && now >= self.watchdog_at {
             self.n.missing += 1;
-            self.send_safe(link_flags::MISSING_STATE, self.watchdog_at - WATCHDOG_TICKS as u64 + PERIOD_TICKS as u64);
+            let due = self.watchdog_at - self.watchdog_ticks() + if self.lockstep { self.watchdog_ticks() } else { PERIOD_TICKS as u64 };
+            self.send_safe(link_flags::MISSING_STATE, due);
         }
     }
 }
@@ -238,6 +253,11 @@ fn main() -> ! {
         let now = now_ticks();
         if let Some(f) = state {
             if f.flags & state_flags::END_OF_RUN != 0 {
+                // Deactivate; the answer (the safe torque, INACTIVE) tells the plant that the
+                // end was received, so it keeps the link open until then.
+                let out = lp.ctrl.deactivate();
+                let z = [0.0f32; NJ];
+                uart::send(&TorqueFrame { seq: f.seq, tick: f.tick, tau: out.tau.into(), s: z, weight_norm: 0.0, flags: out.report.flags, work_ticks: 0 }.encode());
                 break;
             }
             lp.on_state(&f, now);

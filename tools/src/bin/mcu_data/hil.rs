@@ -14,13 +14,16 @@ pub(super) struct HilArgs<'a> {
     pub(super) lockstep: bool,
     pub(super) drill: Option<&'a str>,
     pub(super) profile: Option<&'a Path>,
+    pub(super) period_ns: u64,
 }
 
 /// The host f32 closed loop of the scenario: `rbfst sim` with the firmware's core (f32, the
-/// arm's nominal model cast, the host's k-means centres cast), its tracking report.
-pub(super) fn host_f32_report(robot: &rbfst_urdf::RobotArgs, trajectory: &str) -> Result<Value> {
+/// arm's nominal model cast, the host's k-means centres cast) at the run's period, with the
+/// real-time loop's one sample of delay unless in lockstep; its tracking report.
+pub(super) fn host_f32_report(robot: &rbfst_urdf::RobotArgs, trajectory: &str, period_ns: u64, lockstep: bool) -> Result<Value> {
     let robot = robot.load()?;
-    let cfg = SimConfig::for_robot(ControllerKind::RbfStsmc, DesiredTrajectory::from_name(trajectory)?, &robot);
+    let base = SimConfig::for_robot(ControllerKind::RbfStsmc, DesiredTrajectory::from_name(trajectory)?, &robot);
+    let cfg = SimConfig { period_ns, delay_samples: if lockstep { 0 } else { 1 }, ..base };
     let dt = cfg.period_ns as f64 / 1e9;
     let (c64, w64) = rbf_centres(&cfg.trajectory, RBF_NODES, dt)?;
     let centres: [[f32; RBF_INPUTS]; RBF_NODES] = core::array::from_fn(|j| c64[j].map(|x| x as f32));
@@ -74,7 +77,7 @@ pub(super) fn hil(a: &HilArgs) -> Result<bool> {
     let log = std::fs::read_to_string(a.log).with_context(|| format!("reading {}", a.log.display()))?;
     let fw = firmware_counters(&log)?;
     let f = |k: &str| fw.get(k).copied().unwrap_or(0);
-    let host = host_f32_report(a.robot, a.trajectory)?;
+    let host = host_f32_report(a.robot, a.trajectory, a.period_ns, a.lockstep)?;
     let diff = max_abs_diff(&host, &run);
     let (ticks, answered) = (u(&run, &["cycles"]), u(&run, &["answered"]));
     let link = run.get("link").cloned().unwrap_or(Value::Null);
@@ -125,6 +128,7 @@ pub(super) fn hil(a: &HilArgs) -> Result<bool> {
         "rmse": joints["rmse"], "itae_sum": itae_sum, "max_abs_diff_vs_host_f32": diff,
         "cycles_per_step_trm": trm.map(|c| c.round() as u64), "est_us_at_168mhz_trm": trm.map(|c| (c / 168.0 * 10.0).round() / 10.0),
         "deadline_misses": run["deadline_misses"], "safe_stops": run["faults"]["safe_stops"],
+        "host_f32": {"rmse": host["joints"]["rmse"], "ss_abs_error_max": ss(&host)},
         "firmware": fw, "link": link, "pass": failed.is_empty(), "failed": failed,
     });
     println!("{out}");

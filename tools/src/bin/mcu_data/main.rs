@@ -76,6 +76,10 @@ enum Cmd {
         /// or `sine` (per-joint sinusoids: the basis' worst case, r = 12).
         #[arg(long, default_value = "quintic")]
         trajectory: String,
+        /// The control period, ns (100 000 ..= 100 000 000): the centres are clustered and the
+        /// firmware's time kept at it.
+        #[arg(long, default_value_t = 1_000_000, value_parser = clap::value_parser!(u32).range(100_000..=100_000_000))]
+        period_ns: u32,
     },
     /// Compare the firmware's output with the expected torques; print the JSON line.
     Report {
@@ -138,6 +142,9 @@ enum Cmd {
         /// `mcu_data profile`'s output for this firmware: the JSON's cycles per tick.
         #[arg(long)]
         profile: Option<PathBuf>,
+        /// The run's control period, ns (as `gen --period-ns`).
+        #[arg(long, default_value_t = 1_000_000, value_parser = clap::value_parser!(u32).range(100_000..=100_000_000))]
+        period_ns: u32,
     },
     /// Per-function and per-class instruction profile of the measured steps.
     Profile {
@@ -151,15 +158,15 @@ enum Cmd {
 fn main() {
     let cli = Cli::parse();
     let r = match cli.cmd {
-        Cmd::Gen { start, steps, data, model, expected, trajectory, robot } => {
-            gen(&GenArgs { start, steps, data: &data, model: &model, expected: &expected, trajectory: &trajectory, robot: &robot }).map(|_| true)
+        Cmd::Gen { start, steps, data, model, expected, trajectory, robot, period_ns } => {
+            gen(&GenArgs { start, steps, data: &data, model: &model, expected: &expected, trajectory: &trajectory, robot: &robot, period_ns: period_ns.into() }).map(|_| true)
         }
         Cmd::Report { expected, log, elf, rel, cpi, mhz, max_us, max_text, max_ram, gate, profile } => {
             report(&expected, &log, &elf, rel, cpi, mhz, max_us, max_text, max_ram, &gate, profile.as_deref())
         }
         Cmd::Profile { elf, log } => profile(&elf, &log).map(|_| true),
-        Cmd::Hil { summary, log, robot, trajectory, lockstep, drill, profile } => {
-            hil(&HilArgs { summary: &summary, log: &log, trajectory: &trajectory, robot: &robot, lockstep, drill: drill.as_deref(), profile: profile.as_deref() })
+        Cmd::Hil { summary, log, robot, trajectory, lockstep, drill, profile, period_ns } => {
+            hil(&HilArgs { summary: &summary, log: &log, trajectory: &trajectory, robot: &robot, lockstep, drill: drill.as_deref(), profile: profile.as_deref(), period_ns: period_ns.into() })
         }
     };
     match r {

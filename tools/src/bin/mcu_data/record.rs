@@ -74,6 +74,7 @@ pub(super) struct GenArgs<'a> {
     pub(super) expected: &'a Path,
     pub(super) trajectory: &'a str,
     pub(super) robot: &'a rbfst_urdf::RobotArgs,
+    pub(super) period_ns: u64,
 }
 
 /// Writes `text` to `path` only when it differs (keeps the firmware's incremental build and
@@ -86,11 +87,11 @@ fn write_if_changed(path: &Path, text: &str) -> Result<()> {
 }
 
 pub(super) fn gen(a: &GenArgs) -> Result<()> {
-    let GenArgs { start, steps, data, model: model_path, expected, trajectory, robot } = *a;
+    let GenArgs { start, steps, data, model: model_path, expected, trajectory, robot, period_ns } = *a;
     // The arm's scenario as `rbfst sim --robot` builds it: its model, limits and plant.
     ensure!(matches!(trajectory, "quintic" | "sine"), "--trajectory {trajectory:?}: the firmware evaluates quintic or sine (the core's paper trajectories), not a table");
     let robot = robot.load()?;
-    let cfg = SimConfig::for_robot(ControllerKind::RbfStsmc, DesiredTrajectory::from_name(trajectory)?, &robot);
+    let cfg = SimConfig { period_ns, ..SimConfig::for_robot(ControllerKind::RbfStsmc, DesiredTrajectory::from_name(trajectory)?, &robot) };
     let model = cfg.model.cast::<f32>();
     ensure!(steps > 0 && start + steps as u64 <= cfg.steps() + 1, "window {start}..{} outside the run's {} steps", start + steps as u64, cfg.steps() + 1);
     let dt = cfg.period_ns as f64 / 1e9;
