@@ -191,3 +191,55 @@ pub fn simulate_on<K: rbfst_controller::Kernels<f64>, C: JointController<f64>>(c
 }
 
 use rbfst_controller::Real as _;
+
+/// The firmware's core on the host: RBF-STSMC in f32, N = 120, on the fast layer.
+pub type F32Controller = rbfst_controller::SlidingModeController<f32, { rbfst_scenario::scenario::RBF_NODES }, Tuned>;
+
+/// The f32 controller of the firmware for `cfg`: the nominal model cast to f32, the scenario's
+/// gains, the k-means centres over the whole trajectory ([`rbf_centres`], whatever
+/// `cfg.duration_s`) cast to f32, as `mcu_data gen` bakes them into the firmware.
+pub fn f32_controller(cfg: &SimConfig) -> anyhow::Result<F32Controller> {
+    use rbfst_controller::rbf::RBF_INPUTS;
+    use rbfst_scenario::scenario::{rbf_centres, RBF_NODES};
+    let (c64, w64) = rbf_centres(&cfg.trajectory, RBF_NODES, cfg.period_ns as f64 / 1e9)?;
+    let centres: [[f32; RBF_INPUTS]; RBF_NODES] = core::array::from_fn(|j| c64[j].map(|x| x as f32));
+    let rbf = rbfst_controller::RbfNetwork::new(centres, w64 as f32)?;
+    Ok(F32Controller::new(ControllerKind::RbfStsmc, cfg.model.cast::<f32>(), &cfg.gains, rbf)?)
+}
+
+/// An f32 controller inside the f64 loop, converting at the boundary (`as f32` in, `as f64`
+/// out: what a board that receives f64 samples does, and what `plant --serial` sends it).
+/// Real-time safe when `C` is.
+pub struct F32Core<C>(pub C);
+
+/// A state cast to f32.
+pub fn state_f32(s: &State<f64>) -> State<f32> {
+    State { q: s.q.map(|x| x as f32), qd: s.qd.map(|x| x as f32) }
+}
+
+/// A reference cast to f32.
+pub fn reference_f32(r: &rbfst_controller::Reference<f64>) -> rbfst_controller::Reference<f32> {
+    rbfst_controller::Reference { q: r.q.map(|x| x as f32), qd: r.qd.map(|x| x as f32), qdd: r.qdd.map(|x| x as f32) }
+}
+
+/// An f32 controller's output widened to f64.
+pub fn widen(o: &rbfst_controller::Torque<f32>) -> rbfst_controller::Torque<f64> {
+    let r = &o.report;
+    let w = |v: &JointVec<f32>| v.map(f64::from);
+    rbfst_controller::Torque {
+        tau: w(&o.tau),
+        report: rbfst_controller::controller::Report { s: w(&r.s), e: w(&r.e), weight_norm: r.weight_norm.into(), u: w(&r.u), saturated_mask: r.saturated_mask, flags: r.flags },
+    }
+}
+
+impl<C: JointController<f32>> JointController<f64> for F32Core<C> {
+    fn activate(&mut self, t: f64, s: &State<f64>) {
+        self.0.activate(t as f32, &state_f32(s));
+    }
+    fn step(&mut self, t: f64, s: &State<f64>, r: &rbfst_controller::Reference<f64>) -> rbfst_controller::Torque<f64> {
+        widen(&self.0.step(t as f32, &state_f32(s), &reference_f32(r)))
+    }
+    fn deactivate(&mut self) -> rbfst_controller::Torque<f64> {
+        widen(&self.0.deactivate())
+    }
+}

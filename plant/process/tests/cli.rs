@@ -23,3 +23,23 @@ fn bad_values_are_refused_naming_flag_key_and_range() {
         assert!(err.contains(needle), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn bad_link_flags_are_refused_naming_flag_value_and_range() {
+    let missing = std::env::temp_dir().join(format!("rbfst-no-such-socket-{}", std::process::id()));
+    let missing_spec = format!("unix:{}", missing.display());
+    for (args, needle) in [
+        (&["--serial", "/dev/null", "--link-fault", "bend@1"][..], "--link-fault \"bend@1\": unknown kind 'bend' (expected KIND@T[:MS] with KIND one of flip, drop, silence"),
+        (&["--serial", "/dev/null", "--link-fault", "flip@-1"][..], "T = -1: must be finite and >= 0 s"),
+        (&["--serial", "/dev/null", "--link-fault", "silence@1:0"][..], "MS = 0: must be positive and finite"),
+        (&["--serial", "/dev/null", "--link-fault", "drop@nan"][..], "T = NaN"),
+        (&["--link-fault", "flip@1"][..], "--serial"),
+        (&["--serial", "tcp:nowhere"][..], "--serial \"tcp:nowhere\": 'nowhere' is not HOST:PORT"),
+        (&["--serial", &missing_spec][..], &format!("--serial \"{missing_spec}\": cannot open it")),
+        (&["--serial", "/dev/null", "--rtde", "127.0.0.1:30004"][..], "cannot be used with"),
+    ] {
+        let (code, err) = plant(args);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {needle:?} not in {err}");
+    }
+}

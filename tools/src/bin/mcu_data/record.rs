@@ -3,6 +3,7 @@
 //! expected torques.
 
 use super::*;
+use rbfst_tools::sim::{reference_f32, state_f32, widen};
 
 /// One recorded sample: t, q, qd, q_d, qd_d, qdd_d as the f32 controller saw them.
 #[derive(Clone, Copy, Debug)]
@@ -12,15 +13,8 @@ pub(super) struct Sample {
     pub(super) r: Reference<f32>,
 }
 
-pub(super) fn to32(v: &JointVec<f64>) -> JointVec<f32> {
-    v.map(|x| x as f32)
-}
-pub(super) fn to64(v: &JointVec<f32>) -> JointVec<f64> {
-    v.map(|x| x as f64)
-}
-
-/// Runs an f32 controller inside the f64 host loop, converting at the boundary (what a board
-/// that receives f64 or fixed-point samples does), and records a window of its inputs.
+/// Runs an f32 controller inside the f64 host loop, converting at the boundary
+/// ([`rbfst_tools::sim::F32Core`]'s conversions), and records a window of its inputs.
 pub(super) struct F32Loop {
     pub(super) inner: Mcu,
     pub(super) k: u64,
@@ -31,10 +25,10 @@ pub(super) struct F32Loop {
 impl JointController<f64> for F32Loop {
     fn activate(&mut self, t: f64, s: &State<f64>) {
         self.k = 0;
-        self.inner.activate(t as f32, &State { q: to32(&s.q), qd: to32(&s.qd) });
+        self.inner.activate(t as f32, &state_f32(s));
     }
     fn step(&mut self, t: f64, s: &State<f64>, r: &Reference<f64>) -> Torque<f64> {
-        let sample = Sample { t: t as f32, state: State { q: to32(&s.q), qd: to32(&s.qd) }, r: Reference { q: to32(&r.q), qd: to32(&r.qd), qdd: to32(&r.qdd) } };
+        let sample = Sample { t: t as f32, state: state_f32(s), r: reference_f32(r) };
         if self.window.contains(&self.k) {
             self.samples.push(sample);
         }
@@ -43,14 +37,6 @@ impl JointController<f64> for F32Loop {
     }
     fn deactivate(&mut self) -> Torque<f64> {
         widen(&self.inner.deactivate())
-    }
-}
-
-pub(super) fn widen(o: &Torque<f32>) -> Torque<f64> {
-    let r = &o.report;
-    Torque {
-        tau: to64(&o.tau),
-        report: rbfst_controller::controller::Report { s: to64(&r.s), e: to64(&r.e), weight_norm: r.weight_norm as f64, u: to64(&r.u), saturated_mask: r.saturated_mask, flags: r.flags },
     }
 }
 
