@@ -6,6 +6,8 @@
 //! `--config FILE` takes every parameter from a TOML file (flags override it). A non-real-time
 //! thread turns the loop's records into statistics, the fault messages, the tracking metrics,
 //! a status line each second, an optional CSV trace and the summary JSON (with its `faults`).
+//! `--serial PATH|unix:PATH|tcp:HOST:PORT` runs the same loop over the byte link to a controller
+//! on a microcontroller (`serial.rs`, docs/mcu.md), `--rtde ADDR` the UR emulator.
 // User input reaches these paths: no unwrap outside tests (issue 23); an invariant the code
 // itself keeps says so with `expect`.
 #![cfg_attr(not(test), deny(clippy::unwrap_used))]
@@ -33,7 +35,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 #[derive(Parser)]
-#[command(name = "plant", version, about = "rbfst simulated UR10 plant process (iceoryx2)", allow_negative_numbers = true)]
+#[command(name = "plant", version, about = "rbfst simulated UR10 plant process (iceoryx2, or a byte link with --serial)", allow_negative_numbers = true)]
 struct Args {
     /// Service prefix shared with the controller [default: rbfst].
     #[arg(long)]
