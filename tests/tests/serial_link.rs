@@ -15,6 +15,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 const PERIOD_NS: u64 = 1_000_000;
+const LOCKSTEP: &[&str] = &["--lockstep", "--duration", "0.2"];
 
 /// The scenario both sides run: the paper's, 0.2 s of the quintic.
 fn scenario() -> SimConfig {
@@ -29,6 +30,8 @@ struct PeerReport {
     answered: u64,
     crc_errors: u32,
     safe_answers: u64,
+    /// State frames whose seq was not the previous one's + 1 (frames lost on the way).
+    seq_gaps: u64,
     ended: bool,
 }
 
@@ -43,7 +46,7 @@ fn peer(listener: UnixListener, hello: Hello) -> std::thread::JoinHandle<PeerRep
             match listener.accept() {
                 Ok((s, _)) => break s,
                 Err(_) if Instant::now() < end => std::thread::sleep(Duration::from_millis(5)),
-                Err(e) => panic!("the plant did not connect: {e}"),
+                Err(_) => return PeerReport::default(),
             }
         };
         sock.set_nonblocking(false).unwrap();
@@ -64,6 +67,9 @@ fn peer(listener: UnixListener, hello: Hello) -> std::thread::JoinHandle<PeerRep
                 Decoded::Frame(Frame::State(s)) => {
                     let t = tick_time_s(u64::from(s.tick), PERIOD_NS);
                     let state = State { q: s.q.into(), qd: s.qd.into() };
+                    if rep.answered + rep.safe_answers > 0 && s.seq != last.0 + 1 {
+                        rep.seq_gaps += 1;
+                    }
                     if rep.answered + rep.safe_answers == 0 {
                         core.activate(t as f32, &state);
                     }
@@ -93,16 +99,16 @@ fn ur10_hello() -> Hello {
     Hello { robot_hash: robot_hash("ur10"), nodes: 120, period_ns: PERIOD_NS as u32, firmware_flags: 0 }
 }
 
-/// Runs `plant --serial unix:SOCK --lockstep --duration 0.2` against the peer; returns its exit
-/// code, stderr, summary and the peer's report.
-fn serial_run(tag: &str, extra: &[&str], hello: Hello) -> (i32, String, Option<serde_json::Value>, PeerReport) {
+/// Runs `plant --serial unix:SOCK ARGS` against the peer; returns its exit code, stderr,
+/// summary and the peer's report.
+fn serial_run(tag: &str, args: &[&str], hello: Hello) -> (i32, String, Option<serde_json::Value>, PeerReport) {
     let (sock, summary) = (tmp(&format!("{tag}.sock")), tmp(&format!("{tag}.json")));
     let _ = std::fs::remove_file(&sock);
     let _ = std::fs::remove_file(&summary);
     let listener = UnixListener::bind(&sock).unwrap();
     let p = peer(listener, hello);
     let spec = format!("unix:{}", sock.display());
-    let o = Command::new(bin("plant")).args(["--serial", &spec, "--lockstep", "--duration", "0.2", "--no-rt", "--quiet", "--summary"]).arg(&summary).args(extra).output().expect("plant runs");
+    let o = Command::new(bin("plant")).args(["--serial", &spec, "--no-rt", "--quiet", "--summary"]).arg(&summary).args(args).output().expect("plant runs");
     let err = String::from_utf8_lossy(&o.stderr).into_owned();
     let rep = p.join().expect("the peer ran");
     let s = summary.exists().then(|| json(&summary));
@@ -113,7 +119,7 @@ fn serial_run(tag: &str, extra: &[&str], hello: Hello) -> (i32, String, Option<s
 /// to the last bit: the f32 casts at the link are the core's own, and nothing else is added.
 #[test]
 fn lockstep_over_the_serial_link_equals_the_f32_sim_bit_for_bit() {
-    let (code, err, s, rep) = serial_run("serial_lockstep", &[], ur10_hello());
+    let (code, err, s, rep) = serial_run("serial_lockstep", LOCKSTEP, ur10_hello());
     assert_eq!(code, 0, "plant --serial failed:\n{err}");
     let s = s.expect("summary written");
     assert_eq!(s["wait"], "serial");
@@ -144,7 +150,7 @@ fn lockstep_over_the_serial_link_equals_the_f32_sim_bit_for_bit() {
 /// completes and tracks.
 #[test]
 fn a_flipped_bit_is_refused_by_the_crc_and_the_run_completes() {
-    let (code, err, s, rep) = serial_run("serial_flip", &["--link-fault", "flip@0.05"], ur10_hello());
+    let (code, err, s, rep) = serial_run("serial_flip", &[LOCKSTEP, &["--link-fault", "flip@0.05"]].concat(), ur10_hello());
     assert_eq!(code, 0, "plant --serial --link-fault flip@0.05 failed:\n{err}");
     let s = s.expect("summary written");
     assert_eq!((rep.crc_errors, rep.safe_answers, rep.answered), (1, 1, 200), "{rep:?}");
@@ -161,11 +167,32 @@ fn a_flipped_bit_is_refused_by_the_crc_and_the_run_completes() {
 #[test]
 fn a_hello_of_another_arm_is_refused() {
     let hello = Hello { robot_hash: robot_hash("ur5e"), ..ur10_hello() };
-    let (code, err, s, rep) = serial_run("serial_wrong_arm", &[], hello);
+    let (code, err, s, rep) = serial_run("serial_wrong_arm", LOCKSTEP, hello);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("robot_hash = 0x") && err.contains(&format!("expected 0x{:08x}", robot_hash("ur10"))) && err.contains("\"ur10\""), "{err}");
     assert!(s.is_none() && rep.answered == 0);
-    let (code, err, _, _) = serial_run("serial_wrong_period", &[], Hello { period_ns: 2_000_000, ..ur10_hello() });
+    let (code, err, _, _) = serial_run("serial_wrong_period", LOCKSTEP, Hello { period_ns: 2_000_000, ..ur10_hello() });
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("period_ns = 2000000, expected 1000000"), "{err}");
+}
+
+/// In real time, a dropped frame and 50 ms of silence: the peer sees the seq gaps, the plant's
+/// supervisor counts the unanswered states as misses, enters the safe state during the silence,
+/// leaves it when the answers come back, and the run completes and tracks.
+#[test]
+fn a_dropped_frame_and_a_silence_are_misses_and_the_plant_recovers() {
+    let args = ["--duration", "0.4", "--link-fault", "drop@0.1", "--link-fault", "silence@0.2"];
+    let (code, err, s, rep) = serial_run("serial_drop_silence", &args, ur10_hello());
+    assert_eq!(code, 0, "plant --serial with drop and silence failed:\n{err}");
+    let s = s.expect("summary written");
+    let link = &s["link"];
+    assert_eq!((link["drops_injected"].as_u64(), link["silenced_ticks"].as_u64()), (Some(1), Some(50)), "{link}");
+    assert!(rep.seq_gaps >= 2 && rep.ended, "the peer saw the lost frames: {rep:?}");
+    let misses = s["deadline_misses"].as_u64().unwrap_or(0);
+    assert!(misses >= 51, "1 dropped + 50 silenced states unanswered, {misses} misses");
+    assert!(s["faults"]["safe_stops"].as_u64().is_some_and(|n| n >= 1), "the silence (50 > K = 10 periods) makes the safe state: {}", s["faults"]);
+    assert!(err.contains("torques resumed"), "the safe state is left when the answers come back:\n{err}");
+    assert!(s["answered"].as_u64().is_some_and(|n| n >= 300), "answered {}", s["answered"]);
+    let rmse = s["joints"]["rmse"].as_array().expect("joints.rmse").iter().map(|r| r.as_f64().unwrap_or(f64::NAN)).fold(0.0, f64::max);
+    assert!(rmse.is_finite() && rmse < 0.05, "tracks after the faults: rmse {}", s["joints"]["rmse"]);
 }
