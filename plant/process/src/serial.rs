@@ -7,6 +7,8 @@ use anyhow::{bail, Context, Result};
 use rbfst_controller::NJ;
 use rbfst_ipc::rt::now_ns;
 use rbfst_ipc::transport::StateStamp;
+#[cfg(test)]
+use rbfst_link::TORQUE_LEN;
 use rbfst_link::{robot_hash, Decoded, Decoder, Frame, Hello, StateFrame, TorqueFrame, HEADER_LEN};
 use rbfst_wire::samples::{SampleHeader, TorqueSample, KIND_TORQUE, LAYOUT_VERSION};
 use std::os::fd::{AsRawFd, OwnedFd};
@@ -505,6 +507,54 @@ mod tests {
             let e = LinkFault::parse(s).unwrap_err().to_string();
             assert!(e.contains(needle) && e.contains("--link-fault") && e.contains("flip, drop, silence"), "{s}: {e}");
         }
+    }
+
+    /// A pty: the slave is put in raw mode, so the bytes a line discipline would change (LF,
+    /// CR, ^C, ^D, DEL) pass both ways unchanged.
+    #[test]
+    fn a_pty_carries_every_byte_both_ways() {
+        use rbfst_link::{Decoded, Decoder, Frame, STATE_LEN};
+        // SAFETY: plain libc calls on a fresh pty master; `name` is large enough for ptsname_r.
+        let (master, path) = unsafe {
+            let m = libc::posix_openpt(libc::O_RDWR | libc::O_NOCTTY);
+            assert!(m >= 0 && libc::grantpt(m) == 0 && libc::unlockpt(m) == 0);
+            let mut name = [0 as libc::c_char; 128];
+            assert_eq!(libc::ptsname_r(m, name.as_mut_ptr(), name.len()), 0);
+            (m, std::ffi::CStr::from_ptr(name.as_ptr()).to_string_lossy().into_owned())
+        };
+        let mut link = SerialLink::open(&path, &[], 1_000_000).unwrap();
+        let tricky = f32::from_bits(0x0A0D_0304);
+        let hello = Hello { robot_hash: robot_hash("ur10"), nodes: 120, period_ns: 1_000_000, firmware_flags: 0x7F0A };
+        let torque = TorqueFrame { seq: 1, tick: 0, tau: [tricky; NJ], s: [-tricky; NJ], weight_norm: 0.5, flags: 0x0A0D, work_ticks: 10 };
+        for bytes in [&hello.encode()[..], &torque.encode()[..]] {
+            // SAFETY: `bytes` is valid for its length; the master is open.
+            assert_eq!(unsafe { libc::write(master, bytes.as_ptr().cast(), bytes.len()) }, bytes.len() as isize);
+        }
+        assert_eq!(link.wait_for_hello(Duration::from_secs(5), "ur10", 1_000_000).unwrap(), hello);
+        // The torque sent before the hello answers no state of the run: dropped.
+        assert_eq!(link.wait_torque(0, Duration::from_millis(20)).unwrap(), None);
+        // SAFETY: as above.
+        assert_eq!(unsafe { libc::write(master, torque.encode().as_ptr().cast(), TORQUE_LEN) }, TORQUE_LEN as isize);
+        let t = link.wait_torque(1, Duration::from_secs(5)).unwrap().expect("the torque frame");
+        assert_eq!((t.header.seq, t.tau[0], t.s[5], t.flags, t.compute_ns, t.sender_pid), (1, f64::from(tricky), f64::from(-tricky), 0x0A0D, 400, 1));
+        let q = [f64::from(tricky); NJ];
+        let stamp = link.publish_state(7, 1_000_000, &q, &[0.0; NJ], 0x0A).unwrap();
+        assert_eq!(stamp.seq, 1);
+        let (mut buf, mut got, mut dec) = ([0u8; 2 * STATE_LEN], 0, Decoder::new());
+        let mut frames = Vec::new();
+        let end = now_ns() + 5_000_000_000;
+        while frames.is_empty() && now_ns() < end {
+            // SAFETY: `buf[got..]` is valid; the master is open.
+            let n = unsafe { libc::read(master, buf[got..].as_mut_ptr().cast(), buf.len() - got) };
+            if n > 0 {
+                dec.push_all(&buf[got..got + n as usize], &mut |d| frames.push(d));
+                got += n as usize;
+            }
+        }
+        let Some(Decoded::Frame(Frame::State(f))) = frames.first() else { panic!("no state frame: {frames:?}") };
+        assert_eq!((f.seq, f.tick, f.q, f.flags, got), (1, 7, [tricky; NJ], 0x0A, STATE_LEN));
+        // SAFETY: the master is ours.
+        unsafe { libc::close(master) };
     }
 
     #[test]
