@@ -557,6 +557,29 @@ mod tests {
         unsafe { libc::close(master) };
     }
 
+    /// tcp:HOST:PORT and a plain PATH that is a unix socket both connect; the handshake
+    /// refuses a period that is not the plant's, naming field, value and expected.
+    #[test]
+    fn tcp_and_socket_paths_connect_and_the_hello_is_checked() {
+        use std::io::Write;
+        let hello = Hello { robot_hash: robot_hash("ur5e"), nodes: 120, period_ns: 2_000_000, firmware_flags: 0 };
+        let tcp = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let spec = format!("tcp:{}", tcp.local_addr().unwrap());
+        let server = std::thread::spawn(move || tcp.accept().unwrap().0.write_all(&hello.encode()).unwrap());
+        let mut link = SerialLink::open(&spec, &[], 2_000_000).unwrap();
+        server.join().unwrap();
+        assert_eq!(link.wait_for_hello(Duration::from_secs(5), "ur5e", 2_000_000).unwrap(), hello);
+        let path = std::env::temp_dir().join(format!("rbfst-serial-unit-{}.sock", std::process::id()));
+        let _ = std::fs::remove_file(&path);
+        let unix = std::os::unix::net::UnixListener::bind(&path).unwrap();
+        let server = std::thread::spawn(move || unix.accept().unwrap().0.write_all(&hello.encode()).unwrap());
+        let mut link = SerialLink::open(&path.to_string_lossy(), &[], 1_000_000).unwrap();
+        server.join().unwrap();
+        let e = link.wait_for_hello(Duration::from_secs(5), "ur5e", 1_000_000).unwrap_err().to_string();
+        assert!(e.contains("period_ns = 2000000, expected 1000000"), "{e}");
+        let _ = std::fs::remove_file(&path);
+    }
+
     #[test]
     fn serial_targets_are_parsed_and_checked() {
         assert_eq!(target("tcp:127.0.0.1:4000").unwrap(), Target::Tcp("127.0.0.1:4000"));
