@@ -197,7 +197,8 @@ pub type F32Controller = rbfst_controller::SlidingModeController<f32, { rbfst_sc
 
 /// The f32 controller of the firmware for `cfg`: the nominal model cast to f32, the scenario's
 /// gains, the k-means centres over the whole trajectory ([`rbf_centres`], whatever
-/// `cfg.duration_s`) cast to f32, as `mcu_data gen` bakes them into the firmware.
+/// `cfg.duration_s`) cast to f32, as `mcu_data gen` bakes them into the firmware. Not
+/// real-time relevant (k-means).
 pub fn f32_controller(cfg: &SimConfig) -> anyhow::Result<F32Controller> {
     use rbfst_controller::rbf::RBF_INPUTS;
     use rbfst_scenario::scenario::{rbf_centres, RBF_NODES};
@@ -212,17 +213,17 @@ pub fn f32_controller(cfg: &SimConfig) -> anyhow::Result<F32Controller> {
 /// Real-time safe when `C` is.
 pub struct F32Core<C>(pub C);
 
-/// A state cast to f32.
+/// A state cast to f32. Real-time safe.
 pub fn state_f32(s: &State<f64>) -> State<f32> {
     State { q: s.q.map(|x| x as f32), qd: s.qd.map(|x| x as f32) }
 }
 
-/// A reference cast to f32.
+/// A reference cast to f32. Real-time safe.
 pub fn reference_f32(r: &rbfst_controller::Reference<f64>) -> rbfst_controller::Reference<f32> {
     rbfst_controller::Reference { q: r.q.map(|x| x as f32), qd: r.qd.map(|x| x as f32), qdd: r.qdd.map(|x| x as f32) }
 }
 
-/// An f32 controller's output widened to f64.
+/// An f32 controller's output widened to f64. Real-time safe.
 pub fn widen(o: &rbfst_controller::Torque<f32>) -> rbfst_controller::Torque<f64> {
     let r = &o.report;
     let w = |v: &JointVec<f32>| v.map(f64::from);

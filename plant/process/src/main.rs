@@ -190,8 +190,8 @@ fn iceoryx2_run(a: &Args, s: Setup) -> Result<()> {
 /// (the arm and the period checked). No liveness watch: a reboot shows as a new hello.
 fn serial_run(a: &Args, s: Setup, spec: &str, faults: &[LinkFault]) -> Result<()> {
     let period_ns = s.cfg.timing.period_ns;
-    let mut link = SerialLink::open(spec, faults, period_ns)?;
     let timeout = Duration::from_secs_f64(s.cfg.timing.handshake_timeout_s);
+    let mut link = SerialLink::connect(spec, faults, period_ns, timeout)?;
     let hello = link.wait_for_hello(timeout, &s.cfg.robot.name, period_ns).with_context(|| format!("--serial {spec:?}: the handshake"))?;
     if !a.out.quiet {
         eprintln!("plant: --serial {spec}: hello from the controller ({} RBF nodes, period {} ns, firmware flags 0x{:x})", hello.nodes, hello.period_ns, hello.firmware_flags);

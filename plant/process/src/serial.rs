@@ -86,7 +86,7 @@ pub struct LinkFaultTicks {
 
 impl LinkFault {
     /// Parses `KIND@T[:MS]`, e.g. `flip@0.05`, `silence@2:50`. The times are read as
-    /// `--inject` reads them ([`crate::rt::Injection::parse`]).
+    /// `--inject` reads them ([`crate::rt::Injection::parse`]). Not real-time relevant.
     pub fn parse(spec: &str) -> Result<Self, LinkFaultError> {
         let bad = |reason: String| LinkFaultError { spec: spec.to_owned(), reason };
         let (kind, rest) = spec.split_once('@').ok_or_else(|| bad("no '@'".into()))?;
@@ -112,7 +112,7 @@ impl LinkFault {
         Ok(LinkFault { kind, at_s, duration_ms })
     }
 
-    /// The ticks it covers at a period of `period_ns` (at least one).
+    /// The ticks it covers at a period of `period_ns` (at least one). Not real-time relevant.
     pub fn ticks(&self, period_ns: u64) -> LinkFaultTicks {
         let p = period_ns as f64;
         let start = (self.at_s * 1e9 / p).round() as u64;
@@ -153,7 +153,7 @@ pub struct LinkCounters {
 }
 
 impl LinkCounters {
-    /// The summary's `link` object, with the link's path.
+    /// The summary's `link` object, with the link's path. Not real-time relevant.
     pub fn to_json(&self, path: &str) -> serde_json::Value {
         serde_json::json!({
             "path": path,
@@ -298,6 +298,23 @@ impl SerialLink {
             silent: false,
             counters: LinkCounters::default(),
         })
+    }
+
+    /// [`Self::open`], retried every 20 ms for up to `timeout` while the socket does not exist
+    /// yet or refuses the connection (QEMU may still be starting). Not real-time relevant.
+    pub fn connect(spec: &str, faults: &[LinkFault], period_ns: u64, timeout: Duration) -> Result<Self> {
+        let end = std::time::Instant::now() + timeout;
+        loop {
+            match Self::open(spec, faults, period_ns) {
+                Err(e)
+                    if std::time::Instant::now() < end
+                        && e.downcast_ref::<std::io::Error>().is_some_and(|io| matches!(io.kind(), std::io::ErrorKind::NotFound | std::io::ErrorKind::ConnectionRefused)) =>
+                {
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                r => return r,
+            }
+        }
     }
 
     /// The counters so far. Real-time safe.
@@ -577,6 +594,26 @@ mod tests {
         server.join().unwrap();
         let e = link.wait_for_hello(Duration::from_secs(5), "ur5e", 1_000_000).unwrap_err().to_string();
         assert!(e.contains("period_ns = 2000000, expected 1000000"), "{e}");
+        let _ = std::fs::remove_file(&path);
+    }
+
+    /// A socket that appears only after the plant started (QEMU still booting) is waited for.
+    #[test]
+    fn connect_waits_for_a_socket_that_appears_late() {
+        use std::io::Write;
+        let path = std::env::temp_dir().join(format!("rbfst-serial-late-{}.sock", std::process::id()));
+        let _ = std::fs::remove_file(&path);
+        let p = path.clone();
+        let server = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(150));
+            let l = std::os::unix::net::UnixListener::bind(&p).unwrap();
+            l.accept().unwrap().0.write_all(&Hello { robot_hash: robot_hash("ur10"), nodes: 120, period_ns: 1_000_000, firmware_flags: 0 }.encode()).unwrap();
+        });
+        let spec = format!("unix:{}", path.display());
+        assert!(SerialLink::open(&spec, &[], 1_000_000).is_err(), "not there yet");
+        let mut link = SerialLink::connect(&spec, &[], 1_000_000, Duration::from_secs(10)).unwrap();
+        link.wait_for_hello(Duration::from_secs(5), "ur10", 1_000_000).unwrap();
+        server.join().unwrap();
         let _ = std::fs::remove_file(&path);
     }
 

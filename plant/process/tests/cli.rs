@@ -35,7 +35,7 @@ fn bad_link_flags_are_refused_naming_flag_value_and_range() {
         (&["--serial", "/dev/null", "--link-fault", "drop@nan"][..], "T = NaN"),
         (&["--link-fault", "flip@1"][..], "--serial"),
         (&["--serial", "tcp:nowhere"][..], "--serial \"tcp:nowhere\": 'nowhere' is not HOST:PORT"),
-        (&["--serial", &missing_spec][..], &format!("--serial \"{missing_spec}\": cannot open it")),
+        (&["--serial", &missing_spec, "--handshake-timeout", "0.2"][..], &format!("--serial \"{missing_spec}\": cannot open it")),
         (&["--serial", "/dev/null", "--rtde", "127.0.0.1:30004"][..], "cannot be used with"),
     ] {
         let (code, err) = plant(args);
