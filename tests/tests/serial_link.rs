@@ -202,3 +202,26 @@ fn a_dropped_frame_and_a_silence_are_misses_and_the_plant_recovers() {
     let rmse = s["joints"]["rmse"].as_array().expect("joints.rmse").iter().map(|r| r.as_f64().unwrap_or(f64::NAN)).fold(0.0, f64::max);
     assert!(rmse.is_finite() && rmse < 0.05, "tracks after the faults: rmse {}", s["joints"]["rmse"]);
 }
+
+/// A controller that closes the link in lockstep ends the run at once (not after the 10 s
+/// lockstep timeout), with a non-zero exit naming it.
+#[test]
+fn a_controller_that_closes_the_link_ends_the_lockstep_run() {
+    let sock = tmp("serial_closed.sock");
+    let _ = std::fs::remove_file(&sock);
+    let listener = UnixListener::bind(&sock).unwrap();
+    let peer = std::thread::spawn(move || {
+        let (mut s, _) = listener.accept().unwrap();
+        s.write_all(&ur10_hello().encode()).unwrap();
+        let mut buf = [0u8; 64];
+        let _ = s.read(&mut buf);
+        // Closed here, the first state unanswered.
+    });
+    let t0 = Instant::now();
+    let o = Command::new(bin("plant")).args(["--no-rt", "--quiet", "--lockstep", "--duration", "0.2", "--serial"]).arg(format!("unix:{}", sock.display())).output().expect("plant runs");
+    peer.join().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("the controller exited before answering a state"), "{err}");
+    assert!(t0.elapsed() < Duration::from_secs(5), "ended after {:?}", t0.elapsed());
+}

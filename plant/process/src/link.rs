@@ -25,6 +25,12 @@ pub trait PlantLink {
 
     /// The newest torque received and not handed out yet, if any. Real-time safe: never waits.
     fn try_recv_latest_torque(&mut self) -> Result<Option<TorqueSample>, Self::ReceiveError>;
+
+    /// The link itself says the controller is gone (a byte link's end of file); iceoryx2 never
+    /// does (its controller's liveness is a pidfd watch). Real-time safe.
+    fn peer_gone(&self) -> bool {
+        false
+    }
 }
 
 impl PlantLink for PlantEndpoint {

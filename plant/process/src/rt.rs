@@ -445,8 +445,8 @@ impl<'a> Ticker<'a> {
         Ok(Some(self.classify(rec, candidate, due)))
     }
 
-    /// Lockstep: waits (in 20 ms chunks, watching the controller's liveness) for the answer to
-    /// the state `p`, up to `lockstep_timeout_s`.
+    /// Lockstep: waits (in 20 ms chunks, watching the controller's liveness and the link's end)
+    /// for the answer to the state `p`, up to `lockstep_timeout_s`.
     fn lockstep_wait<L: PlantLink>(&mut self, ep: &mut L, p: Published) -> Option<TorqueSample> {
         let t0 = now_ns();
         let limit = (self.set.lockstep_timeout_s * 1e9) as u64;
@@ -461,7 +461,7 @@ impl<'a> Ticker<'a> {
                     return Some(t);
                 }
             }
-            if self.dead(self.controller_pid) {
+            if self.dead(self.controller_pid) || ep.peer_gone() {
                 self.res.lockstep_controller_died = true;
                 break;
             }

@@ -148,7 +148,7 @@ pub struct LinkCounters {
     pub hellos: u64,
     /// State frames received (the controller never sends one): ignored.
     pub unexpected_frames: u64,
-    /// The peer closed the link (end of file on the socket or tty).
+    /// The peer closed the link (end of file on the socket or tty, or a read error).
     pub peer_closed: bool,
 }
 
@@ -358,8 +358,11 @@ impl SerialLink {
     }
 
     /// Reads every byte available (a fixed stack buffer) into the decoder; under silence
-    /// discards them. Real-time safe: non-blocking reads only.
+    /// discards them; nothing once the link is closed. Real-time safe: non-blocking reads only.
     fn pump(&mut self) -> Result<(), LinkError> {
+        if self.counters.peer_closed {
+            return Ok(());
+        }
         let mut buf = [0u8; 512];
         loop {
             // SAFETY: `buf` is valid for `buf.len()` bytes; the fd is open.
@@ -374,7 +377,11 @@ impl SerialLink {
                     let e = std::io::Error::last_os_error().raw_os_error().unwrap_or(0);
                     return match e {
                         libc::EAGAIN | libc::EINTR => Ok(()),
-                        e => Err(LinkError::Io(e)),
+                        // A reset or a vanished device: the link is gone (the waits then sleep).
+                        e => {
+                            self.counters.peer_closed = true;
+                            Err(LinkError::Io(e))
+                        }
                     };
                 }
             }
@@ -505,6 +512,11 @@ impl PlantLink for SerialLink {
     fn try_recv_latest_torque(&mut self) -> Result<Option<TorqueSample>, LinkError> {
         self.pump()?;
         Ok(self.take(0))
+    }
+
+    /// The peer closed the link. Real-time safe.
+    fn peer_gone(&self) -> bool {
+        self.counters.peer_closed
     }
 }
 
