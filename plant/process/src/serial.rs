@@ -7,6 +7,8 @@ use anyhow::{bail, Context, Result};
 use rbfst_controller::NJ;
 use rbfst_ipc::rt::now_ns;
 use rbfst_ipc::transport::StateStamp;
+#[cfg(test)]
+use rbfst_link::TORQUE_LEN;
 use rbfst_link::{robot_hash, Decoded, Decoder, Frame, Hello, StateFrame, TorqueFrame, HEADER_LEN};
 use rbfst_wire::samples::{SampleHeader, TorqueSample, KIND_TORQUE, LAYOUT_VERSION};
 use std::os::fd::{AsRawFd, OwnedFd};
@@ -84,7 +86,7 @@ pub struct LinkFaultTicks {
 
 impl LinkFault {
     /// Parses `KIND@T[:MS]`, e.g. `flip@0.05`, `silence@2:50`. The times are read as
-    /// `--inject` reads them ([`crate::rt::Injection::parse`]).
+    /// `--inject` reads them ([`crate::rt::Injection::parse`]). Not real-time relevant.
     pub fn parse(spec: &str) -> Result<Self, LinkFaultError> {
         let bad = |reason: String| LinkFaultError { spec: spec.to_owned(), reason };
         let (kind, rest) = spec.split_once('@').ok_or_else(|| bad("no '@'".into()))?;
@@ -110,7 +112,7 @@ impl LinkFault {
         Ok(LinkFault { kind, at_s, duration_ms })
     }
 
-    /// The ticks it covers at a period of `period_ns` (at least one).
+    /// The ticks it covers at a period of `period_ns` (at least one). Not real-time relevant.
     pub fn ticks(&self, period_ns: u64) -> LinkFaultTicks {
         let p = period_ns as f64;
         let start = (self.at_s * 1e9 / p).round() as u64;
@@ -146,12 +148,12 @@ pub struct LinkCounters {
     pub hellos: u64,
     /// State frames received (the controller never sends one): ignored.
     pub unexpected_frames: u64,
-    /// The peer closed the link (end of file on the socket or tty).
+    /// The peer closed the link (end of file on the socket or tty, or a read error).
     pub peer_closed: bool,
 }
 
 impl LinkCounters {
-    /// The summary's `link` object, with the link's path.
+    /// The summary's `link` object, with the link's path. Not real-time relevant.
     pub fn to_json(&self, path: &str) -> serde_json::Value {
         serde_json::json!({
             "path": path,
@@ -298,6 +300,23 @@ impl SerialLink {
         })
     }
 
+    /// [`Self::open`], retried every 20 ms for up to `timeout` while the socket does not exist
+    /// yet or refuses the connection (QEMU may still be starting). Not real-time relevant.
+    pub fn connect(spec: &str, faults: &[LinkFault], period_ns: u64, timeout: Duration) -> Result<Self> {
+        let end = std::time::Instant::now() + timeout;
+        loop {
+            match Self::open(spec, faults, period_ns) {
+                Err(e)
+                    if std::time::Instant::now() < end
+                        && e.downcast_ref::<std::io::Error>().is_some_and(|io| matches!(io.kind(), std::io::ErrorKind::NotFound | std::io::ErrorKind::ConnectionRefused)) =>
+                {
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                r => return r,
+            }
+        }
+    }
+
     /// The counters so far. Real-time safe.
     pub fn counters(&self) -> LinkCounters {
         let d = self.decoder.stats();
@@ -339,8 +358,11 @@ impl SerialLink {
     }
 
     /// Reads every byte available (a fixed stack buffer) into the decoder; under silence
-    /// discards them. Real-time safe: non-blocking reads only.
+    /// discards them; nothing once the link is closed. Real-time safe: non-blocking reads only.
     fn pump(&mut self) -> Result<(), LinkError> {
+        if self.counters.peer_closed {
+            return Ok(());
+        }
         let mut buf = [0u8; 512];
         loop {
             // SAFETY: `buf` is valid for `buf.len()` bytes; the fd is open.
@@ -355,7 +377,11 @@ impl SerialLink {
                     let e = std::io::Error::last_os_error().raw_os_error().unwrap_or(0);
                     return match e {
                         libc::EAGAIN | libc::EINTR => Ok(()),
-                        e => Err(LinkError::Io(e)),
+                        // A reset or a vanished device: the link is gone (the waits then sleep).
+                        e => {
+                            self.counters.peer_closed = true;
+                            Err(LinkError::Io(e))
+                        }
                     };
                 }
             }
@@ -487,6 +513,11 @@ impl PlantLink for SerialLink {
         self.pump()?;
         Ok(self.take(0))
     }
+
+    /// The peer closed the link. Real-time safe.
+    fn peer_gone(&self) -> bool {
+        self.counters.peer_closed
+    }
 }
 
 #[cfg(test)]
@@ -505,6 +536,97 @@ mod tests {
             let e = LinkFault::parse(s).unwrap_err().to_string();
             assert!(e.contains(needle) && e.contains("--link-fault") && e.contains("flip, drop, silence"), "{s}: {e}");
         }
+    }
+
+    /// A pty: the slave is put in raw mode, so the bytes a line discipline would change (LF,
+    /// CR, ^C, ^D, DEL) pass both ways unchanged.
+    #[test]
+    fn a_pty_carries_every_byte_both_ways() {
+        use rbfst_link::{Decoded, Decoder, Frame, STATE_LEN};
+        // SAFETY: plain libc calls on a fresh pty master; `name` is large enough for ptsname_r.
+        let (master, path) = unsafe {
+            let m = libc::posix_openpt(libc::O_RDWR | libc::O_NOCTTY);
+            assert!(m >= 0 && libc::grantpt(m) == 0 && libc::unlockpt(m) == 0);
+            let mut name = [0 as libc::c_char; 128];
+            assert_eq!(libc::ptsname_r(m, name.as_mut_ptr(), name.len()), 0);
+            (m, std::ffi::CStr::from_ptr(name.as_ptr()).to_string_lossy().into_owned())
+        };
+        let mut link = SerialLink::open(&path, &[], 1_000_000).unwrap();
+        let tricky = f32::from_bits(0x0A0D_0304);
+        let hello = Hello { robot_hash: robot_hash("ur10"), nodes: 120, period_ns: 1_000_000, firmware_flags: 0x7F0A };
+        let torque = TorqueFrame { seq: 1, tick: 0, tau: [tricky; NJ], s: [-tricky; NJ], weight_norm: 0.5, flags: 0x0A0D, work_ticks: 10 };
+        for bytes in [&hello.encode()[..], &torque.encode()[..]] {
+            // SAFETY: `bytes` is valid for its length; the master is open.
+            assert_eq!(unsafe { libc::write(master, bytes.as_ptr().cast(), bytes.len()) }, bytes.len() as isize);
+        }
+        assert_eq!(link.wait_for_hello(Duration::from_secs(5), "ur10", 1_000_000).unwrap(), hello);
+        // The torque sent before the hello answers no state of the run: dropped.
+        assert_eq!(link.wait_torque(0, Duration::from_millis(20)).unwrap(), None);
+        // SAFETY: as above.
+        assert_eq!(unsafe { libc::write(master, torque.encode().as_ptr().cast(), TORQUE_LEN) }, TORQUE_LEN as isize);
+        let t = link.wait_torque(1, Duration::from_secs(5)).unwrap().expect("the torque frame");
+        assert_eq!((t.header.seq, t.tau[0], t.s[5], t.flags, t.compute_ns, t.sender_pid), (1, f64::from(tricky), f64::from(-tricky), 0x0A0D, 400, 1));
+        let q = [f64::from(tricky); NJ];
+        let stamp = link.publish_state(7, 1_000_000, &q, &[0.0; NJ], 0x0A).unwrap();
+        assert_eq!(stamp.seq, 1);
+        let (mut buf, mut got, mut dec) = ([0u8; 2 * STATE_LEN], 0, Decoder::new());
+        let mut frames = Vec::new();
+        let end = now_ns() + 5_000_000_000;
+        while frames.is_empty() && now_ns() < end {
+            // SAFETY: `buf[got..]` is valid; the master is open.
+            let n = unsafe { libc::read(master, buf[got..].as_mut_ptr().cast(), buf.len() - got) };
+            if n > 0 {
+                dec.push_all(&buf[got..got + n as usize], &mut |d| frames.push(d));
+                got += n as usize;
+            }
+        }
+        let Some(Decoded::Frame(Frame::State(f))) = frames.first() else { panic!("no state frame: {frames:?}") };
+        assert_eq!((f.seq, f.tick, f.q, f.flags, got), (1, 7, [tricky; NJ], 0x0A, STATE_LEN));
+        // SAFETY: the master is ours.
+        unsafe { libc::close(master) };
+    }
+
+    /// tcp:HOST:PORT and a plain PATH that is a unix socket both connect; the handshake
+    /// refuses a period that is not the plant's, naming field, value and expected.
+    #[test]
+    fn tcp_and_socket_paths_connect_and_the_hello_is_checked() {
+        use std::io::Write;
+        let hello = Hello { robot_hash: robot_hash("ur5e"), nodes: 120, period_ns: 2_000_000, firmware_flags: 0 };
+        let tcp = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let spec = format!("tcp:{}", tcp.local_addr().unwrap());
+        let server = std::thread::spawn(move || tcp.accept().unwrap().0.write_all(&hello.encode()).unwrap());
+        let mut link = SerialLink::open(&spec, &[], 2_000_000).unwrap();
+        server.join().unwrap();
+        assert_eq!(link.wait_for_hello(Duration::from_secs(5), "ur5e", 2_000_000).unwrap(), hello);
+        let path = std::env::temp_dir().join(format!("rbfst-serial-unit-{}.sock", std::process::id()));
+        let _ = std::fs::remove_file(&path);
+        let unix = std::os::unix::net::UnixListener::bind(&path).unwrap();
+        let server = std::thread::spawn(move || unix.accept().unwrap().0.write_all(&hello.encode()).unwrap());
+        let mut link = SerialLink::open(&path.to_string_lossy(), &[], 1_000_000).unwrap();
+        server.join().unwrap();
+        let e = link.wait_for_hello(Duration::from_secs(5), "ur5e", 1_000_000).unwrap_err().to_string();
+        assert!(e.contains("period_ns = 2000000, expected 1000000"), "{e}");
+        let _ = std::fs::remove_file(&path);
+    }
+
+    /// A socket that appears only after the plant started (QEMU still booting) is waited for.
+    #[test]
+    fn connect_waits_for_a_socket_that_appears_late() {
+        use std::io::Write;
+        let path = std::env::temp_dir().join(format!("rbfst-serial-late-{}.sock", std::process::id()));
+        let _ = std::fs::remove_file(&path);
+        let p = path.clone();
+        let server = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(150));
+            let l = std::os::unix::net::UnixListener::bind(&p).unwrap();
+            l.accept().unwrap().0.write_all(&Hello { robot_hash: robot_hash("ur10"), nodes: 120, period_ns: 1_000_000, firmware_flags: 0 }.encode()).unwrap();
+        });
+        let spec = format!("unix:{}", path.display());
+        assert!(SerialLink::open(&spec, &[], 1_000_000).is_err(), "not there yet");
+        let mut link = SerialLink::connect(&spec, &[], 1_000_000, Duration::from_secs(10)).unwrap();
+        link.wait_for_hello(Duration::from_secs(5), "ur10", 1_000_000).unwrap();
+        server.join().unwrap();
+        let _ = std::fs::remove_file(&path);
     }
 
     #[test]
