@@ -245,27 +245,6 @@ impl Rejoin {
     }
 }
 
-/// Maps the core's report flags to the torque sample's flags.
-fn sample_flags(f: u32) -> u32 {
-    let mut out = 0;
-    if f & core_flags::FAULT_NONFINITE_STATE != 0 {
-        out |= torque_flags::FAULT_NONFINITE_STATE;
-    }
-    if f & core_flags::FAULT_OUT_OF_RANGE != 0 {
-        out |= torque_flags::FAULT_OUT_OF_RANGE;
-    }
-    if f & (core_flags::FAULT_NONFINITE_TORQUE | core_flags::FAULT_NONFINITE_REFERENCE) != 0 {
-        out |= torque_flags::FAULT_NONFINITE_OUTPUT;
-    }
-    if f & core_flags::SATURATED != 0 {
-        out |= torque_flags::SATURATED;
-    }
-    if f & core_flags::SAFE_TORQUE != 0 {
-        out |= torque_flags::SAFE_TORQUE;
-    }
-    out
-}
-
 /// The state is off the reference by more than `s_max`: some |s_i| = |ed_i + lambda_i e_i|
 /// of eq. (4) above it. Normal tracking keeps |s| below about 0.03 rad/s.
 fn off_reference(state: &State<f64>, r: &Reference<f64>, lambda: &[f64; NJ], s_max: f64) -> bool {
@@ -480,7 +459,7 @@ fn cycle<C: JointController<f64> + Integrators, T: Trajectory<f64> + ?Sized>(
     // After a gap: the integrators as they resume, before this step touches them.
     let resumed = if gap_end { Some(ctrl.integrator_state()) } else { None };
     let out = ctrl.step(t_core, &state, &reference);
-    let flags = sample_flags(out.report.flags);
+    let flags = torque_flags::from_core(out.report.flags);
     if flags & torque_flags::FAULT_NONFINITE_STATE != 0 {
         counters.nonfinite_states += 1;
     }

@@ -31,6 +31,10 @@ pub trait PlantLink {
     fn peer_gone(&self) -> bool {
         false
     }
+
+    /// After the end-of-run state `seq` was sent: lets the controller take it before the link
+    /// closes (a byte link waits for its answer). Not real-time relevant.
+    fn end_of_run(&mut self, _seq: u64) {}
 }
 
 impl PlantLink for PlantEndpoint {

@@ -603,7 +603,9 @@ pub fn plant_loop<K: rbfst_controller::Kernels<f64>, L: PlantLink>(ep: &mut L, p
     // Tell the controller the run is over.
     let q: [f64; 6] = plant.q.into();
     let qd: [f64; 6] = plant.qd.into();
-    let _ = ep.publish_state(set.last_tick + 1, set.period_ns, &q, &qd, state_flags::END_OF_RUN);
+    if let Ok(s) = ep.publish_state(set.last_tick + 1, set.period_ns, &q, &qd, state_flags::END_OF_RUN) {
+        ep.end_of_run(s.seq);
+    }
     ticker.finish()
 }
 

@@ -201,8 +201,11 @@ pub struct SerialLink {
     /// The newest hello frame not handed out yet.
     hello: Option<Hello>,
     faults: Vec<LinkFaultTicks>,
-    /// The current tick is under silence: received bytes are discarded.
-    silent: bool,
+    /// Which silences have begun (a silence lasts its MS of wall time from the first state of
+    /// its window: in lockstep too, where the plant stops at that tick until an answer comes).
+    silence_begun: Vec<bool>,
+    /// CLOCK_MONOTONIC ns until which the link is silent: nothing sent, every byte discarded.
+    silent_until_ns: u64,
     counters: LinkCounters,
 }
 
@@ -295,7 +298,8 @@ impl SerialLink {
             latest: None,
             hello: None,
             faults: faults.iter().map(|f| f.ticks(period_ns)).collect(),
-            silent: false,
+            silence_begun: vec![false; faults.len()],
+            silent_until_ns: 0,
             counters: LinkCounters::default(),
         })
     }
@@ -352,6 +356,21 @@ impl SerialLink {
         }
     }
 
+    /// Starts each silence whose window has come: silent for its length in wall time less half
+    /// a period (so that in real time it covers exactly its ticks, whatever the wake-up jitter
+    /// below half a period). Tick 0 (a new run on the same link) re-arms them.
+    fn begin_silences(&mut self, tick: u64, period_ns: u64, now: u64) {
+        if tick == 0 {
+            self.silence_begun.fill(false);
+        }
+        for (f, begun) in self.faults.iter().zip(self.silence_begun.iter_mut()) {
+            if f.kind == LinkFaultKind::Silence && !*begun && f.start <= tick {
+                *begun = true;
+                self.silent_until_ns = self.silent_until_ns.max(now + (f.end - f.start) * period_ns - period_ns / 2);
+            }
+        }
+    }
+
     /// The link faults active at tick k.
     fn faults_at(&self, k: u64) -> u8 {
         self.faults.iter().filter(|f| f.start <= k && k < f.end).fold(0, |m, f| m | f.kind.bit())
@@ -390,7 +409,7 @@ impl SerialLink {
 
     /// Decodes received bytes: keeps the newest torque and hello.
     fn feed(&mut self, bytes: &[u8]) {
-        if self.silent {
+        if now_ns() < self.silent_until_ns {
             self.counters.bytes_silenced += bytes.len() as u64;
             return;
         }
@@ -426,7 +445,7 @@ impl SerialLink {
         TorqueSample {
             header: SampleHeader { layout_version: LAYOUT_VERSION, kind: KIND_TORQUE, seq: f.seq.into(), t_ns: now },
             tau: f.tau.map(f64::from),
-            flags: f.flags,
+            flags: rbfst_wire::samples::torque_flags::from_core(f.flags),
             sender_pid: self.counters.hellos.clamp(1, u64::from(u32::MAX)) as u32,
             compute_ns: u64::from(f.work_ticks) * NS_PER_WORK_TICK,
             state_t_ns,
@@ -466,7 +485,7 @@ impl PlantLink for SerialLink {
 
     /// The state as f32 in a [`StateFrame`] (its own seq from 1), written whole without
     /// waiting; under an injected fault flipped, not sent, or silenced. Real-time safe.
-    fn publish_state(&mut self, tick: u64, _period_ns: u64, q: &[f64; NJ], qd: &[f64; NJ], flags: u32) -> Result<StateStamp, LinkError> {
+    fn publish_state(&mut self, tick: u64, period_ns: u64, q: &[f64; NJ], qd: &[f64; NJ], flags: u32) -> Result<StateStamp, LinkError> {
         let (seq, t_ns) = (self.next_seq, now_ns());
         self.next_seq = self.next_seq.wrapping_add(1).max(1);
         self.last_pub = (seq, t_ns);
@@ -474,8 +493,8 @@ impl PlantLink for SerialLink {
         let frame = StateFrame { seq, tick: tick as u32, q: q.map(|x| x as f32), qd: qd.map(|x| x as f32), flags };
         let mut bytes = frame.encode();
         let mask = self.faults_at(tick);
-        self.silent = mask & LinkFaultKind::Silence.bit() != 0;
-        if self.silent {
+        self.begin_silences(tick, period_ns, t_ns);
+        if t_ns < self.silent_until_ns {
             self.counters.silenced_ticks += 1;
             return Ok(stamp);
         }
@@ -489,6 +508,18 @@ impl PlantLink for SerialLink {
         }
         self.write_frame(&bytes)?;
         Ok(stamp)
+    }
+
+    /// Waits (at most 2 s) for the controller's answer to the end-of-run state, so that the
+    /// link is not closed under it (QEMU drops a chardev's unread bytes on hang-up). Not
+    /// real-time relevant (after the loop).
+    fn end_of_run(&mut self, seq: u64) {
+        let end = now_ns() + 2_000_000_000;
+        while !self.counters.peer_closed && now_ns() < end {
+            if let Ok(Some(_)) | Err(_) = self.wait_torque(seq, Duration::from_millis(20)) {
+                return;
+            }
+        }
     }
 
     /// Reads and decodes until a torque with seq >= `min_seq` arrives, waiting in ppoll (ns
@@ -565,7 +596,7 @@ mod tests {
         // SAFETY: as above.
         assert_eq!(unsafe { libc::write(master, torque.encode().as_ptr().cast(), TORQUE_LEN) }, TORQUE_LEN as isize);
         let t = link.wait_torque(1, Duration::from_secs(5)).unwrap().expect("the torque frame");
-        assert_eq!((t.header.seq, t.tau[0], t.s[5], t.flags, t.compute_ns, t.sender_pid), (1, f64::from(tricky), f64::from(-tricky), 0x0A0D, 400, 1));
+        assert_eq!((t.header.seq, t.tau[0], t.s[5], t.flags, t.compute_ns, t.sender_pid), (1, f64::from(tricky), f64::from(-tricky), rbfst_wire::samples::torque_flags::from_core(0x0A0D), 400, 1));
         let q = [f64::from(tricky); NJ];
         let stamp = link.publish_state(7, 1_000_000, &q, &[0.0; NJ], 0x0A).unwrap();
         assert_eq!(stamp.seq, 1);

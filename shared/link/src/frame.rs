@@ -64,7 +64,7 @@ pub struct TorqueFrame {
     pub weight_norm: f32,
     /// The core's flags (bits 0..8) and the link's ([`crate::link_flags`]).
     pub flags: u32,
-    /// The firmware's work for this frame (decode, step, encode), SysTick ticks.
+    /// The firmware's work for this frame (step and encode), ticks of the board's 25 MHz clock (40 ns).
     pub work_ticks: u32,
 }
 

@@ -63,13 +63,14 @@ pub const fn robot_hash(name: &str) -> u32 {
 }
 
 /// Bits of a torque frame's `flags` above the core's (`rbfst_controller::controller::flags`,
-/// bits 0..8): what the firmware's link layer did.
+/// bits 0..8) and below the samples' wait window (bits 16..31): what the firmware's link layer
+/// did. The plant maps the core's bits to its torque sample's (`torque_flags::from_core`).
 pub mod link_flags {
     /// The firmware sent the safe torque because the state frame did not come (its watchdog:
     /// 1.5 periods after the previous one).
-    pub const MISSING_STATE: u32 = 1 << 16;
+    pub const MISSING_STATE: u32 = 1 << 9;
     /// The firmware sent the safe torque because a frame failed its CRC.
-    pub const BAD_FRAME: u32 = 1 << 17;
+    pub const BAD_FRAME: u32 = 1 << 10;
 }
 
 /// The bits of a state frame's `flags` the firmware reads: the same values as the plant's

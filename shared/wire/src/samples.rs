@@ -117,6 +117,20 @@ pub mod torque_flags {
     pub const STATES_SKIPPED: u32 = 1 << 6;
     /// Every flag defined above.
     pub const ALL: u32 = FAULT_NONFINITE_STATE | FAULT_OUT_OF_RANGE | FAULT_STALE | SATURATED | SAFE_TORQUE | FAULT_NONFINITE_OUTPUT | STATES_SKIPPED;
+
+    /// The torque sample's flags for the core's report flags (`rbfst_controller::controller::flags`):
+    /// the controller process and a byte link (`plant --serial`) both map them so. Real-time safe.
+    pub fn from_core(f: u32) -> u32 {
+        use rbfst_controller::controller::flags as core;
+        let map = [
+            (core::FAULT_NONFINITE_STATE, FAULT_NONFINITE_STATE),
+            (core::FAULT_OUT_OF_RANGE, FAULT_OUT_OF_RANGE),
+            (core::FAULT_NONFINITE_TORQUE | core::FAULT_NONFINITE_REFERENCE, FAULT_NONFINITE_OUTPUT),
+            (core::SATURATED, SATURATED),
+            (core::SAFE_TORQUE, SAFE_TORQUE),
+        ];
+        map.iter().filter(|(c, _)| f & c != 0).fold(0, |out, (_, w)| out | w)
+    }
     const _: () = assert!(ALL & super::wait_window::MASK == 0);
 }
 

@@ -2,8 +2,9 @@
 //! of the corpus folders given, then N mutated inputs derived from them
 //! with a fixed-seed PRNG, through the same check as the libFuzzer target.
 //!
-//! usage: replay [--iterations N] [--seed S] [--max-len L] [DIR_OR_FILE ...]
-//! (default: corpus/decode next to this crate, 200000 iterations, seed 1)
+//! usage: replay [--target rtde|link] [--iterations N] [--seed S] [--max-len L] [DIR_OR_FILE ...]
+//! (default: target rtde with corpus/decode next to this crate, link with corpus/link;
+//! 200000 iterations, seed 1)
 //!
 //! A panicking input is written to artifacts/decode/crash-<hash> and the
 //! process exits non-zero, like libFuzzer.
@@ -35,16 +36,10 @@ impl Rng {
     }
 }
 
-const INTERESTING: &[u8] = &[
-    0, 1, 2, 3, 4, 0x7f, 0x80, 0xfe, 0xff, b'V', b'v', b'M', b'U', b'O', b'I', b'S', b'P', b',',
-];
+const INTERESTING: &[u8] = &[0, 1, 2, 3, 4, 0x7f, 0x80, 0xfe, 0xff, b'V', b'v', b'M', b'U', b'O', b'I', b'S', b'P', b','];
 
 fn mutate(rng: &mut Rng, seeds: &[Vec<u8>], max_len: usize) -> Vec<u8> {
-    let mut d = if seeds.is_empty() {
-        Vec::new()
-    } else {
-        seeds[rng.below(seeds.len())].clone()
-    };
+    let mut d = if seeds.is_empty() { Vec::new() } else { seeds[rng.below(seeds.len())].clone() };
     for _ in 0..=rng.below(4) {
         match rng.below(9) {
             0 if !d.is_empty() => {
@@ -70,9 +65,7 @@ fn mutate(rng: &mut Rng, seeds: &[Vec<u8>], max_len: usize) -> Vec<u8> {
                 let v: u16 = match rng.below(4) {
                     0 => rng.below(4) as u16,
                     1 => u16::MAX,
-                    _ => u16::from_be_bytes([d[i], d[i + 1]])
-                        .wrapping_add(rng.below(9) as u16)
-                        .wrapping_sub(4),
+                    _ => u16::from_be_bytes([d[i], d[i + 1]]).wrapping_add(rng.below(9) as u16).wrapping_sub(4),
                 };
                 d[i..i + 2].copy_from_slice(&v.to_be_bytes());
             }
@@ -102,10 +95,7 @@ fn mutate(rng: &mut Rng, seeds: &[Vec<u8>], max_len: usize) -> Vec<u8> {
 
 fn collect(path: &Path, out: &mut Vec<Vec<u8>>) {
     if path.is_dir() {
-        let mut entries: Vec<PathBuf> = std::fs::read_dir(path)
-            .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .collect();
+        let mut entries: Vec<PathBuf> = std::fs::read_dir(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).filter_map(|e| e.ok().map(|e| e.path())).collect();
         entries.sort();
         for p in entries {
             collect(&p, out);
@@ -115,8 +105,8 @@ fn collect(path: &Path, out: &mut Vec<Vec<u8>>) {
     }
 }
 
-fn run(data: &[u8]) -> bool {
-    panic::catch_unwind(|| rbfst_rtde::fuzzing::check_decode(data)).is_ok()
+fn run(link: bool, data: &[u8]) -> bool {
+    panic::catch_unwind(|| if link { rbfst_rtde_fuzz::check_link_decode(data) } else { rbfst_rtde::fuzzing::check_decode(data) }).is_ok()
 }
 
 fn save_crash(data: &[u8]) -> PathBuf {
@@ -134,28 +124,28 @@ fn main() {
     let mut seed: u64 = 1;
     let mut max_len: usize = 4096;
     let mut paths = Vec::new();
+    let mut link = false;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
-        let mut val = |name: &str| -> u64 {
-            args.next()
-                .and_then(|v| v.parse().ok())
-                .unwrap_or_else(|| panic!("{name} needs a number"))
-        };
+        let mut val = |name: &str| -> u64 { args.next().and_then(|v| v.parse().ok()).unwrap_or_else(|| panic!("{name} needs a number")) };
         match a.as_str() {
+            "--target" => match args.next().as_deref() {
+                Some("rtde") => link = false,
+                Some("link") => link = true,
+                other => panic!("--target {other:?}: accepted rtde, link"),
+            },
             "--iterations" => iterations = val("--iterations"),
             "--seed" => seed = val("--seed").max(1),
             "--max-len" => max_len = val("--max-len") as usize,
             "-h" | "--help" => {
-                eprintln!(
-                    "usage: replay [--iterations N] [--seed S] [--max-len L] [DIR_OR_FILE ...]"
-                );
+                eprintln!("usage: replay [--target rtde|link] [--iterations N] [--seed S] [--max-len L] [DIR_OR_FILE ...]");
                 return;
             }
             _ => paths.push(PathBuf::from(a)),
         }
     }
     if paths.is_empty() {
-        paths.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("corpus/decode"));
+        paths.push(Path::new(env!("CARGO_MANIFEST_DIR")).join(if link { "corpus/link" } else { "corpus/decode" }));
     }
     let mut seeds = Vec::new();
     for p in &paths {
@@ -166,7 +156,7 @@ fn main() {
     let started = Instant::now();
     let mut crashes = 0u64;
     for s in &seeds {
-        if !run(s) {
+        if !run(link, s) {
             crashes += 1;
             eprintln!("seed input panics: saved {}", save_crash(s).display());
         }
@@ -174,7 +164,7 @@ fn main() {
     let mut rng = Rng(seed);
     for _ in 0..iterations {
         let d = mutate(&mut rng, &seeds, max_len);
-        if !run(&d) {
+        if !run(link, &d) {
             crashes += 1;
             eprintln!("mutated input panics: saved {}", save_crash(&d).display());
             if crashes >= 10 {
@@ -183,16 +173,9 @@ fn main() {
         }
     }
     let _ = panic::take_hook();
-    println!(
-        "replay: {} seed file(s), {} mutated input(s), seed {}, {:.1} s, {} crash(es)",
-        seeds.len(),
-        iterations,
-        seed,
-        started.elapsed().as_secs_f64(),
-        crashes
-    );
+    println!("replay: {} seed file(s), {} mutated input(s), seed {}, {:.1} s, {} crash(es)", seeds.len(), iterations, seed, started.elapsed().as_secs_f64(), crashes);
     if crashes > 0 {
-        eprintln!("reproduce with: cargo test -p rbfst-rtde, or call rbfst_rtde::fuzzing::check_decode on the saved file");
+        eprintln!("reproduce with: call rbfst_rtde::fuzzing::check_decode (rtde) or rbfst_rtde_fuzz::check_link_decode (link) on the saved file");
         std::process::exit(1);
     }
 }

@@ -5,12 +5,12 @@
 //! - The UART0 receive interrupt feeds the bytes to the resynchronising decoder; a whole state
 //!   frame lands in a one-frame mailbox (the newest wins). The loop in thread mode sleeps
 //!   (`wfi`) until the mailbox holds a frame: the tick is the arrival of a state frame.
-//! - SysTick interrupts at 10 kHz (25 MHz / 2 500) keep the time, to a tenth of a period. It
-//!   is the watchdog: no state 1.5 periods after the previous one (100 ms in lockstep) is a
-//!   missing frame, answered with the core's safe torque (zero, `SAFE_TORQUE | MISSING_STATE`)
-//!   for the seq that was due.
+//! - Timer 0 keeps the time (25 MHz); SysTick interrupts at 10 kHz (25 MHz / 2 500) wake the
+//!   loop to a tenth of a period for the watchdog: no state 1.5 periods after the previous one
+//!   (500 ms in lockstep) is a missing frame, answered with the core's safe torque (zero,
+//!   `SAFE_TORQUE | MISSING_STATE`) for the seq that was due.
 //! - A frame refused by its CRC is answered at once with the safe torque (`BAD_FRAME`) for the
-//!   seq that was due. Both are counted. A repeated state (the plant re-sends one whose answer
+//!   seq that was due. Both are counted. A repeated state (a host may re-send one whose answer
 //!   it did not get) is answered with the frame already sent: the core never steps twice.
 //!
 //! Over semihosting it prints `rbfst-mcu-hil 1 <robot> <trajectory>` at boot and, at the
@@ -19,12 +19,11 @@
 #![no_std]
 #![no_main]
 
-use core::cell::RefCell;
-use core::sync::atomic::{AtomicU32, Ordering};
+use core::cell::{Cell, RefCell};
 
 use cortex_m::interrupt::{self, Mutex};
 use cortex_m::peripheral::syst::SystClkSource;
-use cortex_m::peripheral::{NVIC, SYST};
+use cortex_m::peripheral::NVIC;
 use cortex_m_rt::{entry, exception, ExceptionFrame};
 use cortex_m_semihosting::{debug, hio};
 use rbfst_controller::controller::flags as core_flags;
@@ -32,23 +31,22 @@ use rbfst_controller::{JointController, JointVec, Quintic, Reference, Sinusoid, 
 use rbfst_link::{link_flags, state_flags, Decoded, Decoder, DecoderStats, Frame, Hello, StateFrame, TorqueFrame};
 
 mod scenario;
+mod timer;
 mod uart;
 use scenario::{configure, data, model, same_str, Ctrl};
 
-/// SysTick clock of the board, Hz (the MPS2's 25 MHz system clock).
+/// The board's system clock (SysTick, timer 0), Hz.
 const SYSTICK_HZ: u32 = 25_000_000;
 /// SysTick ticks per interrupt (10 kHz: the watchdog's resolution, 0.1 ms).
 const TICKS_PER_IRQ: u32 = SYSTICK_HZ / 10_000;
-/// The control period the scenario was generated for, SysTick ticks.
+/// The control period the scenario was generated for, clock ticks.
 const PERIOD_TICKS: u32 = (data::PERIOD_NS as u64 * SYSTICK_HZ as u64 / 1_000_000_000) as u32;
 /// The watchdog: a state frame is missing 1.5 periods after the previous one.
 const WATCHDOG_TICKS: u32 = PERIOD_TICKS + PERIOD_TICKS / 2;
 /// In lockstep the plant sends the next state as soon as it has the answer, and no sooner: a
-/// state is missing after 100 ms (far beyond any scheduling delay of the host).
-const LOCKSTEP_WATCHDOG_TICKS: u32 = SYSTICK_HZ / 10;
-
-/// SysTick interrupts since boot (tenths of a millisecond).
-static MS: AtomicU32 = AtomicU32::new(0);
+/// state is missing after 500 ms (far beyond any scheduling delay of the host: a spurious safe
+/// torque would end the run's bit-exactness).
+const LOCKSTEP_WATCHDOG_TICKS: u32 = SYSTICK_HZ / 2;
 
 /// What the receive interrupt hands to the loop.
 struct Mailbox {
@@ -65,15 +63,18 @@ struct Mailbox {
 
 static MAILBOX: Mutex<RefCell<Mailbox>> = Mutex::new(RefCell::new(Mailbox { decoder: Decoder::new(), state: None, bad_frames: 0, overruns: 0, rx_ticks: 0 }));
 
-/// SysTick ticks since boot. Real-time safe.
+/// The time base extended to 64 bits (timer 0 wraps every 171.8 s; the loop reads it at
+/// least every SysTick interrupt).
+static CLOCK: Mutex<Cell<u64>> = Mutex::new(Cell::new(0));
+
+/// Timer ticks (40 ns, the 25 MHz clock) since boot. Real-time safe.
 fn now_ticks() -> u64 {
-    loop {
-        let ms = MS.load(Ordering::Acquire);
-        let cvr = SYST::get_current();
-        if MS.load(Ordering::Acquire) == ms {
-            return ms as u64 * TICKS_PER_IRQ as u64 + (TICKS_PER_IRQ - 1 - cvr) as u64;
-        }
-    }
+    interrupt::free(|cs| {
+        let c = CLOCK.borrow(cs);
+        let t = c.get() + timer::now().wrapping_sub(c.get() as u32) as u64;
+        c.set(t);
+        t
+    })
 }
 
 /// The desired trajectory of the generated scenario, in f64 as the host evaluates it.
@@ -121,9 +122,9 @@ struct Loop {
     /// The seq and tick of the last state answered (by the law or the safe torque).
     last_seq: u32,
     last_tick: u32,
-    /// When the watchdog next fires, SysTick ticks.
+    /// When the watchdog next fires, clock ticks.
     watchdog_at: u64,
-    /// The last torque frame sent: sent again for a repeated state (the plant re-sends a
+    /// The last torque frame sent: sent again for a repeated state (a host may re-send a
     /// state whose answer was lost), so that a repeat never steps the core twice.
     last_frame: Option<[u8; rbfst_link::TORQUE_LEN]>,
     repeats: u32,
@@ -186,7 +187,7 @@ impl Loop {
         self.watchdog_at = at + self.watchdog_ticks();
     }
 
-    /// A state frame that has not come 1.5 periods after the last one (100 ms in lockstep):
+    /// A state frame that has not come 1.5 periods after the last one (500 ms in lockstep):
     /// the safe torque for it, and the watchdog rearmed one period later.
     fn watchdog(&mut self, now: u64) {
         if self.active && now >= self.watchdog_at {
@@ -236,6 +237,7 @@ fn main() -> ! {
     cp.SYST.clear_current();
     cp.SYST.enable_interrupt();
     cp.SYST.enable_counter();
+    timer::init();
     uart::init();
     let _ = out.write_all(b"rbfst-mcu-hil 1 ");
     let _ = out.write_all(model::ROBOT.as_bytes());
@@ -324,10 +326,9 @@ impl Line {
     }
 }
 
+/// Wakes the loop from `wfi` 10 000 times a second: the watchdog's resolution.
 #[exception]
-fn SysTick() {
-    MS.fetch_add(1, Ordering::Release);
-}
+fn SysTick() {}
 
 /// Every device interrupt lands here (cortex-m-rt without a device crate); IRQ 0 is UART0's
 /// receive interrupt: its byte goes to the decoder, a whole state frame to the mailbox.

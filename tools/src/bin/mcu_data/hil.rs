@@ -64,7 +64,7 @@ fn firmware_counters(log: &str) -> Result<BTreeMap<String, u64>> {
 fn worst_trm_cycles(profile: &Path) -> Result<f64> {
     let text = std::fs::read_to_string(profile).with_context(|| format!("reading {}", profile.display()))?;
     let l = text.lines().find_map(|l| l.strip_prefix("profile: worst step ")).context("the profile has no worst step")?;
-    Ok(l.split_whitespace().next().and_then(|x| x.parse().ok()).context("bad worst-step line")?)
+    l.split_whitespace().next().and_then(|x| x.parse().ok()).context("bad worst-step line")
 }
 
 fn u(v: &Value, path: &[&str]) -> u64 {
