@@ -41,6 +41,11 @@ pub struct Args {
     /// Record the run into this MCAP file, as `rbfst run --record` does (docs/foxglove.md).
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
+    /// The controller's scalar: f64 (the host's) or f32 (the firmware's core: the nominal model,
+    /// gains and centres cast to f32, the state and reference cast at its input, as
+    /// `tools/mcu/run-hil` runs it on the MCU; rbf-stsmc only).
+    #[arg(long, default_value = "f64", value_parser = ["f64", "f32"])]
+    pub core: String,
     /// Disturbance amplitude, N m.
     #[arg(long)]
     pub disturbance: Option<f64>,
@@ -126,7 +131,16 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(p) = a.record.as_deref() {
         rbfst_scenario::outputs::check_output_file("--record", p)?;
     }
-    let res = simulate(&cfg, a.plots.is_some() || a.record.is_some())?;
+    let record = a.plots.is_some() || a.record.is_some();
+    let res = if a.core == "f32" {
+        if cfg.kind != rbfst_controller::ControllerKind::RbfStsmc {
+            bail!("--core f32: only with --controller rbf-stsmc (the firmware's law), not {}", cfg.kind.name());
+        }
+        let mut ctrl = rbfst_tools::sim::F32Core(rbfst_tools::sim::f32_controller(&cfg)?);
+        rbfst_tools::sim::simulate_with(&cfg, &mut ctrl, record)
+    } else {
+        simulate(&cfg, record)?
+    };
     rbfst_tools::table::print_tracking(&res.report);
     let json = serde_json::to_string_pretty(&res.report)?;
     match a.json.as_deref() {

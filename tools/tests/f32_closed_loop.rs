@@ -165,3 +165,28 @@ fn f32_core_meets_claim_2_steady_state_error() {
     let ok = ss.iter().filter(|&&e| e < 1e-3).count();
     assert!(ok >= 5, "f32: steady-state |e| below 1e-3 rad on {ok} of 6 joints: {} (f64: {})", e6(ss), e6(&r.stsmc64.joints.ss_abs_error));
 }
+
+/// `rbfst sim --core f32` is the firmware's core in the host loop: its report is that of
+/// `simulate_with(F32Core(f32_controller))` to the bit (what `plant --serial` in lockstep with
+/// the firmware equals), not the f64 core's; another law is refused, naming the flag.
+#[test]
+fn sim_core_f32_is_the_firmwares_core() {
+    let dir = std::env::temp_dir().join(format!("rbfst-sim-core-f32-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let run = |core: &str| {
+        let json = dir.join(format!("{core}.json"));
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_rbfst")).args(["sim", "--core", core, "--json"]).arg(&json).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_str::<TrackingReport>(&std::fs::read_to_string(&json).unwrap()).unwrap()
+    };
+    let cfg = SimConfig::paper(ControllerKind::RbfStsmc, DesiredTrajectory::from_name("quintic").unwrap());
+    let mut ctrl = rbfst_tools::sim::F32Core(rbfst_tools::sim::f32_controller(&cfg).unwrap());
+    let lib = simulate_with(&cfg, &mut ctrl, false).report;
+    let (f32_run, f64_run) = (run("f32"), run("f64"));
+    assert_eq!(f32_run, lib);
+    assert_ne!(f32_run.joints.rmse, f64_run.joints.rmse, "--core f32 must not be the f64 core");
+    let bad = std::process::Command::new(env!("CARGO_BIN_EXE_rbfst")).args(["sim", "--core", "f32", "--controller", "smc"]).output().unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--core f32: only with --controller rbf-stsmc"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
