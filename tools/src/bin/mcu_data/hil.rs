@@ -75,7 +75,12 @@ pub(super) fn hil(a: &HilArgs) -> Result<bool> {
     let robot_name = a.robot.load()?.name;
     let run: Value = serde_json::from_str(&std::fs::read_to_string(a.summary).with_context(|| format!("reading {}", a.summary.display()))?)?;
     let log = std::fs::read_to_string(a.log).with_context(|| format!("reading {}", a.log.display()))?;
-    let fw = firmware_counters(&log)?;
+    // No counters: the firmware never saw the end of the run (a link that could not keep up);
+    // still one JSON line, failed.
+    let (fw, fw_missing) = match firmware_counters(&log) {
+        Ok(c) => (c, None),
+        Err(e) => (BTreeMap::new(), Some(format!("{e:#}"))),
+    };
     let f = |k: &str| fw.get(k).copied().unwrap_or(0);
     let host = host_f32_report(a.robot, a.trajectory, a.period_ns, a.lockstep)?;
     let diff = max_abs_diff(&host, &run);
@@ -92,7 +97,7 @@ pub(super) fn hil(a: &HilArgs) -> Result<bool> {
     let itae_sum: f64 = joints["itae"].as_array().map_or(f64::NAN, |v| v.iter().filter_map(Value::as_f64).sum());
     let trm = a.profile.map(worst_trm_cycles).transpose()?;
 
-    let mut failed = Vec::new();
+    let mut failed: Vec<String> = fw_missing.into_iter().collect();
     let mut check = |ok: bool, what: String| {
         if !ok {
             failed.push(what);
