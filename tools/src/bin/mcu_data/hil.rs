@@ -91,7 +91,8 @@ pub(super) fn hil(a: &HilArgs) -> Result<bool> {
     // Frames that did not arrive whole: states the firmware never decoded, torques the plant
     // never decoded (each side's own count of what it sent).
     let fw_sent = f("answered") + f("missing") + f("bad_answered") + f("repeats");
-    let lost = u(&link, &["frames_sent"]).saturating_sub(f("frames")) + fw_sent.saturating_sub(u(&link, &["torques_received"]));
+    // (A frame refused by a CRC is counted there, not again here.)
+    let lost = u(&link, &["frames_sent"]).saturating_sub(f("frames") + f("crc_errors")) + fw_sent.saturating_sub(u(&link, &["torques_received"]) + u(&link, &["crc_errors"]));
     let frames_bad = crc_errors + lost + f("overruns");
     let joints = &run["joints"];
     let itae_sum: f64 = joints["itae"].as_array().map_or(f64::NAN, |v| v.iter().filter_map(Value::as_f64).sum());
