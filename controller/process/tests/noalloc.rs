@@ -122,9 +122,11 @@ fn controller_loop_allocates_nothing_busy_poll() {
 
 #[test]
 fn controller_loop_allocates_nothing_wake_ahead() {
-    // 200 µs ticks (5200 in about a second); the LEAD is measured over the first 20 wakes (4 ms
-    // of ticks), in the measured section.
-    let wake = WakeAheadParams { calibrate_ns: 4_000_000, ..WakeAheadParams::new(200_000, None) };
+    // 1 ms ticks, the loop's rate (5200 in about 5 s; at 200 µs a plant thread on a loaded
+    // 2-CPU machine fell behind its grid, and a state already due is not slept for: 5 timed
+    // wakes in CI instead of 20); the LEAD is measured over the first 20 wakes (20 ms of
+    // ticks), in the measured section.
+    let wake = WakeAheadParams { calibrate_ns: 20_000_000, ..WakeAheadParams::new(1_000_000, None) };
     run_case_with("wake", WaitMode::WakeAhead { spin_ns: 100_000 }, Some(wake));
 }
 
