@@ -14,6 +14,11 @@ fn bench(c: &mut Criterion) {
         let w = vec![1.0; x.len()];
         c.bench_function(&format!("centres_{name}_points"), |b| b.iter(|| kmeans(&x, &w, RBF_NODES, KMEANS_SEED, KMEANS_MAX_ITERATIONS)));
         c.bench_function(&format!("centres_{name}_hull"), |b| b.iter(|| kmeans_on_hull(&x, &w, RBF_NODES, KMEANS_SEED, KMEANS_MAX_ITERATIONS)));
+        for dt in [2e-3, 5e-3, 10e-3] {
+            let Ok(x) = kmeans_data(&traj, dt) else { return };
+            let w = vec![1.0; x.len()];
+            c.bench_function(&format!("centres_{name}_hull_dt{}ms", dt * 1e3), |b| b.iter(|| kmeans_on_hull(&x, &w, RBF_NODES, KMEANS_SEED, KMEANS_MAX_ITERATIONS)));
+        }
     }
 }
 
