@@ -25,13 +25,15 @@ use cortex_m::interrupt::{self, Mutex};
 use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m::peripheral::NVIC;
 use cortex_m_rt::{entry, exception, ExceptionFrame};
-use cortex_m_semihosting::{debug, hio};
+use cortex_m_semihosting::hio;
 use rbfst_controller::controller::flags as core_flags;
 use rbfst_controller::{JointController, JointVec, Quintic, Reference, Sinusoid, State, Trajectory, NJ};
 use rbfst_link::{link_flags, state_flags, Decoded, Decoder, DecoderStats, Frame, Hello, StateFrame, TorqueFrame};
 
+mod host;
 mod scenario;
 mod timer;
+use host::{exit, fail, profile_begin, profile_end, Line};
 mod uart;
 use scenario::{configure, data, model, same_str, Ctrl};
 
@@ -198,20 +200,6 @@ impl Loop {
     }
 }
 
-/// Markers for `mcu_data profile` (run-hil --profile): the instructions executed between
-/// `movw r12, #0xb0b0` (the first byte of a frame, in the receive interrupt) and
-/// `movw r12, #0xe0e0` (its torque frame sent) are one tick's, frame handling included.
-#[inline(always)]
-fn profile_begin() {
-    // SAFETY: writes only r12, declared clobbered (caller-saved, stacked on exception entry).
-    unsafe { core::arch::asm!("movw r12, #0xb0b0", out("r12") _, options(nomem, nostack, preserves_flags)) };
-}
-#[inline(always)]
-fn profile_end() {
-    // SAFETY: as above.
-    unsafe { core::arch::asm!("movw r12, #0xe0e0", out("r12") _, options(nomem, nostack, preserves_flags)) };
-}
-
 /// The next thing for the loop: a state frame, CRC errors to answer, or neither (after a
 /// `wfi` that an interrupt ended). Real-time safe.
 fn next_event() -> (Option<StateFrame>, u32) {
@@ -283,47 +271,7 @@ fn report(out: &mut hio::HostStream, n: &Counters, repeats: u32) {
     l.kv(b"answered", n.answered as u64).kv(b"missing", n.missing as u64).kv(b"bad_answered", n.bad_answered as u64).kv(b"repeats", repeats as u64);
     l.kv(b"frames", s.frames as u64).kv(b"crc_errors", s.crc_errors as u64).kv(b"resyncs", s.resyncs as u64).kv(b"bytes_discarded", s.bytes_discarded as u64);
     l.kv(b"overruns", overruns as u64).kv(b"rx_ticks", rx_ticks).kv(b"work_max_ticks", n.work_max as u64).kv(b"work_sum_ticks", n.work_sum);
-    l.bytes(b"\n");
-    let _ = out.write_all(&l.buf[..l.len]);
-}
-
-/// Fixed-size line buffer, decimal without `core::fmt`.
-struct Line {
-    buf: [u8; 256],
-    len: usize,
-}
-
-impl Line {
-    fn new(tag: &[u8]) -> Self {
-        let mut l = Line { buf: [0; 256], len: 0 };
-        l.bytes(tag);
-        l
-    }
-    fn bytes(&mut self, b: &[u8]) {
-        for &c in b {
-            if self.len < self.buf.len() {
-                self.buf[self.len] = c;
-                self.len += 1;
-            }
-        }
-    }
-    fn kv(&mut self, k: &[u8], mut x: u64) -> &mut Self {
-        self.bytes(b" ");
-        self.bytes(k);
-        self.bytes(b"=");
-        let mut d = [0u8; 20];
-        let mut i = d.len();
-        loop {
-            i -= 1;
-            d[i] = b'0' + (x % 10) as u8;
-            x /= 10;
-            if x == 0 {
-                break;
-            }
-        }
-        self.bytes(&d[i..]);
-        self
-    }
+    l.send(out);
 }
 
 /// Wakes the loop from `wfi` 10 000 times a second: the watchdog's resolution.
@@ -356,21 +304,6 @@ unsafe fn DefaultHandler(irqn: i16) {
         }
         m.rx_ticks += now_ticks() - t0;
     });
-}
-
-fn exit(ok: bool) -> ! {
-    debug::exit(if ok { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
-    loop {
-        cortex_m::asm::bkpt();
-    }
-}
-
-fn fail(msg: &[u8]) -> ! {
-    if let Ok(mut out) = hio::hstderr() {
-        let _ = out.write_all(msg);
-        let _ = out.write_all(b"\n");
-    }
-    exit(false)
 }
 
 #[exception]

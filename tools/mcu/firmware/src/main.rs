@@ -29,101 +29,14 @@ use core::sync::atomic::{compiler_fence, Ordering};
 use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m::peripheral::SYST;
 use cortex_m_rt::{entry, exception, ExceptionFrame};
-use cortex_m_semihosting::{debug, hio};
+use cortex_m_semihosting::hio;
 use rbfst_controller::rbf::RbfBasis;
 use rbfst_controller::{JointController, JointVec, Reference, State, NJ};
 
+mod host;
 mod scenario;
+use host::{exit, fail, profile_begin, profile_end, Line};
 use scenario::{configure, data, model, Ctrl};
-
-/// Markers for `mcu_data profile` (QEMU exec log): the instructions executed between the
-/// marker instruction `movw r12, #0xb0b0` and `movw r12, #0xe0e0` are those of one step.
-/// (Instructions, not functions: LTO may inline or drop a marker function.)
-#[inline(always)]
-fn profile_begin() {
-    // SAFETY: writes only r12, declared clobbered.
-    unsafe { core::arch::asm!("movw r12, #0xb0b0", out("r12") _, options(nomem, nostack, preserves_flags)) };
-}
-#[inline(always)]
-fn profile_end() {
-    // SAFETY: as above.
-    unsafe { core::arch::asm!("movw r12, #0xe0e0", out("r12") _, options(nomem, nostack, preserves_flags)) };
-}
-
-/// Fixed-size line buffer: hex and decimal without `core::fmt` (keeps float formatting out
-/// of the binary).
-struct Line {
-    buf: [u8; 160],
-    len: usize,
-}
-
-impl Line {
-    fn new(tag: &[u8]) -> Self {
-        let mut l = Line { buf: [0; 160], len: 0 };
-        l.bytes(tag);
-        l
-    }
-    fn bytes(&mut self, b: &[u8]) {
-        for &c in b {
-            if self.len < self.buf.len() {
-                self.buf[self.len] = c;
-                self.len += 1;
-            }
-        }
-    }
-    fn word(&mut self, w: &str) -> &mut Self {
-        self.bytes(b" ");
-        self.bytes(w.as_bytes());
-        self
-    }
-    fn hex(&mut self, x: u32) -> &mut Self {
-        let mut d = [0u8; 9];
-        d[0] = b' ';
-        for i in 0..8 {
-            let n = ((x >> (28 - 4 * i)) & 0xF) as u8;
-            d[1 + i] = if n < 10 { b'0' + n } else { b'a' + n - 10 };
-        }
-        self.bytes(&d);
-        self
-    }
-    fn dec(&mut self, mut x: u32) -> &mut Self {
-        let mut d = [0u8; 11];
-        let mut i = d.len();
-        loop {
-            i -= 1;
-            d[i] = b'0' + (x % 10) as u8;
-            x /= 10;
-            if x == 0 {
-                break;
-            }
-        }
-        i -= 1;
-        d[i] = b' ';
-        self.bytes(&d[i..]);
-        self
-    }
-    fn send(&mut self, out: &mut hio::HostStream) {
-        self.bytes(b"\n");
-        if out.write_all(&self.buf[..self.len]).is_err() {
-            exit(false);
-        }
-    }
-}
-
-fn exit(ok: bool) -> ! {
-    debug::exit(if ok { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
-    loop {
-        cortex_m::asm::bkpt();
-    }
-}
-
-fn fail(msg: &[u8]) -> ! {
-    if let Ok(mut out) = hio::hstderr() {
-        let _ = out.write_all(msg);
-        let _ = out.write_all(b"\n");
-    }
-    exit(false)
-}
 
 /// Runs `2 * n` instructions (`subs` + `bne` per iteration).
 #[inline(never)]
