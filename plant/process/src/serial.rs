@@ -54,7 +54,7 @@ impl LinkFaultKind {
 
 /// A bad `--link-fault` argument.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("--link-fault {spec:?}: {reason} (expected KIND@T[:MS] with KIND one of flip, drop, silence, T in s (finite, >= 0), MS in ms (finite, > 0; default one period, 50 for silence))")]
+#[error("--link-fault {spec:?}: {reason} (expected KIND@T[:MS] with KIND one of flip, drop, silence, T in s (0 ..= 86400, the longest run), MS in ms (0 < MS <= 86400000; default one period, 50 for silence))")]
 pub struct LinkFaultError {
     /// The argument.
     pub spec: String,
@@ -96,14 +96,16 @@ impl LinkFault {
             None => (rest, None),
         };
         let at_s: f64 = t.parse().map_err(|_| bad(format!("T = '{t}' is not a number")))?;
-        if !(at_s.is_finite() && at_s >= 0.0) {
-            return Err(bad(format!("T = {at_s}: must be finite and >= 0 s")));
+        // A run is at most a trajectory's longest duration: bounds the ticks and the wall time.
+        let max_s = rbfst_scenario::scenario::MAX_TRAJECTORY_S;
+        if !(at_s.is_finite() && (0.0..=max_s).contains(&at_s)) {
+            return Err(bad(format!("T = {at_s}: must be in 0 ..= {max_s} s")));
         }
         let duration_ms = match ms {
             Some(m) => {
                 let v: f64 = m.parse().map_err(|_| bad(format!("MS = '{m}' is not a number")))?;
-                if !(v.is_finite() && v > 0.0) {
-                    return Err(bad(format!("MS = {v}: must be positive and finite")));
+                if !(v.is_finite() && v > 0.0 && v <= max_s * 1e3) {
+                    return Err(bad(format!("MS = {v}: must be in (0, {}] ms", max_s * 1e3)));
                 }
                 Some(v)
             }
@@ -561,9 +563,17 @@ mod tests {
         assert_eq!(f.ticks(1_000_000), LinkFaultTicks { kind: LinkFaultKind::Flip, start: 50, end: 51 });
         assert_eq!(LinkFault::parse("silence@2").unwrap().ticks(1_000_000), LinkFaultTicks { kind: LinkFaultKind::Silence, start: 2000, end: 2050 });
         assert_eq!(LinkFault::parse("drop@1:3").unwrap().ticks(1_000_000).end, 1003);
-        for (s, needle) in
-            [("flip", "no '@'"), ("bend@1", "unknown kind 'bend'"), ("drop@x", "T = 'x'"), ("silence@1:0", "MS = 0"), ("flip@-1", "T = -1"), ("drop@inf", "T = inf"), ("silence@1:-5", "MS = -5")]
-        {
+        for (s, needle) in [
+            ("flip", "no '@'"),
+            ("bend@1", "unknown kind 'bend'"),
+            ("drop@x", "T = 'x'"),
+            ("silence@1:0", "MS = 0"),
+            ("flip@-1", "T = -1"),
+            ("drop@inf", "T = inf"),
+            ("silence@1:-5", "MS = -5"),
+            ("flip@1e300", "must be in 0 ..= 86400 s"),
+            ("silence@1:1e300", "must be in (0, 86400000] ms"),
+        ] {
             let e = LinkFault::parse(s).unwrap_err().to_string();
             assert!(e.contains(needle) && e.contains("--link-fault") && e.contains("flip, drop, silence"), "{s}: {e}");
         }
