@@ -30,8 +30,8 @@ fn bad_link_flags_are_refused_naming_flag_value_and_range() {
     let missing_spec = format!("unix:{}", missing.display());
     for (args, needle) in [
         (&["--serial", "/dev/null", "--link-fault", "bend@1"][..], "--link-fault \"bend@1\": unknown kind 'bend' (expected KIND@T[:MS] with KIND one of flip, drop, silence"),
-        (&["--serial", "/dev/null", "--link-fault", "flip@-1"][..], "T = -1: must be finite and >= 0 s"),
-        (&["--serial", "/dev/null", "--link-fault", "silence@1:0"][..], "MS = 0: must be positive and finite"),
+        (&["--serial", "/dev/null", "--link-fault", "flip@-1"][..], "T = -1: must be in 0 ..= 86400 s"),
+        (&["--serial", "/dev/null", "--link-fault", "silence@1:0"][..], "MS = 0: must be in (0, 86400000] ms"),
         (&["--serial", "/dev/null", "--link-fault", "drop@nan"][..], "T = NaN"),
         (&["--link-fault", "flip@1"][..], "--serial"),
         (&["--serial", "tcp:nowhere"][..], "--serial \"tcp:nowhere\": 'nowhere' is not HOST:PORT"),
