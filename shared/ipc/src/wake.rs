@@ -6,8 +6,12 @@
 
 /// Smallest and largest LEAD chosen from the measured timer lateness, ns.
 pub const LEAD_MIN_NS: u64 = 5_000;
-/// See [`LEAD_MIN_NS`]; also never more than a quarter of the period.
+/// See [`LEAD_MIN_NS`]; also never more than [`LEAD_MAX_SHARE`] of the period.
 pub const LEAD_MAX_NS: u64 = 200_000;
+/// The measured LEAD is at most the period divided by this: the spin before each state then
+/// takes at most a twentieth of a core (5 % of the 15 % that issue 22 allows a process), at any
+/// rate. A timer later than that wakes the controller after the state, which it then reads at once.
+pub const LEAD_MAX_SHARE: u64 = 20;
 /// LEAD while the first second's timer lateness is being measured, ns.
 pub const LEAD_START_NS: u64 = 50_000;
 /// Spin budget beyond twice the LEAD, ns: covers the plant's own timer lateness.
@@ -42,7 +46,7 @@ impl WakeAheadParams {
 
     /// The largest LEAD the measurement may choose, ns.
     pub fn lead_max_ns(&self) -> u64 {
-        LEAD_MAX_NS.min(self.period_ns / 4).max(LEAD_MIN_NS)
+        LEAD_MAX_NS.min(self.period_ns / LEAD_MAX_SHARE).max(LEAD_MIN_NS)
     }
 
     /// Wake-ups measured before the LEAD is chosen.
@@ -186,27 +190,40 @@ mod tests {
     fn lead_is_the_clamped_p999_of_the_first_second() {
         let p = WakeAheadParams::new(1_000_000, None);
         let mut s = WakeAheadState::default();
-        // 1000 wakes: 998 at 3 µs late, 2 at 80 µs: p99.9 is in the 80 µs bin.
+        // 1000 wakes: 998 at 3 µs late, 2 at 30 µs: p99.9 is in the 30 µs bin.
         for i in 0..1000u64 {
-            let late = if i % 500 == 7 { 80_000 } else { 3_000 };
+            let late = if i % 500 == 7 { 30_000 } else { 3_000 };
             s.woke(&p, 1_000_000 * i, 1_000_000 * i + late);
         }
-        assert_eq!(s.timer_p999_ns(), Some(81_000));
-        assert_eq!(s.lead_ns(&p), 81_000);
-        assert_eq!(s.spin_ns(&p), 2 * 81_000 + SPIN_MARGIN_NS);
+        assert_eq!(s.timer_p999_ns(), Some(31_000));
+        assert_eq!(s.lead_ns(&p), 31_000);
+        assert_eq!(s.spin_ns(&p), 2 * 31_000 + SPIN_MARGIN_NS);
         // Clamped below and above; a given LEAD wins.
         let mut quiet = WakeAheadState::default();
         for i in 0..1000u64 {
             quiet.woke(&p, i, i);
         }
         assert_eq!(quiet.lead_ns(&p), LEAD_MIN_NS);
+        let mut noisy = WakeAheadState::default();
+        for i in 0..1000u64 {
+            noisy.woke(&p, 0, 120_000 + i);
+        }
+        assert_eq!(noisy.timer_p999_ns(), Some(121_000));
+        assert_eq!(noisy.lead_ns(&p), 50_000, "at most a twentieth of the 1 ms period");
         let fast = WakeAheadParams::new(100_000, None);
         let mut slow = WakeAheadState::default();
         for i in 0..10_000u64 {
             slow.woke(&fast, 0, 400_000 + i);
         }
-        assert_eq!(slow.lead_ns(&fast), 25_000, "at most a quarter of the 100 µs period");
-        assert_eq!(slow.spin_ns(&fast), 50_000, "the spin is at most half a period");
+        assert_eq!(slow.lead_ns(&fast), LEAD_MIN_NS, "a twentieth of 100 µs, raised to the 5 µs floor");
+        assert_eq!(slow.spin_ns(&fast), 2 * LEAD_MIN_NS + SPIN_MARGIN_NS);
+        let slower = WakeAheadParams::new(250_000, None);
+        let mut s4k = WakeAheadState::default();
+        for i in 0..4_000u64 {
+            s4k.woke(&slower, 0, 400_000 + i);
+        }
+        assert_eq!(s4k.lead_ns(&slower), 12_500, "a twentieth of the 250 µs period");
+        assert_eq!(s4k.spin_ns(&WakeAheadParams::new(100_000, Some(40))), 50_000, "the spin is at most half a period");
         assert_eq!(slow.lead_ns(&WakeAheadParams::new(100_000, Some(12))), 12_000);
     }
 }
