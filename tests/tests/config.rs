@@ -190,7 +190,7 @@ fn sim_with_a_cold_a_warm_and_no_centres_cache_gives_the_same_bytes() {
     };
     let cold = sim(dir.as_os_str(), "cold.json");
     let files: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect();
-    assert!(files.len() == 1 && files[0].starts_with("centres-120-10001-") && files[0].ends_with(".json"), "{files:?}");
+    assert!(files.len() == 1 && files[0].starts_with("centres-120-1001-") && files[0].ends_with(".json"), "{files:?}");
     let warm = sim(dir.as_os_str(), "warm.json");
     let off = sim(std::ffi::OsStr::new("off"), "off.json");
     assert!(cold == warm && warm == off, "cold, warm and uncached runs differ");

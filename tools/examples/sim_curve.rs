@@ -12,14 +12,14 @@
 //! the centres and of the loop.
 
 use rbfst_controller::{ControllerKind, Model, RbfNetwork, SlidingModeController};
-use rbfst_scenario::scenario::{controller_kind, rbf_centres, uses_rbf, DesiredTrajectory, KMEANS_SAMPLE_MIN_S};
+use rbfst_scenario::scenario::{controller_kind, rbf_centres, uses_rbf, DesiredTrajectory};
 use rbfst_tools::sim::{simulate_with, SimConfig};
 use std::time::Instant;
 
 fn run<const N: usize>(cfg: &SimConfig) -> Result<String, String> {
     let dt = cfg.period_ns as f64 / 1e9;
     let t0 = Instant::now();
-    let (centres, width) = if uses_rbf(cfg.kind) { rbf_centres(&cfg.trajectory, N, dt.max(KMEANS_SAMPLE_MIN_S)).map_err(|e| e.to_string())? } else { (vec![[0.0; 12]; N], 1.0) };
+    let (centres, width) = if uses_rbf(cfg.kind) { rbf_centres(&cfg.trajectory, N, dt).map_err(|e| e.to_string())? } else { (vec![[0.0; 12]; N], 1.0) };
     let arr: [[f64; 12]; N] = centres.try_into().map_err(|_| "centre count".to_string())?;
     let rbf = RbfNetwork::new(arr, width).map_err(|e| e.to_string())?;
     let mut ctrl = SlidingModeController::<f64, N>::new(cfg.kind, Model::ur10(), &cfg.gains, rbf).map_err(|e| format!("{e:?}"))?;

@@ -1,5 +1,6 @@
-//! The RBF centres of SPEC §2 (120 centres, 10 001 samples of the 10 s trajectory): k-means on
-//! the 12-D points against k-means in their hull's coordinates, in one run.
+//! The RBF centres of SPEC §2 (120 centres) on the 10 s trajectories' 10 001 samples at 1 ms:
+//! k-means on the 12-D points against k-means in their hull's coordinates, and on the hull at
+//! sparser samplings (`_dt10ms` is what the build uses, `KMEANS_SAMPLE_S`), in one run.
 //!
 //! `cargo bench -p rbfst-scenario --bench centres` (docs/performance.md).
 

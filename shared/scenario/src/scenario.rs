@@ -289,6 +289,29 @@ pub fn controller_kind(name: &str) -> Result<ControllerKind, ScenarioError> {
 /// paper's 1 kHz control period).
 pub const KMEANS_SAMPLE_MIN_S: f64 = 1e-3;
 
+/// The sampling of the desired trajectory for the centres' k-means where the trajectory is long
+/// enough, s: in 10 ms the states move by at most about a fifth of the distance between
+/// neighbouring centres (0.21 on the quintic, 0.16 on the sinusoid; docs/performance.md), so the
+/// 1 ms samples in between add no shape, only time.
+pub const KMEANS_SAMPLE_S: f64 = 1e-2;
+
+/// The fewest k-means samples per centre that the sparser [`KMEANS_SAMPLE_S`] may leave: a
+/// shorter trajectory is sampled more densely (down to [`KMEANS_SAMPLE_MIN_S`]).
+pub const KMEANS_SAMPLES_PER_CENTRE: usize = 8;
+
+/// The spacing of the k-means samples for `n` centres on a trajectory `duration` s long under a
+/// controller of period `dt` s: every [`KMEANS_SAMPLE_S`], denser where that leaves fewer than
+/// [`KMEANS_SAMPLES_PER_CENTRE`] samples per centre, never denser than `dt` nor
+/// [`KMEANS_SAMPLE_MIN_S`]. A `dt` that is not positive and finite is handed on, for
+/// [`kmeans_data`] to refuse.
+pub fn kmeans_spacing_s(duration: f64, dt: f64, n: usize) -> f64 {
+    if !(dt.is_finite() && dt > 0.0) {
+        return dt;
+    }
+    let per_centre = duration / (KMEANS_SAMPLES_PER_CENTRE * n.max(1)) as f64;
+    dt.max(KMEANS_SAMPLE_MIN_S).max(per_centre.min(KMEANS_SAMPLE_S))
+}
+
 /// The most trajectory samples the centres are computed from (250 s at 1 kHz): a longer
 /// trajectory is sampled more sparsely (spacing duration / KMEANS_MAX_SAMPLES), so that memory
 /// (about 30 MB at most) and time stay bounded whatever its duration.
@@ -326,11 +349,12 @@ pub fn kmeans_data(traj: &dyn Trajectory<f64>, dt: f64) -> Result<Vec<[f64; RBF_
 }
 
 /// RBF centres by k-means (fixed seed, [`kmeans::kmeans_on_hull`]) on the desired trajectory's states
-/// x = [q_d, qd_d] sampled every `dt` s over its duration ([`kmeans_data`]), and the width
-/// b = mean pairwise distance between the centres (SPEC §2). The same trajectory, `n` and `dt`
-/// give the same bits on every run and machine. Not real-time safe (allocates; configure).
+/// x = [q_d, qd_d] sampled over its duration ([`kmeans_data`]) every [`kmeans_spacing_s`] for a
+/// controller of period `dt` s, and the width b = mean pairwise distance between the centres
+/// (SPEC §2). The same trajectory, `n` and `dt` give the same bits on every run and machine.
+/// Not real-time safe (allocates; configure).
 pub fn rbf_centres(traj: &dyn Trajectory<f64>, n: usize, dt: f64) -> Result<(Vec<[f64; RBF_INPUTS]>, f64), ScenarioError> {
-    centres_of(&kmeans_data(traj, dt)?, n, traj.duration())
+    centres_of(&kmeans_data(traj, kmeans_spacing_s(traj.duration(), dt, n))?, n, traj.duration())
 }
 
 /// The centres and width of [`rbf_centres`] from its samples (of a trajectory `duration` s long).
@@ -353,7 +377,7 @@ fn centres_of(points: &[[f64; RBF_INPUTS]], n: usize, duration: f64) -> Result<(
 /// The version of the centres' algorithm, part of every cache key: bump it with any change that
 /// moves the centres' bits (`kmeans_centres_are_the_same_bits_on_every_machine` pins the two
 /// together), so that no cache hands out centres of an older algorithm.
-pub const CENTRES_VERSION: u32 = 2;
+pub const CENTRES_VERSION: u32 = 3;
 
 /// The cache key of the centres of `points` for `n` centres: the version, N, the seed, the
 /// iteration cap, the sample count and a 64-bit hash of the bits of every sample (the data
@@ -406,10 +430,10 @@ pub fn rbf_centres_cached(traj: &dyn Trajectory<f64>, n: usize, dt: f64, cache: 
     through_cache(&points, n, traj.duration(), &key, cache)
 }
 
-/// The k-means samples (as build_controller samples them: never denser than
-/// KMEANS_SAMPLE_MIN_S) and their cache key.
+/// The k-means samples (as [`rbf_centres`] samples them: every [`kmeans_spacing_s`]) and their
+/// cache key.
 fn samples_and_key(traj: &dyn Trajectory<f64>, n: usize, dt: f64) -> Result<(Vec<[f64; RBF_INPUTS]>, String), ScenarioError> {
-    let points = kmeans_data(traj, dt.max(KMEANS_SAMPLE_MIN_S))?;
+    let points = kmeans_data(traj, kmeans_spacing_s(traj.duration(), dt, n))?;
     let key = centres_key(&points, n);
     Ok((points, key))
 }
@@ -453,13 +477,13 @@ pub fn rbf_centres_user_cached(traj: &dyn Trajectory<f64>, n: usize, dt: f64) ->
 /// `RunConfig::robot.model()`, [`Model::ur10`] for the default), the given gains and the RBF
 /// centres computed for `traj`.
 pub fn build_controller(kind: ControllerKind, model: &Model<f64>, gains: &Gains, traj: &dyn Trajectory<f64>, dt: f64) -> Result<HostController, ScenarioError> {
-    // The k-means data: the desired trajectory every `dt`, but never denser than every
-    // KMEANS_SAMPLE_MIN_S: the centres then do not depend on the loop's rate above 1 kHz, and a
-    // 10 kHz controller does not spend 10x as long clustering 10x as many points at start-up.
+    // The k-means data: the desired trajectory every KMEANS_SAMPLE_S (kmeans_spacing_s), never
+    // denser than `dt` or KMEANS_SAMPLE_MIN_S: the centres then do not depend on the loop's rate
+    // above 1 kHz, and a 10 kHz controller does not cluster 10x as many points at start-up.
     // The user's cache of computed centres saves a repeated run its k-means (the same bits).
     // SMC and STSMC have no RBF term: no centres to compute (the network is never evaluated;
     // it is built on zero centres of width 1).
-    let (centres, width) = if uses_rbf(kind) { rbf_centres_user_cached(traj, RBF_NODES, dt.max(KMEANS_SAMPLE_MIN_S))? } else { (vec![[0.0; RBF_INPUTS]; RBF_NODES], 1.0) };
+    let (centres, width) = if uses_rbf(kind) { rbf_centres_user_cached(traj, RBF_NODES, dt)? } else { (vec![[0.0; RBF_INPUTS]; RBF_NODES], 1.0) };
     build_controller_from_centres(kind, model, gains, centres, width)
 }
 

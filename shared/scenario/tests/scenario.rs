@@ -144,10 +144,36 @@ fn bits_hash(c: &[[f64; 12]], width: f64) -> u64 {
 /// changes REPORT.md's numbers: say so in its changelog) must give the same.
 #[test]
 fn kmeans_centres_are_the_same_bits_on_every_machine() {
-    for (name, want) in [("quintic", 0xc157699186118c4cu64), ("sine", 0xa3dc0acaebcdfb20u64)] {
+    for (name, want) in [("quintic", 0x0627f6e607c87d9cu64), ("sine", 0xc76037c728a57202u64)] {
         let traj = DesiredTrajectory::from_name(name).unwrap();
         let (c, w) = rbf_centres(&traj, 120, 1e-3).unwrap();
         assert_eq!(bits_hash(&c, w), want, "{name}: centres hash 0x{:016x}", bits_hash(&c, w));
+    }
+}
+
+/// The k-means samples are every 10 ms (KMEANS_SAMPLE_S) on the 10 s trajectories, denser on a
+/// short one, and the states move between two of them by far less than the centres are apart:
+/// the samples in between would add no shape (docs/performance.md, "The centres").
+#[test]
+fn kmeans_samples_are_dense_against_the_centres() {
+    use rbfst_scenario::kmeans::dist2;
+    use rbfst_scenario::scenario::{kmeans_data, kmeans_spacing_s, KMEANS_SAMPLES_PER_CENTRE, KMEANS_SAMPLE_MIN_S, KMEANS_SAMPLE_S};
+    assert_eq!(kmeans_spacing_s(10.0, 1e-3, 120), KMEANS_SAMPLE_S);
+    assert_eq!(kmeans_spacing_s(10.0, 1e-4, 120), KMEANS_SAMPLE_S, "the rate does not change the samples");
+    assert_eq!(kmeans_spacing_s(10.0, 0.05, 120), 0.05, "never denser than the control period");
+    assert_eq!(kmeans_spacing_s(0.1, 1e-4, 120), KMEANS_SAMPLE_MIN_S, "never denser than 1 ms");
+    let short = kmeans_spacing_s(2.0, 1e-3, 120);
+    assert!(short < KMEANS_SAMPLE_S && 2.0 / short >= (KMEANS_SAMPLES_PER_CENTRE * 120) as f64 - 1e-9, "{short}");
+    for name in ["quintic", "sine"] {
+        let traj = DesiredTrajectory::from_name(name).unwrap();
+        let pts = kmeans_data(&traj, kmeans_spacing_s(traj.duration(), 1e-3, 120)).unwrap();
+        assert_eq!(pts.len(), 1001, "{name}");
+        let step = pts.windows(2).map(|w| dist2(&w[0], &w[1]).sqrt()).fold(0.0, f64::max);
+        let (c, _) = rbf_centres(&traj, 120, 1e-3).unwrap();
+        let nearest: Vec<f64> = c.iter().enumerate().map(|(i, a)| c.iter().enumerate().filter(|&(j, _)| j != i).map(|(_, b)| dist2(a, b).sqrt()).fold(f64::INFINITY, f64::min)).collect();
+        let spacing = nearest.iter().sum::<f64>() / nearest.len() as f64;
+        eprintln!("{name}: largest 10 ms step {step:.4}, mean nearest-centre distance {spacing:.4}, ratio {:.3}", step / spacing);
+        assert!(step < 0.25 * spacing, "{name}: a 10 ms step of {step} against centres {spacing} apart");
     }
 }
 

@@ -503,7 +503,13 @@ fn runs_section(w: &mut String, o: &Outcome) {
 }
 
 /// What changed in this report's numbers, newest first (REPORT.md's last section).
-pub const CHANGELOG: &str = "- The quintic's RBF centres are clustered in the coordinates of its states' affine hull (a plane: 2 coordinates \
+pub const CHANGELOG: &str = "- The RBF centres are clustered from the desired trajectory sampled every 10 ms (1 001 samples of the 10 s \
+trajectories, `scenario::kmeans_spacing_s`) instead of every 1 ms (10 001): in 10 ms the states move by at most about a fifth of \
+the distance between neighbouring centres, and the k-means took 28 % of a cold `rbfst sim` (docs/performance.md). The centres moved \
+(`CENTRES_VERSION` 3), so the RBF-STSMC and RBF numbers moved: RBF-STSMC's ITAE sum 1.265e-3 → 1.266e-3 rad s², max ||W||_F \
+9.967e-3 → 9.908e-3, largest steady-state error 1.859e-5 → 1.861e-5 rad, peak |tau_2| 133.33 → 133.32 N m; RBF alone (no \
+super-twisting) by more: its ITAE sum 2.258 → 2.294 rad s², its steady-state error on J4 (§4.2, Fig. 5a) 7.9e-4 → 2.1e-3 rad. \
+SMC and STSMC are unchanged to the bit. Every claim holds as before.\n- The quintic's RBF centres are clustered in the coordinates of its states' affine hull (a plane: 2 coordinates \
 instead of 12; `rbfst_scenario::affine`), which keeps every distance up to rounding, so k-means reaches a nearby but not \
 bit-identical fixed point: the quintic's RBF-STSMC and RBF numbers moved by up to their fourth significant digit (e.g. RBF-STSMC's \
 max ||W||_F 9.964e-3 → 9.967e-3), the sinusoid's (12-dimensional, \

@@ -7,7 +7,7 @@ use anyhow::{anyhow, Result};
 use rbfst_controller::rbf::RBF_INPUTS;
 use rbfst_controller::{ControllerKind, Gains, Trajectory as _};
 use rbfst_plant::PlantConfig;
-use rbfst_scenario::scenario::{build_controller_from_centres, rbf_centres, uses_rbf, DesiredTrajectory, RunSpan, KMEANS_SAMPLE_MIN_S, RBF_NODES};
+use rbfst_scenario::scenario::{build_controller_from_centres, rbf_centres, uses_rbf, DesiredTrajectory, RunSpan, RBF_NODES};
 use rbfst_urdf::Robot;
 
 pub mod gains;
@@ -41,7 +41,7 @@ impl Setup {
         let mut base = SimConfig::for_robot(ControllerKind::RbfStsmc, traj, robot);
         base.duration_s = duration_s;
         let dt = base.period_ns as f64 / 1e9;
-        let (centres, width) = rbf_centres(&RunSpan::new(&base.trajectory, base.duration_s), RBF_NODES, dt.max(KMEANS_SAMPLE_MIN_S))?;
+        let (centres, width) = rbf_centres(&RunSpan::new(&base.trajectory, base.duration_s), RBF_NODES, dt)?;
         Ok(Setup { robot: robot.name.clone(), base, centres, width })
     }
 
