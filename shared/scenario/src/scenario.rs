@@ -290,9 +290,9 @@ pub fn controller_kind(name: &str) -> Result<ControllerKind, ScenarioError> {
 pub const KMEANS_SAMPLE_MIN_S: f64 = 1e-3;
 
 /// The sampling of the desired trajectory for the centres' k-means where the trajectory is long
-/// enough, s: in 10 ms the states move by at most about a fifth of the distance between
-/// neighbouring centres (0.21 on the quintic, 0.16 on the sinusoid; docs/performance.md), so the
-/// 1 ms samples in between add no shape, only time.
+/// enough, s: in 10 ms the states move by less than a quarter of the distance between
+/// neighbouring centres (`kmeans_samples_are_dense_against_the_centres`), so the 1 ms samples in
+/// between add no shape, only time (docs/performance.md, "The centres").
 pub const KMEANS_SAMPLE_S: f64 = 1e-2;
 
 /// The fewest k-means samples per centre that the sparser [`KMEANS_SAMPLE_S`] may leave: a
@@ -354,7 +354,13 @@ pub fn kmeans_data(traj: &dyn Trajectory<f64>, dt: f64) -> Result<Vec<[f64; RBF_
 /// (SPEC §2). The same trajectory, `n` and `dt` give the same bits on every run and machine.
 /// Not real-time safe (allocates; configure).
 pub fn rbf_centres(traj: &dyn Trajectory<f64>, n: usize, dt: f64) -> Result<(Vec<[f64; RBF_INPUTS]>, f64), ScenarioError> {
-    centres_of(&kmeans_data(traj, kmeans_spacing_s(traj.duration(), dt, n))?, n, traj.duration())
+    centres_of(&centre_samples(traj, n, dt)?, n, traj.duration())
+}
+
+/// The k-means samples of `traj` for `n` centres under a controller of period `dt` s: every
+/// [`kmeans_spacing_s`] ([`kmeans_data`]).
+fn centre_samples(traj: &dyn Trajectory<f64>, n: usize, dt: f64) -> Result<Vec<[f64; RBF_INPUTS]>, ScenarioError> {
+    kmeans_data(traj, kmeans_spacing_s(traj.duration(), dt, n))
 }
 
 /// The centres and width of [`rbf_centres`] from its samples (of a trajectory `duration` s long).
@@ -430,10 +436,9 @@ pub fn rbf_centres_cached(traj: &dyn Trajectory<f64>, n: usize, dt: f64, cache: 
     through_cache(&points, n, traj.duration(), &key, cache)
 }
 
-/// The k-means samples (as [`rbf_centres`] samples them: every [`kmeans_spacing_s`]) and their
-/// cache key.
+/// The k-means samples ([`centre_samples`], as [`rbf_centres`] takes them) and their cache key.
 fn samples_and_key(traj: &dyn Trajectory<f64>, n: usize, dt: f64) -> Result<(Vec<[f64; RBF_INPUTS]>, String), ScenarioError> {
-    let points = kmeans_data(traj, kmeans_spacing_s(traj.duration(), dt, n))?;
+    let points = centre_samples(traj, n, dt)?;
     let key = centres_key(&points, n);
     Ok((points, key))
 }
