@@ -1,7 +1,8 @@
 //! Criterion benches of the dynamics: RNEA, CRBA, M0 + nle together, the CRBA + Cholesky
 //! forward dynamics, the ABA (what the plant evaluates 3 times per simulated ms) and the tool0
 //! forward kinematics (the metrics'), f64 and f32, in the reference; `..._tuned` is the fast
-//! layer's RNEA, ABA and tool0 position.
+//! layer's RNEA, ABA and tool0 position; `aba_f64_lanes_four` four ABAs in the lanes of
+//! `rbfst_kernels::lanes` against `aba_f64_tuned_four`, four scalar ones.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use rbfst_controller::aba::{aba, AbaModel, AbaWorkspace};
@@ -31,7 +32,48 @@ fn bench_scalar<T: FastReal>(c: &mut Criterion, name: &str) {
     c.bench_function(&format!("tool0_position_{name}_tuned"), |b| b.iter(|| <Tuned as Kernels<T>>::tool0_position(&model, &mut ws, black_box(&q))));
 }
 
+/// Four UR10 ABAs: in the lanes of [`rbfst_kernels::lanes`] against four of the fast layer's
+/// scalar ones (the plant's RK stage of four runs). Each call's input depends on the previous
+/// call's result (`qd += 1e-9 qdd`), as an RK stage's does: the time is the chain's latency,
+/// not the throughput of independent calls that the out-of-order core would overlap.
+fn bench_lanes(c: &mut Criterion) {
+    use rbfst_kernels::lanes::{aba_sin_cos_x4, aba_sin_cos_x4_portable, gather_joints, lanes_model, F64x4};
+    let am = AbaModel::new(&Model::<f64>::ur10());
+    let qs: [JointVec<f64>; 4] = core::array::from_fn(|l| JointVec::from([0.3, -1.2, 0.8, -1.0, 0.5, 0.2].map(|x| x + 0.1 * l as f64)));
+    let qd0 = JointVec::from([0.5, -0.3, 0.4, 1.0, -0.8, 1.5]);
+    let tau = JointVec::from([10.0, -50.0, 20.0, 1.0, 0.5, 0.2]);
+    let sc = qs.map(|q| <Tuned as Kernels<f64>>::joint_sin_cos(&q));
+    let mut aws = AbaWorkspace::<f64>::new();
+    // One chain, as the study ran its runs one after the other.
+    let mut qd = qd0;
+    c.bench_function("aba_f64_tuned_four", |b| {
+        b.iter(|| {
+            for s in &sc {
+                let qdd = <Tuned as Kernels<f64>>::aba_sin_cos(&am, &mut aws, s, &qd, black_box(&tau));
+                qd += qdd * 1e-9;
+            }
+        })
+    });
+    let lm = lanes_model([&am; 4]).expect("one chain");
+    let mut lws = AbaWorkspace::<F64x4>::new();
+    let scl: [(F64x4, F64x4); 6] = core::array::from_fn(|i| (F64x4::new(sc.map(|s| s[i].0)), F64x4::new(sc.map(|s| s[i].1))));
+    let taul = gather_joints([&tau; 4]);
+    for (name, kernel) in
+        [("aba_f64_lanes_four_portable", aba_sin_cos_x4_portable as fn(&_, &mut _, &_, &_, &_) -> _), ("aba_f64_lanes_four", |m: &_, w: &mut _, s: &_, q: &_, t: &_| aba_sin_cos_x4(m, w, s, q, t))]
+    {
+        let mut qdl = gather_joints([&qd0; 4]);
+        let step = F64x4::splat(1e-9);
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                let qdd = kernel(&lm, &mut lws, &scl, &qdl, black_box(&taul));
+                qdl += qdd * step;
+            })
+        });
+    }
+}
+
 fn benches(c: &mut Criterion) {
+    bench_lanes(c);
     bench_scalar::<f64>(c, "f64");
     bench_scalar::<f32>(c, "f32");
 }

@@ -4,11 +4,11 @@
 
 use crate::dynamics::{axis_angle_sc, compose_sc, with_rot, AxisRot, DenseRot, JointRot};
 use crate::model::JointFrame;
-use crate::{JointVec, Mat3, Model, Real, Vec3, NJ};
+use crate::{Arithmetic, JointVec, Mat3, Model, Real, Vec3, NJ};
 
 /// One joint of the preprocessed model, in its joint frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct AbaJoint<T: Real> {
+pub struct AbaJoint<T: Arithmetic> {
     /// How the joint rotation is formed (from [`Model::frames`]).
     pub frame: JointFrame<T>,
     /// Rotation of the joint frame at q = 0 in the parent's frame (dense path only).
@@ -29,7 +29,7 @@ pub struct AbaJoint<T: Real> {
 
 /// The model preprocessed for the ABA. Built once at configure ([`AbaModel::new`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct AbaModel<T: Real> {
+pub struct AbaModel<T: Arithmetic> {
     /// Joints from the base outwards.
     pub joints: [AbaJoint<T>; NJ],
     /// Gravity in the base frame, m/s^2.
@@ -62,7 +62,7 @@ impl<T: Real> AbaModel<T> {
 /// A symmetric 3x3 matrix by its six entries (the linear-linear and angular-angular blocks
 /// of an articulated inertia).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Sym3<T: Real> {
+pub struct Sym3<T: Arithmetic> {
     xx: T,
     yy: T,
     zz: T,
@@ -71,7 +71,7 @@ pub struct Sym3<T: Real> {
     yz: T,
 }
 
-impl<T: Real> Sym3<T> {
+impl<T: Arithmetic> Sym3<T> {
     #[inline(always)]
     fn zero() -> Self {
         let z = T::zero();
@@ -156,14 +156,14 @@ impl<T: Real> Sym3<T> {
 
 /// A joint's translation `p` as the ABA applies it: `p x v` and `v x p`. A kernel may
 /// implement it with the products by known zeros left out (the same non-zero results).
-pub trait Translation<T: Real> {
+pub trait Translation<T: Arithmetic> {
     /// `p x v`.
     fn cross(&self, v: &Vec3<T>) -> Vec3<T>;
     /// `v x p`.
     fn rcross(&self, v: &Vec3<T>) -> Vec3<T>;
 }
 
-impl<T: Real> Translation<T> for Vec3<T> {
+impl<T: Arithmetic> Translation<T> for Vec3<T> {
     #[inline(always)]
     fn cross(&self, v: &Vec3<T>) -> Vec3<T> {
         nalgebra::Matrix::cross(self, v)
@@ -176,7 +176,7 @@ impl<T: Real> Translation<T> for Vec3<T> {
 
 /// What the ABA needs of a joint rotation beyond [`JointRot`]: rotations of the articulated
 /// inertia's blocks and the columns `U = I^A S`.
-pub trait AbaRot<T: Real>: JointRot<T> {
+pub trait AbaRot<T: Arithmetic>: JointRot<T> {
     /// `X S X^T` for a symmetric `S`.
     fn rot_sym(&self, m: &Sym3<T>) -> Sym3<T>;
     /// `M S` for a symmetric `M`.
@@ -185,7 +185,7 @@ pub trait AbaRot<T: Real>: JointRot<T> {
     fn mat_s(&self, m: &Mat3<T>) -> Vec3<T>;
 }
 
-impl<T: Real, const K: usize> AbaRot<T> for AxisRot<T, K> {
+impl<T: Arithmetic, const K: usize> AbaRot<T> for AxisRot<T, K> {
     #[inline(always)]
     fn rot_sym(&self, m: &Sym3<T>) -> Sym3<T> {
         let (a, b) = (Self::A, Self::B);
@@ -213,7 +213,7 @@ impl<T: Real, const K: usize> AbaRot<T> for AxisRot<T, K> {
     }
 }
 
-impl<T: Real> AbaRot<T> for DenseRot<T> {
+impl<T: Arithmetic> AbaRot<T> for DenseRot<T> {
     #[inline(always)]
     fn rot_sym(&self, m: &Sym3<T>) -> Sym3<T> {
         m.rotate(&self.r)
@@ -237,7 +237,7 @@ macro_rules! aba_rot {
 
 /// Preallocated data of the ABA. Create once, reuse every call.
 #[derive(Clone, Debug)]
-pub struct AbaWorkspace<T: Real> {
+pub struct AbaWorkspace<T: Arithmetic> {
     // Joint rotations: (sin, cos) of X/Y/Z joints, the matrix of General ones.
     sc: [(T, T); NJ],
     rot: [Mat3<T>; NJ],
@@ -257,7 +257,7 @@ pub struct AbaWorkspace<T: Real> {
     u: [T; NJ],
 }
 
-impl<T: Real> AbaWorkspace<T> {
+impl<T: Arithmetic> AbaWorkspace<T> {
     /// `(sin, cos)` of each X/Y/Z joint's plane rotation, as [`aba_rotations`] left them.
     #[inline(always)]
     pub fn plane_sin_cos(&self) -> &[(T, T); NJ] {
@@ -265,13 +265,13 @@ impl<T: Real> AbaWorkspace<T> {
     }
 }
 
-impl<T: Real> Default for AbaWorkspace<T> {
+impl<T: Arithmetic> Default for AbaWorkspace<T> {
     fn default() -> Self {
         Self::new()
     }
 }
 
-impl<T: Real> AbaWorkspace<T> {
+impl<T: Arithmetic> AbaWorkspace<T> {
     /// A zeroed workspace. Real-time safe (stack only), but meant to be created at configure.
     pub fn new() -> Self {
         let z3 = Vec3::zeros();
@@ -296,7 +296,7 @@ impl<T: Real> AbaWorkspace<T> {
 
 /// `[p]x M`: the cross product of `p` with each column of `m`.
 #[inline(always)]
-fn cross_mat<T: Real, P: Translation<T>>(p: &P, m: &Mat3<T>) -> Mat3<T> {
+fn cross_mat<T: Arithmetic, P: Translation<T>>(p: &P, m: &Mat3<T>) -> Mat3<T> {
     Mat3::from_columns(&[p.cross(&m.column(0).into_owned()), p.cross(&m.column(1).into_owned()), p.cross(&m.column(2).into_owned())])
 }
 
@@ -317,7 +317,7 @@ pub fn joint_sin_cos<T: Real>(q: &JointVec<T>) -> [(T, T); NJ] {
 /// (`sc[i] = (sin q_i, cos q_i)`): for a caller that has them already (the plant's
 /// Runge-Kutta stages). `aba(q)` is `aba_sin_cos(joint_sin_cos(q))` to the bit. Real-time safe.
 #[inline(always)]
-pub fn aba_sin_cos<T: Real>(model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, sc: &[(T, T); NJ], qd: &JointVec<T>, tau: &JointVec<T>) -> JointVec<T> {
+pub fn aba_sin_cos<T: Arithmetic>(model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, sc: &[(T, T); NJ], qd: &JointVec<T>, tau: &JointVec<T>) -> JointVec<T> {
     aba_rotations(model, ws, sc);
     // Pass 1, outwards.
     let (mut v_p, mut w_p) = (Vec3::zeros(), Vec3::zeros());
@@ -343,7 +343,7 @@ pub fn aba_sin_cos<T: Real>(model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, sc: &
 /// The joint rotations of [`aba_sin_cos`] from `sc`: the plane rotations' `(sin, cos)` of
 /// X/Y/Z joints, the dense matrices of General ones. Real-time safe.
 #[inline(always)]
-pub fn aba_rotations<T: Real>(model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, sc: &[(T, T); NJ]) {
+pub fn aba_rotations<T: Arithmetic>(model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, sc: &[(T, T); NJ]) {
     for i in 0..NJ {
         let j = &model.joints[i];
         let (s, c) = sc[i];
@@ -358,7 +358,7 @@ pub fn aba_rotations<T: Real>(model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, sc:
 /// Pass 1 at joint `i`: velocity, velocity-product acceleration and bias force (Table 7.1,
 /// first loop). Real-time safe.
 #[inline(always)]
-pub fn aba_pass1<T: Real, R: AbaRot<T>, P: Translation<T>>(x: &R, p: &P, j: &AbaJoint<T>, ws: &mut AbaWorkspace<T>, i: usize, v_p: &mut Vec3<T>, w_p: &mut Vec3<T>, qd: T) {
+pub fn aba_pass1<T: Arithmetic, R: AbaRot<T>, P: Translation<T>>(x: &R, p: &P, j: &AbaJoint<T>, ws: &mut AbaWorkspace<T>, i: usize, v_p: &mut Vec3<T>, w_p: &mut Vec3<T>, qd: T) {
     let w = x.rot_t(w_p) + x.s(qd);
     let v = x.rot_t(&(*v_p + p.rcross(w_p)));
     // c = v x (S qd) with S = (0, axis): (v x axis qd, w x axis qd).
@@ -380,7 +380,7 @@ pub fn aba_pass1<T: Real, R: AbaRot<T>, P: Translation<T>>(x: &R, p: &P, j: &Aba
 /// The body's rigid-body inertia about its joint origin, `I = [[m E, -[mc]x], [[mc]x, I_o]]`,
 /// as the blocks `(a, b, c)` of an articulated inertia.
 #[inline(always)]
-fn rigid_inertia<T: Real>(j: &AbaJoint<T>) -> (Sym3<T>, Mat3<T>, Sym3<T>) {
+fn rigid_inertia<T: Arithmetic>(j: &AbaJoint<T>) -> (Sym3<T>, Mat3<T>, Sym3<T>) {
     let (z, m, mc) = (T::zero(), j.mass, j.mass_com);
     (Sym3 { xx: m, yy: m, zz: m, xy: z, xz: z, yz: z }, Mat3::new(z, mc[2], -mc[1], -mc[2], z, mc[0], mc[1], -mc[0], z), Sym3::from_mat(&j.inertia_origin))
 }
@@ -391,7 +391,7 @@ fn rigid_inertia<T: Real>(j: &AbaJoint<T>) -> (Sym3<T>, Mat3<T>, Sym3<T>) {
 /// rigid-body inertia. `PARENT_K < 3`: as [`crate::dynamics::rnea_backward_step`]'s (the joint
 /// loop passes 3). Real-time safe.
 #[inline(always)]
-pub fn aba_pass2<T: Real, R: AbaRot<T>, P: Translation<T>, const PARENT_K: usize>(x: &R, p: &P, model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, i: usize, tau: T) {
+pub fn aba_pass2<T: Arithmetic, R: AbaRot<T>, P: Translation<T>, const PARENT_K: usize>(x: &R, p: &P, model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, i: usize, tau: T) {
     let (a, b, cc) = if i + 1 == NJ { rigid_inertia(&model.joints[i]) } else { (ws.ia_a[i], ws.ia_b[i], ws.ia_c[i]) };
     // U = I^A S, D = S^T U + armature, u = tau - S^T p^A.
     let u_lin = x.mat_s(&b);
@@ -467,7 +467,7 @@ pub fn aba_pass2<T: Real, R: AbaRot<T>, P: Translation<T>, const PARENT_K: usize
 /// Pass 3 at joint `i`: the joint acceleration and the body's (Table 7.1, third loop).
 /// Real-time safe.
 #[inline(always)]
-pub fn aba_pass3<T: Real, R: AbaRot<T>, P: Translation<T>>(x: &R, p: &P, ws: &AbaWorkspace<T>, i: usize, a_p: &mut Vec3<T>, alpha_p: &mut Vec3<T>) -> T {
+pub fn aba_pass3<T: Arithmetic, R: AbaRot<T>, P: Translation<T>>(x: &R, p: &P, ws: &AbaWorkspace<T>, i: usize, a_p: &mut Vec3<T>, alpha_p: &mut Vec3<T>) -> T {
     let a = x.rot_t(&(*a_p + p.rcross(alpha_p))) + ws.c_lin[i];
     let alpha = x.rot_t(alpha_p) + ws.c_ang[i];
     let qdd = (ws.u[i] - ws.u_lin[i].dot(&a) - ws.u_ang[i].dot(&alpha)) * ws.dinv[i];

@@ -3,7 +3,7 @@
 //! joint's axis ([`JointFrame`]). All real-time safe: no allocation, lock, syscall or panic.
 
 use crate::model::JointFrame;
-use crate::{JointMat, JointVec, Mat3, Model, Real, Vec3, NJ};
+use crate::{Arithmetic, JointMat, JointVec, Mat3, Model, Real, Vec3, NJ};
 use nalgebra::Cholesky;
 
 /// Preallocated data for the algorithms (Pinocchio's `Data`). Create once, reuse every cycle.
@@ -75,7 +75,7 @@ fn axis_angle<T: Real>(k: &Vec3<T>, angle: T) -> Mat3<T> {
 
 /// [`axis_angle`] from the angle's `(sin, cos)`.
 #[inline]
-pub fn axis_angle_sc<T: Real>(k: &Vec3<T>, s: T, c: T) -> Mat3<T> {
+pub fn axis_angle_sc<T: Arithmetic>(k: &Vec3<T>, s: T, c: T) -> Mat3<T> {
     let v = T::one() - c;
     let (x, y, z) = (k[0], k[1], k[2]);
     Mat3::new(c + v * x * x, v * x * y - s * z, v * x * z + s * y, v * x * y + s * z, c + v * y * y, v * y * z - s * x, v * x * z - s * y, v * y * z + s * x, c + v * z * z)
@@ -83,7 +83,7 @@ pub fn axis_angle_sc<T: Real>(k: &Vec3<T>, s: T, c: T) -> Mat3<T> {
 
 /// A joint rotation `X` (child frame in its parent's frame) at the current q, and its motion
 /// subspace `S` (the unit axis), as the algorithms apply them.
-pub trait JointRot<T: Real> {
+pub trait JointRot<T: Arithmetic> {
     /// `X v`.
     fn rot(&self, v: &Vec3<T>) -> Vec3<T>;
     /// `X^T v`.
@@ -100,14 +100,14 @@ pub trait JointRot<T: Real> {
 
 /// `R_k(phi)`, the plane rotation about `e_K` (`(K, A, B)` cyclic) with `(sin, cos) = (s, c)`.
 #[derive(Clone, Copy)]
-pub struct AxisRot<T: Real, const K: usize> {
+pub struct AxisRot<T: Arithmetic, const K: usize> {
     /// `sin phi`.
     pub s: T,
     /// `cos phi`.
     pub c: T,
 }
 
-impl<T: Real, const K: usize> AxisRot<T, K> {
+impl<T: Arithmetic, const K: usize> AxisRot<T, K> {
     /// The first axis of the rotated plane.
     pub const A: usize = (K + 1) % 3;
     /// The second axis of the rotated plane.
@@ -119,7 +119,7 @@ impl<T: Real, const K: usize> AxisRot<T, K> {
     }
 }
 
-impl<T: Real, const K: usize> JointRot<T> for AxisRot<T, K> {
+impl<T: Arithmetic, const K: usize> JointRot<T> for AxisRot<T, K> {
     #[inline(always)]
     fn rot(&self, v: &Vec3<T>) -> Vec3<T> {
         let mut o = *v;
@@ -162,14 +162,14 @@ impl<T: Real, const K: usize> JointRot<T> for AxisRot<T, K> {
 }
 
 /// The dense rotation of a [`JointFrame::General`] joint.
-pub struct DenseRot<T: Real> {
+pub struct DenseRot<T: Arithmetic> {
     /// The rotation matrix.
     pub r: Mat3<T>,
     /// The unit axis (the motion subspace).
     pub axis: Vec3<T>,
 }
 
-impl<T: Real> JointRot<T> for DenseRot<T> {
+impl<T: Arithmetic> JointRot<T> for DenseRot<T> {
     #[inline(always)]
     fn rot(&self, v: &Vec3<T>) -> Vec3<T> {
         self.r * v
@@ -233,7 +233,7 @@ macro_rules! joint_rot {
 /// `(sin, cos)` of `theta0 + q` from `(c0, s0)` and `q`'s `(s, c)`: the entries of
 /// `R_k(theta0) R_k(q)`, formed exactly as the dense product forms them.
 #[inline(always)]
-pub fn compose_sc<T: Real>(c0: T, s0: T, s: T, c: T) -> (T, T) {
+pub fn compose_sc<T: Arithmetic>(c0: T, s0: T, s: T, c: T) -> (T, T) {
     (s0 * c + c0 * s, c0 * c - s0 * s)
 }
 

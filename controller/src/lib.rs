@@ -14,7 +14,7 @@ pub mod ur10_data;
 
 pub use dynamics::Workspace;
 pub use model::Model;
-pub use real::Real;
+pub use real::{Arithmetic, Real};
 
 /// The number of joints of the chain (the UR10's six): the one name for it.
 pub const NJ: usize = 6;

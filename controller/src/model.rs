@@ -2,7 +2,7 @@
 //! armature, gravity and the tool0 frame, as plain fixed-size data generated from the URDF
 //! (`rbfst gen-model` writes [`crate::ur10_data`]; [`Model::from_data`] casts it).
 
-use crate::{Mat3, Real, Vec3, NJ};
+use crate::{Arithmetic, Mat3, Real, Vec3, NJ};
 
 /// One movable joint and the rigid body it moves, as the generator writes it (f64, verbatim
 /// from the URDF where the URDF has the number; merged inertias where fixed joints were folded in).
@@ -76,7 +76,7 @@ pub struct Joint<T: Real> {
 /// zero-initialise a static controller and reconfigure it in place).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(u8)]
-pub enum JointFrame<T: Real> {
+pub enum JointFrame<T: Arithmetic> {
     /// Axis `e_x`, `P` a rotation about x.
     X {
         /// `cos theta0` (`P[(1, 1)]`).
@@ -103,7 +103,7 @@ pub enum JointFrame<T: Real> {
     General,
 }
 
-impl<T: Real> JointFrame<T> {
+impl<T: Arithmetic> JointFrame<T> {
     /// Classifies a joint by exact comparisons (no tolerance: a joint is specialised only
     /// when the specialised formulas are the dense ones with exact zeros and ones dropped).
     /// Not real-time relevant (called once at configure).

@@ -2,12 +2,20 @@
 //! Scalar operations only (conversion, finiteness, exp, sqrt, sin/cos), through libm or in
 //! the scalar's own arithmetic, so that every target rounds the same.
 
-use nalgebra::RealField;
+use nalgebra::{ClosedAddAssign, ClosedDivAssign, ClosedMulAssign, ClosedSubAssign, RealField, Scalar};
+use num_traits::{One, Zero};
+
+/// What the articulated-body algorithm's passes need of a scalar and no more: `+ - * /`,
+/// negation, 0, 1 and equality. [`Real`] has it; so has a lane type of a fast layer that runs
+/// four ABAs at once, each lane doing the `f64` operations (`rbfst_kernels::lanes`).
+pub trait Arithmetic: Scalar + Copy + Zero + One + ClosedAddAssign + ClosedSubAssign + ClosedMulAssign + ClosedDivAssign + core::ops::Neg<Output = Self> {}
+
+impl<T> Arithmetic for T where T: Scalar + Copy + Zero + One + ClosedAddAssign + ClosedSubAssign + ClosedMulAssign + ClosedDivAssign + core::ops::Neg<Output = T> {}
 
 /// A real scalar the core computes in. Implemented for `f32` and `f64`.
 ///
 /// Real-time safe: every method is a pure arithmetic operation.
-pub trait Real: RealField + Copy + core::fmt::Debug + Default {
+pub trait Real: RealField + Arithmetic + Copy + core::fmt::Debug + Default {
     /// This scalar nearest to an `f64` constant (model data, gains, times).
     fn of_f64(x: f64) -> Self;
     /// This scalar as an `f64` (reports, comparisons on the host).

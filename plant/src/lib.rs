@@ -119,9 +119,15 @@ impl<K: Kernels<f64>> Plant<K> {
     /// cosines `sc` (`(sin q_i, cos q_i)`).
     #[inline]
     fn acceleration_sc(&mut self, t: f64, sc: &SinCos, qd: &JointVec<f64>, applied: &JointVec<f64>) -> Option<JointVec<f64>> {
-        let rhs = applied + self.disturbance(t) - friction_torque(&self.cfg.friction, qd);
+        let rhs = self.rhs(t, qd, applied);
         let qdd = K::aba_sin_cos(&self.aba, &mut self.ws, sc, qd, &rhs);
         qdd.iter().all(|x| x.is_finite()).then_some(qdd)
+    }
+
+    /// The torque eq. (1)'s `qdd` answers to at (t, qd): applied + disturbance - friction, N m.
+    #[inline(always)]
+    fn rhs(&self, t: f64, qd: &JointVec<f64>, applied: &JointVec<f64>) -> JointVec<f64> {
+        applied + self.disturbance(t) - friction_torque(&self.cfg.friction, qd)
     }
 
     /// The safe state's torque: zero command plus joint damping `-D qd`, N m.
@@ -257,6 +263,7 @@ fn shifted_sin_cos(sc: &SinCos, q: &JointVec<f64>, q_new: &JointVec<f64>) -> Sin
     })
 }
 
+pub mod lanes;
 pub mod limits;
 pub mod summary;
 pub mod supervisor;

@@ -8,6 +8,7 @@
 
 use rbfst_controller::{ControllerKind, Gains, JointController, JointVec, Model, State, Trajectory, NJ};
 use rbfst_kernels::Tuned;
+use rbfst_plant::lanes::PlantLanes;
 use rbfst_plant::{Plant, PlantConfig};
 use rbfst_scenario::config::RunConfig;
 use rbfst_scenario::metrics::{TrackingMetrics, TrackingReport};
@@ -188,6 +189,46 @@ pub fn simulate_on<K: rbfst_controller::Kernels<f64>, C: JointController<f64>>(c
         }
     }
     SimResult { report: metrics.finish(cfg.kind.name()), trace, plant_failures: failures }
+}
+
+/// Four runs stepped together, their plants in the lanes of one ABA ([`PlantLanes`]): lane `l`'s
+/// result is [`simulate_with`]`(cfgs[l], ctrls[l], false)`'s, to the bit. For studies of many
+/// runs on one arm. `None` (nothing run) when the four cannot go together: a replay, different
+/// lengths, periods or trajectories, or plants that are not one chain.
+pub fn simulate_lanes<C: JointController<f64>>(cfgs: [&SimConfig; 4], ctrls: [&mut C; 4]) -> Option<[SimResult; 4]> {
+    let c0 = cfgs[0];
+    let alike = |c: &&SimConfig| c.replay.is_none() && c.period_ns == c0.period_ns && c.steps() == c0.steps() && c.delay_samples == c0.delay_samples && c.trajectory == c0.trajectory;
+    if !cfgs.iter().all(alike) {
+        return None;
+    }
+    let mut plants = PlantLanes::new(cfgs.map(|c| Plant::<Tuned>::with_kernels(c.plant.clone(), c.trajectory.start())))?;
+    let (dt, n) = (c0.period_ns as f64 / 1e9, c0.steps());
+    let mut metrics = cfgs.map(|c| TrackingMetrics::for_model(c.model, n as f64 * dt, dt));
+    let (mut pending, mut apply) = ([JointVec::zeros(); 4], [JointVec::zeros(); 4]);
+    let mut failures = [0u64; 4];
+    for k in 0..=n {
+        let t = tick_time_s(k, c0.period_ns);
+        let r = c0.trajectory.sample(t);
+        for l in 0..4 {
+            let p = plants.plant(l);
+            let state = State { q: p.q, qd: p.qd };
+            if k == 0 {
+                ctrls[l].activate(t, &state);
+            }
+            let out = ctrls[l].step(t, &state, &r);
+            metrics[l].push(t, &state.q, &r.q, &out.tau, &out.report.s, out.report.weight_norm.to_f64());
+            apply[l] = if c0.delay_samples == 0 { out.tau } else { pending[l] };
+            pending[l] = out.tau;
+        }
+        if k == n {
+            break;
+        }
+        for (f, report) in failures.iter_mut().zip(plants.step(&apply, t, dt)) {
+            *f += u64::from(report.diverged);
+        }
+    }
+    let mut results = metrics.iter().zip(cfgs).zip(failures).map(|((m, c), f)| SimResult { report: m.finish(c.kind.name()), trace: None, plant_failures: f });
+    Some(core::array::from_fn(|_| results.next().expect("four lanes")))
 }
 
 use rbfst_controller::Real as _;

@@ -1,7 +1,8 @@
 //! `rbfst study` (issue 20): the properties its numbers rest on, not the numbers. Determinism
 //! and a parallel run equal to the serial one, shards merged equal to one run (byte for byte,
 //! through the CLI), `rbfst sim --plant-draw` equal to the study's result for that draw, the
-//! sampled parameters within their stated ranges, and the default draw equal to `rbfst sim`.
+//! sampled parameters within their stated ranges, the default draw equal to `rbfst sim`, and
+//! the runs in lanes equal to the runs one by one.
 //! Short runs (2 s) and few draws keep it to seconds.
 
 use proptest::prelude::*;
@@ -137,6 +138,28 @@ fn the_default_draw_equals_rbfst_sim() {
         let sim = simulate(&cfg, false).expect("sim");
         let study = s.run(kind, &s.base.gains, &plant).expect("study run");
         assert_eq!(study.report, sim.report, "{}", kind.name());
+    }
+}
+
+/// The study's runs four at a time in lanes (their plants in one lane ABA) equal the same runs
+/// one by one, to the bit: the four controllers and a fifth run with other gains (which goes
+/// alone), on draws with and without a payload.
+#[test]
+fn runs_in_lanes_equal_the_runs_one_by_one() {
+    let s = setup();
+    let mut runs: Vec<_> = TABLE_ORDER.iter().map(|&kind| (kind, s.base.gains.clone())).collect();
+    let mut low = s.base.gains.clone();
+    low.alpha = low.alpha.map(|a| a * 0.1);
+    low.gamma = 50.0;
+    runs.insert(1, (ControllerKind::RbfStsmc, low));
+    for k in 0..4 {
+        let plant = Draw::sample(5, k).plant_config(s.plant());
+        let grouped = s.run_group(&runs, &plant);
+        assert_eq!(grouped.len(), runs.len());
+        for ((kind, gains), r) in runs.iter().zip(grouped) {
+            let (r, one) = (r.expect("grouped run"), s.run(*kind, gains, &plant).expect("one run"));
+            assert_eq!((r.report, r.plant_failures), (one.report, one.plant_failures), "draw {k}, {}", kind.name());
+        }
     }
 }
 

@@ -5,6 +5,7 @@
 
 pub mod chains;
 pub mod exp;
+pub mod lanes;
 pub mod libm_consts;
 #[cfg(all(feature = "m4f-asm", target_arch = "arm", target_abi = "eabihf"))]
 mod m4f;

@@ -4,7 +4,7 @@
 use crate::chains::ur10;
 use rbfst_controller::aba::{self, AbaModel, AbaWorkspace};
 use rbfst_controller::dynamics;
-use rbfst_controller::{JointVec, Model, Real, Workspace, NJ};
+use rbfst_controller::{Arithmetic, JointVec, Model, Real, Workspace, NJ};
 
 /// [`dynamics::rnea`]. Real-time safe.
 #[inline(always)]
@@ -31,7 +31,7 @@ fn rnea_from_rotations<T: Real>(model: &Model<T>, ws: &mut Workspace<T>, qd: &Jo
 
 /// [`aba::aba_sin_cos`]. Real-time safe.
 #[inline(always)]
-pub fn aba_sin_cos<T: Real>(model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, sc: &[(T, T); NJ], qd: &JointVec<T>, tau: &JointVec<T>) -> JointVec<T> {
+pub fn aba_sin_cos<T: Arithmetic>(model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, sc: &[(T, T); NJ], qd: &JointVec<T>, tau: &JointVec<T>) -> JointVec<T> {
     if ur10::matches_aba(model) {
         aba::aba_rotations(model, ws, sc);
         ur10::aba_from_rotations(model, ws, qd, tau)

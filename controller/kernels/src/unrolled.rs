@@ -4,7 +4,7 @@
 
 use rbfst_controller::aba::Translation;
 use rbfst_controller::model::JointFrame;
-use rbfst_controller::{Real, Vec3};
+use rbfst_controller::{Arithmetic, Vec3};
 
 /// A joint translation whose zero components are known at compile time (`M`: bit 0 x, bit 1
 /// y, bit 2 z non-zero). Its cross products leave out the products with zero; every other
@@ -12,9 +12,9 @@ use rbfst_controller::{Real, Vec3};
 /// most in the sign of a zero, which no later operation of the ABA turns into a different
 /// non-zero value (tested against the reference, bit for bit up to the sign of zeros).
 #[derive(Clone, Copy, Debug)]
-pub struct SparseTrans<T: Real, const M: u8>(pub Vec3<T>);
+pub struct SparseTrans<T: Arithmetic, const M: u8>(pub Vec3<T>);
 
-impl<T: Real, const M: u8> SparseTrans<T, M> {
+impl<T: Arithmetic, const M: u8> SparseTrans<T, M> {
     #[inline(always)]
     fn product(&self, k: usize, x: T) -> Option<T> {
         (M & (1 << k) != 0).then(|| self.0[k] * x)
@@ -23,7 +23,7 @@ impl<T: Real, const M: u8> SparseTrans<T, M> {
 
 /// `a - b` where an absent term is a zero product.
 #[inline(always)]
-fn diff<T: Real>(a: Option<T>, b: Option<T>) -> T {
+fn diff<T: Arithmetic>(a: Option<T>, b: Option<T>) -> T {
     match (a, b) {
         (Some(a), Some(b)) => a - b,
         (Some(a), None) => a,
@@ -32,7 +32,7 @@ fn diff<T: Real>(a: Option<T>, b: Option<T>) -> T {
     }
 }
 
-impl<T: Real, const M: u8> Translation<T> for SparseTrans<T, M> {
+impl<T: Arithmetic, const M: u8> Translation<T> for SparseTrans<T, M> {
     #[inline(always)]
     fn cross(&self, v: &Vec3<T>) -> Vec3<T> {
         let m = |k, x| self.product(k, x);
@@ -47,7 +47,7 @@ impl<T: Real, const M: u8> Translation<T> for SparseTrans<T, M> {
 
 /// 0, 1, 2 for an X, Y, Z joint, 3 for a General one.
 #[inline(always)]
-pub fn axis_index<T: Real>(f: &JointFrame<T>) -> usize {
+pub fn axis_index<T: Arithmetic>(f: &JointFrame<T>) -> usize {
     match f {
         JointFrame::X { .. } => 0,
         JointFrame::Y { .. } => 1,
@@ -58,7 +58,7 @@ pub fn axis_index<T: Real>(f: &JointFrame<T>) -> usize {
 
 /// Which components of `t` are non-zero (bit 0 x, 1 y, 2 z).
 #[inline(always)]
-pub fn translation_mask<T: Real>(t: &Vec3<T>) -> u8 {
+pub fn translation_mask<T: Arithmetic>(t: &Vec3<T>) -> u8 {
     (0..3).map(|k| ((t[k] != T::zero()) as u8) << k).sum()
 }
 
@@ -73,7 +73,7 @@ macro_rules! unrolled_chain {
         pub mod $name {
             use rbfst_controller::aba::{aba_pass1, aba_pass2, aba_pass3, AbaModel, AbaWorkspace};
             use rbfst_controller::dynamics::{rnea_backward_step, rnea_forward_step, AxisRot, Motion};
-            use rbfst_controller::{JointVec, Model, Real, Vec3, Workspace, NJ};
+            use rbfst_controller::{Arithmetic, JointVec, Model, Real, Vec3, Workspace, NJ};
             use $crate::unrolled::{axis_index, translation_mask, SparseTrans};
 
             /// Each joint's axis (0, 1, 2: x, y, z of its frame).
@@ -89,7 +89,7 @@ macro_rules! unrolled_chain {
 
             /// Whether `model`'s joints have these axes and translation sparsities.
             #[inline(always)]
-            pub fn matches_aba<T: Real>(model: &AbaModel<T>) -> bool {
+            pub fn matches_aba<T: Arithmetic>(model: &AbaModel<T>) -> bool {
                 (0..NJ).all(|i| axis_index(&model.joints[i].frame) == AXES[i] && translation_mask(&model.joints[i].trans) == TRANSLATION_MASKS[i])
             }
 
@@ -106,7 +106,7 @@ macro_rules! unrolled_chain {
             /// The three passes of `rbfst_controller::aba::aba_sin_cos` unrolled (after
             /// `aba_rotations`).
             #[inline(always)]
-            pub fn aba_from_rotations<T: Real>(model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, qd: &JointVec<T>, tau: &JointVec<T>) -> JointVec<T> {
+            pub fn aba_from_rotations<T: Arithmetic>(model: &AbaModel<T>, ws: &mut AbaWorkspace<T>, qd: &JointVec<T>, tau: &JointVec<T>) -> JointVec<T> {
                 let (mut v_p, mut w_p) = (Vec3::zeros(), Vec3::zeros());
                 $(aba_pass1(&AxisRot::<T, $fk>::new(ws.plane_sin_cos()[$fi]), &SparseTrans::<T, $fm>(model.joints[$fi].trans), &model.joints[$fi], ws, $fi, &mut v_p, &mut w_p, qd[$fi]);)*
                 $(aba_pass2::<T, _, _, $bp>(&AxisRot::<T, $bk>::new(ws.plane_sin_cos()[$bi]), &SparseTrans::<T, $bm>(model.joints[$bi].trans), model, ws, $bi, tau[$bi]);)*

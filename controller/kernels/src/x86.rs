@@ -219,3 +219,19 @@ pub unsafe fn sin_cos_joints_avx2(q: &[f64; NJ]) -> [(f64, f64); NJ] {
 pub unsafe fn adapt_rows_and_output_avx2<const N: usize>(rows: &mut [[f64; NJ]; N], a: &[f64; N], phi: &[f64; N], c: &[f64; NJ]) -> [f64; NJ] {
     crate::exp::adapt_rows_and_output_loop(rows, a, phi, c)
 }
+
+/// [`crate::lanes::aba_sin_cos_x4`] compiled for AVX2 (the lanes' SSE2 operations in their VEX
+/// forms: the same bits).
+///
+/// # Safety
+/// The CPU must have AVX2 ([`avx2`]).
+#[target_feature(enable = "avx2")]
+pub unsafe fn aba_sin_cos_x4_avx2(
+    model: &AbaModel<crate::lanes::F64x4>,
+    ws: &mut AbaWorkspace<crate::lanes::F64x4>,
+    sc: &[(crate::lanes::F64x4, crate::lanes::F64x4); NJ],
+    qd: &JointVec<crate::lanes::F64x4>,
+    tau: &JointVec<crate::lanes::F64x4>,
+) -> JointVec<crate::lanes::F64x4> {
+    crate::portable::aba_sin_cos(model, ws, sc, qd, tau)
+}

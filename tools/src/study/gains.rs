@@ -183,11 +183,12 @@ pub fn run(setup: &Setup, seed: u64, draws: u64, jobs: usize) -> Result<GainStud
     let mut plants: Vec<PlantConfig> = vec![Draw::nominal(setup.plant()).plant_config(setup.plant())];
     plants.extend((0..draws).map(|k| Draw::sample(seed, k).plant_config(setup.plant())));
     let specs = CurveSpec::all();
-    let jobs_list: Vec<(usize, usize, usize)> = (0..plants.len()).flat_map(|p| (0..specs.len()).flat_map(move |c| (0..SCALES.len()).map(move |s| (p, c, s)))).collect();
     let base = &setup.base.gains;
-    let runs: Vec<Result<TrackingReport>> =
-        super::pool(jobs)?.install(|| jobs_list.par_iter().map(|&(p, c, s)| setup.run(specs[c].kind, &specs[c].gains(base, SCALES[s]), &plants[p]).map(|r| r.report)).collect());
-    let runs: Vec<TrackingReport> = runs.into_iter().collect::<Result<_>>()?;
+    // Each plant's runs by (curve, scale), four to a job (in lanes: Setup::run_group).
+    let per_plant: Vec<(ControllerKind, Gains)> = specs.iter().flat_map(|c| SCALES.iter().map(move |&s| (c.kind, c.gains(base, s)))).collect();
+    let jobs_list: Vec<(usize, &[(ControllerKind, Gains)])> = (0..plants.len()).flat_map(|p| per_plant.chunks(4).map(move |four| (p, four))).collect();
+    let runs: Vec<Vec<Result<crate::sim::SimResult>>> = super::pool(jobs)?.install(|| jobs_list.par_iter().map(|&(p, four)| setup.run_group(four, &plants[p])).collect());
+    let runs: Vec<TrackingReport> = runs.into_iter().flatten().map(|r| r.map(|r| r.report)).collect::<Result<_>>()?;
     let at = |p: usize, c: usize, s: usize| &runs[(p * specs.len() + c) * SCALES.len() + s];
     let smc = specs.iter().position(|c| c.kind == ControllerKind::Smc).expect("the SMC curve");
     let mut curves = Vec::new();

@@ -2,12 +2,12 @@
 //! ([`monte_carlo`]), the robust gains scaled down with and without the network ([`gains`]),
 //! and STUDY.md with its figures ([`report`]). Every run shares one [`Setup`].
 
-use crate::sim::{simulate_with, SimConfig, SimResult};
+use crate::sim::{simulate_lanes, simulate_with, SimConfig, SimResult};
 use anyhow::{anyhow, Result};
 use rbfst_controller::rbf::RBF_INPUTS;
 use rbfst_controller::{ControllerKind, Gains, Trajectory as _};
 use rbfst_plant::PlantConfig;
-use rbfst_scenario::scenario::{build_controller_from_centres, rbf_centres, uses_rbf, DesiredTrajectory, RunSpan, RBF_NODES};
+use rbfst_scenario::scenario::{build_controller_from_centres, rbf_centres, uses_rbf, DesiredTrajectory, HostController, RunSpan, RBF_NODES};
 use rbfst_urdf::Robot;
 
 pub mod gains;
@@ -63,9 +63,39 @@ impl Setup {
         cfg.kind = kind;
         cfg.gains = gains.clone();
         cfg.plant = plant.clone();
-        let (centres, width) = if uses_rbf(kind) { (self.centres.clone(), self.width) } else { (vec![[0.0; RBF_INPUTS]; RBF_NODES], 1.0) };
-        let mut ctrl = build_controller_from_centres(kind, &cfg.model, &cfg.gains, centres, width).map_err(|e| anyhow!(e))?;
+        let mut ctrl = self.controller(kind, gains)?;
         Ok(simulate_with(&cfg, &mut ctrl, false))
+    }
+
+    /// The controller of `kind` with `gains` on the shared centres.
+    fn controller(&self, kind: ControllerKind, gains: &Gains) -> Result<HostController> {
+        let (centres, width) = if uses_rbf(kind) { (self.centres.clone(), self.width) } else { (vec![[0.0; RBF_INPUTS]; RBF_NODES], 1.0) };
+        build_controller_from_centres(kind, &self.base.model, gains, centres, width).map_err(|e| anyhow!(e))
+    }
+
+    /// [`Setup::run`] of each `(kind, gains)` on `plant`, four at a time in the lanes of
+    /// [`simulate_lanes`] (the same results to the bit, in about half the time: the plants'
+    /// ABAs are most of a run), the rest one by one.
+    pub fn run_group(&self, runs: &[(ControllerKind, Gains)], plant: &PlantConfig) -> Vec<Result<SimResult>> {
+        let mut out = Vec::with_capacity(runs.len());
+        for four in runs.chunks(4) {
+            if let Ok(four) = <&[_; 4]>::try_from(four) {
+                if let Some(results) = self.run_lanes(four, plant) {
+                    out.extend(results.map(Ok));
+                    continue;
+                }
+            }
+            out.extend(four.iter().map(|(kind, gains)| self.run(*kind, gains, plant)));
+        }
+        out
+    }
+
+    /// Four runs in lanes; `None` if they cannot go together or a controller does not build
+    /// (then nothing ran, and [`Setup::run`] says why).
+    fn run_lanes(&self, runs: &[(ControllerKind, Gains); 4], plant: &PlantConfig) -> Option<[SimResult; 4]> {
+        let cfgs = runs.each_ref().map(|(kind, gains)| SimConfig { kind: *kind, gains: gains.clone(), plant: plant.clone(), ..self.base.clone() });
+        let [mut a, mut b, mut c, mut d] = runs.each_ref().map(|(kind, gains)| self.controller(*kind, gains).ok());
+        simulate_lanes(cfgs.each_ref(), [a.as_mut()?, b.as_mut()?, c.as_mut()?, d.as_mut()?])
     }
 }
 

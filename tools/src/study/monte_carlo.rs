@@ -129,13 +129,14 @@ fn draw_claims(setup: &Setup, runs: &[TrackingReport]) -> BTreeMap<String, bool>
     plant_claims(at(ControllerKind::RbfStsmc), at(ControllerKind::Smc), at(ControllerKind::Rbf), &g.torque_limits_nm, g.w_max).into_iter().map(|c| (c.id, c.holds)).collect()
 }
 
-/// Runs draws `range` of `seed` (each controller on each draw: one job), on `jobs` threads.
+/// Runs draws `range` of `seed` (the four controllers on each draw: one job), on `jobs` threads.
 pub fn run_draws(setup: &Setup, seed: u64, range: Range<u64>, jobs: usize) -> Result<Vec<DrawResult>> {
     let draws: Vec<(u64, Draw)> = range.map(|k| (k, Draw::sample(seed, k))).collect();
     let plants: Vec<_> = draws.iter().map(|(_, d)| d.plant_config(setup.plant())).collect();
-    let jobs_list: Vec<(usize, ControllerKind)> = (0..draws.len()).flat_map(|i| TABLE_ORDER.map(|k| (i, k))).collect();
-    let runs: Vec<Result<crate::sim::SimResult>> = super::pool(jobs)?.install(|| jobs_list.par_iter().map(|&(i, k)| setup.run(k, &setup.base.gains, &plants[i])).collect());
-    let mut runs = runs.into_iter();
+    // One job a draw: its four runs go together in lanes (Setup::run_group).
+    let kinds: Vec<(ControllerKind, rbfst_controller::Gains)> = TABLE_ORDER.iter().map(|&k| (k, setup.base.gains.clone())).collect();
+    let runs: Vec<Vec<Result<crate::sim::SimResult>>> = super::pool(jobs)?.install(|| plants.par_iter().map(|p| setup.run_group(&kinds, p)).collect());
+    let mut runs = runs.into_iter().flatten();
     let mut out = Vec::with_capacity(draws.len());
     for (index, draw) in draws {
         let mut reports = Vec::with_capacity(TABLE_ORDER.len());
