@@ -74,6 +74,7 @@ pub fn run_peer(a: PeerArgs) -> Result<()> {
                 "lateness_hist_ns": latency::hist_to_json(&r.lateness),
                 "ticks": r.ticks,
                 "misses": r.misses,
+                "late_notifies": r.late_notifies,
                 "rt": r.grant,
                 "cpu_percent": r.cpu_percent,
             }))

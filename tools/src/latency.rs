@@ -172,15 +172,37 @@ impl<Tx: ZeroCopySend + core::fmt::Debug + Copy, Rx: ZeroCopySend + core::fmt::D
     }
 
     /// Loan, write in place, send, then notify if `notify(now)` says so at the time read after
-    /// the send (what `Outbox::send_with` does).
+    /// the send (what `Outbox::send_with` does). Returns whether it notified.
     #[inline]
-    fn send(&self, value: Tx, notify: impl FnOnce(u64) -> bool) -> Result<()> {
+    fn send(&self, value: Tx, notify: impl FnOnce(u64) -> bool) -> Result<bool> {
         let sample = self.publisher.loan_uninit().map_err(|e| anyhow!("loan: {e:?}"))?;
         sample.write_payload(value).send().map_err(|e| anyhow!("send: {e:?}"))?;
-        if notify(now_ns()) {
-            self.notifier.notify().map_err(|e| anyhow!("notify: {e:?}"))?;
+        let notified = notify(now_ns());
+        if notified {
+            self.notify()?;
         }
-        Ok(())
+        Ok(notified)
+    }
+
+    fn notify(&self) -> Result<()> {
+        self.notifier.notify().map(|_| ()).map_err(|e| anyhow!("notify: {e:?}"))
+    }
+
+    /// Sleeps until `deadline_ns` or until a sample is there (a notify cuts the ppoll short;
+    /// a stale one is drained): `ControllerEndpoint::sleep_until_or_state`. True: the deadline.
+    fn sleep_until_or_sample(&self, deadline_ns: u64) -> Result<bool> {
+        loop {
+            if self.subscriber.has_samples().map_err(|e| anyhow!("has_samples: {e:?}"))? {
+                return Ok(false);
+            }
+            let now = now_ns();
+            if now >= deadline_ns {
+                return Ok(true);
+            }
+            if wait_readable(&self.listener, Duration::from_nanos(deadline_ns - now))? {
+                self.listener.try_wait(|_| {}).map_err(|e| anyhow!("listener try_wait: {e:?}"))?;
+            }
+        }
     }
 
     /// Drains the subscriber; the newest sample for which `accept` holds.
@@ -251,6 +273,9 @@ pub struct FloorResult {
     pub ticks: u64,
     /// Pongs not back before the next tick's wait ended (the loop would count a deadline miss).
     pub misses: u64,
+    /// Wake-ahead: pings notified late (sent without the notify, not answered within the spin
+    /// window).
+    pub late_notifies: u64,
     /// The OS's grant.
     pub grant: RtGrant,
     /// CPU used by this side over its ticks, % of one core.
@@ -274,7 +299,7 @@ pub fn floor_plant(prefix: &str, period_ns: u64, duration_s: f64, c: RtChoice, l
     let mut rtt = ns_histogram();
     let mut lateness = ns_histogram();
     let last = last_tick(period_ns, duration_s);
-    let (mut ticks, mut misses) = (0u64, 0u64);
+    let (mut ticks, mut misses, mut late_notifies) = (0u64, 0u64, 0u64);
     let start = now_ns() + 2 * period_ns;
     let cpu0 = (rt::process_cpu_ns(), now_ns());
     let mut result = Ok(());
@@ -293,14 +318,29 @@ pub fn floor_plant(prefix: &str, period_ns: u64, duration_s: f64, c: RtChoice, l
         let mut data = [0.0; 16];
         // The stamp and this side's spin end, for the peer's schedule and notify rule.
         (data[0], data[1]) = (f64::from_bits(t0), f64::from_bits(t0 + spin_ns));
-        result = side.send(Ping { seq: k, stop: 0, data }, notify).and_then(|_| {
+        result = side.send(Ping { seq: k, stop: 0, data }, notify).and_then(|notified| {
             if work_ns > 0 {
                 while now_ns() < t0 + work_ns {
                     core::hint::spin_loop();
                 }
             }
             let until = if k < last { start + (k + 1) * period_ns - period_ns / 5 } else { t0 + 5 * period_ns };
-            match side.wait_until(wait, until, move |p: &Pong| p.seq == k)? {
+            let accept = move |p: &Pong| p.seq == k;
+            // Sent without the notify and not answered within the spin window: the peer's timer
+            // was late, notify now (`PlantEndpoint::wait_torque`'s rule).
+            let mut got = None;
+            if !notified && spin_ns > 0 {
+                got = side.wait_until(WaitMode::BusyPoll, until.min(now_ns() + spin_ns), accept)?;
+                if got.is_none() {
+                    side.notify()?;
+                    late_notifies += 1;
+                }
+            }
+            let got = match got {
+                Some(p) => Some(p),
+                None => side.wait_until(wait, until, accept)?,
+            };
+            match got {
                 Some(p) => {
                     rtt.saturating_record(now_ns().saturating_sub(t0).max(1));
                     peer_spin_end = p.data[0].to_bits();
@@ -315,7 +355,7 @@ pub fn floor_plant(prefix: &str, period_ns: u64, duration_s: f64, c: RtChoice, l
     result?;
     let cpu_percent = rt::cpu_percent(cpu0, (rt::process_cpu_ns(), now_ns()));
     side.send(Ping { seq: u64::MAX, stop: 1, data: [0.0; 16] }, |_| true)?;
-    Ok(FloorResult { rtt, lateness, ticks, misses, grant, cpu_percent })
+    Ok(FloorResult { rtt, lateness, ticks, misses, late_notifies, grant, cpu_percent })
 }
 
 /// Whether a sample sent at `now` needs the notify: always with events in event and busy mode,
@@ -350,8 +390,9 @@ fn deadline_ticks(start: u64, period_ns: u64, last: u64, lateness: &mut Histogra
 /// The floor's controller side: waits for each ping (50 ms timeout, like the controller),
 /// answers with a pong at once. Returns the number of pongs sent.
 ///
-/// Wake-ahead: sleeps until LEAD before the next ping is due and spins from there, with the
-/// controller's own schedule ([`rbfst_ipc::wake`]); the pong carries its next spin end.
+/// Wake-ahead: sleeps until LEAD before the next ping is due (or until the ping's late notify)
+/// and spins from there, with the controller's own schedule ([`rbfst_ipc::wake`]); the pong
+/// carries its next spin end. The floor's plant side notifies a ping late as the plant does.
 pub fn floor_controller(prefix: &str, period_ns: u64, c: RtChoice, lw: ListenerWait) -> Result<u64> {
     let side: Side<Pong, Ping> = open_side(prefix, "pong", "ping", lw)?;
     side.wait_peer(Duration::from_secs(30))?;
@@ -367,8 +408,7 @@ pub fn floor_controller(prefix: &str, period_ns: u64, c: RtChoice, lw: ListenerW
         if let Some(p) = &wake {
             if let Some(target) = ws.next_wake_ns(p) {
                 wait = WaitMode::WakeAhead { spin_ns: ws.spin_ns(p) };
-                if target > now_ns() {
-                    sleep_until_ns(target);
+                if target > now_ns() && side.sleep_until_or_sample(target)? {
                     ws.woke(p, target, now_ns());
                 }
             }

@@ -29,7 +29,6 @@
 use rbfst_controller::controller::flags as core_flags;
 use rbfst_controller::{JointController, JointVec, Reference, SlidingModeController, State, Trajectory, NJ};
 use rbfst_ipc::peer::PeerWatch;
-use rbfst_ipc::rt::sleep_until_ns;
 use rbfst_ipc::transport::{monotonic_ns, AnswerReport, ControllerEndpoint, ReceiveError};
 use rbfst_ipc::wake::{WakeAheadParams, WakeAheadState};
 use rbfst_scenario::scenario::tick_time_s;
@@ -130,7 +129,7 @@ pub struct LoopCounters {
     pub transport_errors: u64,
     /// Records dropped because the statistics queue was full.
     pub records_dropped: u64,
-    /// Wake-ahead: timed wakes (clock_nanosleep to LEAD before the state was due).
+    /// Wake-ahead: timed sleeps (to LEAD before the state was due, or until its late notify).
     pub timed_wakes: u64,
     /// Wake-ahead: timed wakes after which the spin budget ran out before the state came (the
     /// wait fell back to the event).
@@ -338,9 +337,11 @@ pub fn control_loop<C: JointController<f64> + Integrators, T: Trajectory<f64> + 
     }
 }
 
-/// Wake-ahead: sleeps on an absolute deadline (clock_nanosleep, TIMER_ABSTIME) until LEAD
-/// before the next state is due and sets the spin budget of the wait that follows. False
-/// (no sleep) before the first state, in lockstep, or when the wake time has passed. Real-time
+/// Wake-ahead: sleeps until LEAD before the next state is due, or until the plant notifies
+/// the state after all (its answer window passed while this side's timer was late:
+/// `ControllerEndpoint::sleep_until_or_state`), and sets the spin budget of the wait that
+/// follows. The timer's lateness is measured on the wakes that were the timer's. False (no
+/// sleep) before the first state, in lockstep, or when the wake time has passed. Real-time
 /// safe: the sleep is the loop's timed wait.
 fn wake_ahead(ep: &mut ControllerEndpoint, p: &WakeAheadParams, ls: &mut LoopState) -> bool {
     let Some(target) = ls.wake.next_wake_ns(p) else { return false };
@@ -348,8 +349,9 @@ fn wake_ahead(ep: &mut ControllerEndpoint, p: &WakeAheadParams, ls: &mut LoopSta
     if target <= monotonic_ns() {
         return false;
     }
-    sleep_until_ns(target);
-    ls.wake.woke(p, target, monotonic_ns());
+    if let Ok(true) = ep.sleep_until_or_state(target) {
+        ls.wake.woke(p, target, monotonic_ns());
+    }
     true
 }
 

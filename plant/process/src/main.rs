@@ -181,7 +181,7 @@ fn iceoryx2_run(a: &Args, s: Setup) -> Result<()> {
         m.insert("notifies_skipped".into(), ep.notifies_skipped().into());
         m.insert("spin_fallbacks".into(), ep.spin_fallbacks().into());
         if let WaitMode::WakeAhead { spin_ns } = wait_mode {
-            m.insert("wake_ahead".into(), serde_json::json!({"spin_window_us": spin_ns as f64 / 1e3, "spin_fallbacks": ep.spin_fallbacks()}));
+            m.insert("wake_ahead".into(), serde_json::json!({"spin_window_us": spin_ns as f64 / 1e3, "spin_fallbacks": ep.spin_fallbacks(), "late_notifies": ep.late_notifies()}));
         }
     })
 }

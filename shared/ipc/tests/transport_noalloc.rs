@@ -342,3 +342,54 @@ fn survey_of_iceoryx2_calls() {
         }
     }
 }
+
+/// Wake-ahead's late timer (issue 22), both sides measured: the controller says it spins for
+/// the next state but sleeps in `sleep_until_or_state`; the plant sends each state without the
+/// notify (after a 200 µs pause, so that the controller is asleep by then), spins its window,
+/// then notifies late, which wakes the controller.
+#[test]
+fn late_notify_and_the_interruptible_sleep_allocate_nothing() {
+    const N: u64 = 1000;
+    let names = unique_names("late");
+    let cn = names.clone();
+    let mode = WaitMode::WakeAhead { spin_ns: 20_000 };
+    let ctrl = std::thread::spawn(move || {
+        let mut c = ControllerEndpoint::create(&cn, &config(mode)).unwrap();
+        c.wait_for_plant(WAIT).unwrap();
+        let cycle = |c: &mut ControllerEndpoint| {
+            c.set_spin_until(Some(monotonic_ns() + 50_000_000));
+            c.sleep_until_or_state(monotonic_ns() + 5_000_000_000).unwrap();
+            controller_cycle(c)
+        };
+        for _ in 0..WARMUP {
+            assert!(!cycle(&mut c));
+        }
+        measure(|| {
+            for _ in 0..N {
+                if cycle(&mut c) {
+                    break;
+                }
+            }
+        })
+        .1
+    });
+    let mut p = PlantEndpoint::create(&names, &config(mode)).unwrap();
+    p.wait_for_controller(WAIT).unwrap();
+    let cycle = |p: &mut PlantEndpoint, k: u64, last: bool| {
+        std::thread::sleep(Duration::from_micros(200));
+        plant_lockstep_cycle(p, k, last);
+    };
+    for k in 0..WARMUP {
+        cycle(&mut p, k, false);
+    }
+    let before = p.late_notifies();
+    let (_, allocs) = measure(|| {
+        for k in WARMUP..WARMUP + N {
+            cycle(&mut p, k, k + 1 == WARMUP + N);
+        }
+    });
+    assert_eq!(ctrl.join().unwrap(), 0, "the controller's interruptible sleep and cycle allocated");
+    assert_eq!(allocs, 0, "the plant's late-notify path allocated {allocs} times");
+    let late = p.late_notifies() - before;
+    assert!(late * 2 >= N, "{late} of {N} states notified late: the path under test ran");
+}

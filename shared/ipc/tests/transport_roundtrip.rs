@@ -392,3 +392,44 @@ fn a_stock_ipc_subscriber_can_watch_the_state_service() {
     assert_eq!(s.q, q_of(5));
     s.validate().unwrap();
 }
+
+/// Wake-ahead, the late timer (issue 22): the controller's torque says it spins for the next
+/// state, so the plant sends it without the notify; the controller is in fact still asleep
+/// (`sleep_until_or_state` with a deadline 5 s away, as after a late timer). The plant's wait
+/// notifies the state once its spin window passes without an answer, which ends the sleep:
+/// the answer comes in well under the 5 s, and the plant counts one late notify.
+#[test]
+fn a_state_the_controller_sleeps_through_is_notified_late() {
+    let names = unique_names("late");
+    let (tx, rx) = std::sync::mpsc::channel::<()>();
+    let cn = names.clone();
+    let ctrl = std::thread::spawn(move || {
+        let mut c = ControllerEndpoint::create(&cn, &config(WaitMode::WakeAhead { spin_ns: 100_000 })).unwrap();
+        c.wait_for_plant(WAIT).unwrap();
+        let s0 = c.wait_state(WAIT).unwrap().expect("state 0");
+        // It says it spins for the next state for the next 60 ms ...
+        c.set_spin_until(Some(rbfst_ipc::transport::monotonic_ns() + 60_000_000));
+        c.publish_torque(&s0.header, &tau_of(&s0), 0, 0).unwrap();
+        tx.send(()).unwrap();
+        // ... but sleeps, as a timer 5 s late would.
+        let t0 = std::time::Instant::now();
+        let by_deadline = c.sleep_until_or_state(rbfst_ipc::transport::monotonic_ns() + 5_000_000_000).unwrap();
+        let slept = t0.elapsed();
+        let s1 = c.wait_state(WAIT).unwrap().expect("state 1");
+        c.publish_torque(&s1.header, &tau_of(&s1), 0, 0).unwrap();
+        (by_deadline, slept)
+    });
+    let mut p = PlantEndpoint::create(&names, &config(WaitMode::WakeAhead { spin_ns: 100_000 })).unwrap();
+    p.wait_for_controller(WAIT).unwrap();
+    let s0 = p.publish_state(0, PERIOD_NS, &q_of(0), &qd_of(0), 0).unwrap();
+    assert!(p.wait_torque(s0.seq, WAIT).unwrap().is_some(), "torque 0");
+    rx.recv().unwrap();
+    std::thread::sleep(Duration::from_millis(20));
+    let s1 = p.publish_state(1, PERIOD_NS, &q_of(1), &qd_of(1), 0).unwrap();
+    assert_eq!(p.notifies_skipped(), 1, "state 1 goes without its notify (the controller said it spins)");
+    let t = p.wait_torque(s1.seq, Duration::from_secs(3)).unwrap().expect("the answer to state 1, after the late notify");
+    assert_eq!(t.header.seq, s1.seq);
+    assert_eq!(p.late_notifies(), 1);
+    let (by_deadline, slept) = ctrl.join().unwrap();
+    assert!(!by_deadline && slept < Duration::from_secs(3), "the notify ended the sleep (after {slept:?})");
+}

@@ -102,7 +102,7 @@ impl<R: Role> Endpoint<R> {
         let out = Channel::<R::Out>::open(&node, out_data, out_event, R::Out::NAME)?;
         let publisher = out.publisher(names.prefix(), R::NAME)?;
         let inp = Channel::<R::In>::open(&node, in_data, in_event, R::In::NAME)?;
-        let outbox = Outbox { publisher, notifier: out.notifier()?, event: out_kind, notifies_skipped: 0 };
+        let outbox = Outbox { publisher, notifier: out.notifier()?, event: out_kind, notifies_skipped: 0, last_unnotified: false, late_notifies: 0 };
         let inbox = Inbox { subscriber: inp.subscriber()?, listener: inp.listener()?, event: in_kind, mode: config.wait_mode, skipped: 0, peer_last: None, spin_fallbacks: 0 };
         Ok(Self { names: names.clone(), outbox, inbox, out, inp, next_seq: 0, pid: std::process::id(), cleanup, spin_until_ns: None, _node: node })
     }
@@ -185,6 +185,12 @@ impl<R: Role> Endpoint<R> {
     /// Samples published without the event notify (the peer said it was spinning for them).
     pub fn notifies_skipped(&self) -> u64 {
         self.outbox.notifies_skipped
+    }
+
+    /// Of [`Endpoint::notifies_skipped`], those notified late after all (the peer did not
+    /// answer within the spin window: its timer was late).
+    pub fn late_notifies(&self) -> u64 {
+        self.outbox.late_notifies
     }
 
     /// The [`wait_window`] field this side writes into a sample stamped `t_ns`: how it will
@@ -277,10 +283,32 @@ impl PlantEndpoint {
         self.try_recv_latest()
     }
 
-    /// Lockstep: waits at most `timeout` for a torque answering a state with `seq >= min_seq`
-    /// ([`Endpoint::wait_latest`]). **RT-safe.**
+    /// Waits at most `timeout` for a torque answering a state with `seq >= min_seq`
+    /// ([`Endpoint::wait_latest`]). In wake-ahead, after a state sent without its notify (the
+    /// controller said it would be spinning for it): if no answer comes within the spin window,
+    /// the controller's timer was late and it may still sleep
+    /// ([`ControllerEndpoint::sleep_until_or_state`]), so the state is notified now
+    /// ([`Endpoint::late_notifies`]) and the wait goes on. **RT-safe.**
     pub fn wait_torque(&mut self, min_seq: u64, timeout: Duration) -> Result<Option<TorqueSample>, ReceiveError> {
-        self.wait_latest(min_seq, timeout)
+        let accept = move |t: &TorqueSample| t.seq() >= min_seq;
+        let WaitMode::WakeAhead { spin_ns } = self.inbox.mode else { return self.wait_latest(min_seq, timeout) };
+        if !self.outbox.last_unnotified {
+            return self.wait_latest(min_seq, timeout);
+        }
+        let start = Instant::now();
+        let window = Duration::from_nanos(spin_ns).min(timeout);
+        loop {
+            let elapsed = start.elapsed();
+            if let Some(t) = self.inbox.drain_latest(accept)? {
+                return Ok(Some(t));
+            }
+            if elapsed >= window {
+                break;
+            }
+            core::hint::spin_loop();
+        }
+        self.outbox.notify_late()?;
+        self.inbox.wait_latest(timeout.saturating_sub(start.elapsed()), accept)
     }
 
     /// Torques received but not handed out.
@@ -320,6 +348,24 @@ impl ControllerEndpoint {
     /// **RT-safe.**
     pub fn wait_state(&mut self, timeout: Duration) -> Result<Option<StateSample>, ReceiveError> {
         self.wait_latest(0, timeout)
+    }
+
+    /// Wake-ahead: sleeps until `deadline_ns` (CLOCK_MONOTONIC) or until a state is there,
+    /// whichever comes first: ppoll on the state event's socket, so that the plant's notify of
+    /// a state this side did not wake in time for ([`PlantEndpoint::wait_torque`]) cuts the
+    /// sleep short. A stale notification is drained and the sleep goes on. Returns true if it
+    /// woke for the deadline, false for a state. **RT-safe** (the loop's timed wait).
+    pub fn sleep_until_or_state(&mut self, deadline_ns: u64) -> Result<bool, ReceiveError> {
+        loop {
+            if self.inbox.subscriber.has_samples().map_err(|e| ReceiveError::Receive { sample: StateSample::NAME, error: e.into() })? {
+                return Ok(false);
+            }
+            let now = monotonic_ns();
+            if now >= deadline_ns {
+                return Ok(true);
+            }
+            self.inbox.block(Duration::from_nanos(deadline_ns - now))?;
+        }
     }
 
     /// The newest state received, if any. **RT-safe.**

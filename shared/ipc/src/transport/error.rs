@@ -151,4 +151,12 @@ pub enum ReceiveError {
     /// A received sample failed validation.
     #[error("received an invalid sample: {0}")]
     InvalidSample(#[from] SampleError),
+    /// The late notify of a state sent without one failed (wake-ahead plant).
+    #[error("late notify on the {event} event failed: {error:?}")]
+    LateNotify {
+        /// "state".
+        event: &'static str,
+        /// iceoryx2's error.
+        error: NotifierNotifyError,
+    },
 }

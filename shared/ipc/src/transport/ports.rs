@@ -140,7 +140,7 @@ impl<T: Checked> Inbox<T> {
     /// counts in jiffies — on this machine (HZ = 250) any timeout below 8 ms waits 8 to 12 ms,
     /// so a plant waiting 0.8 ms for a torque that does not come stalled for 8 ms (and a zero
     /// timeout blocks forever). ppoll's hrtimer keeps the microsecond.
-    fn block(&mut self, remaining: Duration) -> Result<(), ReceiveError> {
+    pub(super) fn block(&mut self, remaining: Duration) -> Result<(), ReceiveError> {
         if remaining < Duration::from_micros(1) {
             return Ok(());
         }
@@ -175,6 +175,10 @@ pub(super) struct Outbox<T: Checked> {
     pub(super) event: &'static str,
     /// Samples sent without the notify (the peer was spinning for them).
     pub(super) notifies_skipped: u64,
+    /// The last sample went without its notify (and no late one was sent since).
+    pub(super) last_unnotified: bool,
+    /// Late notifies ([`Outbox::notify_late`]).
+    pub(super) late_notifies: u64,
 }
 
 impl<T: Checked> Outbox<T> {
@@ -193,11 +197,23 @@ impl<T: Checked> Outbox<T> {
         // SAFETY: the caller guarantees that `write` initialised every field.
         let sample = unsafe { sample.assume_init() };
         sample.send().map_err(|error| PublishError::Send { sample: T::NAME, error })?;
-        if peer_spins(super::monotonic_ns()) {
+        self.last_unnotified = peer_spins(super::monotonic_ns());
+        if self.last_unnotified {
             self.notifies_skipped += 1;
             return Ok(());
         }
         self.notifier.notify().map_err(|error| PublishError::Notify { event: self.event, error })?;
         Ok(())
+    }
+
+    /// Notifies the last sample after all, if it went without its notify: the peer that said
+    /// it would spin for it has not answered in time (a late timer), and may be asleep. RT-safe.
+    pub(super) fn notify_late(&mut self) -> Result<(), ReceiveError> {
+        if !self.last_unnotified {
+            return Ok(());
+        }
+        self.last_unnotified = false;
+        self.late_notifies += 1;
+        self.notifier.notify().map(|_| ()).map_err(|error| ReceiveError::LateNotify { event: self.event, error })
     }
 }
