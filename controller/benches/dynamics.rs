@@ -37,7 +37,7 @@ fn bench_scalar<T: FastReal>(c: &mut Criterion, name: &str) {
 /// call's result (`qd += 1e-9 qdd`), as an RK stage's does: the time is the chain's latency,
 /// not the throughput of independent calls that the out-of-order core would overlap.
 fn bench_lanes(c: &mut Criterion) {
-    use rbfst_kernels::lanes::{aba_sin_cos_x4, aba_sin_cos_x4_portable, gather_joints, lanes_model, F64x4};
+    use rbfst_kernels::lanes::{aba_sin_cos_x4, aba_sin_cos_x4_portable, gather_joints, gather_sin_cos, lanes_model, F64x4};
     let am = AbaModel::new(&Model::<f64>::ur10());
     let qs: [JointVec<f64>; 4] = core::array::from_fn(|l| JointVec::from([0.3, -1.2, 0.8, -1.0, 0.5, 0.2].map(|x| x + 0.1 * l as f64)));
     let qd0 = JointVec::from([0.5, -0.3, 0.4, 1.0, -0.8, 1.5]);
@@ -56,7 +56,7 @@ fn bench_lanes(c: &mut Criterion) {
     });
     let lm = lanes_model([&am; 4]).expect("one chain");
     let mut lws = AbaWorkspace::<F64x4>::new();
-    let scl: [(F64x4, F64x4); 6] = core::array::from_fn(|i| (F64x4::new(sc.map(|s| s[i].0)), F64x4::new(sc.map(|s| s[i].1))));
+    let scl = gather_sin_cos(&sc);
     let taul = gather_joints([&tau; 4]);
     for (name, kernel) in
         [("aba_f64_lanes_four_portable", aba_sin_cos_x4_portable as fn(&_, &mut _, &_, &_, &_) -> _), ("aba_f64_lanes_four", |m: &_, w: &mut _, s: &_, q: &_, t: &_| aba_sin_cos_x4(m, w, s, q, t))]

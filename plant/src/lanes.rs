@@ -4,8 +4,8 @@
 
 use crate::{combine, shifted_sin_cos, Plant, SinCos, StepReport, Tableau, RK3, RK4};
 use rbfst_controller::aba::{AbaModel, AbaWorkspace};
-use rbfst_controller::{JointVec, Kernels, NJ};
-use rbfst_kernels::lanes::{aba_sin_cos_x4, gather_joints, lane, lanes_model, F64x4};
+use rbfst_controller::{JointVec, Kernels};
+use rbfst_kernels::lanes::{aba_sin_cos_x4, gather_joints, gather_sin_cos, lane, lanes_model, F64x4};
 use rbfst_kernels::Tuned;
 use rbfst_scenario::plant_config::Integrator;
 
@@ -92,8 +92,7 @@ impl PlantLanes {
     #[inline(always)]
     fn accelerations(&mut self, t: f64, sc: &[SinCos; 4], qd: &[JointVec<f64>; 4], applied: &[JointVec<f64>; 4], diverged: &mut [bool; 4]) -> [JointVec<f64>; 4] {
         let rhs: [_; 4] = core::array::from_fn(|l| self.plants[l].rhs(t, &qd[l], &applied[l]));
-        let scl: [(F64x4, F64x4); NJ] = core::array::from_fn(|i| (F64x4::new(sc.map(|s| s[i].0)), F64x4::new(sc.map(|s| s[i].1))));
-        let qdd = aba_sin_cos_x4(&self.aba, &mut self.ws, &scl, &gather_joints(qd.each_ref()), &gather_joints(rhs.each_ref()));
+        let qdd = aba_sin_cos_x4(&self.aba, &mut self.ws, &gather_sin_cos(sc), &gather_joints(qd.each_ref()), &gather_joints(rhs.each_ref()));
         core::array::from_fn(|l| {
             let a = lane(&qdd, l);
             diverged[l] |= !a.iter().all(|x| x.is_finite());

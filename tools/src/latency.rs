@@ -220,13 +220,15 @@ impl<Tx: ZeroCopySend + core::fmt::Debug + Copy, Rx: ZeroCopySend + core::fmt::D
     }
 
     /// Waits for an accepted sample until CLOCK_MONOTONIC `until_ns` (what
-    /// `Inbox::wait_latest` does: drain, then block on the listener with the time left, or spin).
+    /// `Inbox::wait_latest` does: drain, then block on the listener with the time left, or spin;
+    /// in wake-ahead `on_spin_end` when the spin first ends, and one more spin if it woke the peer).
     #[inline]
-    fn wait_until(&self, wait: WaitMode, until_ns: u64, accept: impl Fn(&Rx) -> bool + Copy) -> Result<Option<Rx>> {
-        let spin_end = match wait {
+    fn wait_until(&self, wait: WaitMode, until_ns: u64, accept: impl Fn(&Rx) -> bool + Copy, on_spin_end: impl FnOnce() -> Result<bool>) -> Result<Option<Rx>> {
+        let mut spin_end = match wait {
             WaitMode::WakeAhead { spin_ns } => now_ns() + spin_ns,
             _ => 0,
         };
+        let mut on_spin_end = Some(on_spin_end);
         loop {
             let now = now_ns();
             if let Some(v) = self.drain(accept)? {
@@ -239,6 +241,12 @@ impl<Tx: ZeroCopySend + core::fmt::Debug + Copy, Rx: ZeroCopySend + core::fmt::D
                 WaitMode::BusyPoll => core::hint::spin_loop(),
                 WaitMode::WakeAhead { .. } if now < spin_end => core::hint::spin_loop(),
                 WaitMode::Event | WaitMode::WakeAhead { .. } => {
+                    if let (WaitMode::WakeAhead { spin_ns }, Some(f)) = (wait, on_spin_end.take()) {
+                        if f()? {
+                            spin_end = now_ns() + spin_ns;
+                            continue;
+                        }
+                    }
                     let left = Duration::from_nanos(until_ns - now);
                     let r = match self.listener_wait {
                         // The transport's wait: block until readable or the time is up, then
@@ -325,22 +333,16 @@ pub fn floor_plant(prefix: &str, period_ns: u64, duration_s: f64, c: RtChoice, l
                 }
             }
             let until = if k < last { start + (k + 1) * period_ns - period_ns / 5 } else { t0 + 5 * period_ns };
-            let accept = move |p: &Pong| p.seq == k;
             // Sent without the notify and not answered within the spin window: the peer's timer
-            // was late, notify now (`PlantEndpoint::wait_torque`'s rule).
-            let mut got = None;
-            if !notified && spin_ns > 0 {
-                got = side.wait_until(WaitMode::BusyPoll, until.min(now_ns() + spin_ns), accept)?;
-                if got.is_none() {
-                    side.notify()?;
-                    late_notifies += 1;
+            // was late, notify before blocking (`PlantEndpoint::wait_torque`'s rule).
+            let late = || {
+                if notified {
+                    return Ok(false);
                 }
-            }
-            let got = match got {
-                Some(p) => Some(p),
-                None => side.wait_until(wait, until, accept)?,
+                late_notifies += 1;
+                side.notify().map(|_| true)
             };
-            match got {
+            match side.wait_until(wait, until, move |p: &Pong| p.seq == k, late)? {
                 Some(p) => {
                     rtt.saturating_record(now_ns().saturating_sub(t0).max(1));
                     peer_spin_end = p.data[0].to_bits();
@@ -414,7 +416,7 @@ pub fn floor_controller(prefix: &str, period_ns: u64, c: RtChoice, lw: ListenerW
             }
         }
         let until = now_ns() + PEER_WAIT.as_nanos() as u64;
-        match side.wait_until(wait, until, |_| true)? {
+        match side.wait_until(wait, until, |_| true, || Ok(false))? {
             Some(p) if p.stop != 0 => return Ok(answered),
             Some(p) => {
                 let mut data = [0.0; 24];

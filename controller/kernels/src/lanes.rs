@@ -224,6 +224,12 @@ pub fn gather_joints(xs: [&JointVec<f64>; 4]) -> JointVec<F64x4> {
     gather(xs)
 }
 
+/// Lane `l` of each joint's `(sin, cos)` from `sc[l]`.
+#[inline(always)]
+pub fn gather_sin_cos(sc: &[[(f64, f64); NJ]; 4]) -> [(F64x4, F64x4); NJ] {
+    core::array::from_fn(|i| (F64x4::new(sc.map(|s| s[i].0)), F64x4::new(sc.map(|s| s[i].1))))
+}
+
 /// Lane `l` of the result: `[x[0][l], ..., x[NJ-1][l]]`.
 #[inline(always)]
 pub fn lane(x: &JointVec<F64x4>, l: usize) -> JointVec<f64> {

@@ -4,7 +4,7 @@
 
 use rbfst_controller::aba::{joint_sin_cos, AbaModel, AbaWorkspace};
 use rbfst_controller::{JointVec, Model, Vec3, NJ};
-use rbfst_kernels::lanes::{aba_sin_cos_x4, aba_sin_cos_x4_portable, gather_joints, lane, lanes_model, F64x4};
+use rbfst_kernels::lanes::{aba_sin_cos_x4, aba_sin_cos_x4_portable, gather_joints, gather_sin_cos, lane, lanes_model, F64x4};
 use rbfst_kernels::portable;
 
 /// Uniform in [-1, 1) from a xorshift64 state.
@@ -52,7 +52,7 @@ fn lane_aba_equals_the_scalar_aba_of_each_lane_to_the_bit() {
                 q[k % 4][k % NJ] = [f64::NAN, f64::INFINITY, 1e6, -0.0][k / 97 % 4];
             }
             let sc: [[(f64, f64); NJ]; 4] = q.map(|q| joint_sin_cos(&q));
-            let sc_lanes: [(F64x4, F64x4); NJ] = core::array::from_fn(|i| (F64x4::new(sc.map(|s| s[i].0)), F64x4::new(sc.map(|s| s[i].1))));
+            let sc_lanes = gather_sin_cos(&sc);
             let (qdl, taul) = (gather_joints([&qd[0], &qd[1], &qd[2], &qd[3]]), gather_joints([&tau[0], &tau[1], &tau[2], &tau[3]]));
             // The dispatched kernel (AVX2 where the CPU has it) and the portable build.
             let got = [aba_sin_cos_x4(&lanes, &mut wl, &sc_lanes, &qdl, &taul), aba_sin_cos_x4_portable(&lanes, &mut wl, &sc_lanes, &qdl, &taul)];

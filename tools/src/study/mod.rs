@@ -59,12 +59,13 @@ impl Setup {
     /// shared centres (SMC and STSMC on zero centres of width 1, as `build_controller` builds
     /// them: their network is never evaluated).
     pub fn run(&self, kind: ControllerKind, gains: &Gains, plant: &PlantConfig) -> Result<SimResult> {
-        let mut cfg = self.base.clone();
-        cfg.kind = kind;
-        cfg.gains = gains.clone();
-        cfg.plant = plant.clone();
         let mut ctrl = self.controller(kind, gains)?;
-        Ok(simulate_with(&cfg, &mut ctrl, false))
+        Ok(simulate_with(&self.config(kind, gains, plant), &mut ctrl, false))
+    }
+
+    /// The scenario of one run: the shared one with this controller, gains and plant.
+    fn config(&self, kind: ControllerKind, gains: &Gains, plant: &PlantConfig) -> SimConfig {
+        SimConfig { kind, gains: gains.clone(), plant: plant.clone(), ..self.base.clone() }
     }
 
     /// The controller of `kind` with `gains` on the shared centres.
@@ -74,8 +75,8 @@ impl Setup {
     }
 
     /// [`Setup::run`] of each `(kind, gains)` on `plant`, four at a time in the lanes of
-    /// [`simulate_lanes`] (the same results to the bit, in about half the time: the plants'
-    /// ABAs are most of a run), the rest one by one.
+    /// [`simulate_lanes`] (the same results to the bit; the plants' ABAs are most of a run's
+    /// cost, docs/study.md), the rest one by one.
     pub fn run_group(&self, runs: &[(ControllerKind, Gains)], plant: &PlantConfig) -> Vec<Result<SimResult>> {
         let mut out = Vec::with_capacity(runs.len());
         for four in runs.chunks(4) {
@@ -93,7 +94,7 @@ impl Setup {
     /// Four runs in lanes; `None` if they cannot go together or a controller does not build
     /// (then nothing ran, and [`Setup::run`] says why).
     fn run_lanes(&self, runs: &[(ControllerKind, Gains); 4], plant: &PlantConfig) -> Option<[SimResult; 4]> {
-        let cfgs = runs.each_ref().map(|(kind, gains)| SimConfig { kind: *kind, gains: gains.clone(), plant: plant.clone(), ..self.base.clone() });
+        let cfgs = runs.each_ref().map(|(kind, gains)| self.config(*kind, gains, plant));
         let [mut a, mut b, mut c, mut d] = runs.each_ref().map(|(kind, gains)| self.controller(*kind, gains).ok());
         simulate_lanes(cfgs.each_ref(), [a.as_mut()?, b.as_mut()?, c.as_mut()?, d.as_mut()?])
     }

@@ -148,7 +148,7 @@ impl<R: Role> Endpoint<R> {
     /// busy poll, per [`super::WaitMode`]) and returns the newest such; older ones are
     /// discarded and counted. `None` on timeout. **RT-safe.**
     pub fn wait_latest(&mut self, min_seq: u64, timeout: Duration) -> Result<Option<R::In>, ReceiveError> {
-        self.inbox.wait_latest(timeout, move |t| t.seq() >= min_seq)
+        self.inbox.wait_latest(timeout, move |t| t.seq() >= min_seq, || Ok(false))
     }
 
     /// Samples received but not handed out (superseded by a newer one, or too old).
@@ -287,28 +287,11 @@ impl PlantEndpoint {
     /// ([`Endpoint::wait_latest`]). In wake-ahead, after a state sent without its notify (the
     /// controller said it would be spinning for it): if no answer comes within the spin window,
     /// the controller's timer was late and it may still sleep
-    /// ([`ControllerEndpoint::sleep_until_or_state`]), so the state is notified now
-    /// ([`Endpoint::late_notifies`]) and the wait goes on. **RT-safe.**
+    /// ([`ControllerEndpoint::sleep_until_or_state`]), so the state is notified then
+    /// ([`Endpoint::late_notifies`]) and the wait spins one more window for the answer it
+    /// wakes, then blocks. **RT-safe.**
     pub fn wait_torque(&mut self, min_seq: u64, timeout: Duration) -> Result<Option<TorqueSample>, ReceiveError> {
-        let accept = move |t: &TorqueSample| t.seq() >= min_seq;
-        let WaitMode::WakeAhead { spin_ns } = self.inbox.mode else { return self.wait_latest(min_seq, timeout) };
-        if !self.outbox.last_unnotified {
-            return self.wait_latest(min_seq, timeout);
-        }
-        let start = Instant::now();
-        let window = Duration::from_nanos(spin_ns).min(timeout);
-        loop {
-            let elapsed = start.elapsed();
-            if let Some(t) = self.inbox.drain_latest(accept)? {
-                return Ok(Some(t));
-            }
-            if elapsed >= window {
-                break;
-            }
-            core::hint::spin_loop();
-        }
-        self.outbox.notify_late()?;
-        self.inbox.wait_latest(timeout.saturating_sub(start.elapsed()), accept)
+        self.inbox.wait_latest(timeout, move |t| t.seq() >= min_seq, || self.outbox.notify_late())
     }
 
     /// Torques received but not handed out.

@@ -102,13 +102,20 @@ impl<T: Checked> Inbox<T> {
 
     /// Waits until a sample for which `accept` holds arrives, at most `timeout`; returns the
     /// newest such sample, or `None` on timeout. RT-safe; blocks (Event), spins (BusyPoll), or
-    /// spins for its budget and then blocks (WakeAhead).
+    /// spins for its budget and then blocks (WakeAhead). When the budget first runs out,
+    /// `on_spin_end` runs (the wake-ahead plant's late notify); if it says it woke the peer,
+    /// the wait spins one more budget for the answer before it blocks.
     ///
     /// The clock is read before each drain: the last drain before a block starts after the
     /// spin budget ended, so a sample sent without a notify while this side advertised that
     /// it spins (`wait_window`) is always found.
-    pub(super) fn wait_latest(&mut self, timeout: Duration, accept: impl Fn(&T) -> bool + Copy) -> Result<Option<T>, ReceiveError> {
+    pub(super) fn wait_latest(&mut self, timeout: Duration, accept: impl Fn(&T) -> bool + Copy, on_spin_end: impl FnOnce() -> Result<bool, ReceiveError>) -> Result<Option<T>, ReceiveError> {
         let start = Instant::now();
+        let mut spin_end = match self.mode {
+            WaitMode::WakeAhead { spin_ns } => Duration::from_nanos(spin_ns),
+            _ => Duration::ZERO,
+        };
+        let mut on_spin_end = Some(on_spin_end);
         let mut fell_back = false;
         loop {
             let elapsed = start.elapsed();
@@ -121,8 +128,14 @@ impl<T: Checked> Inbox<T> {
             match self.mode {
                 WaitMode::Event => self.block(timeout - elapsed)?,
                 WaitMode::BusyPoll => core::hint::spin_loop(),
-                WaitMode::WakeAhead { spin_ns } if elapsed < Duration::from_nanos(spin_ns) => core::hint::spin_loop(),
-                WaitMode::WakeAhead { .. } => {
+                WaitMode::WakeAhead { .. } if elapsed < spin_end => core::hint::spin_loop(),
+                WaitMode::WakeAhead { spin_ns } => {
+                    if let Some(f) = on_spin_end.take() {
+                        if f()? {
+                            spin_end = elapsed + Duration::from_nanos(spin_ns);
+                            continue;
+                        }
+                    }
                     if !fell_back {
                         fell_back = true;
                         self.spin_fallbacks += 1;
@@ -207,13 +220,14 @@ impl<T: Checked> Outbox<T> {
     }
 
     /// Notifies the last sample after all, if it went without its notify: the peer that said
-    /// it would spin for it has not answered in time (a late timer), and may be asleep. RT-safe.
-    pub(super) fn notify_late(&mut self) -> Result<(), ReceiveError> {
+    /// it would spin for it has not answered in time (a late timer), and may be asleep.
+    /// Returns whether it notified. RT-safe.
+    pub(super) fn notify_late(&mut self) -> Result<bool, ReceiveError> {
         if !self.last_unnotified {
-            return Ok(());
+            return Ok(false);
         }
         self.last_unnotified = false;
         self.late_notifies += 1;
-        self.notifier.notify().map(|_| ()).map_err(|error| ReceiveError::LateNotify { event: self.event, error })
+        self.notifier.notify().map(|_| true).map_err(|error| ReceiveError::LateNotify { event: self.event, error })
     }
 }
