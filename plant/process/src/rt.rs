@@ -347,8 +347,15 @@ impl<'a> Ticker<'a> {
     /// One tick: read the state (publish it), supervise the answer, write the torque, integrate.
     /// `None`: lockstep gave up waiting (the record is pushed, the run ends).
     fn tick<K: rbfst_controller::Kernels<f64>, L: PlantLink>(&mut self, ep: &mut L, plant: &mut Plant<K>, out: &mut rtrb::Producer<TickRecord>, k: u64) -> Option<TickRecord> {
-        let (mut rec, published) = self.read(ep, plant, k);
-        let answer = match self.collect(ep, out, &mut rec, published, k) {
+        let mut lateness_ns = 0;
+        if !self.set.lockstep {
+            lateness_ns = self.wake(k);
+            // Before this tick's state goes out: no answer to it can be there yet, so the
+            // newest torque is the previous state's late answer, not a prompt answer to this one.
+            self.take_late_answer(ep, out, k);
+        }
+        let (mut rec, published) = self.read(ep, plant, k, lateness_ns);
+        let answer = match self.collect(ep, &mut rec, published, k) {
             Ok(a) => a,
             Err(()) => {
                 let _ = out.push(rec);
@@ -375,19 +382,20 @@ impl<'a> Ticker<'a> {
         Some(rec)
     }
 
-    /// Wakes at tick k's deadline (not in lockstep), publishes the state (corrupted under an
-    /// injection, none when stale) and checks the arm's own limits (a protective stop, latched
-    /// like a UR's).
-    fn read<K: rbfst_controller::Kernels<f64>, L: PlantLink>(&mut self, ep: &mut L, plant: &Plant<K>, k: u64) -> (TickRecord, Option<Published>) {
+    /// Sleeps until tick k's deadline (the loop's timed wait); returns how late it woke, ns.
+    fn wake(&self, k: u64) -> u64 {
+        let deadline = self.start + k * self.set.period_ns;
+        sleep_until_ns(deadline);
+        now_ns().saturating_sub(deadline)
+    }
+
+    /// Publishes tick k's state (corrupted under an injection, none when stale) and checks the
+    /// arm's own limits (a protective stop, latched like a UR's).
+    fn read<K: rbfst_controller::Kernels<f64>, L: PlantLink>(&mut self, ep: &mut L, plant: &Plant<K>, k: u64, lateness_ns: u64) -> (TickRecord, Option<Published>) {
         let set = self.set;
         let q: [f64; 6] = plant.q.into();
         let qd: [f64; 6] = plant.qd.into();
-        let mut rec = TickRecord { tick: k, t: tick_time_s(k, set.period_ns), q, qd, controller_pid: self.controller_pid, ..TickRecord::default() };
-        if !set.lockstep {
-            let deadline = self.start + k * set.period_ns;
-            sleep_until_ns(deadline);
-            rec.lateness_ns = now_ns().saturating_sub(deadline);
-        }
+        let mut rec = TickRecord { tick: k, t: tick_time_s(k, set.period_ns), q, qd, controller_pid: self.controller_pid, lateness_ns, ..TickRecord::default() };
         let mask = injected_at(&set.injections, k);
         rec.injected = mask;
         let mut published = None;
@@ -425,7 +433,7 @@ impl<'a> Ticker<'a> {
     /// The answer that decides the torque over [t_k, t_k+1): in lockstep the answer to this
     /// very state (waited for), otherwise the one to the previous state. `Ok(None)`: nothing to
     /// supervise (tick 0); `Err`: lockstep gave up.
-    fn collect<L: PlantLink>(&mut self, ep: &mut L, out: &mut rtrb::Producer<TickRecord>, rec: &mut TickRecord, published: Option<Published>, k: u64) -> Result<Option<Answer>, ()> {
+    fn collect<L: PlantLink>(&mut self, ep: &mut L, rec: &mut TickRecord, published: Option<Published>, k: u64) -> Result<Option<Answer>, ()> {
         let (candidate, due) = if self.set.lockstep {
             match published {
                 Some(p) => {
@@ -436,7 +444,6 @@ impl<'a> Ticker<'a> {
                 None => (None, false),
             }
         } else {
-            self.take_late_answer(ep, out, k);
             if k == 0 {
                 return Ok(None);
             }
@@ -471,7 +478,9 @@ impl<'a> Ticker<'a> {
     }
 
     /// A late answer to the previous state that arrived after that tick's wait ended: applied
-    /// now (no miss), recorded as a `late_answer` record.
+    /// now (no miss), recorded as a `late_answer` record. Called before this tick's state is
+    /// published: taken after it, the newest torque could be a spinning controller's prompt
+    /// answer to the new state, which would hide the late one and be lost to the wait after.
     fn take_late_answer<L: PlantLink>(&mut self, ep: &mut L, out: &mut rtrb::Producer<TickRecord>, k: u64) {
         let (Some((pseq, pstamp)), None) = (self.prev_pub, self.prev_answer.as_ref()) else { return };
         if let Ok(Some(t)) = ep.try_recv_latest_torque() {
