@@ -46,6 +46,15 @@ fn latency_reports_loop_floor_timer_and_compute() {
     // The zero-miss target reports the count it judged.
     assert_eq!(v["targets"]["zero_misses"]["value"].as_u64(), Some(misses), "targets: {}", v["targets"]);
     assert_eq!(v["targets"]["zero_misses"]["pass"].as_bool(), Some(misses == 0), "targets: {}", v["targets"]);
+    // It applies where neither the bare timer nor the plant's own wake-ups stalled over 1 ms.
+    let zm = &v["targets"]["zero_misses"];
+    let stall = zm["timer_max_us"].as_f64().unwrap().max(zm["plant_wake_max_us"].as_f64().unwrap());
+    assert_eq!((zm["timer_max_us"].as_f64(), zm["plant_wake_max_us"].as_f64()), (v["timer_us"]["max"].as_f64(), v["plant_lateness_us"]["max"].as_f64()), "{zm}");
+    assert_eq!(zm["applies"].as_bool(), Some(stall <= 1000.0), "{zm}");
+    // Every listed miss has one cause.
+    let c = &v["targets"]["misses_by_cause"];
+    let causes: u64 = ["plant_tick_late", "controller_not_running", "controller_compute", "unattributed"].iter().map(|k| c[*k].as_u64().unwrap()).sum();
+    assert_eq!((c["listed"].as_u64(), causes), (Some(misses.min(64)), misses.min(64)), "{c}");
     assert!(v["floor_misses"].as_u64().is_some());
     for key in ["rate_hz", "duration_s", "wait", "pinned", "period_ns", "kernel"] {
         assert!(!v["settings"][key].is_null(), "settings.{key} missing: {}", v["settings"]);
@@ -90,7 +99,7 @@ fn latency_in_wake_ahead_reports_the_busy_floor_without_notifies_and_the_cpu() {
     assert_eq!(v["settings"]["wait"].as_str(), Some("wake-ahead"));
     let ne = &v["floor_busy_no_events_us"];
     assert!(ne["p50"].as_f64().unwrap() > 0.0 && ne["p50"].as_f64() <= ne["p999"].as_f64(), "{ne}");
-    for who in ["plant", "controller", "floor_plant"] {
+    for who in ["plant", "controller", "floor_plant", "timer"] {
         let c = v["cpu_percent"][who].as_f64().unwrap_or_else(|| panic!("cpu_percent.{who}: {}", v["cpu_percent"]));
         assert!(c > 0.0 && c < 200.0, "cpu_percent.{who} = {c}");
     }

@@ -225,7 +225,8 @@ fn loop_args(a: &Args, period_ns: u64, prefix: &str) -> Result<cmd_run::Args> {
     match a.wait {
         Wait::Busy | Wait::BusyNoEvents => t.push("--busy-poll".into()),
         Wait::WakeAhead { .. } => t.extend(["--wait".to_string(), a.wait.spec()]),
-        Wait::Event => {}
+        // Explicit: a real-time `rbfst run` without a wait chosen waits ahead.
+        Wait::Event => t.extend(["--wait".to_string(), "event".to_string()]),
     }
     if a.rt.no_rt {
         t.push("--no-rt".into());
@@ -332,7 +333,14 @@ struct Results {
     t_p50: bool,
     t_p999: bool,
     t_miss: bool,
+    /// The zero-miss target applies: neither the bare timer nor the plant's own wake-ups in
+    /// the loop stalled for more than [`STALL_US`].
+    t_miss_applies: bool,
 }
+
+/// A timer wake-up later than this is a stall of the machine, µs: where the bare timer or the
+/// plant's own wake-ups show one, the zero-miss target of issue 22 does not apply.
+const STALL_US: f64 = 1_000.0;
 
 /// `rbfst latency`.
 pub fn run(a: Args) -> Result<()> {
@@ -358,7 +366,7 @@ pub fn run(a: Args) -> Result<()> {
     let r = results(&lp, &floor, &timer, cyclic.as_ref());
     let k = kernel();
     print_results(&s, &k, (load_start, load_end), &lp, &floor, &r);
-    let spin = spin_results(&s, &lp, &floor, floor_ne.as_ref());
+    let spin = spin_results(&s, &lp, &floor, floor_ne.as_ref(), &timer);
     print_spin_results(&spin);
     let mut result = result_json(&s, k.clone(), (load_start, load_end), &lp, &floor, &timer, cyclic.as_ref(), &r);
     if let Some(m) = result.as_object_mut() {
@@ -562,6 +570,7 @@ fn results(lp: &LoopPhase, floor: &PeerPhase, timer: &PeerPhase, cyclic: Option<
         t_p50: lp.latency.p50 <= p50_limit,
         t_p999: lp.latency.p999 <= p999_limit,
         t_miss: lp.misses == 0,
+        t_miss_applies: p_of(&timer.hist).max <= STALL_US && lp.lateness.max <= STALL_US,
     }
 }
 
@@ -597,21 +606,35 @@ fn print_results(s: &Setup, k: &Value, (load_start, load_end): (f64, f64), lp: &
     println!();
     let misses = lp.misses;
     println!("deadline misses: loop {misses} of {} ticks ({} answered), floor {} of {}", lp.cycles, lp.answered, floor.json["misses"].as_u64().unwrap_or(0), floor.json["ticks"]);
+    if misses > 0 {
+        let c = misses_by_cause(&lp.summary);
+        println!(
+            "  misses by cause (of {} listed): the plant's own tick was late (its timer or CPU) {}, the controller was not running (waiting for a CPU) {}, the controller's compute {}, unattributed {}",
+            c["listed"], c["plant_tick_late"], c["controller_not_running"], c["controller_compute"], c["unattributed"]
+        );
+    }
     let verdict = |b: bool| if b { "PASS" } else { "FAIL" };
     println!("targets:");
     println!("  loop p50   <= 1.2 x (floor p50 + compute p50)     : {:.1} <= {:.1} µs  {}", lp.latency.p50, r.p50_limit, verdict(r.t_p50));
     println!("  loop p99.9 <= 1.5 x (floor p99.9 + compute p99.9) : {:.1} <= {:.1} µs  {}", lp.latency.p999, r.p999_limit, verdict(r.t_p999));
-    println!("  zero deadline misses{}: {misses}  {}", if s.period_ns == 1_000_000 && s.a.duration >= 60.0 { " (1 kHz, 60 s)" } else { " (the target is for 1 kHz over 60 s)" }, verdict(r.t_miss));
+    let applies = if r.t_miss_applies {
+        format!("applies: no timer stall over {STALL_US:.0} µs")
+    } else {
+        format!("does not apply: bare timer max {:.0} µs, plant wake-up max {:.0} µs", r.timer.max, lp.lateness.max)
+    };
+    let scope = if s.period_ns == 1_000_000 && s.a.duration >= 60.0 { "1 kHz, 60 s" } else { "the target is for 1 kHz over 60 s" };
+    println!("  zero deadline misses ({scope}; {applies}): {misses}  {}", verdict(r.t_miss));
 }
 
 /// CPU per process and, for busy and wake-ahead, the targets of issue 22 against the bare busy
 /// ping-pong without notifies (`floor_ne`): p50 <= 1.2 (busy) or 1.3 (wake-ahead) x (that
 /// floor's p50 + compute p50), and for wake-ahead at most 15 % CPU per process.
-fn spin_results(s: &Setup, lp: &LoopPhase, floor: &PeerPhase, floor_ne: Option<&PeerPhase>) -> Value {
+fn spin_results(s: &Setup, lp: &LoopPhase, floor: &PeerPhase, floor_ne: Option<&PeerPhase>, timer: &PeerPhase) -> Value {
     let cpu = json!({
         "plant": lp.summary["cpu_percent"],
         "controller": lp.summary["controller_process"]["cpu_percent"],
         "floor_plant": floor.json["cpu_percent"],
+        "timer": timer.json["cpu_percent"],
     });
     let Some(ne) = floor_ne else {
         return json!({ "cpu_percent": cpu, "floor_busy_no_events_us": null, "targets": null });
@@ -633,7 +656,7 @@ fn spin_results(s: &Setup, lp: &LoopPhase, floor: &PeerPhase, floor_ne: Option<&
 fn print_spin_results(v: &Value) {
     let c = &v["cpu_percent"];
     let f = |x: &Value| x.as_f64().map_or("?".to_string(), |x| format!("{x:.1} %"));
-    println!("cpu: plant {}, controller {}, floor plant side {}", f(&c["plant"]), f(&c["controller"]), f(&c["floor_plant"]));
+    println!("cpu: plant {}, controller {}, floor plant side {}, bare timer {}", f(&c["plant"]), f(&c["controller"]), f(&c["floor_plant"]), f(&c["timer"]));
     if let Some(p50) = v["floor_busy_no_events_us"]["p50"].as_f64() {
         let t = &v["targets"]["p50"];
         println!(
@@ -644,6 +667,34 @@ fn print_spin_results(v: &Value) {
             if t["pass"].as_bool() == Some(true) { "PASS" } else { "FAIL" }
         );
     }
+}
+
+/// Each listed miss of the loop with its cause, as `scripts/soak` attributes them: the plant's
+/// own tick was late (the state went out more than a fifth of a period late: its timer or its
+/// CPU), the controller was not running (its late answer to that state, or to a newer one
+/// after skipping it, came after the plant's window with little compute), the controller's
+/// compute (more than half a period), or unattributed (no late answer recorded: the code's).
+fn misses_by_cause(summary: &Value) -> Value {
+    let period_us = summary["period_ns"].as_f64().unwrap_or(1e6) / 1e3;
+    let late: Vec<(u64, f64, u64)> = summary["controller_process"]["late_cycle_events"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|e| Some((e["tick"].as_u64()?, e["compute_us"].as_f64()?, e["states_skipped"].as_u64()?))).collect())
+        .unwrap_or_default();
+    let (mut plant, mut absent, mut compute, mut other) = (0u64, 0u64, 0u64, 0u64);
+    let misses = summary["miss_events"].as_array().cloned().unwrap_or_default();
+    for e in &misses {
+        let st = e["state_tick"].as_u64().unwrap_or(0);
+        // The controller answers the newest state: a late answer to tick t after n skipped
+        // states covers the states of ticks t - n ..= t.
+        let answer = late.iter().find(|(t, _, n)| (t.saturating_sub(*n)..=*t).contains(&st));
+        match answer {
+            _ if e["state_published_late_us"].as_f64().unwrap_or(0.0) > period_us / 5.0 => plant += 1,
+            Some((_, c, _)) if *c > period_us / 2.0 => compute += 1,
+            Some(_) => absent += 1,
+            None => other += 1,
+        }
+    }
+    json!({ "listed": misses.len(), "plant_tick_late": plant, "controller_not_running": absent, "controller_compute": compute, "unattributed": other })
 }
 
 /// The `--json` document (docs/latency.md).
@@ -683,7 +734,8 @@ fn result_json(s: &Setup, k: Value, (load_start, load_end): (f64, f64), lp: &Loo
         "targets": {
             "p50": { "value_us": lp.latency.p50, "limit_us": r.p50_limit, "pass": r.t_p50 },
             "p999": { "value_us": lp.latency.p999, "limit_us": r.p999_limit, "pass": r.t_p999 },
-            "zero_misses": { "value": lp.misses, "pass": r.t_miss },
+            "zero_misses": { "value": lp.misses, "pass": r.t_miss, "applies": r.t_miss_applies, "stall_limit_us": STALL_US, "timer_max_us": r.timer.max, "plant_wake_max_us": lp.lateness.max },
+            "misses_by_cause": misses_by_cause(summary),
         },
         "ticks": { "loop": lp.cycles, "loop_answered": lp.answered, "floor": floor.json["ticks"], "timer": timer.json["ticks"] },
         "floor_misses": floor.json["misses"].as_u64().unwrap_or(0),

@@ -84,8 +84,8 @@ pub fn run_peer(a: PeerArgs) -> Result<()> {
             None
         }
         Role::Timer => {
-            let (h, grant) = latency::timer_only(a.period_ns, a.duration, c);
-            Some(json!({ "lateness_hist_ns": latency::hist_to_json(&h), "ticks": h.len(), "rt": grant }))
+            let (h, grant, cpu_percent) = latency::timer_only(a.period_ns, a.duration, c);
+            Some(json!({ "lateness_hist_ns": latency::hist_to_json(&h), "ticks": h.len(), "rt": grant, "cpu_percent": cpu_percent }))
         }
     };
     if let (Some(v), Some(p)) = (out, &a.out) {

@@ -438,13 +438,16 @@ pub fn floor_controller(prefix: &str, period_ns: u64, c: RtChoice, lw: ListenerW
 }
 
 /// The bare absolute-deadline timer: `sleep_until_ns` on consecutive deadlines with the
-/// plant's setup; returns the wake-up lateness histogram (ns) and the grant.
-pub fn timer_only(period_ns: u64, duration_s: f64, c: RtChoice) -> (Histogram<u64>, RtGrant) {
+/// plant's setup; returns the wake-up lateness histogram (ns), the grant and the CPU the
+/// sleeps and wake-ups alone cost (per cent of a core: the CPU floor of any sleeping wait).
+pub fn timer_only(period_ns: u64, duration_s: f64, c: RtChoice) -> (Histogram<u64>, RtGrant, f64) {
     let grant = setup_as_plant("latency timer", c);
     let mut h = ns_histogram();
     let last = last_tick(period_ns, duration_s);
+    let cpu0 = (rt::process_cpu_ns(), now_ns());
     deadline_ticks(now_ns() + 2 * period_ns, period_ns, last, &mut h, |_, _| true);
-    (h, grant)
+    let cpu_percent = rt::cpu_percent(cpu0, (rt::process_cpu_ns(), now_ns()));
+    (h, grant, cpu_percent)
 }
 
 // ---- histograms as JSON ----------------------------------------------------------------------
