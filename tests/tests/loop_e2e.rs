@@ -31,6 +31,8 @@ fn lockstep_run_reproduces_sim_bit_for_bit() {
     assert_eq!(r["cycles"], 10001);
     assert_eq!(r["samples"], 10001);
     assert_eq!(r["deadline_misses"], 0);
+    // Lockstep has no deadlines to wake ahead of: `rbfst run`'s default there is the event wait.
+    assert_eq!(r["wait"], "event");
     // A lockstep run is no replay's input (it is the sim itself): refused, naming the field.
     let o = run(Command::new(bin("rbfst")).args(["sim", "--replay"]).arg(&rs));
     assert!(!o.status.success());
@@ -79,6 +81,8 @@ fn realtime_run_reproduces_sim_with_one_sample_delay() {
     assert!(o.status.success(), "rbfst run failed: {}", String::from_utf8_lossy(&o.stderr));
     let r = json(&rs);
     assert_eq!(r["cycles"], 10001);
+    // A real-time run with no wait chosen (flag or key) waits ahead of each state.
+    assert_eq!((r["wait"].as_str(), r["controller_process"]["wait"].as_str()), (Some("wake-ahead"), Some("wake-ahead")));
     let misses = r["deadline_misses"].as_u64().unwrap();
     let unanswered: u64 = r["unanswered_ticks"].as_array().unwrap().iter().map(|x| x[1].as_u64().unwrap() - x[0].as_u64().unwrap() + 1).sum();
     // Each miss is the tick after an unanswered state (the last tick's state has no tick after it).

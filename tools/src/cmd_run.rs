@@ -7,6 +7,7 @@
 
 use crate::rt_args::RtArgs;
 use anyhow::{bail, Context, Result};
+use rbfst_scenario::config::WaitChoice;
 use rbfst_scenario::metrics::TrackingReport;
 use rbfst_wire::eprintln_line as eprintln;
 use std::path::{Path, PathBuf};
@@ -35,7 +36,7 @@ pub struct Args {
     #[arg(long)]
     pub busy_poll: bool,
     /// How both processes wait for the peer's sample: event | busy | wake-ahead[:LEAD_US]
-    /// (`loop.wait`; docs/latency.md) [default: event].
+    /// (`loop.wait`; docs/latency.md) [default: wake-ahead; event with --lockstep or --via-rtde].
     #[arg(long, value_name = "MODE")]
     pub wait: Option<String>,
     /// Tick period, ns.
@@ -120,7 +121,11 @@ impl Args {
         self.miss_limit = c.timing.miss_limit;
         self.lockstep = c.timing.lockstep;
         self.busy_poll = c.timing.busy_poll;
-        self.wait = Some(c.timing.wait.spec());
+        // `rbfst run`'s own default for a real-time run: wake-ahead (docs/latency.md,
+        // "Default"). Lockstep has no deadlines to wake ahead of, and the RTDE bridge has no
+        // wake-ahead wait: the event wait there.
+        let wake_ahead = !(c.timing.wait_given || c.timing.lockstep || self.via_rtde);
+        self.wait = Some(if wake_ahead { WaitChoice::WakeAhead { lead_us: None }.spec() } else { c.timing.wait.spec() });
         self.rt.no_rt = !c.rt.enabled;
         self.rt.no_pin |= !c.rt.pin;
         self.rt.plant_cpu = c.rt.plant_cpu;

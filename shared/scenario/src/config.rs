@@ -107,6 +107,9 @@ pub struct LoopConfig {
     pub busy_poll: bool,
     /// How both processes wait for the peer's sample (`loop.wait`, `--wait`).
     pub wait: WaitChoice,
+    /// `loop.wait` or `loop.busy_poll = true` was given (file or flag): `wait` is a choice, not
+    /// the default (`rbfst run` has a default of its own).
+    pub wait_given: bool,
     /// How long each process waits for its peer at start, s.
     pub handshake_timeout_s: f64,
 }
@@ -271,7 +274,7 @@ impl RunConfig {
             robot: Robot::default_arm(),
             robot_args: RobotArgs::default(),
             scenario: ScenarioConfig { controller: ControllerKind::RbfStsmc, trajectory: "quintic".into(), duration_s: None },
-            timing: LoopConfig { period_ns: 1_000_000, miss_limit: 10, lockstep: false, busy_poll: false, wait: WaitChoice::Event, handshake_timeout_s: 30.0 },
+            timing: LoopConfig { period_ns: 1_000_000, miss_limit: 10, lockstep: false, busy_poll: false, wait: WaitChoice::Event, wait_given: false, handshake_timeout_s: 30.0 },
             controller: ControllerConfig { gains: Gains::default(), rbf_nodes: RBF_NODES, rejoin_s: 1.0, rejoin_above_s: 0.1, rejoin_acc_rad_s2: 2.0 },
             plant: PlantConfig::default(),
             rt: RtConfig { enabled: true, pin: true, plant_cpu: None, controller_cpu: None, plant_priority: 85, controller_priority: 80 },
@@ -567,7 +570,8 @@ impl Checker<'_> {
             None => d.timing.handshake_timeout_s,
         };
         let wait = self.wait(r, period_ns)?;
-        let timing = LoopConfig { period_ns, miss_limit, lockstep: r.lockstep.unwrap_or(d.timing.lockstep), busy_poll: wait == WaitChoice::Busy, wait, handshake_timeout_s };
+        let wait_given = r.wait.is_some() || r.busy_poll == Some(true);
+        let timing = LoopConfig { period_ns, miss_limit, lockstep: r.lockstep.unwrap_or(d.timing.lockstep), busy_poll: wait == WaitChoice::Busy, wait, wait_given, handshake_timeout_s };
         // controller
         let c = &raw.controller;
         let dg = &d.controller.gains;

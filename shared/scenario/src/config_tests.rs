@@ -231,6 +231,10 @@ fn wait_modes_parse_and_busy_poll_is_wait_busy() {
     for w in ["event", "busy", "wake-ahead", "wake-ahead:25"] {
         assert_eq!(WaitChoice::parse(w).unwrap().spec(), w, "spec round trip");
     }
+    // Whether a wait was chosen at all (`rbfst run` has a default of its own).
+    let given = |text: &str| RunConfig::from_toml("t.toml", text).unwrap().timing.wait_given;
+    assert!(!given("") && !given("[loop]\nlockstep = true") && !given("[loop]\nbusy_poll = false"));
+    assert!(given("[loop]\nwait = \"event\"") && given("[loop]\nbusy_poll = true"));
 }
 
 #[test]
