@@ -107,8 +107,7 @@ pub struct LoopConfig {
     pub busy_poll: bool,
     /// How both processes wait for the peer's sample (`loop.wait`, `--wait`).
     pub wait: WaitChoice,
-    /// `loop.wait` or `loop.busy_poll = true` was given (file or flag): `wait` is a choice, not
-    /// the default (`rbfst run` has a default of its own).
+    /// `loop.wait` or `loop.busy_poll = true` given (`rbfst run` has a default of its own).
     pub wait_given: bool,
     /// How long each process waits for its peer at start, s.
     pub handshake_timeout_s: f64,
@@ -550,10 +549,7 @@ impl Checker<'_> {
         };
         let trajectory = raw.scenario.trajectory.clone().unwrap_or(d.scenario.trajectory.clone());
         DesiredTrajectory::from_name(&trajectory).map_err(|e| self.bad("scenario.trajectory", format!("{trajectory:?}"), e.to_string()))?;
-        let duration_s = match raw.scenario.duration_s {
-            Some(x) => Some(self.seconds("scenario.duration_s", x, MAX_DURATION_S)?),
-            None => None,
-        };
+        let duration_s = raw.scenario.duration_s.map(|x| self.seconds("scenario.duration_s", x, MAX_DURATION_S)).transpose()?;
         // loop
         let r = &raw.timing;
         let period_ns = match r.period_ns {
