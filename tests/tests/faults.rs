@@ -444,6 +444,18 @@ fn a_stalled_controller_misses_are_listed_and_attributed() {
     assert!(expect.iter().all(unanswered), "ticks {expect:?} unanswered in the plant's summary: {un:?}");
     let total: u64 = un.iter().map(|r| r[1].as_u64().unwrap() - r[0].as_u64().unwrap() + 1).sum();
     assert!(total == misses || total == misses + 1, "one miss per unanswered state but the last tick's: {total} vs {misses}");
+    // The run's attribution (`misses_by_cause`, as `rbfst run` writes it): the listed misses the
+    // stop covers are the controller's not running (or, without SCHED_FIFO, now and then the
+    // plant's own late tick), never its compute nor unattributed.
+    let mut run = s.clone();
+    run["controller_process"] = c.clone();
+    let mc = rbfst_tools::misses::misses_by_cause(&run);
+    assert_eq!(mc["listed"].as_u64(), Some(ev.len() as u64), "{mc}");
+    let covered: Vec<&str> = mc["events"].as_array().unwrap().iter().filter(|e| (first..=t).contains(&e["state_tick"].as_u64().unwrap())).map(|e| e["cause"].as_str().unwrap()).collect();
+    let absent = covered.iter().filter(|c| **c == "controller_not_running").count();
+    // (All misses are listed below 64; past that the stop's may be beyond the list.)
+    assert!(ev.len() >= 64 || !covered.is_empty(), "the stop's misses are listed: {mc}");
+    assert!(covered.iter().all(|c| ["controller_not_running", "plant_tick_late"].contains(c)) && absent * 2 >= covered.len(), "causes of the stop's misses: {covered:?}");
 }
 
 /// The iceoryx2 plant enforces the arm's own safety limits like the UR emulator (issue 23,

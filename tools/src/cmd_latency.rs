@@ -607,11 +607,7 @@ fn print_results(s: &Setup, k: &Value, (load_start, load_end): (f64, f64), lp: &
     let misses = lp.misses;
     println!("deadline misses: loop {misses} of {} ticks ({} answered), floor {} of {}", lp.cycles, lp.answered, floor.json["misses"].as_u64().unwrap_or(0), floor.json["ticks"]);
     if misses > 0 {
-        let c = misses_by_cause(&lp.summary);
-        println!(
-            "  misses by cause (of {} listed): the plant's own tick was late (its timer or CPU) {}, the controller was not running (waiting for a CPU) {}, the controller's compute {}, unattributed {}",
-            c["listed"], c["plant_tick_late"], c["controller_not_running"], c["controller_compute"], c["unattributed"]
-        );
+        println!("  {}", rbfst_tools::misses::cause_line(&lp.summary["misses_by_cause"]));
     }
     let verdict = |b: bool| if b { "PASS" } else { "FAIL" };
     println!("targets:");
@@ -669,34 +665,6 @@ fn print_spin_results(v: &Value) {
     }
 }
 
-/// Each listed miss of the loop with its cause, as `scripts/soak` attributes them: the plant's
-/// own tick was late (the state went out more than a fifth of a period late: its timer or its
-/// CPU), the controller was not running (its late answer to that state, or to a newer one
-/// after skipping it, came after the plant's window with little compute), the controller's
-/// compute (more than half a period), or unattributed (no late answer recorded: the code's).
-fn misses_by_cause(summary: &Value) -> Value {
-    let period_us = summary["period_ns"].as_f64().unwrap_or(1e6) / 1e3;
-    let late: Vec<(u64, f64, u64)> = summary["controller_process"]["late_cycle_events"]
-        .as_array()
-        .map(|a| a.iter().filter_map(|e| Some((e["tick"].as_u64()?, e["compute_us"].as_f64()?, e["states_skipped"].as_u64()?))).collect())
-        .unwrap_or_default();
-    let (mut plant, mut absent, mut compute, mut other) = (0u64, 0u64, 0u64, 0u64);
-    let misses = summary["miss_events"].as_array().cloned().unwrap_or_default();
-    for e in &misses {
-        let st = e["state_tick"].as_u64().unwrap_or(0);
-        // The controller answers the newest state: a late answer to tick t after n skipped
-        // states covers the states of ticks t - n ..= t.
-        let answer = late.iter().find(|(t, _, n)| (t.saturating_sub(*n)..=*t).contains(&st));
-        match answer {
-            _ if e["state_published_late_us"].as_f64().unwrap_or(0.0) > period_us / 5.0 => plant += 1,
-            Some((_, c, _)) if *c > period_us / 2.0 => compute += 1,
-            Some(_) => absent += 1,
-            None => other += 1,
-        }
-    }
-    json!({ "listed": misses.len(), "plant_tick_late": plant, "controller_not_running": absent, "controller_compute": compute, "unattributed": other })
-}
-
 /// The `--json` document (docs/latency.md).
 #[allow(clippy::too_many_arguments)]
 fn result_json(s: &Setup, k: Value, (load_start, load_end): (f64, f64), lp: &LoopPhase, floor: &PeerPhase, timer: &PeerPhase, cyclic: Option<&latency::Cyclictest>, r: &Results) -> Value {
@@ -735,7 +703,7 @@ fn result_json(s: &Setup, k: Value, (load_start, load_end): (f64, f64), lp: &Loo
             "p50": { "value_us": lp.latency.p50, "limit_us": r.p50_limit, "pass": r.t_p50 },
             "p999": { "value_us": lp.latency.p999, "limit_us": r.p999_limit, "pass": r.t_p999 },
             "zero_misses": { "value": lp.misses, "pass": r.t_miss, "applies": r.t_miss_applies, "stall_limit_us": STALL_US, "timer_max_us": r.timer.max, "plant_wake_max_us": lp.lateness.max },
-            "misses_by_cause": misses_by_cause(summary),
+            "misses_by_cause": summary["misses_by_cause"],
         },
         "ticks": { "loop": lp.cycles, "loop_answered": lp.answered, "floor": floor.json["ticks"], "timer": timer.json["ticks"] },
         "floor_misses": floor.json["misses"].as_u64().unwrap_or(0),

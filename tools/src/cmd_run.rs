@@ -369,21 +369,22 @@ fn supervise(a: &Args, kids: &mut Kids, cc: &mut Command, ctrl_bin: &Path) -> Re
     Ok(())
 }
 
-/// The plant's summary with the (last) controller's in it as `controller_process`, written back.
+/// The plant's summary with the (last) controller's in it as `controller_process` and each
+/// miss's cause (`misses_by_cause`, [`rbfst_tools::misses`]), written back.
 fn merged_summary(summary_path: &Path, ctrl_summary: &Path) -> Result<serde_json::Value> {
     let text = std::fs::read_to_string(summary_path).with_context(|| format!("reading the plant's summary {}", summary_path.display()))?;
     let mut v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("parsing the plant's summary {}", summary_path.display()))?;
+    let Some(m) = v.as_object_mut() else { return Ok(v) };
     // The (last) controller's summary, if it wrote one (a killed controller does not).
     if let Ok(text) = std::fs::read_to_string(ctrl_summary) {
-        match (serde_json::from_str::<serde_json::Value>(&text), v.as_object_mut()) {
-            (Ok(c), Some(m)) => {
-                m.insert("controller_process".into(), c);
-                rbfst_scenario::outputs::write_or_fallback("--summary", summary_path, &(serde_json::to_string_pretty(&v)? + "\n"))?;
-            }
-            (Err(e), _) => eprintln!("rbfst run: the controller's summary {} is not JSON ({e}); left out of the run's", ctrl_summary.display()),
-            _ => {}
+        match serde_json::from_str::<serde_json::Value>(&text) {
+            Ok(c) => drop(m.insert("controller_process".into(), c)),
+            Err(e) => eprintln!("rbfst run: the controller's summary {} is not JSON ({e}); left out of the run's", ctrl_summary.display()),
         }
     }
+    let causes = rbfst_tools::misses::misses_by_cause(&v);
+    v["misses_by_cause"] = causes;
+    rbfst_scenario::outputs::write_or_fallback("--summary", summary_path, &(serde_json::to_string_pretty(&v)? + "\n"))?;
     Ok(v)
 }
 
@@ -415,6 +416,9 @@ pub fn run(mut a: Args, m: Option<&clap::ArgMatches>) -> Result<()> {
     println!("  latency  [µs]  {}", p("latency_us"));
     println!("  compute  [µs]  {}", p("compute_us"));
     println!("  wake-up lateness [µs]  {}", p("jitter_us"));
+    if v["deadline_misses"].as_u64().is_some_and(|n| n > 0) {
+        println!("  {}", rbfst_tools::misses::cause_line(&v["misses_by_cause"]));
+    }
     if let Some(f) = v["faults"].as_object() {
         let items: Vec<String> = f.iter().map(|(k, x)| format!("{k} {x}")).collect();
         println!("faults: {}", items.join(", "));

@@ -5,6 +5,7 @@
 #![cfg_attr(not(test), deny(clippy::unwrap_used))]
 
 pub mod envelope;
+pub mod misses;
 pub mod plots;
 pub mod record;
 pub mod reproduce;
